@@ -1,0 +1,54 @@
+//! Geometry core: poses with `a_from_b` naming, the OpenCV↔Unity boundary,
+//! the yaw restriction, rotation averaging and yaw-only point alignment.
+//!
+//! Everything here is f64, Unity convention (left-handed, +Y up), and free of
+//! raw pointers and OpenCV. Quaternion algebra is handedness-agnostic: Unity's
+//! `Quaternion` uses the same Hamilton product and matrix formula as nalgebra,
+//! so a Unity (x, y, z, w) maps one-to-one onto a nalgebra `UnitQuaternion`.
+
+mod align;
+mod average;
+mod convention;
+mod pose;
+mod restrict;
+
+pub use align::{align_yaw, YawAlignment};
+pub use average::{
+    angle_between, mean_markley, mean_position, mean_robust, mean_sign_aligned, RobustMean,
+};
+pub use convention::{opencv_to_unity, unity_to_opencv};
+pub use pose::Pose;
+pub use restrict::{restrict_y, tilt_of, up_axis_tilt_deg, yaw_of, yaw_rotation};
+
+use std::fmt;
+
+/// Errors of the geometry core: degenerate input is reported, never a NaN.
+#[derive(Debug, Clone, PartialEq)]
+pub enum GeometryError {
+    /// The rotation is (close to) a half turn about a horizontal axis: its yaw is undefined.
+    YawUndefined,
+    /// An average or fit was asked of an empty set.
+    Empty,
+    /// A weight is negative, NaN or all weights are zero.
+    BadWeights,
+    /// The points do not constrain a yaw (all horizontally coincident).
+    Degenerate(&'static str),
+}
+
+impl fmt::Display for GeometryError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            GeometryError::YawUndefined => write!(
+                f,
+                "the rotation is a half turn about a horizontal axis: its yaw is undefined"
+            ),
+            GeometryError::Empty => write!(f, "no input to average"),
+            GeometryError::BadWeights => {
+                write!(f, "weights must be finite, non-negative and not all zero")
+            }
+            GeometryError::Degenerate(what) => write!(f, "degenerate input: {what}"),
+        }
+    }
+}
+
+impl std::error::Error for GeometryError {}
