@@ -7,5 +7,6 @@
 //! vertical axis so the floor never tilts. See `README.md` and `DESIGN.md`.
 
 pub mod calibration;
+pub mod camera;
 pub mod ffi;
 pub mod geometry;

@@ -8,6 +8,7 @@
 
 mod align;
 mod average;
+mod camera_model;
 mod convention;
 mod pose;
 mod restrict;
@@ -16,6 +17,7 @@ pub use align::{align_yaw, YawAlignment};
 pub use average::{
     angle_between, mean_markley, mean_position, mean_robust, mean_sign_aligned, RobustMean,
 };
+pub use camera_model::CameraIntrinsics;
 pub use convention::{opencv_to_unity, unity_to_opencv};
 pub use pose::Pose;
 pub use restrict::{restrict_y, tilt_of, up_axis_tilt_deg, yaw_of, yaw_rotation};
