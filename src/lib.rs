@@ -6,7 +6,11 @@
 //! table coincide with the real ones, correcting only a rotation about the
 //! vertical axis so the floor never tilts. See `README.md` and `DESIGN.md`.
 
+// `!(x > eps)` is deliberate throughout: it is also true for NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod calibration;
 pub mod camera;
 pub mod ffi;
 pub mod geometry;
+pub mod synth;

@@ -1,1 +1,55 @@
+//! Calibration from marker poses (DESIGN §2, §5): samples, the two methods
+//! (`world-yaw`, the default, and the seed paper's literal `paper` formula),
+//! `full` for diagnostics, and the session that collects samples.
+//!
+//! Pure Rust: no raw pointers, no OpenCV.
 
+mod config;
+mod method;
+mod sample;
+mod session;
+
+pub use config::{CalibrationConfig, MarkerSpec, Method};
+pub use method::{calibrate, CalibrationResult, Quality};
+pub use sample::Sample;
+pub use session::{CalibrationSession, SessionState, SessionStatus, VrPose};
+
+use crate::geometry::GeometryError;
+use std::fmt;
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum CalibrationError {
+    /// The configuration is unusable; the text names the field.
+    InvalidConfig(String),
+    /// A fed value is unusable; the text names it.
+    InvalidInput(String),
+    /// The operation needs the session not to be collecting.
+    Busy,
+    /// Fewer usable samples than the method needs.
+    NotEnoughSamples { needed: usize, got: usize },
+    /// A geometric degeneracy (for example an undefined yaw).
+    Geometry(GeometryError),
+}
+
+impl fmt::Display for CalibrationError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            CalibrationError::InvalidConfig(m) => write!(f, "invalid configuration: {m}"),
+            CalibrationError::InvalidInput(m) => write!(f, "invalid input: {m}"),
+            CalibrationError::Busy => write!(f, "a calibration is running; cancel it first"),
+            CalibrationError::NotEnoughSamples { needed, got } => write!(
+                f,
+                "not enough usable samples: {got} of at least {needed} (were both markers seen while the VR poses were fed?)"
+            ),
+            CalibrationError::Geometry(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for CalibrationError {}
+
+impl From<GeometryError> for CalibrationError {
+    fn from(e: GeometryError) -> Self {
+        CalibrationError::Geometry(e)
+    }
+}

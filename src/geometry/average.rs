@@ -147,7 +147,7 @@ pub fn mean_robust(
 }
 
 /// Median of a slice (average of the two middle values for even length).
-pub(crate) fn median_of(values: &[f64]) -> f64 {
+pub fn median_of(values: &[f64]) -> f64 {
     if values.is_empty() {
         return f64::NAN;
     }
@@ -306,8 +306,7 @@ mod tests {
         let clean = mean_robust(&qs, 3.0, 1e-6).unwrap();
         let mut bad = qs.clone();
         // A 180° flip about the marker's X axis: what an IPPE ambiguity can produce.
-        bad[11] =
-            bad[11] * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+        bad[11] *= UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
         let robust = mean_robust(&bad, 3.0, 1e-6).unwrap();
         let moved = clean.mean.angle_to(&robust.mean).to_degrees();
         assert!(moved < 0.01, "moved {moved}°");

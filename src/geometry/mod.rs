@@ -15,7 +15,8 @@ mod restrict;
 
 pub use align::{align_yaw, YawAlignment};
 pub use average::{
-    angle_between, mean_markley, mean_position, mean_robust, mean_sign_aligned, RobustMean,
+    angle_between, mean_markley, mean_position, mean_robust, mean_sign_aligned, median_of,
+    RobustMean,
 };
 pub use camera_model::CameraIntrinsics;
 pub use convention::{opencv_to_unity, unity_to_opencv};

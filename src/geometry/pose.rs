@@ -57,10 +57,18 @@ impl Pose {
         Pose::new(rotation, Vector3::zeros())
     }
 
-    /// Builds a pose from a rotation matrix, which must be (numerically) orthonormal with det +1.
+    /// Builds a pose from a rotation matrix with det +1. An orthonormal matrix is
+    /// converted directly (exact to rounding); a slightly non-orthonormal one is first
+    /// projected onto the nearest rotation.
     pub fn from_matrix(rotation: &Matrix3<f64>, translation: Vector3<f64>) -> Self {
-        let r = Rotation3::from_matrix_eps(rotation, 1e-12, 100, Rotation3::identity());
-        Pose::new(UnitQuaternion::from_rotation_matrix(&r), translation)
+        let orthonormal = (rotation.transpose() * rotation - Matrix3::identity()).norm() < 1e-9;
+        let r = if orthonormal {
+            Rotation3::from_matrix_unchecked(*rotation)
+        } else {
+            Rotation3::from_matrix_eps(rotation, 1e-15, 200, Rotation3::identity())
+        };
+        let q = UnitQuaternion::from_rotation_matrix(&r);
+        Pose::new(UnitQuaternion::new_normalize(q.into_inner()), translation)
     }
 
     /// From Unity's position and (x, y, z, w) quaternion. Rejects non-finite values

@@ -1,0 +1,261 @@
+//! A simulated rig at the pose level: true and current rig, a head that moves,
+//! a camera on a tripod, and the marker poses a detector would report, with
+//! optional noise and IPPE-style flips. Drives the demo and the calibration tests.
+
+use crate::calibration::CalibrationConfig;
+use crate::geometry::{yaw_rotation, Pose};
+use nalgebra::{Unit, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_distr::{Distribution, Normal};
+
+/// Marker-pose noise as a detector on a real camera produces it.
+#[derive(Debug, Clone, Copy)]
+pub struct PoseNoise {
+    /// Standard deviation along the camera ray (depth), metres.
+    pub depth_m: f64,
+    /// Standard deviation across the ray, metres.
+    pub lateral_m: f64,
+    /// Rotation standard deviation per axis, radians.
+    pub rotation_rad: f64,
+    /// Probability that a pose is replaced by its IPPE mirror solution.
+    pub flip_probability: f64,
+}
+
+impl PoseNoise {
+    pub const NONE: PoseNoise = PoseNoise {
+        depth_m: 0.0,
+        lateral_m: 0.0,
+        rotation_rad: 0.0,
+        flip_probability: 0.0,
+    };
+
+    /// Typical of a 15 cm / 8 cm marker at 2–2.5 m: a few mm, 1–2°, a flip now and then.
+    pub fn typical() -> PoseNoise {
+        PoseNoise {
+            depth_m: 0.004,
+            lateral_m: 0.001,
+            rotation_rad: 1.5f64.to_radians(),
+            flip_probability: 0.03,
+        }
+    }
+}
+
+/// How the simulated head moves during calibration.
+#[derive(Debug, Clone, Copy)]
+pub struct HeadMotion {
+    /// Head orientation in the rig: yaw, pitch (about +X), roll (about +Z), radians.
+    pub yaw: f64,
+    pub pitch: f64,
+    pub roll: f64,
+    /// Head position in the rig, metres.
+    pub position: Vector3<f64>,
+    /// Sway amplitude (m) and angular sway amplitude (rad); 0 for a still head.
+    pub sway_m: f64,
+    pub sway_rad: f64,
+}
+
+impl HeadMotion {
+    pub fn level(position: Vector3<f64>, yaw: f64) -> Self {
+        HeadMotion {
+            yaw,
+            pitch: 0.0,
+            roll: 0.0,
+            position,
+            sway_m: 0.0,
+            sway_rad: 0.0,
+        }
+    }
+}
+
+/// One simulated instant: what Unity reports and what the camera sees.
+#[derive(Debug, Clone, Copy)]
+pub struct RigFrame {
+    pub timestamp_us: i64,
+    pub world_from_rig: Pose,
+    pub rig_from_center_eye: Pose,
+    pub camera_from_table_marker: Pose,
+    pub camera_from_head_marker: Pose,
+}
+
+#[derive(Debug, Clone)]
+pub struct SimRig {
+    pub config: CalibrationConfig,
+    /// Where the rig really is relative to the real world (= the Unity world, which holds the table twin).
+    pub world_from_rig_true: Pose,
+    /// Where Unity currently has it: off by a yaw and a translation.
+    pub world_from_rig_current: Pose,
+    pub world_from_camera: Pose,
+    pub head: HeadMotion,
+    pub noise: PoseNoise,
+    pub frame_interval_us: i64,
+    rng: rand::rngs::StdRng,
+}
+
+/// The rotation of a head with the given yaw, pitch and roll (applied yaw · pitch · roll).
+pub fn head_rotation(yaw: f64, pitch: f64, roll: f64) -> UnitQuaternion<f64> {
+    yaw_rotation(yaw)
+        * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), pitch)
+        * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll)
+}
+
+/// A Unity camera at `eye` looking at `target` with +Y up.
+pub fn look_at(eye: Vector3<f64>, target: Vector3<f64>) -> Pose {
+    let forward = (target - eye).normalize();
+    // Left-handed Unity frame: right = up × forward.
+    let right = Vector3::y().cross(&forward).normalize();
+    let up = forward.cross(&right);
+    let m = nalgebra::Matrix3::from_columns(&[right, up, forward]);
+    Pose::from_matrix(&m, eye)
+}
+
+impl SimRig {
+    /// The lab of the seed paper: table marker flat-ish facing the camera on a table,
+    /// camera 2 m in front, user behind the table facing the camera, tracking space off by
+    /// a random yaw (any) and translation (±2 m).
+    pub fn lab(seed: u64) -> SimRig {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        let config = CalibrationConfig {
+            // Table marker standing upright on the table edge, printed face towards the camera (−Z).
+            world_from_table_marker: Pose::new(yaw_rotation(0.0), Vector3::new(0.0, 0.9, 0.0)),
+            ..CalibrationConfig::default()
+        };
+        // The camera looks along +Z at the table from 2 m in front (on the −Z side).
+        let world_from_camera = look_at(Vector3::new(0.1, 1.2, -2.0), Vector3::new(0.0, 1.1, 0.3));
+        // The user stands 0.5 m behind the table, facing the camera (head yaw 180° in world).
+        let world_from_rig_true = Pose::new(
+            yaw_rotation(rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI)),
+            Vector3::new(rng.gen_range(-2.0..2.0), 0.0, rng.gen_range(-2.0..2.0)),
+        );
+        let correction = Pose::new(
+            yaw_rotation(rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI)),
+            Vector3::new(
+                rng.gen_range(-2.0..2.0),
+                rng.gen_range(-0.2..0.2),
+                rng.gen_range(-2.0..2.0),
+            ),
+        );
+        let world_from_rig_current = correction * world_from_rig_true;
+        // Head at (0, 1.6, 0.5) in world, facing −Z (towards the camera), expressed in the true rig.
+        let world_from_head = Pose::new(
+            yaw_rotation(std::f64::consts::PI),
+            Vector3::new(0.0, 1.6, 0.5),
+        );
+        let rig_from_head = world_from_rig_true.inverse() * world_from_head;
+        let head = HeadMotion {
+            yaw: crate::geometry::yaw_of(&rig_from_head.rotation).unwrap_or(0.0),
+            pitch: 0.0,
+            roll: 0.0,
+            position: rig_from_head.translation,
+            sway_m: 0.01,
+            sway_rad: 1f64.to_radians(),
+        };
+        SimRig {
+            config,
+            world_from_rig_true,
+            world_from_rig_current,
+            world_from_camera,
+            head,
+            noise: PoseNoise::NONE,
+            frame_interval_us: 33_333,
+            rng,
+        }
+    }
+
+    /// `rig_from_center_eye` at time `t` (seconds): the head pose with a slow sway.
+    pub fn rig_from_center_eye(&self, t: f64) -> Pose {
+        let h = &self.head;
+        let s1 = (t * 2.0 * std::f64::consts::PI * 0.3).sin();
+        let s2 = (t * 2.0 * std::f64::consts::PI * 0.47).cos();
+        Pose::new(
+            head_rotation(h.yaw + h.sway_rad * s2, h.pitch + h.sway_rad * s1, h.roll),
+            h.position + Vector3::new(h.sway_m * s1, 0.3 * h.sway_m * s2, h.sway_m * s2),
+        )
+    }
+
+    /// The camera's view of a marker, with this rig's noise model.
+    fn observe(&mut self, camera_from_marker: Pose) -> Pose {
+        let n = self.noise;
+        let mut p = camera_from_marker;
+        let ray = p.translation.normalize();
+        if n.depth_m > 0.0 || n.lateral_m > 0.0 {
+            let g = Normal::new(0.0, 1.0).expect("unit normal");
+            let lateral = Vector3::new(
+                g.sample(&mut self.rng),
+                g.sample(&mut self.rng),
+                g.sample(&mut self.rng),
+            );
+            let lateral = lateral - ray * lateral.dot(&ray);
+            p.translation += ray * (n.depth_m * g.sample(&mut self.rng)) + lateral * n.lateral_m;
+        }
+        if n.rotation_rad > 0.0 {
+            let g = Normal::new(0.0, n.rotation_rad).expect("valid sigma");
+            let v = Vector3::new(
+                g.sample(&mut self.rng),
+                g.sample(&mut self.rng),
+                g.sample(&mut self.rng),
+            );
+            p.rotation *= UnitQuaternion::from_scaled_axis(v);
+        }
+        if n.flip_probability > 0.0 && self.rng.gen_bool(n.flip_probability) {
+            // The IPPE mirror: the face normal reflected about the line of sight.
+            let normal = p.rotation * -Vector3::z(); // out of the printed face, in the camera frame
+            let to_camera = -ray;
+            let mirrored = to_camera * (2.0 * normal.dot(&to_camera)) - normal;
+            if let Some(q) = UnitQuaternion::rotation_between(&normal, &mirrored) {
+                p.rotation = q * p.rotation;
+            } else {
+                let axis = Unit::new_normalize(ray.cross(&Vector3::x()));
+                p.rotation =
+                    UnitQuaternion::from_axis_angle(&axis, std::f64::consts::PI) * p.rotation;
+            }
+        }
+        p
+    }
+
+    /// The exact (noise-free) `camera_from_head_marker` at time `t`.
+    pub fn camera_from_head_marker_true(&self, t: f64) -> Pose {
+        self.world_from_camera.inverse()
+            * self.world_from_rig_true
+            * self.rig_from_center_eye(t)
+            * self.config.center_eye_from_head_marker
+    }
+
+    pub fn camera_from_table_marker_true(&self) -> Pose {
+        self.world_from_camera.inverse() * self.config.world_from_table_marker
+    }
+
+    /// Frame `i`: timestamps start at `start_us` and advance by `frame_interval_us`.
+    pub fn frame(&mut self, i: usize, start_us: i64) -> RigFrame {
+        let timestamp_us = start_us + i as i64 * self.frame_interval_us;
+        let t = (timestamp_us - start_us) as f64 * 1e-6;
+        let table = self.camera_from_table_marker_true();
+        let head = self.camera_from_head_marker_true(t);
+        RigFrame {
+            timestamp_us,
+            world_from_rig: self.world_from_rig_current,
+            rig_from_center_eye: self.rig_from_center_eye(t),
+            camera_from_table_marker: self.observe(table),
+            camera_from_head_marker: self.observe(head),
+        }
+    }
+
+    /// Head-position error (m) and yaw error (rad) of a rig estimate at time `t`,
+    /// and its floor tilt relative to the true rig (deg).
+    pub fn errors(&self, world_from_rig: &Pose, t: f64) -> (f64, f64, f64) {
+        let eye = self.rig_from_center_eye(t) * self.config.center_eye_from_head_marker;
+        let est = *world_from_rig * eye;
+        let truth = self.world_from_rig_true * eye;
+        let d = self.world_from_rig_true.rotation.inverse() * world_from_rig.rotation;
+        let yaw_err = crate::geometry::yaw_of(&d)
+            .unwrap_or(std::f64::consts::PI)
+            .abs();
+        (
+            (est.translation - truth.translation).norm(),
+            yaw_err,
+            crate::geometry::up_axis_tilt_deg(
+                &self.world_from_rig_true.rotation,
+                &world_from_rig.rotation,
+            ),
+        )
+    }
+}
