@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# Installs the system packages vrparity builds and tests against (Debian 12).
+# Safe to run repeatedly: it only calls apt-get when something is missing.
+set -euo pipefail
+
+packages=(
+  build-essential pkg-config clang libclang-dev   # C harness; clang for the opencv crate's binding generator
+  libopencv-dev libopencv-contrib-dev             # OpenCV 4.6 with the contrib aruco module
+  libapriltag-dev                                 # AprilTag 3: reference detector in the accuracy benchmark
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "setup: installing ${missing[*]}" >&2
+  if [ "$(id -u)" -eq 0 ]; then SUDO=""; else SUDO="sudo"; fi
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+fi
+
+command -v cargo >/dev/null || { echo "setup: cargo not found; install Rust stable (rustup)" >&2; exit 1; }
