@@ -1,0 +1,16 @@
+//! Synthetic rig renderer: draws printed markers seen by a pinhole camera with
+//! OpenCV distortion, for the demo, the tests and the accuracy benchmarks.
+//!
+//! The renderer is *exact*: pixel values are the area coverage of each pixel
+//! (OpenCV pixel convention, pixel (u, v) covers [u−½, u+½]×[v−½, v+½]), so an
+//! edge lies where the analytic projection puts it. Blur, noise and exposure
+//! are applied after that, in that order.
+
+mod pattern;
+mod png_io;
+mod raster;
+mod render;
+
+pub use pattern::MarkerPattern;
+pub use png_io::{read_png, write_png};
+pub use render::{Clutter, Exposure, Occluder, Scene, SceneMarker};
