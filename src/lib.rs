@@ -10,3 +10,4 @@ pub mod calibration;
 pub mod camera;
 pub mod ffi;
 pub mod geometry;
+pub mod vision;

@@ -1,0 +1,62 @@
+//! Marker detection (OpenCV ArUco), our bias-free sub-pixel corner refinement,
+//! and marker pose (IPPE square), DESIGN §1 and §6.
+//!
+//! Everything here speaks OpenCV's convention internally (pixel (0, 0) is the
+//! centre of the top-left pixel, camera +Y down); poses leave this module in
+//! Unity convention through [`crate::geometry::opencv_to_unity`] only.
+
+mod detector;
+mod dictionary;
+mod draw;
+mod pose;
+mod refine;
+
+pub use detector::{CornerRefinement, Detector, MarkerDetection};
+pub use dictionary::{marker_pattern, Dictionary};
+pub use draw::{draw_overlay, marker_sheet_png, marker_sheet_svg, RgbImage};
+pub use pose::{estimate_pose, MarkerPose, AMBIGUITY_NOISE_FLOOR_PX, AMBIGUITY_RATIO};
+pub use refine::refine_corners_edge;
+
+// Until the synth branch lands, an identical local definition stands in for
+// `crate::synth::MarkerPattern`.
+/// A marker's printed bit grid, black border included: `cells × cells`,
+/// row-major from the top-left as printed, `true` = white.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct MarkerPattern {
+    pub cells: usize,
+    pub bits: Vec<bool>,
+}
+
+use std::fmt;
+
+/// Errors of the vision code; each message names what was wrong.
+#[derive(Debug, Clone, PartialEq)]
+pub enum VisionError {
+    /// The caller's input is unusable (empty image, size 0, bad id, NaN corner, …).
+    InvalidInput(String),
+    /// The geometry does not determine an answer (collinear corners, marker behind the camera, …).
+    Degenerate(String),
+    /// An OpenCV call failed; the message names the call.
+    OpenCv(String),
+}
+
+impl VisionError {
+    pub(crate) fn opencv(call: &str, e: opencv::Error) -> Self {
+        VisionError::OpenCv(format!("OpenCV {call} failed: {e}"))
+    }
+}
+
+impl fmt::Display for VisionError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            VisionError::InvalidInput(m) => write!(f, "invalid input: {m}"),
+            VisionError::Degenerate(m) => write!(f, "degenerate geometry: {m}"),
+            VisionError::OpenCv(m) => f.write_str(m),
+        }
+    }
+}
+
+impl std::error::Error for VisionError {}
+
+#[cfg(test)]
+mod tests;

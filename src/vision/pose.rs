@@ -1,0 +1,218 @@
+//! Marker pose from its 4 corners: IPPE square (both planar solutions),
+//! each refined by Levenberg–Marquardt, and an ambiguity flag.
+
+use super::VisionError;
+use crate::geometry::{opencv_to_unity, CameraIntrinsics, Pose};
+use nalgebra::{Matrix3, Vector2, Vector3};
+use opencv::calib3d;
+use opencv::core::{Mat, Point2d, Point3d, TermCriteria, TermCriteria_Type, Vector};
+use opencv::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Two-solution ambiguity test: the pose is flagged ambiguous when
+/// `(best + floor) / (alternative + floor) > AMBIGUITY_RATIO`, i.e. when the
+/// alternative solution does not reproject at least twice as badly as the
+/// best one plus the floor. The floor is the corner noise of our refinement,
+/// below which two errors cannot be told apart.
+pub const AMBIGUITY_RATIO: f64 = 0.5;
+/// See [`AMBIGUITY_RATIO`]; pixels.
+pub const AMBIGUITY_NOISE_FLOOR_PX: f64 = 0.1;
+
+/// The pose of one marker seen by the camera.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MarkerPose {
+    /// Unity convention (DESIGN §1): marker +Y to its top edge, +Z into the face.
+    pub camera_from_marker: Pose,
+    /// RMS distance between the given corners and the reprojected ones, px.
+    pub reprojection_error_px: f64,
+    /// The same for the other planar solution (the "flipped" pose), px.
+    pub alternative_reprojection_error_px: f64,
+    /// The two solutions explain the corners about equally well: the pose may flip.
+    pub ambiguous: bool,
+    /// Edge length of the black square used, metres.
+    pub size_m: f64,
+}
+
+/// Object points of the square in OpenCV's marker frame (+Z out of the face).
+fn object_points(size_m: f64) -> [Vector3<f64>; 4] {
+    let h = size_m / 2.0;
+    [
+        Vector3::new(-h, h, 0.0),
+        Vector3::new(h, h, 0.0),
+        Vector3::new(h, -h, 0.0),
+        Vector3::new(-h, -h, 0.0),
+    ]
+}
+
+/// Estimates `camera_from_marker` from corners in OpenCV order and pixel
+/// convention (as [`super::MarkerDetection::corners_px`]) and the edge length
+/// of the black square.
+pub fn estimate_pose(
+    corners_px: &[Vector2<f64>; 4],
+    size_m: f64,
+    intrinsics: &CameraIntrinsics,
+) -> Result<MarkerPose, VisionError> {
+    if !(size_m.is_finite() && size_m > 0.0) {
+        return Err(VisionError::InvalidInput(format!(
+            "marker size {size_m} m must be a positive number"
+        )));
+    }
+    intrinsics
+        .validate()
+        .map_err(|e| VisionError::InvalidInput(format!("camera intrinsics: {e}")))?;
+    if corners_px
+        .iter()
+        .any(|c| !(c.x.is_finite() && c.y.is_finite()))
+    {
+        return Err(VisionError::InvalidInput(
+            "marker corner is NaN or infinite".into(),
+        ));
+    }
+    // A square seen from the front is a convex quad; twice its signed area
+    // also tells that the corners are not collinear.
+    let area2: f64 = (0..4)
+        .map(|k| {
+            let (a, b) = (corners_px[k], corners_px[(k + 1) % 4]);
+            a.x * b.y - a.y * b.x
+        })
+        .sum();
+    if area2.abs() < 1.0 {
+        return Err(VisionError::Degenerate(format!(
+            "marker corners enclose {:.2} px²: collinear or coincident",
+            area2.abs() / 2.0
+        )));
+    }
+
+    let object = object_points(size_m);
+    let object_cv: Vector<Point3d> = object.iter().map(|p| Point3d::new(p.x, p.y, p.z)).collect();
+    let image_cv: Vector<Point2d> = corners_px.iter().map(|p| Point2d::new(p.x, p.y)).collect();
+    let cam = Mat::from_slice_2d(&[
+        [intrinsics.fx, 0.0, intrinsics.cx],
+        [0.0, intrinsics.fy, intrinsics.cy],
+        [0.0, 0.0, 1.0],
+    ])
+    .map_err(|e| VisionError::opencv("Mat::from_slice_2d", e))?;
+    let dist = Mat::from_slice(&intrinsics.distortion)
+        .map_err(|e| VisionError::opencv("Mat::from_slice", e))?;
+
+    let mut rvecs: Vector<Mat> = Vector::new();
+    let mut tvecs: Vector<Mat> = Vector::new();
+    let mut errors = Mat::default();
+    let n = calib3d::solve_pnp_generic(
+        &object_cv,
+        &image_cv,
+        &cam,
+        &dist,
+        &mut rvecs,
+        &mut tvecs,
+        false,
+        calib3d::SolvePnPMethod::SOLVEPNP_IPPE_SQUARE,
+        &Mat::default(),
+        &Mat::default(),
+        &mut errors,
+    )
+    .map_err(|e| VisionError::opencv("solvePnPGeneric(IPPE_SQUARE)", e))?;
+    if n < 1 {
+        return Err(VisionError::Degenerate(
+            "IPPE found no pose for these corners".into(),
+        ));
+    }
+
+    let criteria = TermCriteria::new(
+        TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
+        50,
+        1e-12,
+    )
+    .map_err(|e| VisionError::opencv("TermCriteria::new", e))?;
+    let mut solutions: Vec<(Matrix3<f64>, Vector3<f64>, f64)> = Vec::new();
+    for i in 0..n as usize {
+        let mut rvec = rvecs
+            .get(i)
+            .map_err(|e| VisionError::opencv("rvecs.get", e))?;
+        let mut tvec = tvecs
+            .get(i)
+            .map_err(|e| VisionError::opencv("tvecs.get", e))?;
+        calib3d::solve_pnp_refine_lm(
+            &object_cv, &image_cv, &cam, &dist, &mut rvec, &mut tvec, criteria,
+        )
+        .map_err(|e| VisionError::opencv("solvePnPRefineLM", e))?;
+        let r = rotation_from_rvec(&rvec)?;
+        let t = vec3_from_mat(&tvec)?;
+        let err = rms_reprojection(&object, corners_px, &r, &t, intrinsics);
+        if err.is_finite() && r.iter().all(|v| v.is_finite()) {
+            solutions.push((r, t, err));
+        }
+    }
+    solutions.sort_by(|a, b| a.2.total_cmp(&b.2));
+    let (r, t, best) = *solutions.first().ok_or_else(|| {
+        VisionError::Degenerate("no pose solution puts the marker in front of the camera".into())
+    })?;
+    if !(t.z > 0.0) {
+        return Err(VisionError::Degenerate(
+            "pose puts the marker behind the camera".into(),
+        ));
+    }
+    // A second solution that collapsed onto the first is no alternative; then
+    // IPPE's own second solution error is not available either, so report ∞.
+    let alternative = solutions
+        .get(1)
+        .filter(|s| (s.1 - t).norm() > 1e-9 || (s.0 - r).norm() > 1e-9)
+        .map(|s| s.2)
+        .unwrap_or(f64::INFINITY);
+    let ambiguous = (best + AMBIGUITY_NOISE_FLOOR_PX) / (alternative + AMBIGUITY_NOISE_FLOOR_PX)
+        > AMBIGUITY_RATIO;
+    Ok(MarkerPose {
+        camera_from_marker: opencv_to_unity(&r, &t),
+        reprojection_error_px: best,
+        alternative_reprojection_error_px: alternative,
+        ambiguous,
+        size_m,
+    })
+}
+
+fn vec3_from_mat(m: &Mat) -> Result<Vector3<f64>, VisionError> {
+    let mut v = [0.0; 3];
+    let data = m
+        .data_typed::<f64>()
+        .map_err(|e| VisionError::opencv("reading a pose vector", e))?;
+    if data.len() != 3 {
+        return Err(VisionError::OpenCv(format!(
+            "OpenCV returned a pose vector of {} values",
+            data.len()
+        )));
+    }
+    v.copy_from_slice(data);
+    Ok(Vector3::from(v))
+}
+
+fn rotation_from_rvec(rvec: &Mat) -> Result<Matrix3<f64>, VisionError> {
+    let mut r = Mat::default();
+    calib3d::rodrigues_def(rvec, &mut r).map_err(|e| VisionError::opencv("Rodrigues", e))?;
+    let data = r
+        .data_typed::<f64>()
+        .map_err(|e| VisionError::opencv("reading a rotation", e))?;
+    if data.len() != 9 {
+        return Err(VisionError::OpenCv(format!(
+            "OpenCV Rodrigues returned {} values",
+            data.len()
+        )));
+    }
+    Ok(Matrix3::from_row_slice(data))
+}
+
+fn rms_reprojection(
+    object: &[Vector3<f64>; 4],
+    corners_px: &[Vector2<f64>; 4],
+    r: &Matrix3<f64>,
+    t: &Vector3<f64>,
+    intrinsics: &CameraIntrinsics,
+) -> f64 {
+    let mut sum = 0.0;
+    for (p, c) in object.iter().zip(corners_px) {
+        match intrinsics.project_cv(&(r * p + t)) {
+            Some(q) => sum += (q - c).norm_squared(),
+            None => return f64::INFINITY,
+        }
+    }
+    (sum / 4.0).sqrt()
+}

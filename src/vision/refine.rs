@@ -1,0 +1,366 @@
+//! Our sub-pixel corner refinement ("edge"): fit a straight line to each side
+//! of the outer black square and intersect adjacent lines.
+//!
+//! OpenCV's corners are biased inwards by 0.2–0.9 px (DESIGN §6). Here each
+//! side is sampled at many points; at each, the edge (white quiet zone → black
+//! border) is located along the side's normal by the *area method*: across a
+//! window `[c − w, c + w]` of the interpolated profile, the dark-to-bright
+//! step sits at `c + w − ∫(I − B)/(W − B)`, where `B`, `W` are the profile's
+//! dark and bright ends. Re-centring the window on the estimate until it stops
+//! moving makes the window symmetric about the edge, and a symmetric blur
+//! (any point-spread function with `psf(−x) = psf(x)`, pixel integration
+//! included) then gives zero bias, even with truncated blur tails. The window
+//! half-width stays below half a cell so the inner edge of the one-cell black
+//! border (inner bits may be white) never enters the window.
+//!
+//! Sides are straight only without lens distortion, so points are fitted in
+//! undistorted pixel coordinates and the corners mapped back with the model.
+
+use super::VisionError;
+use crate::camera::GrayImage;
+use crate::geometry::CameraIntrinsics;
+use nalgebra::{Matrix2, Vector2};
+
+type V2 = Vector2<f64>;
+
+/// Profile sampling step along the normal, px. Fine enough that the trapezoid
+/// integral of the bilinear interpolant is exact to ~1e-3 px.
+const STEP_PX: f64 = 0.05;
+/// Minimum dark-to-bright difference for a profile to count, grey levels.
+const MIN_CONTRAST: f64 = 8.0;
+/// Refinement passes: each resamples the sides along the previous fit.
+const PASSES: usize = 2;
+
+/// Refines the 4 corners of a detected marker (OpenCV order and pixel
+/// convention) to the intersections of the fitted outer edges.
+///
+/// `cells` is the number of cells per side of the black square (data bits + 2).
+/// With `intrinsics` having distortion, the fit is done in undistorted pixels.
+/// Fails when a side has too few measurable edge points (occluded, off-image,
+/// too small) or the fit moved a corner implausibly far.
+pub fn refine_corners_edge(
+    image: &GrayImage,
+    corners_px: &[V2; 4],
+    cells: usize,
+    intrinsics: Option<&CameraIntrinsics>,
+) -> Result<[V2; 4], VisionError> {
+    check_image(image)?;
+    if cells < 3 {
+        return Err(VisionError::InvalidInput(format!(
+            "a marker needs at least 3 cells per side, got {cells}"
+        )));
+    }
+    if corners_px
+        .iter()
+        .any(|c| !(c.x.is_finite() && c.y.is_finite()))
+    {
+        return Err(VisionError::InvalidInput(
+            "marker corner is NaN or infinite".into(),
+        ));
+    }
+    let lens = Lens::new(intrinsics);
+    let initial_u: [V2; 4] = corners_px.map(|c| lens.undistort(c));
+    let mut corners_u = initial_u;
+    for _ in 0..PASSES {
+        let mut lines = [Line::default(); 4];
+        for (k, line) in lines.iter_mut().enumerate() {
+            *line = fit_side(image, &lens, &corners_u, k, cells)?;
+        }
+        let mut next = corners_u;
+        for (k, corner) in next.iter_mut().enumerate() {
+            *corner = lines[(k + 3) % 4].intersect(&lines[k]).ok_or_else(|| {
+                VisionError::Degenerate(format!(
+                    "marker sides {} and {k} are parallel",
+                    (k + 3) % 4
+                ))
+            })?;
+        }
+        corners_u = next;
+    }
+    // A correct refinement moves corners by about a pixel; far more means the
+    // fit locked onto something else.
+    let side = (0..4)
+        .map(|k| (initial_u[(k + 1) % 4] - initial_u[k]).norm())
+        .fold(f64::INFINITY, f64::min);
+    let limit = 2.0 + 0.5 * side / cells as f64;
+    for k in 0..4 {
+        let moved = (corners_u[k] - initial_u[k]).norm();
+        if !(moved <= limit) {
+            return Err(VisionError::Degenerate(format!(
+                "edge refinement moved corner {k} by {moved:.2} px (limit {limit:.2} px)"
+            )));
+        }
+    }
+    Ok(corners_u.map(|c| lens.distort(c)))
+}
+
+pub(crate) fn check_image(image: &GrayImage) -> Result<(), VisionError> {
+    if image.width == 0 || image.height == 0 {
+        return Err(VisionError::InvalidInput(format!(
+            "image is empty ({}x{})",
+            image.width, image.height
+        )));
+    }
+    let expected = image.width as usize * image.height as usize;
+    if image.pixels.len() != expected {
+        return Err(VisionError::InvalidInput(format!(
+            "image of {}x{} has {} bytes, expected {expected}",
+            image.width,
+            image.height,
+            image.pixels.len()
+        )));
+    }
+    Ok(())
+}
+
+/// Maps between distorted (image) and undistorted pixels; identity without distortion.
+struct Lens<'a> {
+    intrinsics: Option<&'a CameraIntrinsics>,
+}
+
+impl<'a> Lens<'a> {
+    fn new(intrinsics: Option<&'a CameraIntrinsics>) -> Self {
+        Lens {
+            intrinsics: intrinsics.filter(|k| k.has_distortion()),
+        }
+    }
+
+    fn undistort(&self, p: V2) -> V2 {
+        match self.intrinsics {
+            Some(k) => k.undistort_pixel(&p),
+            None => p,
+        }
+    }
+
+    fn distort(&self, p: V2) -> V2 {
+        match self.intrinsics {
+            Some(k) => {
+                let n = V2::new((p.x - k.cx) / k.fx, (p.y - k.cy) / k.fy);
+                let d = k.distort_normalized(n);
+                V2::new(k.fx * d.x + k.cx, k.fy * d.y + k.cy)
+            }
+            None => p,
+        }
+    }
+}
+
+/// A 2D line through `point` along unit `dir`.
+#[derive(Debug, Clone, Copy, Default)]
+struct Line {
+    point: V2,
+    dir: V2,
+}
+
+impl Line {
+    fn intersect(&self, other: &Line) -> Option<V2> {
+        let m = Matrix2::from_columns(&[self.dir, -other.dir]);
+        let det = m.determinant();
+        if det.abs() < 1e-6 {
+            return None;
+        }
+        let ab = m.try_inverse()? * (other.point - self.point);
+        Some(self.point + self.dir * ab.x)
+    }
+
+    fn distance(&self, p: &V2) -> f64 {
+        let d = p - self.point;
+        d.x * self.dir.y - d.y * self.dir.x
+    }
+}
+
+/// Total least squares line through points (principal axis of their scatter).
+fn fit_line(points: &[V2]) -> Option<Line> {
+    if points.len() < 2 {
+        return None;
+    }
+    let n = points.len() as f64;
+    let mean = points.iter().fold(V2::zeros(), |a, p| a + p) / n;
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for p in points {
+        let d = p - mean;
+        sxx += d.x * d.x;
+        sxy += d.x * d.y;
+        syy += d.y * d.y;
+    }
+    // Direction of the larger eigenvalue of [[sxx, sxy], [sxy, syy]].
+    let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    let dir = V2::new(angle.cos(), angle.sin());
+    if !(dir.x.is_finite() && dir.y.is_finite()) || sxx + syy <= 0.0 {
+        return None;
+    }
+    Some(Line { point: mean, dir })
+}
+
+/// Bilinear interpolation with OpenCV's convention (pixel (0,0) centre at (0,0)).
+/// `None` outside the area where all four neighbours exist.
+fn sample(image: &GrayImage, p: V2) -> Option<f64> {
+    let (x0, y0) = (p.x.floor(), p.y.floor());
+    if !(x0 >= 0.0 && y0 >= 0.0)
+        || x0 + 1.0 >= image.width as f64
+        || y0 + 1.0 >= image.height as f64
+    {
+        return None;
+    }
+    let (fx, fy) = (p.x - x0, p.y - y0);
+    let w = image.width as usize;
+    let i = y0 as usize * w + x0 as usize;
+    let px = &image.pixels;
+    let top = px[i] as f64 * (1.0 - fx) + px[i + 1] as f64 * fx;
+    let bottom = px[i + w] as f64 * (1.0 - fx) + px[i + w + 1] as f64 * fx;
+    Some(top * (1.0 - fy) + bottom * fy)
+}
+
+/// Locates the dark→bright edge along `p + s·n` (n: unit, pointing to the
+/// bright side) near s = 0. Returns (s, contrast).
+fn locate_edge(
+    image: &GrayImage,
+    p: V2,
+    n: V2,
+    half_width: f64,
+    max_shift: f64,
+) -> Option<(f64, f64)> {
+    let steps = (2.0 * half_width / STEP_PX).round().max(4.0) as usize;
+    let h = 2.0 * half_width / steps as f64;
+    // Plateau estimates average the outermost tenth of the window on each side.
+    let end = (steps / 10).max(1);
+    let mut profile = vec![0.0; steps + 1];
+    let mut c = 0.0;
+    let mut contrast = 0.0;
+    for _ in 0..8 {
+        for (j, v) in profile.iter_mut().enumerate() {
+            let s = c - half_width + j as f64 * h;
+            *v = sample(image, p + n * s)?;
+        }
+        let dark = profile[..end].iter().sum::<f64>() / end as f64;
+        let bright = profile[steps + 1 - end..].iter().sum::<f64>() / end as f64;
+        contrast = bright - dark;
+        if contrast < MIN_CONTRAST {
+            return None;
+        }
+        // Trapezoid integral of the normalised profile over the window.
+        let mut area = 0.5 * (profile[0] + profile[steps]);
+        area += profile[1..steps].iter().sum::<f64>();
+        let area = (area * h - dark * 2.0 * half_width) / contrast;
+        let next = c + half_width - area;
+        if !(next.abs() <= max_shift) {
+            return None;
+        }
+        let done = (next - c).abs() < 1e-4;
+        c = next;
+        if done {
+            break;
+        }
+    }
+    Some((c, contrast))
+}
+
+/// Samples side k (corner k → corner k+1, undistorted) and fits its outer edge.
+fn fit_side(
+    image: &GrayImage,
+    lens: &Lens,
+    corners_u: &[V2; 4],
+    k: usize,
+    cells: usize,
+) -> Result<Line, VisionError> {
+    let a = corners_u[k];
+    let b = corners_u[(k + 1) % 4];
+    let length = (b - a).norm();
+    let cell_px = length / cells as f64;
+    if !(cell_px >= 0.75) {
+        return Err(VisionError::Degenerate(format!(
+            "marker side {k} is {length:.1} px long: too small to refine"
+        )));
+    }
+    let dir = (b - a) / length;
+    let centre = corners_u.iter().fold(V2::zeros(), |s, c| s + c) / 4.0;
+    let mut normal = V2::new(dir.y, -dir.x);
+    if normal.dot(&(a - centre)) < 0.0 {
+        normal = -normal;
+    }
+    // Below half a cell: the border's inner edge stays out of the window.
+    let half_width = (0.45 * cell_px).clamp(0.6, 3.0);
+    let max_shift = half_width.min(0.35 * cell_px + 1.0).max(1.0);
+    // Skip the ends, where the adjacent side's edge blurs into the profile.
+    let mut margin = (0.1 * length).max(half_width + 2.5);
+    if margin > 0.3 * length {
+        margin = 0.3 * length;
+    }
+    let usable = length - 2.0 * margin;
+    let count = (usable.floor() as usize).clamp(4, 120);
+
+    let mut points = Vec::with_capacity(count);
+    let mut contrasts = Vec::with_capacity(count);
+    for i in 0..count {
+        let t = margin + usable * (i as f64 + 0.5) / count as f64;
+        let p_u = a + dir * t;
+        let p_d = lens.distort(p_u);
+        // The normal in the distorted image; any crossing direction works for
+        // a symmetric blur, so the distortion's non-conformality is harmless.
+        let n_d = lens.distort(p_u + normal * 0.5) - lens.distort(p_u - normal * 0.5);
+        let n_len = n_d.norm();
+        if !(n_len > 1e-9) {
+            continue;
+        }
+        let n_d = n_d / n_len;
+        if let Some((s, contrast)) = locate_edge(image, p_d, n_d, half_width, max_shift) {
+            points.push(lens.undistort(p_d + n_d * s));
+            contrasts.push(contrast);
+        }
+    }
+    let needed = (count / 4).max(3);
+    // Occluded stretches show as low contrast: keep profiles near the side's typical contrast.
+    if contrasts.len() >= needed {
+        let median = median(&mut contrasts.clone());
+        let kept: Vec<V2> = points
+            .iter()
+            .zip(&contrasts)
+            .filter(|(_, &c)| c >= 0.5 * median)
+            .map(|(p, _)| *p)
+            .collect();
+        points = kept;
+    }
+    if points.len() < needed {
+        return Err(VisionError::Degenerate(format!(
+            "marker side {k}: only {} of {count} edge profiles measurable",
+            points.len()
+        )));
+    }
+    // Iterative outlier rejection by residual MAD.
+    let mut line = fit_line(&points)
+        .ok_or_else(|| VisionError::Degenerate(format!("marker side {k}: line fit failed")))?;
+    for _ in 0..3 {
+        let mut residuals: Vec<f64> = points.iter().map(|p| line.distance(p).abs()).collect();
+        let sigma = 1.4826 * median(&mut residuals);
+        let limit = (3.0 * sigma).max(0.05);
+        let inliers: Vec<V2> = points
+            .iter()
+            .copied()
+            .filter(|p| line.distance(p).abs() <= limit)
+            .collect();
+        if inliers.len() == points.len() {
+            break;
+        }
+        if inliers.len() < needed {
+            return Err(VisionError::Degenerate(format!(
+                "marker side {k}: edge points are not on a line"
+            )));
+        }
+        points = inliers;
+        line = fit_line(&points)
+            .ok_or_else(|| VisionError::Degenerate(format!("marker side {k}: line fit failed")))?;
+    }
+    Ok(line)
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    let n = v.len();
+    if n == 0 {
+        return 0.0;
+    }
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
