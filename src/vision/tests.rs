@@ -383,3 +383,238 @@ fn small_distant_facing_marker_is_ambiguous() {
     let p = estimate_pose(&project_corners(&cam, &near, 0.15), 0.15, &cam).unwrap();
     assert!(!p.ambiguous, "{p:?}");
 }
+
+/// Corner error statistics of one refinement over many rendered views.
+#[derive(Debug, Default, Clone, Copy)]
+pub(super) struct CornerStats {
+    /// Mean error along the centre→corner direction, px (negative = inwards).
+    pub radial_bias_px: f64,
+    /// Norm of the mean error vector, px.
+    pub mean_vector_px: f64,
+    /// RMS of the error norm, px.
+    pub rms_px: f64,
+    pub corners: usize,
+    pub missed: usize,
+}
+
+pub(super) fn accumulate(
+    found: &[MarkerDetection],
+    id: i32,
+    truth: &[V2; 4],
+    acc: &mut Vec<V2>,
+    radial: &mut Vec<f64>,
+) -> bool {
+    let Some(d) = found.iter().find(|d| d.id == id) else {
+        return false;
+    };
+    let centre = truth.iter().fold(V2::zeros(), |s, c| s + c) / 4.0;
+    for (c, t) in d.corners_px.iter().zip(truth) {
+        let e = c - t;
+        acc.push(e);
+        radial.push(e.dot(&(t - centre).normalize()));
+    }
+    true
+}
+
+pub(super) fn stats(errors: &[V2], radial: &[f64], missed: usize) -> CornerStats {
+    let n = errors.len().max(1) as f64;
+    CornerStats {
+        radial_bias_px: radial.iter().sum::<f64>() / n,
+        mean_vector_px: (errors.iter().fold(V2::zeros(), |s, e| s + e) / n).norm(),
+        rms_px: (errors.iter().map(|e| e.norm_squared()).sum::<f64>() / n).sqrt(),
+        corners: errors.len(),
+        missed,
+    }
+}
+
+/// Several poses (roll, pitch, yaw, distance), including axis-aligned sides.
+pub(super) fn bias_poses() -> Vec<(Matrix3<f64>, Vector3<f64>)> {
+    let mut v = Vec::new();
+    for (i, &(roll, pitch, yaw, z)) in [
+        (0.0, 0.0, 0.0, 0.6),
+        (0.3, 0.2, -0.25, 0.7),
+        (1.1, -0.5, 0.3, 0.8),
+        (-0.6, 0.6, 0.5, 0.9),
+        (2.0, 0.1, -0.7, 0.6),
+        (0.785, -0.3, -0.2, 1.1),
+    ]
+    .iter()
+    .enumerate()
+    {
+        let x = 0.03 * (i as f64 - 2.5);
+        v.push(marker_pose_cv(roll, pitch, yaw, Vector3::new(x, 0.02, z)));
+    }
+    v
+}
+
+/// Renders each pose `seeds` times and measures every refinement on the same images.
+fn measure_local(
+    refinements: &[CornerRefinement],
+    cam: &CameraIntrinsics,
+    poses: &[(Matrix3<f64>, Vector3<f64>)],
+    seeds: u64,
+    supersample: usize,
+) -> Vec<CornerStats> {
+    let dict = Dictionary::AprilTag36h11;
+    let id = 11;
+    let pattern = marker_pattern(dict, id).unwrap();
+    let mut detectors: Vec<Detector> = refinements
+        .iter()
+        .map(|&r| {
+            let mut d = Detector::with_refinement(dict, r).unwrap();
+            d.set_intrinsics(Some(*cam));
+            d
+        })
+        .collect();
+    let mut acc = vec![(Vec::new(), Vec::new(), 0usize); refinements.len()];
+    for (i, pose) in poses.iter().enumerate() {
+        for seed in 0..seeds {
+            let mut sp = spec(cam, &pattern, *pose, 0.1, 1000 * i as u64 + seed);
+            sp.supersample = supersample;
+            let r = render(&sp);
+            for (det, (errors, radial, missed)) in detectors.iter_mut().zip(acc.iter_mut()) {
+                let found = det.detect(&r.image).unwrap();
+                if !accumulate(&found, id, &r.corners_px, errors, radial) {
+                    *missed += 1;
+                }
+            }
+        }
+    }
+    acc.iter().map(|(e, r, m)| stats(e, r, *m)).collect()
+}
+
+#[test]
+fn edge_refinement_is_unbiased_on_analytic_renders() {
+    // Blur σ 0.8 px, noise σ 2 grey levels, 6 poses × 2 noise seeds.
+    let cam = CameraIntrinsics::ideal(640, 480, 600.0);
+    let s = measure_local(&[CornerRefinement::Edge], &cam, &bias_poses(), 2, 8)[0];
+    println!("edge, analytic renderer: {s:?}");
+    assert_eq!(s.missed, 0, "{s:?}");
+    assert!(s.radial_bias_px.abs() <= 0.02, "{s:?}");
+    assert!(s.mean_vector_px <= 0.02, "{s:?}");
+    assert!(s.rms_px <= 0.1, "{s:?}");
+}
+
+#[test]
+fn edge_refinement_handles_lens_distortion() {
+    let mut cam = CameraIntrinsics::ideal(640, 480, 600.0);
+    cam.distortion = [-0.25, 0.08, 0.001, -0.001, 0.0];
+    // Fewer, coarser renders: undistorting every sample ray is slow in debug builds.
+    let poses = &bias_poses()[1..4];
+    let s = measure_local(&[CornerRefinement::Edge], &cam, poses, 1, 4)[0];
+    println!("edge, distorted camera: {s:?}");
+    assert_eq!(s.missed, 0, "{s:?}");
+    assert!(s.radial_bias_px.abs() <= 0.03, "{s:?}");
+    assert!(s.rms_px <= 0.12, "{s:?}");
+}
+
+/// The comparison table (run with `--ignored --nocapture`).
+#[test]
+#[ignore]
+fn corner_bias_table_analytic() {
+    let cam = CameraIntrinsics::ideal(640, 480, 600.0);
+    println!("| refinement | radial bias px | |mean err| px | RMS px | corners | missed |");
+    let all = measure_local(&CornerRefinement::ALL, &cam, &bias_poses(), 4, 8);
+    for (r, s) in CornerRefinement::ALL.iter().zip(all) {
+        println!(
+            "| {} | {:+.3} | {:.3} | {:.3} | {} | {} |",
+            r.name(),
+            s.radial_bias_px,
+            s.mean_vector_px,
+            s.rms_px,
+            s.corners,
+            s.missed
+        );
+    }
+}
+
+fn decode_png(bytes: &[u8]) -> (png::OutputInfo, Vec<u8>, Option<png::PixelDimensions>) {
+    let decoder = png::Decoder::new(bytes);
+    let mut reader = decoder.read_info().unwrap();
+    let dims = reader.info().pixel_dims;
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    buf.truncate(info.buffer_size());
+    (info, buf, dims)
+}
+
+#[test]
+fn marker_sheet_png_is_true_scale_and_detectable() {
+    let dict = Dictionary::Aruco4x4_50;
+    let ids = [0, 3, 17, 49];
+    let size_mm = 40.0;
+    let png_bytes = marker_sheet_png(dict, &ids, size_mm).unwrap();
+    let (info, pixels, dims) = decode_png(&png_bytes);
+    assert_eq!(info.color_type, png::ColorType::Grayscale);
+    // A4 at 300 dpi.
+    assert_eq!((info.width, info.height), (2480, 3508));
+    let dims = dims.expect("pHYs chunk");
+    assert_eq!(dims.xppu, 11811);
+    let image = GrayImage::from_pixels(info.width, info.height, pixels).unwrap();
+    let mut det = Detector::new(dict).unwrap();
+    let mut found: Vec<MarkerDetection> = det.detect(&image).unwrap();
+    found.sort_by_key(|d| d.id);
+    assert_eq!(found.iter().map(|d| d.id).collect::<Vec<_>>(), ids);
+    let px_per_mm = 300.0 / 25.4;
+    for d in &found {
+        for k in 0..4 {
+            let side_mm = (d.corners_px[(k + 1) % 4] - d.corners_px[k]).norm() / px_per_mm;
+            assert!(
+                (side_mm - size_mm).abs() < 0.1,
+                "id {}: side {side_mm} mm",
+                d.id
+            );
+        }
+    }
+}
+
+#[test]
+fn marker_sheet_svg_has_true_scale_markers_labels_and_ruler() {
+    let dict = Dictionary::AprilTag36h11;
+    let svg = marker_sheet_svg(dict, &[0, 1, 2], 50.0).unwrap();
+    assert!(
+        svg.contains(r#"width="210mm" height="297mm" viewBox="0 0 210 297""#),
+        "{svg}"
+    );
+    for id in 0..3 {
+        assert!(svg.contains(&format!("APRILTAG_36h11 id {id} · 50 mm")));
+    }
+    // 101 ruler ticks plus its base line, 3 tile outlines.
+    assert_eq!(svg.matches("<line ").count(), 102);
+    assert_eq!(svg.matches("stroke-dasharray").count(), 3);
+    // The outer rows of black cells span exactly 50 mm (8 cells of 6.25 mm).
+    assert!(svg.contains(r#"width="50" height="6.25"/>"#));
+    // Too big for A4: the page grows instead of clipping.
+    let big = marker_sheet_svg(dict, &[5], 250.0).unwrap();
+    assert!(!big.contains(r#"width="210mm""#));
+}
+
+#[test]
+fn overlay_draws_outline_and_axes() {
+    let cam = CameraIntrinsics::ideal(320, 240, 400.0);
+    let dict = Dictionary::AprilTag36h11;
+    let pattern = marker_pattern(dict, 4).unwrap();
+    let pose = marker_pose_cv(0.2, 0.3, -0.2, Vector3::new(0.0, 0.0, 0.5));
+    let r = render(&spec(&cam, &pattern, pose, 0.1, 77));
+    let found = Detector::new(dict).unwrap().detect(&r.image).unwrap();
+    assert_eq!(found.len(), 1);
+    let p = estimate_pose(&found[0].corners_px, 0.1, &cam).unwrap();
+    let rgb = draw_overlay(&r.image, &found, &[Some(p)], &cam).unwrap();
+    assert_eq!(rgb.pixels.len(), 320 * 240 * 3);
+    let at = |v: V2| {
+        let i = 3 * (v.y.round() as usize * 320 + v.x.round() as usize);
+        [rgb.pixels[i], rgb.pixels[i + 1], rgb.pixels[i + 2]]
+    };
+    // The bottom side's midpoint (no axis ends there) is on the green outline.
+    let mid = (found[0].corners_px[2] + found[0].corners_px[3]) / 2.0;
+    let c = at(mid);
+    assert!(c[1] > 150 && c[0] < 100 && c[2] < 100, "{c:?}");
+    // Some pure-ish red (X axis) exists; grey input has none.
+    let red = rgb
+        .pixels
+        .chunks(3)
+        .filter(|p| p[0] > 200 && p[1] < 60 && p[2] < 60)
+        .count();
+    assert!(red > 10, "{red}");
+    assert!(rgb.to_png().unwrap().starts_with(b"\x89PNG"));
+}
