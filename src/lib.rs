@@ -14,3 +14,4 @@ pub mod camera;
 pub mod ffi;
 pub mod geometry;
 pub mod synth;
+pub mod vision;
