@@ -2,10 +2,15 @@
 
 use clap::{Parser, Subcommand};
 use std::io::Write;
+use std::path::PathBuf;
 use std::process::ExitCode;
-use vrparity::calibration::{CalibrationSession, Method};
-use vrparity::geometry::{yaw_of, Pose};
+use vrparity::calibration::{CalibrationSession, MarkerSpec, Method};
+use vrparity::camera::replay::{replay, ReplayReport};
+use vrparity::camera::RecordedSession;
+use vrparity::geometry::{yaw_of, CameraIntrinsics, Pose};
 use vrparity::synth::rig::{PoseNoise, SimRig};
+use vrparity::synth::session::{Scenario, SimSession};
+use vrparity::vision::{Dictionary, FrameProcessor};
 
 #[derive(Parser)]
 #[command(
@@ -29,12 +34,99 @@ enum Command {
         #[arg(long, default_value_t = 90)]
         samples: usize,
     },
+    /// Calibrate from a recorded session folder (session.json, frames.csv, vr_poses.csv).
+    Replay {
+        folder: PathBuf,
+        #[arg(long, default_value = "world-yaw")]
+        method: Method,
+        /// Samples per calibration (default: every frame of the session).
+        #[arg(long)]
+        samples: Option<usize>,
+        /// Print one JSON object instead of the readable summary.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write a simulated session (rendered frames and VR poses) to a folder.
+    Synth {
+        #[arg(long, default_value = "still")]
+        scenario: Scenario,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 30)]
+        frames: usize,
+        #[arg(long, default_value_t = 1280)]
+        width: u32,
+        #[arg(long, default_value_t = 720)]
+        height: u32,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Camera latency put into the frame timestamps, milliseconds.
+        #[arg(long, default_value_t = 0.0)]
+        latency_ms: f64,
+    },
+    /// Detect markers in an image and print them (and their poses) as JSON.
+    Detect {
+        image: PathBuf,
+        /// Camera intrinsics: the `camera` object of session.json, as a file.
+        #[arg(long)]
+        camera: PathBuf,
+        #[arg(long, default_value = "APRILTAG_36h11")]
+        dictionary: Dictionary,
+        /// Marker sizes for poses, as id:millimetres, e.g. 0:150,1:80.
+        #[arg(long, default_value = "0:150,1:80")]
+        sizes: String,
+        /// Write a PNG with ids, corners and axes drawn.
+        #[arg(long)]
+        overlay: Option<PathBuf>,
+    },
+    /// Write a print-ready marker sheet at true scale (SVG or PNG at 300 dpi) with a ruler.
+    Markers {
+        #[arg(long, default_value = "APRILTAG_36h11")]
+        dictionary: Dictionary,
+        /// Comma-separated marker ids.
+        #[arg(long, default_value = "0,1")]
+        ids: String,
+        /// Edge of the outer black square, millimetres.
+        #[arg(long, default_value_t = 150.0)]
+        size_mm: f64,
+        /// Output file; .svg or .png.
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let outcome = match cli.command {
         Command::Demo { seed, samples } => demo(seed, samples),
+        Command::Replay {
+            folder,
+            method,
+            samples,
+            json,
+        } => replay_command(&folder, method, samples, json),
+        Command::Synth {
+            scenario,
+            out,
+            frames,
+            width,
+            height,
+            seed,
+            latency_ms,
+        } => synth_command(scenario, &out, frames, width, height, seed, latency_ms),
+        Command::Detect {
+            image,
+            camera,
+            dictionary,
+            sizes,
+            overlay,
+        } => detect_command(&image, &camera, dictionary, &sizes, overlay.as_deref()),
+        Command::Markers {
+            dictionary,
+            ids,
+            size_mm,
+            out,
+        } => markers_command(dictionary, &ids, size_mm, &out),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
@@ -168,5 +260,237 @@ fn demo(seed: u64, samples: usize) -> Result<(), String> {
     }
     println!("\nworld-yaw restricts the correction about world +Y: the floor never tilts.");
     println!("paper restricts about the head marker's own Y axis: a pitched head tilts the floor.");
+    Ok(())
+}
+
+fn replay_command(
+    folder: &std::path::Path,
+    method: Method,
+    samples: Option<usize>,
+    json: bool,
+) -> Result<(), String> {
+    let session = RecordedSession::load(folder)?;
+    let long = session.frames.len() > 30 && !json;
+    let report = replay(&session, method, samples, |f| {
+        if long {
+            progress_bar("replaying", f)
+        }
+    })?;
+    if json {
+        println!("{}", replay_json(&report));
+    } else {
+        print_replay(folder, &report);
+    }
+    match report.result {
+        Some(_) => Ok(()),
+        None => Err(format!(
+            "calibration failed: {}",
+            report.failure.as_deref().unwrap_or("no usable frames")
+        )),
+    }
+}
+
+fn replay_json(report: &ReplayReport) -> String {
+    let q = report.result.map(|r| r.quality);
+    let value = serde_json::json!({
+        "method": report.method,
+        "world_from_rig": report.result.map(|r| r.world_from_rig),
+        "samples_used": q.map_or(0, |q| q.samples_used),
+        "samples_rejected": q.map_or(0, |q| q.samples_rejected),
+        "quality": q,
+        "frames": report.frames,
+        "failure": report.failure,
+    });
+    serde_json::to_string_pretty(&value).expect("plain JSON values")
+}
+
+fn print_replay(folder: &std::path::Path, report: &ReplayReport) {
+    let f = &report.frames;
+    println!("session {}", folder.display());
+    println!(
+        "  frames {}: usable {}, table marker not seen {}, head marker not seen {}, ambiguous {}, duplicate id {}",
+        f.frames, f.usable, f.table_marker_not_seen, f.head_marker_not_seen, f.ambiguous_pose, f.duplicate_id
+    );
+    match &report.result {
+        Some(r) => {
+            let q = &r.quality;
+            println!("  method        {}", report.method);
+            println!("  new rig       {}", describe(&r.world_from_rig));
+            println!(
+                "  samples       {} used, {} rejected as outliers",
+                q.samples_used, q.samples_rejected
+            );
+            println!(
+                "  residual      {:.2} mm RMS (position standard error {:.2} mm)",
+                q.position_residual_rms_mm, q.position_std_error_mm
+            );
+            println!(
+                "  yaw           spread {:.3}°, standard error {:.3}°",
+                q.yaw_spread_deg, q.yaw_std_error_deg
+            );
+            println!(
+                "  tilt          discarded {:.3}°, floor tilt {:.1e}°",
+                q.discarded_tilt_deg, q.floor_tilt_deg
+            );
+        }
+        None => println!(
+            "  no result: {}",
+            report.failure.as_deref().unwrap_or("no usable frames")
+        ),
+    }
+}
+
+fn synth_command(
+    scenario: Scenario,
+    out: &std::path::Path,
+    frames: usize,
+    width: u32,
+    height: u32,
+    seed: u64,
+    latency_ms: f64,
+) -> Result<(), String> {
+    let mut sim = SimSession::new(scenario, width, height, seed)?;
+    sim.latency_us = (latency_ms * 1e3).round() as i64;
+    sim.write(out, frames)?;
+    println!(
+        "wrote {} frames of scenario '{}' to {}",
+        frames,
+        scenario.name(),
+        out.display()
+    );
+    println!("  true rig      {}", describe(&sim.rig.world_from_rig_true));
+    println!(
+        "  current rig   {}",
+        describe(&sim.rig.world_from_rig_current)
+    );
+    Ok(())
+}
+
+fn parse_sizes(sizes: &str) -> Result<Vec<MarkerSpec>, String> {
+    sizes
+        .split(',')
+        .filter(|s| !s.trim().is_empty())
+        .map(|item| {
+            let (id, mm) = item
+                .split_once(':')
+                .ok_or_else(|| format!("--sizes: '{item}' is not id:millimetres"))?;
+            let id: i32 = id
+                .trim()
+                .parse()
+                .map_err(|_| format!("--sizes: bad id '{id}'"))?;
+            let mm: f64 = mm
+                .trim()
+                .parse()
+                .map_err(|_| format!("--sizes: bad size '{mm}'"))?;
+            Ok(MarkerSpec {
+                id,
+                size_m: mm / 1e3,
+            })
+        })
+        .collect()
+}
+
+fn detect_command(
+    image_path: &std::path::Path,
+    camera_path: &std::path::Path,
+    dictionary: Dictionary,
+    sizes: &str,
+    overlay: Option<&std::path::Path>,
+) -> Result<(), String> {
+    let text = std::fs::read_to_string(camera_path)
+        .map_err(|e| format!("{}: cannot read: {e}", camera_path.display()))?;
+    let camera: CameraIntrinsics = serde_json::from_str(&text)
+        .map_err(|e| format!("{}:{}: {e}", camera_path.display(), e.line()))?;
+    camera
+        .validate()
+        .map_err(|e| format!("{}: {e}", camera_path.display()))?;
+    let image = vrparity::synth::read_png(image_path)
+        .map_err(|e| format!("{}: {e}", image_path.display()))?;
+    let specs = parse_sizes(sizes)?;
+    let mut poses_out = Vec::new();
+    let mut processor = FrameProcessor::new(
+        dictionary,
+        camera,
+        *specs.first().unwrap_or(&MarkerSpec {
+            id: 0,
+            size_m: 0.15,
+        }),
+        *specs.get(1).unwrap_or(&MarkerSpec {
+            id: 1,
+            size_m: 0.08,
+        }),
+    )
+    .map_err(|e| e.to_string())?;
+    let observation = processor
+        .process(&image)
+        .map_err(|e| format!("{}: {e}", image_path.display()))?;
+    let mut detections = Vec::new();
+    for m in &observation.markers {
+        let size = specs
+            .iter()
+            .find(|s| s.id == m.detection.id)
+            .map(|s| s.size_m);
+        let pose = size.and_then(|s| {
+            vrparity::vision::estimate_pose(&m.detection.corners_px, s, &camera).ok()
+        });
+        poses_out.push(pose);
+        detections.push(m.detection);
+        let corners: Vec<[f64; 2]> = m.detection.corners_px.iter().map(|c| [c.x, c.y]).collect();
+        println!(
+            "{}",
+            serde_json::json!({
+                "id": m.detection.id,
+                "corners_px": corners,
+                "camera_from_marker": pose.map(|p| p.camera_from_marker),
+                "reprojection_error_px": pose.map(|p| p.reprojection_error_px),
+                "ambiguous": pose.map(|p| p.ambiguous),
+            })
+        );
+    }
+    if let Some(path) = overlay {
+        let rgb = vrparity::vision::draw_overlay(&image, &detections, &poses_out, &camera)
+            .map_err(|e| e.to_string())?;
+        let png = rgb.to_png().map_err(|e| e.to_string())?;
+        std::fs::write(path, png).map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
+        eprintln!("overlay written to {}", path.display());
+    }
+    Ok(())
+}
+
+fn markers_command(
+    dictionary: Dictionary,
+    ids: &str,
+    size_mm: f64,
+    out: &std::path::Path,
+) -> Result<(), String> {
+    let ids: Vec<i32> = ids
+        .split(',')
+        .filter(|s| !s.trim().is_empty())
+        .map(|s| {
+            s.trim()
+                .parse()
+                .map_err(|_| format!("--ids: '{s}' is not an id"))
+        })
+        .collect::<Result<_, String>>()?;
+    let bytes = match out.extension().and_then(|e| e.to_str()) {
+        Some("svg") => vrparity::vision::marker_sheet_svg(dictionary, &ids, size_mm)
+            .map_err(|e| e.to_string())?
+            .into_bytes(),
+        Some("png") => vrparity::vision::marker_sheet_png(dictionary, &ids, size_mm)
+            .map_err(|e| e.to_string())?,
+        _ => {
+            return Err(format!(
+                "{}: the output must end in .svg or .png",
+                out.display()
+            ))
+        }
+    };
+    vrparity::camera::recorded::write_atomic(out, &bytes)?;
+    println!(
+        "wrote {} marker(s) of {} at {size_mm} mm to {} — print at 100 % scale and check the ruler",
+        ids.len(),
+        dictionary,
+        out.display()
+    );
     Ok(())
 }

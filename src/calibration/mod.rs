@@ -9,7 +9,7 @@ mod method;
 mod sample;
 mod session;
 
-pub use config::{CalibrationConfig, MarkerSpec, Method};
+pub use config::{CalibrationConfig, MarkerSpec, Method, MAX_SAMPLE_COUNT};
 pub use method::{calibrate, CalibrationResult, Quality};
 pub use sample::Sample;
 pub use session::{CalibrationSession, SessionState, SessionStatus, VrPose};

@@ -259,6 +259,21 @@ impl CalibrationSession {
         Ok(())
     }
 
+    /// Ends collection now and calibrates with the samples collected so far
+    /// (the end of a recorded session). Fails when there are none.
+    pub fn finish_now(&mut self) -> Option<CalibrationResult> {
+        if self.state != SessionState::Collecting {
+            return None;
+        }
+        if self.samples.is_empty() {
+            self.state = SessionState::Failed;
+            self.failure =
+                Some(CalibrationError::NotEnoughSamples { needed: 1, got: 0 }.to_string());
+            return None;
+        }
+        self.finish()
+    }
+
     pub fn cancel(&mut self) {
         if self.state == SessionState::Collecting {
             self.state = SessionState::Cancelled;

@@ -11,6 +11,7 @@ mod png_io;
 mod raster;
 mod render;
 pub mod rig;
+pub mod session;
 
 pub use pattern::MarkerPattern;
 pub use png_io::{read_png, write_png};

@@ -27,6 +27,8 @@ pub struct MarkerPose {
     pub reprojection_error_px: f64,
     /// The same for the other planar solution (the "flipped" pose), px.
     pub alternative_reprojection_error_px: f64,
+    /// The other planar solution, when IPPE found a distinct one (Unity convention).
+    pub alternative_camera_from_marker: Option<Pose>,
     /// The two solutions explain the corners about equally well: the pose may flip.
     pub ambiguous: bool,
     /// Edge length of the black square used, metres.
@@ -154,17 +156,17 @@ pub fn estimate_pose(
     }
     // A second solution that collapsed onto the first is no alternative; then
     // IPPE's own second solution error is not available either, so report ∞.
-    let alternative = solutions
+    let second = solutions
         .get(1)
-        .filter(|s| (s.1 - t).norm() > 1e-9 || (s.0 - r).norm() > 1e-9)
-        .map(|s| s.2)
-        .unwrap_or(f64::INFINITY);
+        .filter(|s| (s.1 - t).norm() > 1e-9 || (s.0 - r).norm() > 1e-9);
+    let alternative = second.map(|s| s.2).unwrap_or(f64::INFINITY);
     let ambiguous = (best + AMBIGUITY_NOISE_FLOOR_PX) / (alternative + AMBIGUITY_NOISE_FLOOR_PX)
         > AMBIGUITY_RATIO;
     Ok(MarkerPose {
         camera_from_marker: opencv_to_unity(&r, &t),
         reprojection_error_px: best,
         alternative_reprojection_error_px: alternative,
+        alternative_camera_from_marker: second.map(|s| opencv_to_unity(&s.0, &s.1)),
         ambiguous,
         size_m,
     })

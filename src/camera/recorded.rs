@@ -1,0 +1,316 @@
+//! The recorded-session folder (DESIGN §7): `session.json`, `frames.csv` with
+//! PNG frames, and `vr_poses.csv`. What the plugin records and `replay` reads.
+
+use crate::calibration::{CalibrationConfig, MarkerSpec, VrPose};
+use crate::camera::GrayImage;
+use crate::geometry::{CameraIntrinsics, Pose};
+use crate::synth::{read_png, write_png};
+use crate::vision::Dictionary;
+use serde::{Deserialize, Serialize};
+use std::fmt::Write as _;
+use std::fs;
+use std::path::{Path, PathBuf};
+
+pub const SESSION_FORMAT: &str = "vrparity-session";
+pub const SESSION_VERSION: u32 = 1;
+pub const VR_POSES_HEADER: &str = "timestamp_us,rig_px,rig_py,rig_pz,rig_qx,rig_qy,rig_qz,rig_qw,eye_px,eye_py,eye_pz,eye_qx,eye_qy,eye_qz,eye_qw";
+pub const FRAMES_HEADER: &str = "timestamp_us,file";
+
+/// `session.json`. Extra fields are ignored, so newer writers stay readable.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SessionInfo {
+    pub format: String,
+    pub version: u32,
+    pub camera: CameraIntrinsics,
+    pub dictionary: Dictionary,
+    pub table_marker: MarkerSpec,
+    pub head_marker: MarkerSpec,
+    pub world_from_table_marker: Pose,
+    pub center_eye_from_head_marker: Pose,
+}
+
+impl SessionInfo {
+    pub fn new(
+        camera: CameraIntrinsics,
+        dictionary: Dictionary,
+        config: &CalibrationConfig,
+    ) -> Self {
+        SessionInfo {
+            format: SESSION_FORMAT.into(),
+            version: SESSION_VERSION,
+            camera,
+            dictionary,
+            table_marker: config.table_marker,
+            head_marker: config.head_marker,
+            world_from_table_marker: config.world_from_table_marker,
+            center_eye_from_head_marker: config.center_eye_from_head_marker,
+        }
+    }
+
+    /// The calibration configuration this session describes (method and count as given).
+    pub fn calibration_config(&self, base: &CalibrationConfig) -> CalibrationConfig {
+        CalibrationConfig {
+            table_marker: self.table_marker,
+            head_marker: self.head_marker,
+            world_from_table_marker: self.world_from_table_marker,
+            center_eye_from_head_marker: self.center_eye_from_head_marker,
+            ..base.clone()
+        }
+    }
+}
+
+/// One line of `frames.csv`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameEntry {
+    pub timestamp_us: i64,
+    /// Relative to the session folder.
+    pub file: PathBuf,
+}
+
+/// A session folder, loaded and checked (frames are read lazily).
+#[derive(Debug, Clone)]
+pub struct RecordedSession {
+    pub folder: PathBuf,
+    pub info: SessionInfo,
+    pub frames: Vec<FrameEntry>,
+    pub vr_poses: Vec<VrPose>,
+}
+
+fn read_text(path: &Path) -> Result<String, String> {
+    fs::read_to_string(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))
+}
+
+fn parse_i64(path: &Path, line: usize, name: &str, s: &str) -> Result<i64, String> {
+    s.trim()
+        .parse::<i64>()
+        .map_err(|_| format!("{}:{line}: {name} '{s}' is not an integer", path.display()))
+}
+
+fn parse_f64(path: &Path, line: usize, name: &str, s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("{}:{line}: {name} '{s}' is not a number", path.display()))?;
+    if !v.is_finite() {
+        return Err(format!("{}:{line}: {name} is {v}", path.display()));
+    }
+    Ok(v)
+}
+
+/// Data lines of a CSV with the given header: (line number, fields).
+fn csv_rows<'a>(
+    path: &'a Path,
+    text: &'a str,
+    header: &str,
+) -> Result<impl Iterator<Item = (usize, Vec<&'a str>)> + 'a, String> {
+    let mut lines = text.lines().enumerate();
+    let first = lines.next().map(|(_, l)| l.trim()).unwrap_or("");
+    if first != header {
+        return Err(format!(
+            "{}:1: expected the header '{header}', found '{first}'",
+            path.display()
+        ));
+    }
+    Ok(lines
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| (i + 1, l.split(',').collect())))
+}
+
+impl RecordedSession {
+    pub fn load(folder: impl AsRef<Path>) -> Result<Self, String> {
+        let folder = folder.as_ref().to_path_buf();
+        let info_path = folder.join("session.json");
+        let text = read_text(&info_path)?;
+        let info: SessionInfo = serde_json::from_str(&text)
+            .map_err(|e| format!("{}:{}: {e}", info_path.display(), e.line()))?;
+        if info.format != SESSION_FORMAT {
+            return Err(format!(
+                "{}: format is '{}', expected '{SESSION_FORMAT}'",
+                info_path.display(),
+                info.format
+            ));
+        }
+        if info.version != SESSION_VERSION {
+            return Err(format!(
+                "{}: version {} is not supported (this build reads version {SESSION_VERSION})",
+                info_path.display(),
+                info.version
+            ));
+        }
+        info.camera
+            .validate()
+            .map_err(|e| format!("{}: {e}", info_path.display()))?;
+        info.calibration_config(&CalibrationConfig::default())
+            .validate()
+            .map_err(|e| format!("{}: {e}", info_path.display()))?;
+
+        let frames_path = folder.join("frames.csv");
+        let text = read_text(&frames_path)?;
+        let mut frames = Vec::new();
+        for (line, f) in csv_rows(&frames_path, &text, FRAMES_HEADER)? {
+            if f.len() != 2 {
+                return Err(format!(
+                    "{}:{line}: expected 2 fields (timestamp_us,file), found {}",
+                    frames_path.display(),
+                    f.len()
+                ));
+            }
+            let timestamp_us = parse_i64(&frames_path, line, "timestamp_us", f[0])?;
+            let file = PathBuf::from(f[1].trim());
+            if file.is_absolute() || file.components().any(|c| c.as_os_str() == "..") {
+                return Err(format!(
+                    "{}:{line}: file '{}' must be relative to the session folder",
+                    frames_path.display(),
+                    file.display()
+                ));
+            }
+            if let Some(prev) = frames.last().map(|p: &FrameEntry| p.timestamp_us) {
+                if timestamp_us < prev {
+                    return Err(format!(
+                        "{}:{line}: timestamp {timestamp_us} is older than the previous frame's ({prev})",
+                        frames_path.display()
+                    ));
+                }
+            }
+            frames.push(FrameEntry { timestamp_us, file });
+        }
+
+        let poses_path = folder.join("vr_poses.csv");
+        let text = read_text(&poses_path)?;
+        let mut vr_poses: Vec<VrPose> = Vec::new();
+        for (line, f) in csv_rows(&poses_path, &text, VR_POSES_HEADER)? {
+            if f.len() != 15 {
+                return Err(format!(
+                    "{}:{line}: expected 15 fields, found {}",
+                    poses_path.display(),
+                    f.len()
+                ));
+            }
+            let names: Vec<&str> = VR_POSES_HEADER.split(',').collect();
+            let timestamp_us = parse_i64(&poses_path, line, names[0], f[0])?;
+            let mut v = [0.0; 14];
+            for (k, slot) in v.iter_mut().enumerate() {
+                *slot = parse_f64(&poses_path, line, names[k + 1], f[k + 1])?;
+            }
+            let pose = |o: usize, name: &str| {
+                Pose::from_unity(
+                    [v[o], v[o + 1], v[o + 2]],
+                    [v[o + 3], v[o + 4], v[o + 5], v[o + 6]],
+                )
+                .map_err(|e| format!("{}:{line}: {name}: {e}", poses_path.display()))
+            };
+            let world_from_rig = pose(0, "world_from_rig")?;
+            let rig_from_center_eye = pose(7, "rig_from_center_eye")?;
+            if let Some(prev) = vr_poses.last() {
+                if timestamp_us < prev.timestamp_us {
+                    return Err(format!(
+                        "{}:{line}: timestamp {timestamp_us} is older than the previous pose's ({})",
+                        poses_path.display(),
+                        prev.timestamp_us
+                    ));
+                }
+            }
+            vr_poses.push(VrPose {
+                timestamp_us,
+                world_from_rig,
+                rig_from_center_eye,
+            });
+        }
+        Ok(RecordedSession {
+            folder,
+            info,
+            frames,
+            vr_poses,
+        })
+    }
+
+    /// Reads frame `i` as grey. The error names the file.
+    pub fn load_frame(&self, i: usize) -> Result<GrayImage, String> {
+        let entry = self
+            .frames
+            .get(i)
+            .ok_or_else(|| format!("frame {i} is out of range"))?;
+        let path = self.folder.join(&entry.file);
+        let image = read_png(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+        if image.width != self.info.camera.width || image.height != self.info.camera.height {
+            return Err(format!(
+                "{}: image is {}x{}, but session.json says the camera is {}x{}",
+                path.display(),
+                image.width,
+                image.height,
+                self.info.camera.width,
+                self.info.camera.height
+            ));
+        }
+        Ok(image)
+    }
+}
+
+/// Writes a session folder. Files are written to temporary names and renamed
+/// at [`SessionWriter::finish`], so a reader never sees a half-written session.
+pub struct SessionWriter {
+    folder: PathBuf,
+    frames_csv: String,
+    poses_csv: String,
+    frame_count: usize,
+}
+
+fn pose_fields(out: &mut String, p: &Pose) {
+    let [x, y, z] = p.position_array();
+    let [qx, qy, qz, qw] = p.rotation_xyzw();
+    // {:?} prints the shortest representation that round-trips exactly.
+    let _ = write!(out, ",{x:?},{y:?},{z:?},{qx:?},{qy:?},{qz:?},{qw:?}");
+}
+
+impl SessionWriter {
+    pub fn create(folder: impl AsRef<Path>, info: &SessionInfo) -> Result<Self, String> {
+        let folder = folder.as_ref().to_path_buf();
+        fs::create_dir_all(folder.join("frames"))
+            .map_err(|e| format!("{}: cannot create: {e}", folder.display()))?;
+        let json = serde_json::to_string_pretty(info).map_err(|e| e.to_string())?;
+        write_atomic(&folder.join("session.json"), json.as_bytes())?;
+        Ok(SessionWriter {
+            folder,
+            frames_csv: format!("{FRAMES_HEADER}\n"),
+            poses_csv: format!("{VR_POSES_HEADER}\n"),
+            frame_count: 0,
+        })
+    }
+
+    pub fn add_frame(&mut self, timestamp_us: i64, image: &GrayImage) -> Result<(), String> {
+        let name = format!("frames/{:06}.png", self.frame_count);
+        write_png(image, self.folder.join(&name))?;
+        let _ = writeln!(self.frames_csv, "{timestamp_us},{name}");
+        self.frame_count += 1;
+        Ok(())
+    }
+
+    pub fn add_vr_pose(&mut self, pose: &VrPose) {
+        let _ = write!(self.poses_csv, "{}", pose.timestamp_us);
+        pose_fields(&mut self.poses_csv, &pose.world_from_rig);
+        pose_fields(&mut self.poses_csv, &pose.rig_from_center_eye);
+        self.poses_csv.push('\n');
+    }
+
+    pub fn finish(self) -> Result<PathBuf, String> {
+        write_atomic(&self.folder.join("vr_poses.csv"), self.poses_csv.as_bytes())?;
+        write_atomic(&self.folder.join("frames.csv"), self.frames_csv.as_bytes())?;
+        Ok(self.folder)
+    }
+}
+
+/// Temporary file, fsync, rename: the file is either the old one or the whole new one.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), String> {
+    use std::io::Write;
+    let tmp = path.with_extension("tmp~");
+    let result = (|| -> std::io::Result<()> {
+        let mut f = fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        fs::rename(&tmp, path)
+    })();
+    result.map_err(|e| {
+        let _ = fs::remove_file(&tmp);
+        format!("{}: cannot write: {e}", path.display())
+    })
+}

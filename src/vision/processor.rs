@@ -1,0 +1,121 @@
+//! One camera frame → the two marker poses a calibration sample needs.
+//! The same code runs in the plugin's detection worker and in `replay`.
+
+use super::{estimate_pose, Detector, Dictionary, MarkerDetection, MarkerPose, VisionError};
+use crate::calibration::MarkerSpec;
+use crate::camera::GrayImage;
+use crate::geometry::{CameraIntrinsics, Pose};
+use serde::Serialize;
+
+/// A decoded marker and, for the table and head markers (whose sizes are known), its pose.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SeenMarker {
+    pub detection: MarkerDetection,
+    pub pose: Option<MarkerPose>,
+}
+
+/// Why a frame gives no calibration sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FrameRejection {
+    TableMarkerNotSeen,
+    HeadMarkerNotSeen,
+    /// The same id was decoded twice: which one is the real marker is unknown.
+    DuplicateId,
+    /// The two planar pose solutions explain the corners equally well.
+    AmbiguousPose,
+}
+
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct FrameObservation {
+    pub markers: Vec<SeenMarker>,
+    pub table: Option<MarkerPose>,
+    pub head: Option<MarkerPose>,
+}
+
+impl FrameObservation {
+    /// `(camera_from_table_marker, camera_from_head_marker)` when the frame is usable.
+    pub fn sample_poses(&self) -> Result<(Pose, Pose), FrameRejection> {
+        let count = |id: i32| self.markers.iter().filter(|m| m.detection.id == id).count();
+        let table = self.table.ok_or(FrameRejection::TableMarkerNotSeen)?;
+        let head = self.head.ok_or(FrameRejection::HeadMarkerNotSeen)?;
+        if self
+            .markers
+            .iter()
+            .any(|m| count(m.detection.id) > 1 && m.pose.is_some())
+        {
+            return Err(FrameRejection::DuplicateId);
+        }
+        if table.ambiguous || head.ambiguous {
+            return Err(FrameRejection::AmbiguousPose);
+        }
+        Ok((table.camera_from_marker, head.camera_from_marker))
+    }
+}
+
+/// Detector + camera model + the two markers of interest.
+pub struct FrameProcessor {
+    detector: Detector,
+    intrinsics: CameraIntrinsics,
+    table: MarkerSpec,
+    head: MarkerSpec,
+}
+
+impl FrameProcessor {
+    pub fn new(
+        dictionary: Dictionary,
+        intrinsics: CameraIntrinsics,
+        table: MarkerSpec,
+        head: MarkerSpec,
+    ) -> Result<Self, VisionError> {
+        intrinsics.validate().map_err(VisionError::InvalidInput)?;
+        dictionary.check_id(table.id)?;
+        dictionary.check_id(head.id)?;
+        let mut detector = Detector::new(dictionary)?;
+        detector.set_intrinsics(Some(intrinsics));
+        Ok(FrameProcessor {
+            detector,
+            intrinsics,
+            table,
+            head,
+        })
+    }
+
+    pub fn intrinsics(&self) -> &CameraIntrinsics {
+        &self.intrinsics
+    }
+
+    pub fn detector_mut(&mut self) -> &mut Detector {
+        &mut self.detector
+    }
+
+    pub fn process(&mut self, image: &GrayImage) -> Result<FrameObservation, VisionError> {
+        if image.width != self.intrinsics.width || image.height != self.intrinsics.height {
+            return Err(VisionError::InvalidInput(format!(
+                "frame is {}x{} but the camera is configured as {}x{}",
+                image.width, image.height, self.intrinsics.width, self.intrinsics.height
+            )));
+        }
+        let detections = self.detector.detect(image)?;
+        let mut out = FrameObservation::default();
+        for detection in detections {
+            let size = if detection.id == self.table.id {
+                Some(self.table.size_m)
+            } else if detection.id == self.head.id {
+                Some(self.head.size_m)
+            } else {
+                None
+            };
+            // A pose that cannot be solved (degenerate corners) is simply not a pose.
+            let pose =
+                size.and_then(|s| estimate_pose(&detection.corners_px, s, &self.intrinsics).ok());
+            if detection.id == self.table.id && out.table.is_none() {
+                out.table = pose;
+            } else if detection.id == self.head.id && out.head.is_none() {
+                out.head = pose;
+            }
+            out.markers.push(SeenMarker { detection, pose });
+        }
+        Ok(out)
+    }
+}
