@@ -21,13 +21,24 @@ struct EdgeStats {
     count: usize,
 }
 
-fn pixel(img: &GrayImage, x: i64, y: i64) -> Option<f64> {
-    (x >= 0 && y >= 0 && x < img.width as i64 && y < img.height as i64)
-        .then(|| img.get(x as u32, y as u32) as f64)
+type Pixels<'a> = &'a dyn Fn(i64, i64) -> Option<f64>;
+
+fn pixels_u8(img: &GrayImage) -> impl Fn(i64, i64) -> Option<f64> + '_ {
+    move |x, y| {
+        (x >= 0 && y >= 0 && x < img.width as i64 && y < img.height as i64)
+            .then(|| img.get(x as u32, y as u32) as f64)
+    }
+}
+
+fn pixels_f32(levels: &[f32], width: u32, height: u32) -> impl Fn(i64, i64) -> Option<f64> + '_ {
+    move |x, y| {
+        (x >= 0 && y >= 0 && x < width as i64 && y < height as i64)
+            .then(|| levels[y as usize * width as usize + x as usize] as f64)
+    }
 }
 
 /// Measures the four edges of marker 0 (a solid black square) against the projection.
-fn measure_edges(scene: &Scene, img: &GrayImage) -> EdgeStats {
+fn measure_edges(scene: &Scene, pixel: Pixels) -> EdgeStats {
     let black = scene.exposure.grey(0.0);
     let white = scene.exposure.grey(1.0);
     let cam = &scene.intrinsics;
@@ -84,9 +95,9 @@ fn measure_edges(scene: &Scene, img: &GrayImage) -> EdgeStats {
             let mut ok = true;
             for k in start..=start + 2 * SCAN_HALF {
                 let v = if along_x {
-                    pixel(img, k, line)
+                    pixel(k, line)
                 } else {
-                    pixel(img, line, k)
+                    pixel(line, k)
                 };
                 let Some(v) = v else {
                     ok = false;
@@ -168,7 +179,7 @@ fn rendered_edges_lie_on_the_analytic_projection() {
                 scene.noise_sigma = noise;
                 scene.seed = 7;
                 let img = scene.render();
-                let s = measure_edges(&scene, &img);
+                let s = measure_edges(&scene, &pixels_u8(&img));
                 println!(
                     "{pose_name:10} {dist_name:9} blur {blur:.1} noise {noise:.1}: \
                      outward mean {:+.5} px, RMS {:.5} px, per edge {:+.5?} ({} scanlines)",
@@ -189,6 +200,19 @@ fn rendered_edges_lie_on_the_analytic_projection() {
                 if noise == 0.0 {
                     // Without noise only 8-bit quantisation remains.
                     assert!(s.rms < 0.02, "{pose_name} {dist_name}: RMS {}", s.rms);
+                    // Before quantisation the edges are exact.
+                    let levels = scene.render_levels();
+                    let (w, h) = (scene.intrinsics.width, scene.intrinsics.height);
+                    let f = measure_edges(&scene, &pixels_f32(&levels, w, h));
+                    println!(
+                        "{:38} unquantised: outward mean {:+.6} px, RMS {:.6} px",
+                        "", f.outward_mean, f.rms
+                    );
+                    assert!(
+                        f.rms < 1e-3,
+                        "{pose_name} {dist_name}: unquantised RMS {}",
+                        f.rms
+                    );
                 }
             }
         }
@@ -348,4 +372,151 @@ fn occluder_covers_the_marker() {
     assert_eq!(img.get(180, 120), 20);
     // Half-covered pixel column at the occluder's edge x = 160.0.
     assert_eq!(img.get(160, 120), 125);
+}
+
+/// Projected area (px²) of a quad of Unity marker-frame points, no distortion.
+fn projected_area(scene: &Scene, marker: usize, pts: [(f64, f64); 4]) -> f64 {
+    let camera_from_marker = scene.camera_from_marker(marker);
+    let px: Vec<Vector2<f64>> = pts
+        .iter()
+        .map(|&(x, y)| {
+            scene
+                .intrinsics
+                .project_unity(&camera_from_marker.transform_point(&Vector3::new(x, y, 0.0)))
+                .unwrap()
+        })
+        .collect();
+    let mut a = 0.0;
+    for i in 0..4 {
+        let (p, q) = (px[i], px[(i + 1) % 4]);
+        a += p.x * q.y - q.x * p.y;
+    }
+    0.5 * a.abs()
+}
+
+/// Σ over pixels of the black fraction, from the unquantised levels.
+fn darkness(scene: &Scene) -> f64 {
+    let (b, w) = (scene.exposure.grey(0.0), scene.exposure.grey(1.0));
+    scene
+        .render_levels()
+        .iter()
+        .map(|&v| (w - v as f64) / (w - b))
+        .sum()
+}
+
+#[test]
+fn black_area_equals_the_projected_cells() {
+    let mut scene = Scene::d435i_like(640, 480);
+    scene.background = 1.0;
+    scene.blur_sigma_px = 1.1;
+    let n = 6;
+    let bits: Vec<bool> = (0..n * n).map(|i| (i * 5 + i / n) % 3 == 0).collect();
+    let pattern = MarkerPattern::from_bits(n, bits).unwrap();
+    let size = 0.12;
+    scene.markers.push(SceneMarker::new(
+        pattern.clone(),
+        size,
+        Pose::new(
+            UnitQuaternion::from_euler_angles(0.5, -0.6, 0.3),
+            Vector3::new(0.03, -0.02, 0.5),
+        ),
+    ));
+    let cell = size / n as f64;
+    let mut expected = 0.0;
+    for row in 0..n {
+        for col in 0..n {
+            if !pattern.bits[row * n + col] {
+                let x0 = -size / 2.0 + col as f64 * cell;
+                let y0 = size / 2.0 - row as f64 * cell;
+                expected += projected_area(
+                    &scene,
+                    0,
+                    [
+                        (x0, y0),
+                        (x0 + cell, y0),
+                        (x0 + cell, y0 - cell),
+                        (x0, y0 - cell),
+                    ],
+                );
+            }
+        }
+    }
+    println!("black area: analytic {expected:.4} px²");
+    assert!(expected > 1000.0);
+    let measured = darkness(&scene);
+    println!("blurred: measured {measured:.4} px²");
+    // f32 blur sums round by ~1e-7 per pixel.
+    assert!(
+        (measured - expected).abs() < 1e-7 * 640.0 * 480.0,
+        "{measured} vs {expected}"
+    );
+    scene.blur_sigma_px = 0.0;
+    let measured = darkness(&scene);
+    println!("sharp: measured {measured:.4} px²");
+    assert!(
+        (measured - expected).abs() < 2e-3,
+        "{measured} vs {expected}"
+    );
+}
+
+#[test]
+fn tiny_marker_keeps_its_area() {
+    let mut scene = Scene::d435i_like(640, 480);
+    scene.background = 1.0;
+    let size = 0.006; // about 4.5 px at 0.8 m
+    scene.markers.push(SceneMarker::new(
+        MarkerPattern::solid_black(4),
+        size,
+        Pose::new(
+            UnitQuaternion::from_euler_angles(0.0, 0.0, 0.4),
+            Vector3::new(0.001, 0.002, 0.8),
+        ),
+    ));
+    let h = size / 2.0;
+    let expected = projected_area(&scene, 0, [(-h, h), (h, h), (h, -h), (-h, -h)]);
+    let measured = darkness(&scene);
+    assert!(expected > 5.0 && expected < 30.0, "{expected}");
+    assert!(
+        (measured - expected).abs() < 0.02 * expected,
+        "{measured} vs {expected}"
+    );
+}
+
+#[test]
+fn nearer_marker_hides_the_farther_one() {
+    let mut scene = Scene::d435i_like(640, 480);
+    scene.background = 1.0;
+    scene.markers.push(SceneMarker::new(
+        MarkerPattern::solid_black(4),
+        0.6,
+        Pose::from_translation(Vector3::new(0.0, 0.0, 1.5)),
+    ));
+    // An all-white square with no quiet zone, nearer, slightly rotated.
+    let mut front = SceneMarker::new(
+        MarkerPattern::from_bits(3, vec![true; 9]).unwrap(),
+        0.1,
+        Pose::new(
+            UnitQuaternion::from_euler_angles(0.2, 0.1, 0.3),
+            Vector3::new(0.02, 0.01, 1.0),
+        ),
+    );
+    front.quiet_zone_cells = 0.0;
+    scene.markers.push(front);
+    let hb = 0.3;
+    let hf = 0.05;
+    let square = |h: f64| [(-h, h), (h, h), (h, -h), (-h, -h)];
+    let expected = projected_area(&scene, 0, square(hb)) - projected_area(&scene, 1, square(hf));
+    let measured = darkness(&scene);
+    assert!(
+        (measured - expected).abs() < 1e-3 * expected,
+        "{measured} vs {expected}"
+    );
+    let img = scene.render();
+    let c = scene.marker_corners_px(1).unwrap();
+    let mid = (c[0] + c[2]) / 2.0;
+    assert_eq!(img.get(mid.x.round() as u32, mid.y.round() as u32), 230);
+    assert_eq!(img.get(220, 240), 20);
+    // Drawn in either order, the result is the same.
+    scene.markers.swap(0, 1);
+    assert_eq!(scene.render(), img);
 }

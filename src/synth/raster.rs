@@ -70,7 +70,7 @@ pub(crate) fn is_convex_quad(q: &[P2; 4]) -> bool {
         let b = q[(i + 1) % 4];
         let c = q[(i + 2) % 4];
         let cross = (b.0 - a.0) * (c.1 - b.1) - (b.1 - a.1) * (c.0 - b.0);
-        if !(cross.abs() > 1e-300) || !cross.is_finite() {
+        if !cross.is_finite() || cross.abs() <= 1e-300 {
             return false;
         }
         if sign == 0.0 {
@@ -90,7 +90,7 @@ pub(crate) fn square_to_quad(q: &[P2; 4]) -> Option<Matrix3<f64>> {
     let sy = y0 - y1 + y2 - y3;
     let (dx1, dx2, dy1, dy2) = (x1 - x2, x3 - x2, y1 - y2, y3 - y2);
     let den = dx1 * dy2 - dx2 * dy1;
-    if !(den.abs() > 1e-300) {
+    if den.is_nan() || den.abs() <= 1e-300 {
         return None;
     }
     let g = (sx * dy2 - dx2 * sy) / den;
@@ -259,7 +259,7 @@ pub(crate) fn gaussian_blur(
     height: usize,
     sigma: f64,
 ) {
-    if !(sigma > 1e-3) || width == 0 || height == 0 {
+    if sigma.is_nan() || sigma <= 1e-3 || width == 0 || height == 0 {
         return;
     }
     let r = (4.0 * sigma).ceil() as isize;
@@ -268,7 +268,11 @@ pub(crate) fn gaussian_blur(
         .collect();
     let sum: f64 = k.iter().sum();
     k.iter_mut().for_each(|v| *v /= sum);
-    let k: Vec<f32> = k.iter().map(|&v| v as f32).collect();
+    let mut k: Vec<f32> = k.iter().map(|&v| v as f32).collect();
+    // Put the f32 rounding into the centre tap so the taps sum to 1 in f32
+    // too; otherwise a flat image would brighten by ~1e-7 per pass.
+    let others: f64 = k.iter().map(|&v| v as f64).sum::<f64>() - k[r as usize] as f64;
+    k[r as usize] = (1.0 - others) as f32;
     tmp.clear();
     tmp.resize(width * height, 0.0);
     let (w, h) = (width as isize, height as isize);

@@ -24,6 +24,13 @@ use rand_distr::{Distribution, Normal};
 /// Reflectance of black ink and white paper; exposure maps them to grey levels.
 const BLACK: f64 = 0.0;
 const WHITE: f64 = 1.0;
+thread_local! {
+    /// Per-thread working buffers (levels, blur scratch), reused across frames.
+    static SCRATCH: std::cell::RefCell<(Vec<f32>, Vec<f32>)> = const {
+        std::cell::RefCell::new((Vec::new(), Vec::new()))
+    };
+}
+
 /// Sub-samples per axis in the supersampling fallback.
 const FALLBACK_SAMPLES: usize = 16;
 
@@ -217,14 +224,7 @@ impl Scene {
     /// or `None` if the index is out of range or a corner is behind the camera.
     pub fn marker_corners_px(&self, i: usize) -> Option<[Vector2<f64>; 4]> {
         let m = self.markers.get(i)?;
-        let camera_from_marker = self.camera_from_marker(i);
-        let h = m.size_m / 2.0;
-        let mut out = [Vector2::zeros(); 4];
-        for (o, (x, y)) in out.iter_mut().zip([(-h, h), (h, h), (h, -h), (-h, -h)]) {
-            let p = camera_from_marker.transform_point(&Vector3::new(x, y, 0.0));
-            *o = self.intrinsics.project_unity(&p)?;
-        }
-        Some(out)
+        self.marker_corners_px_of(&self.camera_from_marker(i), m)
     }
 
     /// Renders the scene into a new image.
@@ -244,23 +244,52 @@ impl Scene {
         out.width = self.intrinsics.width;
         out.height = self.intrinsics.height;
         out.pixels.resize(w * h, 0);
+        SCRATCH.with(|cell| {
+            let mut bufs = cell.borrow_mut();
+            let (levels, tmp) = &mut *bufs;
+            self.levels_into(levels, tmp);
+            let noise = (self.noise_sigma.is_finite() && self.noise_sigma > 0.0)
+                .then(|| Normal::new(0.0f32, self.noise_sigma as f32).ok())
+                .flatten();
+            let mut rng = StdRng::seed_from_u64(self.seed ^ 0x6e6f_6973_6521_0001);
+            for (o, v) in out.pixels.iter_mut().zip(levels.iter()) {
+                let n = noise.map_or(0.0, |d| d.sample(&mut rng));
+                *o = (v + n).round().clamp(0.0, 255.0) as u8;
+            }
+        });
+    }
+
+    /// The grey levels before noise and 8-bit quantisation (row-major,
+    /// `width × height`), for checks that must not be limited by 8 bits.
+    pub fn render_levels(&self) -> Vec<f32> {
+        let mut levels = Vec::new();
+        self.levels_into(&mut levels, &mut Vec::new());
+        levels
+    }
+
+    fn levels_into(&self, buf: &mut Vec<f32>, tmp: &mut Vec<f32>) {
+        let (w, h) = (
+            self.intrinsics.width as usize,
+            self.intrinsics.height as usize,
+        );
+        buf.clear();
         if self.intrinsics.validate().is_err() || !self.world_from_camera.is_finite() {
-            out.pixels.fill(0);
+            buf.resize(w * h, 0.0);
             return;
         }
-        let mut scratch = Scratch::default();
         let bg = if self.background.is_finite() {
             self.background
         } else {
             0.5
         };
-        let mut buf = vec![bg as f32; w * h];
-        self.draw_clutter(&mut buf, &mut scratch);
-        self.draw_markers(&mut buf, &mut scratch);
+        buf.resize(w * h, bg as f32);
+        let mut scratch = Scratch::default();
+        self.draw_clutter(buf, &mut scratch);
+        self.draw_markers(buf, &mut scratch);
         for o in &self.occluders {
             if o.level.is_finite() {
                 let poly: Vec<P2> = o.polygon.iter().map(|p| (p.x, p.y)).collect();
-                fill_polygon(&mut buf, w, h, &poly, Paint::Solid(o.level), &mut scratch);
+                fill_polygon(buf, w, h, &poly, Paint::Solid(o.level), &mut scratch);
             }
         }
         // Exposure is linear, so it commutes with the blur; clipping comes last.
@@ -270,16 +299,7 @@ impl Scene {
             buf.iter_mut().for_each(|v| *v = g0 + *v * (g1 - g0));
         }
         if self.blur_sigma_px.is_finite() {
-            let mut tmp = Vec::new();
-            gaussian_blur(&mut buf, &mut tmp, w, h, self.blur_sigma_px);
-        }
-        let noise = (self.noise_sigma.is_finite() && self.noise_sigma > 0.0)
-            .then(|| Normal::new(0.0f32, self.noise_sigma as f32).ok())
-            .flatten();
-        let mut rng = StdRng::seed_from_u64(self.seed ^ 0x6e6f_6973_6521_0001);
-        for (o, v) in out.pixels.iter_mut().zip(&buf) {
-            let n = noise.map_or(0.0, |d| d.sample(&mut rng));
-            *o = (v + n).round().clamp(0.0, 255.0) as u8;
+            gaussian_blur(buf, tmp, w, h, self.blur_sigma_px);
         }
     }
 
@@ -476,11 +496,13 @@ struct Prep<'a> {
 
 impl<'a> Prep<'a> {
     fn new(scene: &Scene, index: usize, m: &'a SceneMarker) -> Option<Prep<'a>> {
-        if m.pattern.validate().is_err()
-            || !(m.size_m.is_finite() && m.size_m > 0.0)
-            || !(m.quiet_zone_cells.is_finite() && m.quiet_zone_cells >= 0.0)
-            || !m.world_from_marker.is_finite()
-        {
+        let valid = m.pattern.validate().is_ok()
+            && m.size_m.is_finite()
+            && m.size_m > 0.0
+            && m.quiet_zone_cells.is_finite()
+            && m.quiet_zone_cells >= 0.0
+            && m.world_from_marker.is_finite();
+        if !valid {
             return None;
         }
         let cam = &scene.intrinsics;
@@ -488,7 +510,7 @@ impl<'a> Prep<'a> {
         let marker_from_camera = camera_from_marker.inverse();
         let camera_in_marker = marker_from_camera.translation;
         // The face is seen from the marker's −Z side only (like a Unity Quad).
-        if !(camera_in_marker.z < 0.0) {
+        if camera_in_marker.z.is_nan() || camera_in_marker.z >= 0.0 {
             return None;
         }
         let cells = m.pattern.cells as f64;
@@ -612,7 +634,7 @@ impl<'a> Prep<'a> {
     fn hit(&self, ray_cv: &Vector3<f64>) -> Hit {
         let d = self.marker_from_camera_r * Vector3::new(ray_cv.x, -ray_cv.y, ray_cv.z);
         let o = &self.camera_in_marker;
-        if !(d.z > 0.0) {
+        if d.z.is_nan() || d.z <= 0.0 {
             return MISS;
         }
         let lambda = -o.z / d.z;
