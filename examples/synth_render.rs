@@ -55,6 +55,16 @@ fn main() {
     println!(
         "1280x720, 2 markers, distortion, 40 clutter shapes, blur, noise: {ms:.1} ms per frame"
     );
+    let mut bare = scene.clone();
+    bare.clutter.count = 0;
+    bare.blur_sigma_px = 0.0;
+    bare.noise_sigma = 0.0;
+    let t = Instant::now();
+    for _ in 0..n {
+        bare.render_into(&mut img);
+    }
+    let ms = t.elapsed().as_secs_f64() * 1000.0 / n as f64;
+    println!("markers only (no clutter, blur, noise): {ms:.1} ms per frame");
     // A close marker filling much of the frame, the slow case.
     scene.markers[0].world_from_marker.translation = Vector3::new(0.0, 0.0, 0.35);
     let t = Instant::now();

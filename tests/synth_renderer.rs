@@ -404,33 +404,20 @@ fn darkness(scene: &Scene) -> f64 {
         .sum()
 }
 
-#[test]
-fn black_area_equals_the_projected_cells() {
-    let mut scene = Scene::d435i_like(640, 480);
-    scene.background = 1.0;
-    scene.blur_sigma_px = 1.1;
-    let n = 6;
-    let bits: Vec<bool> = (0..n * n).map(|i| (i * 5 + i / n) % 3 == 0).collect();
-    let pattern = MarkerPattern::from_bits(n, bits).unwrap();
-    let size = 0.12;
-    scene.markers.push(SceneMarker::new(
-        pattern.clone(),
-        size,
-        Pose::new(
-            UnitQuaternion::from_euler_angles(0.5, -0.6, 0.3),
-            Vector3::new(0.03, -0.02, 0.5),
-        ),
-    ));
-    let cell = size / n as f64;
+/// Analytic black area (px²) of marker `i`: the projected black cells, no distortion.
+fn expected_black_area(scene: &Scene, i: usize) -> f64 {
+    let m = &scene.markers[i];
+    let n = m.pattern.cells;
+    let cell = m.size_m / n as f64;
     let mut expected = 0.0;
     for row in 0..n {
         for col in 0..n {
-            if !pattern.bits[row * n + col] {
-                let x0 = -size / 2.0 + col as f64 * cell;
-                let y0 = size / 2.0 - row as f64 * cell;
+            if !m.pattern.bits[row * n + col] {
+                let x0 = -m.size_m / 2.0 + col as f64 * cell;
+                let y0 = m.size_m / 2.0 - row as f64 * cell;
                 expected += projected_area(
-                    &scene,
-                    0,
+                    scene,
+                    i,
                     [
                         (x0, y0),
                         (x0 + cell, y0),
@@ -441,6 +428,25 @@ fn black_area_equals_the_projected_cells() {
             }
         }
     }
+    expected
+}
+
+#[test]
+fn black_area_equals_the_projected_cells() {
+    let mut scene = Scene::d435i_like(640, 480);
+    scene.background = 1.0;
+    scene.blur_sigma_px = 1.1;
+    let n = 6;
+    let bits: Vec<bool> = (0..n * n).map(|i| (i * 5 + i / n) % 3 == 0).collect();
+    scene.markers.push(SceneMarker::new(
+        MarkerPattern::from_bits(n, bits).unwrap(),
+        0.12,
+        Pose::new(
+            UnitQuaternion::from_euler_angles(0.5, -0.6, 0.3),
+            Vector3::new(0.03, -0.02, 0.5),
+        ),
+    ));
+    let expected = expected_black_area(&scene, 0);
     println!("black area: analytic {expected:.4} px²");
     assert!(expected > 1000.0);
     let measured = darkness(&scene);
@@ -463,21 +469,22 @@ fn black_area_equals_the_projected_cells() {
 fn tiny_marker_keeps_its_area() {
     let mut scene = Scene::d435i_like(640, 480);
     scene.background = 1.0;
-    let size = 0.006; // about 4.5 px at 0.8 m
+    // 6×6 checkerboard about 3 px wide: cells of 0.5 px, so a cell can cross
+    // a pixel between its corners.
+    let bits: Vec<bool> = (0..36).map(|i| (i / 6 + i % 6) % 2 == 0).collect();
     scene.markers.push(SceneMarker::new(
-        MarkerPattern::solid_black(4),
-        size,
+        MarkerPattern::from_bits(6, bits).unwrap(),
+        0.004,
         Pose::new(
-            UnitQuaternion::from_euler_angles(0.0, 0.0, 0.4),
+            UnitQuaternion::from_euler_angles(0.3, 0.2, 0.4),
             Vector3::new(0.001, 0.002, 0.8),
         ),
     ));
-    let h = size / 2.0;
-    let expected = projected_area(&scene, 0, [(-h, h), (h, h), (h, -h), (-h, -h)]);
+    let expected = expected_black_area(&scene, 0);
     let measured = darkness(&scene);
-    assert!(expected > 5.0 && expected < 30.0, "{expected}");
+    assert!(expected > 2.0 && expected < 8.0, "{expected}");
     assert!(
-        (measured - expected).abs() < 0.02 * expected,
+        (measured - expected).abs() < 1e-3,
         "{measured} vs {expected}"
     );
 }

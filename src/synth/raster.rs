@@ -275,25 +275,22 @@ pub(crate) fn gaussian_blur(
     k[r as usize] = (1.0 - others) as f32;
     tmp.clear();
     tmp.resize(width * height, 0.0);
-    let (w, h) = (width as isize, height as isize);
-    // Horizontal pass into tmp.
+    let h = height as isize;
+    // Horizontal pass into tmp: one edge-replicated padded row, then one
+    // vectorisable multiply-add per tap.
+    let ru = r as usize;
+    let mut padded = vec![0.0f32; width + 2 * ru];
     for y in 0..height {
         let row = &buf[y * width..(y + 1) * width];
+        padded[..ru].fill(row[0]);
+        padded[ru..ru + width].copy_from_slice(row);
+        padded[ru + width..].fill(row[width - 1]);
         let out = &mut tmp[y * width..(y + 1) * width];
-        for x in 0..w {
-            let mut acc = 0.0f32;
-            if x >= r && x + r < w {
-                let base = (x - r) as usize;
-                for (j, kv) in k.iter().enumerate() {
-                    acc += kv * row[base + j];
-                }
-            } else {
-                for (j, kv) in k.iter().enumerate() {
-                    let xi = (x + j as isize - r).clamp(0, w - 1) as usize;
-                    acc += kv * row[xi];
-                }
+        out.fill(0.0);
+        for (j, &kv) in k.iter().enumerate() {
+            for (o, s) in out.iter_mut().zip(&padded[j..j + width]) {
+                *o += kv * s;
             }
-            out[x as usize] = acc;
         }
     }
     // Vertical pass back into buf, row by row for cache friendliness.

@@ -7,7 +7,8 @@
 //! homography (exactly so without distortion, to ~1e-7 px with it), fitted to
 //! the four corners; the footprint is clipped against the cells in marker
 //! space and mapped back to the pixel, where its area is measured. Rare
-//! pixels (two markers, a horizon, tiny markers) fall back to supersampling.
+//! pixels (two markers, a horizon) fall back to supersampling. Tiny markers
+//! (cells under 2 px) skip the one-cell shortcut: every pixel gets its coverage.
 
 use super::pattern::MarkerPattern;
 use super::raster::{
@@ -29,6 +30,55 @@ thread_local! {
     static SCRATCH: std::cell::RefCell<(Vec<f32>, Vec<f32>)> = const {
         std::cell::RefCell::new((Vec::new(), Vec::new()))
     };
+}
+
+thread_local! {
+    /// Undistorted rays of pixel corners for the last distorted camera, filled lazily.
+    static RAYS: std::cell::RefCell<Option<RayGrid>> = const { std::cell::RefCell::new(None) };
+}
+
+/// Largest corner grid cached (1080p needs 2.1 M corners, 33 MB).
+const MAX_CACHED_CORNERS: usize = 4_200_000;
+
+/// Cache of `unproject_cv` at pixel corners (u − ½, v − ½): undistortion is
+/// iterative and dominates the cost of large markers seen through a lens.
+struct RayGrid {
+    camera: CameraIntrinsics,
+    stride: usize,
+    /// Normalised (x, y) of each corner; NaN until computed.
+    rays: Vec<(f64, f64)>,
+}
+
+impl RayGrid {
+    /// The cache for `cam`, reset when the camera changed; `None` when the camera
+    /// has no distortion (unprojection is then trivial) or is too large to cache.
+    fn for_camera<'g>(
+        slot: &'g mut Option<RayGrid>,
+        cam: &CameraIntrinsics,
+    ) -> Option<&'g mut RayGrid> {
+        let stride = cam.width as usize + 1;
+        let n = stride.checked_mul(cam.height as usize + 1)?;
+        if !cam.has_distortion() || n > MAX_CACHED_CORNERS {
+            return None;
+        }
+        if slot.as_ref().map_or(true, |g| g.camera != *cam) {
+            *slot = Some(RayGrid {
+                camera: *cam,
+                stride,
+                rays: vec![(f64::NAN, f64::NAN); n],
+            });
+        }
+        slot.as_mut()
+    }
+
+    fn ray(&mut self, cam: &CameraIntrinsics, cu: usize, cv: usize) -> Vector3<f64> {
+        let slot = &mut self.rays[cv * self.stride + cu];
+        if slot.0.is_nan() {
+            let r = cam.unproject_cv(&Vector2::new(cu as f64 - 0.5, cv as f64 - 0.5));
+            *slot = (r.x, r.y);
+        }
+        Vector3::new(slot.0, slot.1, 1.0)
+    }
 }
 
 /// Sub-samples per axis in the supersampling fallback.
@@ -254,7 +304,8 @@ impl Scene {
             let mut rng = StdRng::seed_from_u64(self.seed ^ 0x6e6f_6973_6521_0001);
             for (o, v) in out.pixels.iter_mut().zip(levels.iter()) {
                 let n = noise.map_or(0.0, |d| d.sample(&mut rng));
-                *o = (v + n).round().clamp(0.0, 255.0) as u8;
+                // The float→int cast saturates (and maps NaN to 0): round-half-up and clamp.
+                *o = (v + n + 0.5) as u8;
             }
         });
     }
@@ -363,12 +414,15 @@ impl Scene {
 
     fn draw_markers(&self, buf: &mut [f32], scratch: &mut Scratch) {
         let w = self.intrinsics.width as usize;
-        let preps: Vec<Prep> = self
-            .markers
-            .iter()
-            .enumerate()
-            .filter_map(|(i, m)| Prep::new(self, i, m))
-            .collect();
+        let preps: Vec<Prep> = RAYS.with(|cell| {
+            let mut rays = cell.borrow_mut();
+            let mut grid = RayGrid::for_camera(&mut rays, &self.intrinsics);
+            self.markers
+                .iter()
+                .enumerate()
+                .filter_map(|(i, m)| Prep::new(self, i, m, grid.as_deref_mut()))
+                .collect()
+        });
         if preps.is_empty() {
             return;
         }
@@ -490,12 +544,18 @@ struct Prep<'a> {
     corners: Vec<Hit>,
     /// Pixels that may hold a corner of the marker's outer (quiet-zone) square.
     vertex_pixels: Vec<(usize, usize)>,
-    /// Marker or cells too small for the corner test: supersample everything it touches.
+    /// Marker or cells too small for the one-cell shortcut (a thin cell could
+    /// cross a pixel between its corners): every pixel in the box gets its coverage.
     tiny: bool,
 }
 
 impl<'a> Prep<'a> {
-    fn new(scene: &Scene, index: usize, m: &'a SceneMarker) -> Option<Prep<'a>> {
+    fn new(
+        scene: &Scene,
+        index: usize,
+        m: &'a SceneMarker,
+        mut rays: Option<&mut RayGrid>,
+    ) -> Option<Prep<'a>> {
         let valid = m.pattern.validate().is_ok()
             && m.size_m.is_finite()
             && m.size_m > 0.0
@@ -607,8 +667,11 @@ impl<'a> Prep<'a> {
         let mut corners = Vec::with_capacity(prep.stride * (v1 - v0 + 2));
         for cv in v0..=v1 + 1 {
             for cu in u0..=u1 + 1 {
-                let px = Vector2::new(cu as f64 - 0.5, cv as f64 - 0.5);
-                corners.push(prep.hit(&cam.unproject_cv(&px)));
+                let ray = match rays.as_deref_mut() {
+                    Some(grid) => grid.ray(cam, cu, cv),
+                    None => cam.unproject_cv(&Vector2::new(cu as f64 - 0.5, cv as f64 - 0.5)),
+                };
+                corners.push(prep.hit(&ray));
             }
         }
         prep.corners = corners;
@@ -689,12 +752,12 @@ impl<'a> Prep<'a> {
         if !self.contains(u, v) {
             return false;
         }
-        if self.tiny || self.vertex_pixels.contains(&(u, v)) {
-            return true;
-        }
-        self.corner_hits(u, v)
-            .iter()
-            .any(|c| c.depth.is_finite() && self.in_region(c.s, c.t))
+        self.tiny
+            || self
+                .corner_hits(u, v)
+                .iter()
+                .any(|c| c.depth.is_finite() && self.in_region(c.s, c.t))
+            || self.vertex_pixels.contains(&(u, v))
     }
 
     /// The convex piece of the region a hit lies in: a cell (quiet-zone cells
@@ -718,11 +781,8 @@ impl<'a> Prep<'a> {
     }
 
     /// Exact (region, black) area fractions of pixel (u, v); `None` when the
-    /// footprint is degenerate (horizon, edge-on plane) or the marker is tiny.
+    /// footprint is degenerate (horizon, edge-on plane).
     fn coverage(&self, u: usize, v: usize, scratch: &mut Scratch) -> Option<(f64, f64)> {
-        if self.tiny {
-            return None;
-        }
         let c = self.corner_hits(u, v);
         if c.iter().any(|h| !h.depth.is_finite()) {
             return None;
