@@ -7,7 +7,8 @@
 //! homography (exactly so without distortion, to ~1e-7 px with it), fitted to
 //! the four corners; the footprint is clipped against the cells in marker
 //! space and mapped back to the pixel, where its area is measured. Rare
-//! pixels (two markers, a horizon, tiny markers) fall back to supersampling.
+//! pixels (two markers, a horizon) fall back to supersampling. Tiny markers
+//! (cells under 2 px) skip the one-cell shortcut: every pixel gets its coverage.
 
 use super::pattern::MarkerPattern;
 use super::raster::{
@@ -24,6 +25,62 @@ use rand_distr::{Distribution, Normal};
 /// Reflectance of black ink and white paper; exposure maps them to grey levels.
 const BLACK: f64 = 0.0;
 const WHITE: f64 = 1.0;
+thread_local! {
+    /// Per-thread working buffers (levels, blur scratch), reused across frames.
+    static SCRATCH: std::cell::RefCell<(Vec<f32>, Vec<f32>)> = const {
+        std::cell::RefCell::new((Vec::new(), Vec::new()))
+    };
+}
+
+thread_local! {
+    /// Undistorted rays of pixel corners for the last distorted camera, filled lazily.
+    static RAYS: std::cell::RefCell<Option<RayGrid>> = const { std::cell::RefCell::new(None) };
+}
+
+/// Largest corner grid cached (1080p needs 2.1 M corners, 33 MB).
+const MAX_CACHED_CORNERS: usize = 4_200_000;
+
+/// Cache of `unproject_cv` at pixel corners (u − ½, v − ½): undistortion is
+/// iterative and dominates the cost of large markers seen through a lens.
+struct RayGrid {
+    camera: CameraIntrinsics,
+    stride: usize,
+    /// Normalised (x, y) of each corner; NaN until computed.
+    rays: Vec<(f64, f64)>,
+}
+
+impl RayGrid {
+    /// The cache for `cam`, reset when the camera changed; `None` when the camera
+    /// has no distortion (unprojection is then trivial) or is too large to cache.
+    fn for_camera<'g>(
+        slot: &'g mut Option<RayGrid>,
+        cam: &CameraIntrinsics,
+    ) -> Option<&'g mut RayGrid> {
+        let stride = cam.width as usize + 1;
+        let n = stride.checked_mul(cam.height as usize + 1)?;
+        if !cam.has_distortion() || n > MAX_CACHED_CORNERS {
+            return None;
+        }
+        if slot.as_ref().map_or(true, |g| g.camera != *cam) {
+            *slot = Some(RayGrid {
+                camera: *cam,
+                stride,
+                rays: vec![(f64::NAN, f64::NAN); n],
+            });
+        }
+        slot.as_mut()
+    }
+
+    fn ray(&mut self, cam: &CameraIntrinsics, cu: usize, cv: usize) -> Vector3<f64> {
+        let slot = &mut self.rays[cv * self.stride + cu];
+        if slot.0.is_nan() {
+            let r = cam.unproject_cv(&Vector2::new(cu as f64 - 0.5, cv as f64 - 0.5));
+            *slot = (r.x, r.y);
+        }
+        Vector3::new(slot.0, slot.1, 1.0)
+    }
+}
+
 /// Sub-samples per axis in the supersampling fallback.
 const FALLBACK_SAMPLES: usize = 16;
 
@@ -217,14 +274,7 @@ impl Scene {
     /// or `None` if the index is out of range or a corner is behind the camera.
     pub fn marker_corners_px(&self, i: usize) -> Option<[Vector2<f64>; 4]> {
         let m = self.markers.get(i)?;
-        let camera_from_marker = self.camera_from_marker(i);
-        let h = m.size_m / 2.0;
-        let mut out = [Vector2::zeros(); 4];
-        for (o, (x, y)) in out.iter_mut().zip([(-h, h), (h, h), (h, -h), (-h, -h)]) {
-            let p = camera_from_marker.transform_point(&Vector3::new(x, y, 0.0));
-            *o = self.intrinsics.project_unity(&p)?;
-        }
-        Some(out)
+        self.marker_corners_px_of(&self.camera_from_marker(i), m)
     }
 
     /// Renders the scene into a new image.
@@ -244,23 +294,53 @@ impl Scene {
         out.width = self.intrinsics.width;
         out.height = self.intrinsics.height;
         out.pixels.resize(w * h, 0);
+        SCRATCH.with(|cell| {
+            let mut bufs = cell.borrow_mut();
+            let (levels, tmp) = &mut *bufs;
+            self.levels_into(levels, tmp);
+            let noise = (self.noise_sigma.is_finite() && self.noise_sigma > 0.0)
+                .then(|| Normal::new(0.0f32, self.noise_sigma as f32).ok())
+                .flatten();
+            let mut rng = StdRng::seed_from_u64(self.seed ^ 0x6e6f_6973_6521_0001);
+            for (o, v) in out.pixels.iter_mut().zip(levels.iter()) {
+                let n = noise.map_or(0.0, |d| d.sample(&mut rng));
+                // The float→int cast saturates (and maps NaN to 0): round-half-up and clamp.
+                *o = (v + n + 0.5) as u8;
+            }
+        });
+    }
+
+    /// The grey levels before noise and 8-bit quantisation (row-major,
+    /// `width × height`), for checks that must not be limited by 8 bits.
+    pub fn render_levels(&self) -> Vec<f32> {
+        let mut levels = Vec::new();
+        self.levels_into(&mut levels, &mut Vec::new());
+        levels
+    }
+
+    fn levels_into(&self, buf: &mut Vec<f32>, tmp: &mut Vec<f32>) {
+        let (w, h) = (
+            self.intrinsics.width as usize,
+            self.intrinsics.height as usize,
+        );
+        buf.clear();
         if self.intrinsics.validate().is_err() || !self.world_from_camera.is_finite() {
-            out.pixels.fill(0);
+            buf.resize(w * h, 0.0);
             return;
         }
-        let mut scratch = Scratch::default();
         let bg = if self.background.is_finite() {
             self.background
         } else {
             0.5
         };
-        let mut buf = vec![bg as f32; w * h];
-        self.draw_clutter(&mut buf, &mut scratch);
-        self.draw_markers(&mut buf, &mut scratch);
+        buf.resize(w * h, bg as f32);
+        let mut scratch = Scratch::default();
+        self.draw_clutter(buf, &mut scratch);
+        self.draw_markers(buf, &mut scratch);
         for o in &self.occluders {
             if o.level.is_finite() {
                 let poly: Vec<P2> = o.polygon.iter().map(|p| (p.x, p.y)).collect();
-                fill_polygon(&mut buf, w, h, &poly, Paint::Solid(o.level), &mut scratch);
+                fill_polygon(buf, w, h, &poly, Paint::Solid(o.level), &mut scratch);
             }
         }
         // Exposure is linear, so it commutes with the blur; clipping comes last.
@@ -270,16 +350,7 @@ impl Scene {
             buf.iter_mut().for_each(|v| *v = g0 + *v * (g1 - g0));
         }
         if self.blur_sigma_px.is_finite() {
-            let mut tmp = Vec::new();
-            gaussian_blur(&mut buf, &mut tmp, w, h, self.blur_sigma_px);
-        }
-        let noise = (self.noise_sigma.is_finite() && self.noise_sigma > 0.0)
-            .then(|| Normal::new(0.0f32, self.noise_sigma as f32).ok())
-            .flatten();
-        let mut rng = StdRng::seed_from_u64(self.seed ^ 0x6e6f_6973_6521_0001);
-        for (o, v) in out.pixels.iter_mut().zip(&buf) {
-            let n = noise.map_or(0.0, |d| d.sample(&mut rng));
-            *o = (v + n).round().clamp(0.0, 255.0) as u8;
+            gaussian_blur(buf, tmp, w, h, self.blur_sigma_px);
         }
     }
 
@@ -343,12 +414,15 @@ impl Scene {
 
     fn draw_markers(&self, buf: &mut [f32], scratch: &mut Scratch) {
         let w = self.intrinsics.width as usize;
-        let preps: Vec<Prep> = self
-            .markers
-            .iter()
-            .enumerate()
-            .filter_map(|(i, m)| Prep::new(self, i, m))
-            .collect();
+        let preps: Vec<Prep> = RAYS.with(|cell| {
+            let mut rays = cell.borrow_mut();
+            let mut grid = RayGrid::for_camera(&mut rays, &self.intrinsics);
+            self.markers
+                .iter()
+                .enumerate()
+                .filter_map(|(i, m)| Prep::new(self, i, m, grid.as_deref_mut()))
+                .collect()
+        });
         if preps.is_empty() {
             return;
         }
@@ -470,17 +544,25 @@ struct Prep<'a> {
     corners: Vec<Hit>,
     /// Pixels that may hold a corner of the marker's outer (quiet-zone) square.
     vertex_pixels: Vec<(usize, usize)>,
-    /// Marker or cells too small for the corner test: supersample everything it touches.
+    /// Marker or cells too small for the one-cell shortcut (a thin cell could
+    /// cross a pixel between its corners): every pixel in the box gets its coverage.
     tiny: bool,
 }
 
 impl<'a> Prep<'a> {
-    fn new(scene: &Scene, index: usize, m: &'a SceneMarker) -> Option<Prep<'a>> {
-        if m.pattern.validate().is_err()
-            || !(m.size_m.is_finite() && m.size_m > 0.0)
-            || !(m.quiet_zone_cells.is_finite() && m.quiet_zone_cells >= 0.0)
-            || !m.world_from_marker.is_finite()
-        {
+    fn new(
+        scene: &Scene,
+        index: usize,
+        m: &'a SceneMarker,
+        mut rays: Option<&mut RayGrid>,
+    ) -> Option<Prep<'a>> {
+        let valid = m.pattern.validate().is_ok()
+            && m.size_m.is_finite()
+            && m.size_m > 0.0
+            && m.quiet_zone_cells.is_finite()
+            && m.quiet_zone_cells >= 0.0
+            && m.world_from_marker.is_finite();
+        if !valid {
             return None;
         }
         let cam = &scene.intrinsics;
@@ -488,7 +570,7 @@ impl<'a> Prep<'a> {
         let marker_from_camera = camera_from_marker.inverse();
         let camera_in_marker = marker_from_camera.translation;
         // The face is seen from the marker's −Z side only (like a Unity Quad).
-        if !(camera_in_marker.z < 0.0) {
+        if camera_in_marker.z.is_nan() || camera_in_marker.z >= 0.0 {
             return None;
         }
         let cells = m.pattern.cells as f64;
@@ -585,8 +667,11 @@ impl<'a> Prep<'a> {
         let mut corners = Vec::with_capacity(prep.stride * (v1 - v0 + 2));
         for cv in v0..=v1 + 1 {
             for cu in u0..=u1 + 1 {
-                let px = Vector2::new(cu as f64 - 0.5, cv as f64 - 0.5);
-                corners.push(prep.hit(&cam.unproject_cv(&px)));
+                let ray = match rays.as_deref_mut() {
+                    Some(grid) => grid.ray(cam, cu, cv),
+                    None => cam.unproject_cv(&Vector2::new(cu as f64 - 0.5, cv as f64 - 0.5)),
+                };
+                corners.push(prep.hit(&ray));
             }
         }
         prep.corners = corners;
@@ -612,7 +697,7 @@ impl<'a> Prep<'a> {
     fn hit(&self, ray_cv: &Vector3<f64>) -> Hit {
         let d = self.marker_from_camera_r * Vector3::new(ray_cv.x, -ray_cv.y, ray_cv.z);
         let o = &self.camera_in_marker;
-        if !(d.z > 0.0) {
+        if d.z.is_nan() || d.z <= 0.0 {
             return MISS;
         }
         let lambda = -o.z / d.z;
@@ -667,12 +752,12 @@ impl<'a> Prep<'a> {
         if !self.contains(u, v) {
             return false;
         }
-        if self.tiny || self.vertex_pixels.contains(&(u, v)) {
-            return true;
-        }
-        self.corner_hits(u, v)
-            .iter()
-            .any(|c| c.depth.is_finite() && self.in_region(c.s, c.t))
+        self.tiny
+            || self
+                .corner_hits(u, v)
+                .iter()
+                .any(|c| c.depth.is_finite() && self.in_region(c.s, c.t))
+            || self.vertex_pixels.contains(&(u, v))
     }
 
     /// The convex piece of the region a hit lies in: a cell (quiet-zone cells
@@ -696,11 +781,8 @@ impl<'a> Prep<'a> {
     }
 
     /// Exact (region, black) area fractions of pixel (u, v); `None` when the
-    /// footprint is degenerate (horizon, edge-on plane) or the marker is tiny.
+    /// footprint is degenerate (horizon, edge-on plane).
     fn coverage(&self, u: usize, v: usize, scratch: &mut Scratch) -> Option<(f64, f64)> {
-        if self.tiny {
-            return None;
-        }
         let c = self.corner_hits(u, v);
         if c.iter().any(|h| !h.depth.is_finite()) {
             return None;
