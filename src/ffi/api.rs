@@ -1,0 +1,581 @@
+//! The exported `extern "C"` functions. Each one: panic boundary, NULL checks,
+//! conversion, one call into the core, conversion back.
+
+use super::context::{Published, VrpContext};
+use super::status::{FfiError, VrpStatus};
+use super::types::{VrpConfig, VrpCvPose, VrpPose, VrpResult, VrpStatusInfo};
+use super::VRP_ABI_VERSION;
+use crate::calibration::CalibrationConfig;
+use std::ffi::{c_char, CStr};
+use std::sync::OnceLock;
+use std::time::Instant;
+
+fn null_pointer(name: &str) -> FfiError {
+    FfiError::new(
+        VrpStatus::NullPointer,
+        format!("{name} is NULL or misaligned"),
+    )
+}
+
+/// Reads a `Copy` input struct. Every field type of the ABI's input structs
+/// accepts any bit pattern, so reading never creates an invalid Rust value.
+unsafe fn read_in<T: Copy>(p: *const T, name: &str) -> Result<T, FfiError> {
+    if p.is_null() || !p.is_aligned() {
+        return Err(null_pointer(name));
+    }
+    Ok(unsafe { p.read() })
+}
+
+/// Checks an output pointer before any work is done, so a call either fails
+/// without side effects or writes its outputs.
+fn check_out<T>(p: *mut T, name: &str) -> Result<(), FfiError> {
+    if p.is_null() || !p.is_aligned() {
+        return Err(null_pointer(name));
+    }
+    Ok(())
+}
+
+/// Copies `message` NUL-terminated into `buf` (`len` bytes). Truncates on a
+/// UTF-8 character boundary and returns BUFFER_TOO_SMALL if it does not fit.
+unsafe fn copy_message(
+    message: &str,
+    buf: *mut c_char,
+    len: usize,
+    out_needed: *mut usize,
+) -> VrpStatus {
+    if (buf.is_null() && len != 0) || (!out_needed.is_null() && !out_needed.is_aligned()) {
+        return VrpStatus::NullPointer;
+    }
+    let needed = message.len() + 1;
+    if !out_needed.is_null() {
+        unsafe { out_needed.write(needed) };
+    }
+    if len == 0 {
+        return if needed > len {
+            VrpStatus::BufferTooSmall
+        } else {
+            VrpStatus::Ok
+        };
+    }
+    let mut n = message.len().min(len - 1);
+    while !message.is_char_boundary(n) {
+        n -= 1;
+    }
+    unsafe {
+        std::ptr::copy_nonoverlapping(message.as_ptr(), buf.cast::<u8>(), n);
+        buf.add(n).write(0);
+    }
+    if n < message.len() {
+        VrpStatus::BufferTooSmall
+    } else {
+        VrpStatus::Ok
+    }
+}
+
+/// The ABI version this library implements (`VRP_ABI_VERSION` of the header it
+/// was built with). A host should refuse to run on a mismatch.
+#[no_mangle]
+pub extern "C" fn vrp_abi_version() -> u32 {
+    ffi_boundary_no_context!("vrp_abi_version", VRP_ABI_VERSION)
+}
+
+/// The library version, e.g. "vrparity 0.1.0": a static NUL-terminated string,
+/// never freed by the caller.
+#[no_mangle]
+pub extern "C" fn vrp_version_string() -> *const c_char {
+    const VERSION: &CStr = match CStr::from_bytes_with_nul(
+        concat!("vrparity ", env!("CARGO_PKG_VERSION"), "\0").as_bytes(),
+    ) {
+        Ok(s) => s,
+        Err(_) => c"vrparity",
+    };
+    ffi_boundary_no_context!("vrp_version_string", VERSION.as_ptr())
+}
+
+/// The plugin's monotonic clock, microseconds since its first use in this
+/// process. One clock for the whole process: stamp VR poses and observations
+/// with it so they can be paired.
+#[no_mangle]
+pub extern "C" fn vrp_clock_us() -> i64 {
+    static EPOCH: OnceLock<Instant> = OnceLock::new();
+    ffi_boundary_no_context!("vrp_clock_us", {
+        let epoch = *EPOCH.get_or_init(Instant::now);
+        i64::try_from(epoch.elapsed().as_micros()).unwrap_or(i64::MAX)
+    })
+}
+
+/// The name of a status code, e.g. "VRP_STATUS_NOT_FINITE"; "VRP_STATUS_UNKNOWN"
+/// for a value that is not a status. A static string, never NULL.
+#[no_mangle]
+pub extern "C" fn vrp_status_name(status: u32) -> *const c_char {
+    ffi_boundary_no_context!(
+        "vrp_status_name",
+        VrpStatus::from_raw(status)
+            .map_or(c"VRP_STATUS_UNKNOWN", VrpStatus::name)
+            .as_ptr()
+    )
+}
+
+/// Creates a context with the default configuration (see `vrp_config_default`)
+/// and stores it in `*out`. Release it with `vrp_context_destroy`.
+///
+/// # Safety
+/// `out` must be NULL or point to writable storage for one pointer.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_context_create(out: *mut *mut VrpContext) -> VrpStatus {
+    ffi_boundary_no_context!("vrp_context_create", {
+        if out.is_null() || !out.is_aligned() {
+            return VrpStatus::NullPointer;
+        }
+        unsafe { out.write(Box::into_raw(VrpContext::new_boxed())) };
+        VrpStatus::Ok
+    })
+}
+
+/// Destroys a context. NULL is accepted and ignored.
+///
+/// # Safety
+/// `ctx` must be NULL or a context from `vrp_context_create` that was not yet
+/// destroyed, and no other call may be using it (or use it afterwards).
+#[no_mangle]
+pub unsafe extern "C" fn vrp_context_destroy(ctx: *mut VrpContext) {
+    // No context pointer for the boundary: the context is going away.
+    ffi_boundary_no_context!("vrp_context_destroy", {
+        if !ctx.is_null() {
+            drop(unsafe { Box::from_raw(ctx) });
+        }
+    })
+}
+
+/// Fills `*out` with the default configuration: table marker id 0 of 0.15 m
+/// at the world origin, head marker id 1 of 0.08 m 3 cm above and 7 cm in
+/// front of the eyes facing forward, `VRP_METHOD_WORLD_YAW`, default sample count.
+///
+/// # Safety
+/// `out` must be NULL or point to a writable `VrpConfig`.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_config_default(out: *mut VrpConfig) -> VrpStatus {
+    ffi_boundary_no_context!("vrp_config_default", {
+        if check_out(out, "out").is_err() {
+            return VrpStatus::NullPointer;
+        }
+        unsafe { out.write(VrpConfig::from_core(&CalibrationConfig::default())) };
+        VrpStatus::Ok
+    })
+}
+
+/// Copies the context's current configuration into `*out`.
+///
+/// # Safety
+/// `ctx` must be NULL or a live context; `out` NULL or a writable `VrpConfig`.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_get_config(ctx: *mut VrpContext, out: *mut VrpConfig) -> VrpStatus {
+    ffi_boundary!(ctx, "vrp_get_config", |c| {
+        check_out(out, "out")?;
+        let config = VrpConfig::from_core(c.session().config());
+        unsafe { out.write(config) };
+        Ok(())
+    })
+}
+
+/// Replaces the configuration. Poses are checked (NOT_FINITE,
+/// NOT_UNIT_QUATERNION), then the whole configuration (INVALID_CONFIG, e.g.
+/// equal marker ids, a non-positive size or a zero sample count; INVALID_ARGUMENT
+/// for an unknown method). BUSY while a calibration is collecting. On any
+/// error the old configuration stays.
+///
+/// # Safety
+/// `ctx` must be NULL or a live context; `config` NULL or a readable `VrpConfig`.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_set_config(
+    ctx: *mut VrpContext,
+    config: *const VrpConfig,
+) -> VrpStatus {
+    ffi_boundary!(ctx, "vrp_set_config", |c| {
+        let config = unsafe { read_in(config, "config") }?.to_core()?;
+        config.validate()?;
+        c.session().set_config(config)?;
+        Ok(())
+    })
+}
+
+/// Feeds the VR tracking state at `timestamp_us` (on the `vrp_clock_us` clock):
+/// the rig's current pose in the world and the centre eye's pose in the rig
+/// (Unity: the XR origin's pose and the main camera's local pose). Call it every
+/// VR frame, from any thread. Observations are paired with the VR pose at their
+/// own timestamp.
+///
+/// # Safety
+/// `ctx` must be NULL or a live context; the poses NULL or readable `VrpPose`s.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_feed_vr_pose(
+    ctx: *mut VrpContext,
+    timestamp_us: i64,
+    world_from_rig: *const VrpPose,
+    rig_from_center_eye: *const VrpPose,
+) -> VrpStatus {
+    ffi_boundary!(ctx, "vrp_feed_vr_pose", |c| {
+        let world_from_rig = unsafe { read_in(world_from_rig, "world_from_rig") }?;
+        let rig_from_center_eye = unsafe { read_in(rig_from_center_eye, "rig_from_center_eye") }?;
+        let world_from_rig = world_from_rig.to_core("world_from_rig")?;
+        let rig_from_center_eye = rig_from_center_eye.to_core("rig_from_center_eye")?;
+        c.session()
+            .feed_vr_pose(timestamp_us, world_from_rig, rig_from_center_eye)?;
+        Ok(())
+    })
+}
+
+fn feed_observation_core(
+    c: &VrpContext,
+    timestamp_us: i64,
+    camera_from_table_marker: crate::geometry::Pose,
+    camera_from_head_marker: crate::geometry::Pose,
+) -> Result<(), FfiError> {
+    let mut session = c.session();
+    let completed = session.feed_observation(
+        timestamp_us,
+        camera_from_table_marker,
+        camera_from_head_marker,
+    )?;
+    if let Some(result) = completed {
+        c.shared
+            .published
+            .publish(&session, &VrpPose::from_core(&result.world_from_rig));
+    }
+    Ok(())
+}
+
+/// Feeds one camera observation of both markers, taken at `timestamp_us`
+/// (`vrp_clock_us` clock, the moment of exposure), in Unity convention: the
+/// `camera_from_*` poses of the markers' Unity frames (DESIGN.md section 1). Ignored
+/// (but counted) unless a calibration is collecting. The observation that
+/// completes a calibration publishes its result (see `vrp_get_transform`);
+/// CALIBRATION_FAILED if that calibration failed.
+///
+/// # Safety
+/// `ctx` must be NULL or a live context; the poses NULL or readable `VrpPose`s.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_feed_observation(
+    ctx: *mut VrpContext,
+    timestamp_us: i64,
+    camera_from_table_marker: *const VrpPose,
+    camera_from_head_marker: *const VrpPose,
+) -> VrpStatus {
+    ffi_boundary!(ctx, "vrp_feed_observation", |c| {
+        let table = unsafe { read_in(camera_from_table_marker, "camera_from_table_marker") }?;
+        let head = unsafe { read_in(camera_from_head_marker, "camera_from_head_marker") }?;
+        let table = table.to_core("camera_from_table_marker")?;
+        let head = head.to_core("camera_from_head_marker")?;
+        feed_observation_core(c, timestamp_us, table, head)
+    })
+}
+
+/// `vrp_feed_observation` with the marker poses exactly as OpenCV gives them
+/// (`rvec`/`tvec` of `solvePnP` in OpenCV's camera and marker conventions);
+/// they are converted to Unity convention here. NOT_FINITE for NaN/Inf.
+///
+/// # Safety
+/// `ctx` must be NULL or a live context; the poses NULL or readable `VrpCvPose`s.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_feed_observation_opencv(
+    ctx: *mut VrpContext,
+    timestamp_us: i64,
+    camera_from_table_marker: *const VrpCvPose,
+    camera_from_head_marker: *const VrpCvPose,
+) -> VrpStatus {
+    ffi_boundary!(ctx, "vrp_feed_observation_opencv", |c| {
+        let table = unsafe { read_in(camera_from_table_marker, "camera_from_table_marker") }?;
+        let head = unsafe { read_in(camera_from_head_marker, "camera_from_head_marker") }?;
+        let table = table.to_core("camera_from_table_marker")?;
+        let head = head.to_core("camera_from_head_marker")?;
+        feed_observation_core(c, timestamp_us, table, head)
+    })
+}
+
+/// Starts collecting samples for a new calibration (the previous result stays
+/// published until the new one converges). BUSY if one is already collecting;
+/// INVALID_CONFIG if the configuration is not valid.
+///
+/// # Safety
+/// `ctx` must be NULL or a live context.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_calibration_begin(ctx: *mut VrpContext) -> VrpStatus {
+    ffi_boundary!(ctx, "vrp_calibration_begin", |c| {
+        c.session().begin()?;
+        Ok(())
+    })
+}
+
+/// Cancels a collecting calibration; does nothing otherwise. The published
+/// transform is kept.
+///
+/// # Safety
+/// `ctx` must be NULL or a live context.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_calibration_cancel(ctx: *mut VrpContext) -> VrpStatus {
+    ffi_boundary!(ctx, "vrp_calibration_cancel", |c| {
+        c.session().cancel();
+        Ok(())
+    })
+}
+
+/// The session's state, progress (0 to 1) and sample counts.
+///
+/// # Safety
+/// `ctx` must be NULL or a live context; `out` NULL or a writable `VrpStatusInfo`.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_calibration_status(
+    ctx: *mut VrpContext,
+    out: *mut VrpStatusInfo,
+) -> VrpStatus {
+    ffi_boundary!(ctx, "vrp_calibration_status", |c| {
+        check_out(out, "out")?;
+        let session = c.session();
+        let info = VrpStatusInfo::from_core(&session.status(), session.config().sample_count);
+        drop(session);
+        unsafe { out.write(info) };
+        Ok(())
+    })
+}
+
+/// The last converged calibration: the new `world_from_rig` and its quality
+/// figures. NO_RESULT before the first calibration converged.
+///
+/// # Safety
+/// `ctx` must be NULL or a live context; `out` NULL or a writable `VrpResult`.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_calibration_result(
+    ctx: *mut VrpContext,
+    out: *mut VrpResult,
+) -> VrpStatus {
+    ffi_boundary!(ctx, "vrp_calibration_result", |c| {
+        check_out(out, "out")?;
+        let session = c.session();
+        let Some(result) = session.result() else {
+            return Err(FfiError::new(
+                VrpStatus::NoResult,
+                "no calibration has converged yet",
+            ));
+        };
+        let generation = c.shared.published.generation_locked(&session);
+        let result = VrpResult::from_core(result, generation);
+        drop(session);
+        unsafe { out.write(result) };
+        Ok(())
+    })
+}
+
+/// Why the last calibration failed (state `VRP_SESSION_STATE_FAILED`), copied
+/// like `vrp_last_error`; an empty string if it did not fail.
+///
+/// # Safety
+/// As `vrp_last_error`.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_calibration_failure(
+    ctx: *mut VrpContext,
+    buf: *mut c_char,
+    len: usize,
+    out_needed: *mut usize,
+) -> VrpStatus {
+    unsafe {
+        super::boundary::catch(ctx, "vrp_calibration_failure", || {
+            let Some(c) = ctx.as_ref() else {
+                return VrpStatus::NullPointer;
+            };
+            let failure = c.session().status().failure.unwrap_or_default();
+            copy_message(&failure, buf, len, out_needed)
+        })
+    }
+}
+
+/// The last published calibration: `world_from_rig` to apply to the VR rig
+/// and its generation (1 for the first calibration, +1 for each later one;
+/// apply the pose when the generation changes). NO_RESULT (outputs untouched)
+/// before any calibration converged.
+///
+/// Lock-free and wait-free for the caller: safe to call every VR frame while
+/// other threads feed. If it keeps overlapping a publication (the publishing
+/// thread was descheduled mid-write) it returns BUSY instead of waiting:
+/// keep the previous pose for this frame. Does not set the last error.
+///
+/// # Safety
+/// `ctx` must be NULL or a live context; the outputs NULL or writable.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_get_transform(
+    ctx: *mut VrpContext,
+    out_world_from_rig: *mut VrpPose,
+    out_generation: *mut u64,
+) -> VrpStatus {
+    unsafe {
+        super::boundary::catch(ctx, "vrp_get_transform", || {
+            let Some(c) = ctx.as_ref() else {
+                return VrpStatus::NullPointer;
+            };
+            if check_out(out_world_from_rig, "").is_err() || check_out(out_generation, "").is_err()
+            {
+                return VrpStatus::NullPointer;
+            }
+            match c.shared.published.read() {
+                Published::Nothing => VrpStatus::NoResult,
+                Published::Busy => VrpStatus::Busy,
+                Published::Transform { pose, generation } => {
+                    out_world_from_rig.write(pose);
+                    out_generation.write(generation);
+                    VrpStatus::Ok
+                }
+            }
+        })
+    }
+}
+
+/// Copies the message of the most recent failed call on this context (from
+/// any thread; not cleared by successful calls; empty if none) into `buf`,
+/// NUL-terminated. `*out_needed` (if `out_needed` is not NULL) receives the
+/// full size including the NUL. If `len` is too small the message is truncated
+/// (still NUL-terminated, on a UTF-8 character boundary) and BUFFER_TOO_SMALL
+/// returned. `buf` may be NULL only when `len` is 0, to query the size.
+/// Does not itself change the last error.
+///
+/// # Safety
+/// `ctx` must be NULL or a live context; `buf` NULL or writable for `len`
+/// bytes; `out_needed` NULL or writable.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_last_error(
+    ctx: *mut VrpContext,
+    buf: *mut c_char,
+    len: usize,
+    out_needed: *mut usize,
+) -> VrpStatus {
+    unsafe {
+        super::boundary::catch(ctx, "vrp_last_error", || {
+            let Some(c) = ctx.as_ref() else {
+                return VrpStatus::NullPointer;
+            };
+            copy_message(&c.last_error(), buf, len, out_needed)
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ffi::types::{VrpQuat, VrpVec3};
+    use std::ptr::{null, null_mut};
+
+    fn message(ctx: *mut VrpContext) -> String {
+        let mut buf = [0 as c_char; 512];
+        let s = unsafe { vrp_last_error(ctx, buf.as_mut_ptr(), buf.len(), null_mut()) };
+        assert_eq!(s, VrpStatus::Ok);
+        unsafe { CStr::from_ptr(buf.as_ptr()) }
+            .to_str()
+            .unwrap()
+            .to_owned()
+    }
+
+    #[test]
+    fn copy_message_truncates_on_a_char_boundary() {
+        let mut buf = [1 as c_char; 4];
+        let mut needed = 0usize;
+        // "aé" is 3 bytes; with 3 bytes of room only "a" fits before the NUL.
+        let s = unsafe { copy_message("aéb", buf.as_mut_ptr(), 3, &mut needed) };
+        assert_eq!(s, VrpStatus::BufferTooSmall);
+        assert_eq!(needed, 5);
+        assert_eq!(&buf[..2], &[b'a' as c_char, 0]);
+        let s = unsafe { copy_message("aéb", buf.as_mut_ptr(), 4, &mut needed) };
+        assert_eq!(s, VrpStatus::BufferTooSmall);
+        assert_eq!(
+            unsafe { CStr::from_ptr(buf.as_ptr()) }.to_bytes(),
+            "aé".as_bytes()
+        );
+        let s = unsafe { copy_message("", null_mut(), 0, &mut needed) };
+        assert_eq!((s, needed), (VrpStatus::BufferTooSmall, 1));
+        let s = unsafe { copy_message("x", null_mut(), 4, null_mut()) };
+        assert_eq!(s, VrpStatus::NullPointer);
+    }
+
+    #[test]
+    fn errors_name_the_argument_and_keep_the_old_config() {
+        let mut ctx = null_mut();
+        assert_eq!(unsafe { vrp_context_create(&mut ctx) }, VrpStatus::Ok);
+        let mut config = std::mem::MaybeUninit::<VrpConfig>::uninit();
+        assert_eq!(
+            unsafe { vrp_get_config(ctx, config.as_mut_ptr()) },
+            VrpStatus::Ok
+        );
+        let good = unsafe { config.assume_init() };
+        let bad = VrpConfig {
+            head_marker_id: good.table_marker_id,
+            ..good
+        };
+        assert_eq!(
+            unsafe { vrp_set_config(ctx, &bad) },
+            VrpStatus::InvalidConfig
+        );
+        assert!(message(ctx).starts_with("vrp_set_config: "));
+        let bad = VrpConfig {
+            world_from_table_marker: VrpPose {
+                position: VrpVec3::default(),
+                rotation: VrpQuat {
+                    x: 0.0,
+                    y: 0.0,
+                    z: 0.0,
+                    w: 0.5,
+                },
+            },
+            ..good
+        };
+        assert_eq!(
+            unsafe { vrp_set_config(ctx, &bad) },
+            VrpStatus::NotUnitQuaternion
+        );
+        assert!(message(ctx).contains("config.world_from_table_marker.rotation"));
+        let mut now = std::mem::MaybeUninit::<VrpConfig>::uninit();
+        unsafe { vrp_get_config(ctx, now.as_mut_ptr()) };
+        assert_eq!(unsafe { now.assume_init() }, good);
+        let s = unsafe { vrp_feed_vr_pose(ctx, 0, null(), null()) };
+        assert_eq!(s, VrpStatus::NullPointer);
+        assert!(message(ctx).contains("world_from_rig"));
+        unsafe { vrp_context_destroy(ctx) };
+    }
+
+    #[test]
+    fn transform_is_absent_before_calibration_and_outputs_untouched() {
+        let mut ctx = null_mut();
+        unsafe { vrp_context_create(&mut ctx) };
+        let sentinel = VrpPose {
+            position: VrpVec3 {
+                x: 9.0,
+                y: 9.0,
+                z: 9.0,
+            },
+            rotation: VrpQuat {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+                w: 1.0,
+            },
+        };
+        let mut pose = sentinel;
+        let mut generation = 77u64;
+        let s = unsafe { vrp_get_transform(ctx, &mut pose, &mut generation) };
+        assert_eq!(s, VrpStatus::NoResult);
+        assert_eq!((pose, generation), (sentinel, 77));
+        unsafe { vrp_context_destroy(ctx) };
+    }
+
+    #[test]
+    fn version_and_status_names() {
+        assert_eq!(vrp_abi_version(), VRP_ABI_VERSION);
+        let v = unsafe { CStr::from_ptr(vrp_version_string()) }
+            .to_str()
+            .unwrap();
+        assert_eq!(v, format!("vrparity {}", env!("CARGO_PKG_VERSION")));
+        let n = unsafe { CStr::from_ptr(vrp_status_name(VrpStatus::NotFinite as u32)) };
+        assert_eq!(n.to_str().unwrap(), "VRP_STATUS_NOT_FINITE");
+        let n = unsafe { CStr::from_ptr(vrp_status_name(999)) };
+        assert_eq!(n.to_str().unwrap(), "VRP_STATUS_UNKNOWN");
+        let a = vrp_clock_us();
+        let b = vrp_clock_us();
+        assert!(a >= 0 && b >= a);
+    }
+}

@@ -1,0 +1,263 @@
+//! The context behind the opaque `VrpContext *` handle.
+//!
+//! Threads: every function but `vrp_context_destroy` may be called on one
+//! context from any number of threads at once. The calibration session sits
+//! behind a mutex (feeding and control calls take it briefly); the published
+//! transform is a seqlock of atomics, so `vrp_get_transform` — called every VR
+//! frame — never takes a lock. The shared state is behind an `Arc` so that a
+//! detection worker thread (the future `vrp_feed_frame`) can hold it too.
+
+use super::types::VrpPose;
+use crate::calibration::{CalibrationConfig, CalibrationSession};
+use std::hint::spin_loop;
+use std::sync::atomic::{fence, AtomicU32, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+
+/// An opaque vrparity plugin instance: one calibration session, its
+/// configuration, the last published transform and the last error message.
+/// Create with `vrp_context_create`, release with `vrp_context_destroy`.
+pub struct VrpContext {
+    pub(crate) shared: Arc<Shared>,
+}
+
+pub(crate) struct Shared {
+    session: Mutex<CalibrationSession>,
+    pub(crate) published: PublishedTransform,
+    last_error: Mutex<String>,
+}
+
+impl VrpContext {
+    pub(crate) fn new_boxed() -> Box<VrpContext> {
+        Box::new(VrpContext {
+            shared: Arc::new(Shared {
+                session: Mutex::new(CalibrationSession::new(CalibrationConfig::default())),
+                published: PublishedTransform::new(),
+                last_error: Mutex::new(String::new()),
+            }),
+        })
+    }
+
+    /// Locks the session. A mutex poisoned by a caught panic does not make the
+    /// context unusable: the session (whose state the panic may have left half
+    /// updated) is restarted with the same configuration; the published
+    /// transform is untouched.
+    pub(crate) fn session(&self) -> MutexGuard<'_, CalibrationSession> {
+        match self.shared.session.lock() {
+            Ok(guard) => guard,
+            Err(poisoned) => {
+                let mut guard = poisoned.into_inner();
+                let config = guard.config().clone();
+                *guard = CalibrationSession::new(config);
+                self.shared.session.clear_poison();
+                guard
+            }
+        }
+    }
+
+    pub(crate) fn set_error(&self, message: &str) {
+        let mut e = self
+            .shared
+            .last_error
+            .lock()
+            .unwrap_or_else(|p| p.into_inner());
+        e.clear();
+        e.push_str(message);
+    }
+
+    pub(crate) fn last_error(&self) -> String {
+        self.shared
+            .last_error
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .clone()
+    }
+}
+
+/// Readers give up after this many attempts that overlapped a write. A write
+/// is a handful of stores, so this only happens if the writer thread was
+/// descheduled mid-write; the reader then reports BUSY instead of waiting.
+const MAX_READ_ATTEMPTS: usize = 1024;
+
+/// The last converged `world_from_rig`, readable without a lock (a seqlock:
+/// the sequence is odd while a write is in progress). Generation 0 means
+/// nothing was published yet.
+pub(crate) struct PublishedTransform {
+    sequence: AtomicU64,
+    generation: AtomicU64,
+    /// position x, y, z, rotation x, y, z, w as f32 bits.
+    words: [AtomicU32; 7],
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Published {
+    Nothing,
+    /// A write kept overlapping the read (see `MAX_READ_ATTEMPTS`).
+    Busy,
+    Transform {
+        pose: VrpPose,
+        generation: u64,
+    },
+}
+
+fn pose_words(p: &VrpPose) -> [f32; 7] {
+    let (t, q) = (p.position, p.rotation);
+    [t.x, t.y, t.z, q.x, q.y, q.z, q.w]
+}
+
+impl PublishedTransform {
+    fn new() -> Self {
+        PublishedTransform {
+            sequence: AtomicU64::new(0),
+            generation: AtomicU64::new(0),
+            words: std::array::from_fn(|_| AtomicU32::new(0)),
+        }
+    }
+
+    /// Publishes a new transform and returns its generation. Taking the session
+    /// guard proves the caller is the only writer.
+    pub(crate) fn publish(
+        &self,
+        _writer: &MutexGuard<'_, CalibrationSession>,
+        pose: &VrpPose,
+    ) -> u64 {
+        let s = self.sequence.load(Ordering::Relaxed);
+        self.sequence.store(s.wrapping_add(1), Ordering::Relaxed);
+        fence(Ordering::Release);
+        for (slot, v) in self.words.iter().zip(pose_words(pose)) {
+            slot.store(v.to_bits(), Ordering::Relaxed);
+        }
+        let generation = self.generation.load(Ordering::Relaxed) + 1;
+        self.generation.store(generation, Ordering::Relaxed);
+        self.sequence.store(s.wrapping_add(2), Ordering::Release);
+        generation
+    }
+
+    /// The generation as seen by the (single) writer; call with the session locked.
+    pub(crate) fn generation_locked(&self, _writer: &MutexGuard<'_, CalibrationSession>) -> u64 {
+        self.generation.load(Ordering::Relaxed)
+    }
+
+    /// Never blocks and never waits for a lock.
+    pub(crate) fn read(&self) -> Published {
+        for _ in 0..MAX_READ_ATTEMPTS {
+            let before = self.sequence.load(Ordering::Acquire);
+            if before & 1 == 1 {
+                spin_loop();
+                continue;
+            }
+            let w: [f32; 7] =
+                std::array::from_fn(|i| f32::from_bits(self.words[i].load(Ordering::Relaxed)));
+            let generation = self.generation.load(Ordering::Relaxed);
+            fence(Ordering::Acquire);
+            if self.sequence.load(Ordering::Relaxed) != before {
+                spin_loop();
+                continue;
+            }
+            if generation == 0 {
+                return Published::Nothing;
+            }
+            let pose = VrpPose {
+                position: super::types::VrpVec3 {
+                    x: w[0],
+                    y: w[1],
+                    z: w[2],
+                },
+                rotation: super::types::VrpQuat {
+                    x: w[3],
+                    y: w[4],
+                    z: w[5],
+                    w: w[6],
+                },
+            };
+            return Published::Transform { pose, generation };
+        }
+        Published::Busy
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ffi::types::{VrpQuat, VrpVec3};
+
+    fn pose_with(v: f32) -> VrpPose {
+        // A pose whose every word is derived from one value, so a torn read shows.
+        VrpPose {
+            position: VrpVec3 { x: v, y: v, z: v },
+            rotation: VrpQuat {
+                x: v,
+                y: v,
+                z: v,
+                w: v,
+            },
+        }
+    }
+
+    #[test]
+    fn nothing_before_the_first_publication() {
+        let ctx = VrpContext::new_boxed();
+        assert_eq!(ctx.shared.published.read(), Published::Nothing);
+        let guard = ctx.session();
+        let g = ctx.shared.published.publish(&guard, &pose_with(1.5));
+        assert_eq!(g, 1);
+        assert_eq!(
+            ctx.shared.published.read(),
+            Published::Transform {
+                pose: pose_with(1.5),
+                generation: 1
+            }
+        );
+    }
+
+    #[test]
+    fn concurrent_reads_are_never_torn() {
+        let ctx = VrpContext::new_boxed();
+        let shared = ctx.shared.clone();
+        let reader = std::thread::spawn(move || {
+            let mut seen = 0u64;
+            let mut last_generation = 0;
+            while last_generation < 2000 {
+                if let Published::Transform { pose, generation } = shared.published.read() {
+                    let w = pose_words(&pose);
+                    assert!(w.iter().all(|&x| x == w[0]), "torn read {w:?}");
+                    // Publication i carries the value i: generation and data agree.
+                    assert_eq!(w[0], generation as f32);
+                    assert!(generation >= last_generation);
+                    last_generation = generation;
+                    seen += 1;
+                }
+            }
+            seen
+        });
+        for i in 1..=2000u32 {
+            let guard = ctx.session();
+            ctx.shared.published.publish(&guard, &pose_with(i as f32));
+        }
+        assert!(reader.join().unwrap() > 0);
+    }
+
+    #[test]
+    fn poisoned_session_is_restarted_with_its_config() {
+        let ctx = VrpContext::new_boxed();
+        let mut config = ctx.session().config().clone();
+        config.sample_count = 7;
+        ctx.session().set_config(config).unwrap();
+        ctx.session().begin().unwrap();
+        let shared = ctx.shared.clone();
+        let hook = std::panic::take_hook();
+        std::panic::set_hook(Box::new(|_| {}));
+        let r = std::thread::spawn(move || {
+            let _g = shared.session.lock();
+            panic!("poison the session");
+        })
+        .join();
+        std::panic::set_hook(hook);
+        assert!(r.is_err());
+        assert!(ctx.shared.session.is_poisoned());
+        let s = ctx.session();
+        assert_eq!(s.config().sample_count, 7);
+        assert_eq!(s.status().state, crate::calibration::SessionState::Idle);
+        drop(s);
+        assert!(!ctx.shared.session.is_poisoned());
+    }
+}

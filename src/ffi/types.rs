@@ -1,0 +1,434 @@
+//! The `#[repr(C)]` types of the ABI and their conversion to and from the core.
+//!
+//! Poses are f32 and layout-identical to Unity's `Vector3` and `Quaternion`, so
+//! C# can pass `ref Vector3`/`ref Quaternion`-shaped blittable structs directly.
+
+use super::status::{FfiError, VrpStatus};
+use crate::calibration::{
+    CalibrationConfig, CalibrationResult, MarkerSpec, Method, SessionState, SessionStatus,
+};
+use crate::geometry::{opencv_to_unity, Pose};
+use nalgebra::{Rotation3, Vector3};
+use std::mem::{align_of, offset_of, size_of};
+
+/// A position in metres, Unity convention (left-handed, +X right, +Y up,
+/// +Z forward). Same layout as `UnityEngine.Vector3`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct VrpVec3 {
+    pub x: f32,
+    pub y: f32,
+    pub z: f32,
+}
+
+/// A rotation quaternion in Unity's (x, y, z, w) order. Same layout as
+/// `UnityEngine.Quaternion`. Inputs must be unit within 1e-3 (they are
+/// renormalised); outputs are unit.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VrpQuat {
+    pub x: f32,
+    pub y: f32,
+    pub z: f32,
+    pub w: f32,
+}
+
+/// A rigid transform `a_from_b` in Unity convention: maps points given in
+/// frame b into frame a (`p_a = rotation * p_b + position`), like a Unity
+/// Transform's `position`/`rotation` relative to its parent.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VrpPose {
+    pub position: VrpVec3,
+    pub rotation: VrpQuat,
+}
+
+/// A marker pose exactly as OpenCV gives it (`solvePnP`,
+/// `aruco::estimatePoseSingleMarkers`): camera +X right, +Y down, +Z forward;
+/// marker +Z out of the printed face. `rvec` is a Rodrigues rotation vector
+/// (axis times angle in radians), `tvec` the marker centre in metres.
+/// Converted to Unity convention at the boundary.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VrpCvPose {
+    pub rvec: [f64; 3],
+    pub tvec: [f64; 3],
+}
+
+/// Which correction the calibration computes; one of the `VRP_METHOD_*` values.
+pub type VrpMethod = u32;
+/// Yaw about world +Y plus a translation: the floor never tilts (default).
+pub const VRP_METHOD_WORLD_YAW: VrpMethod = 0;
+/// The seed paper's formula (restricts about the head marker's Y; tilts the
+/// floor if the head was pitched). For comparison.
+pub const VRP_METHOD_PAPER: VrpMethod = 1;
+/// No restriction (full rotation). Diagnostics only.
+pub const VRP_METHOD_FULL: VrpMethod = 2;
+
+/// State of the calibration session.
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VrpSessionState {
+    /// No calibration started.
+    Idle = 0,
+    /// `vrp_calibration_begin` was called; samples are being collected.
+    Collecting = 1,
+    /// The last calibration converged; its result is published.
+    Converged = 2,
+    /// The last calibration failed; see `vrp_calibration_failure`.
+    Failed = 3,
+    /// The last calibration was cancelled.
+    Cancelled = 4,
+}
+
+/// The calibration configuration. Get a valid starting point from
+/// `vrp_config_default`, change fields, apply with `vrp_set_config`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VrpConfig {
+    /// Dictionary id of the marker on the table.
+    pub table_marker_id: i32,
+    /// Edge length of the table marker's outer black square, metres.
+    pub table_marker_size_m: f32,
+    /// Dictionary id of the marker on the headset.
+    pub head_marker_id: i32,
+    /// Edge length of the head marker's outer black square, metres.
+    pub head_marker_size_m: f32,
+    /// Pose of the table marker's virtual twin in the Unity scene.
+    pub world_from_table_marker: VrpPose,
+    /// Pose of the head marker relative to the VR camera (centre eye).
+    pub center_eye_from_head_marker: VrpPose,
+    /// One of `VRP_METHOD_*`.
+    pub method: VrpMethod,
+    /// Number of samples (observations paired with a VR pose) to collect.
+    pub sample_count: u32,
+}
+
+/// Progress of the calibration session, from `vrp_calibration_status`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VrpStatusInfo {
+    /// Observations fed since the context was created.
+    pub observations_received: u64,
+    /// Observations that could not be paired with a VR pose at their timestamp.
+    pub samples_without_vr_pose: u64,
+    /// Samples collected by the current (or last) calibration.
+    pub samples_collected: u32,
+    /// `sample_count` of the configuration.
+    pub samples_required: u32,
+    pub state: VrpSessionState,
+    /// 0 to 1.
+    pub progress: f32,
+}
+
+/// A converged calibration, from `vrp_calibration_result`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VrpResult {
+    /// The same generation `vrp_get_transform` reports for this result (at least 1).
+    pub generation: u64,
+    /// The new pose of the VR rig (XR origin) in the world: assign it to the
+    /// rig's Transform.
+    pub world_from_rig: VrpPose,
+    /// The `VRP_METHOD_*` that produced it.
+    pub method: VrpMethod,
+    pub samples_used: u32,
+    pub samples_rejected: u32,
+    /// RMS of the head-marker position residuals after the correction, mm.
+    pub position_residual_rms_mm: f32,
+    /// Standard error of the translation, mm.
+    pub position_std_error_mm: f32,
+    /// Spread of the per-sample yaw corrections, degrees.
+    pub yaw_spread_deg: f32,
+    /// Standard error of the yaw, degrees.
+    pub yaw_std_error_deg: f32,
+    /// Tilt the restriction to a yaw threw away, degrees.
+    pub discarded_tilt_deg: f32,
+    /// Tilt of the new rig's floor relative to the old one, degrees (0 for world-yaw).
+    pub floor_tilt_deg: f32,
+}
+
+// The layout is the ABI: C and C# rely on these exact sizes and offsets.
+const _: () = {
+    assert!(size_of::<VrpVec3>() == 12 && align_of::<VrpVec3>() == 4);
+    assert!(size_of::<VrpQuat>() == 16 && align_of::<VrpQuat>() == 4);
+    assert!(offset_of!(VrpQuat, w) == 12);
+    assert!(size_of::<VrpPose>() == 28 && align_of::<VrpPose>() == 4);
+    assert!(offset_of!(VrpPose, rotation) == 12);
+    assert!(size_of::<VrpCvPose>() == 48 && offset_of!(VrpCvPose, tvec) == 24);
+    assert!(size_of::<VrpConfig>() == 80);
+    assert!(offset_of!(VrpConfig, world_from_table_marker) == 16);
+    assert!(offset_of!(VrpConfig, center_eye_from_head_marker) == 44);
+    assert!(offset_of!(VrpConfig, method) == 72);
+    assert!(offset_of!(VrpConfig, sample_count) == 76);
+    assert!(size_of::<VrpSessionState>() == 4);
+    assert!(size_of::<VrpStatusInfo>() == 32);
+    assert!(offset_of!(VrpStatusInfo, state) == 24);
+    assert!(offset_of!(VrpStatusInfo, progress) == 28);
+    assert!(size_of::<VrpResult>() == 72);
+    assert!(offset_of!(VrpResult, world_from_rig) == 8);
+    assert!(offset_of!(VrpResult, method) == 36);
+    assert!(offset_of!(VrpResult, floor_tilt_deg) == 68);
+    assert!(size_of::<super::VrpStatus>() == 4);
+};
+
+/// Largest accepted `| |q| - 1 |`; the same tolerance as `Pose::from_unity`.
+const UNIT_TOLERANCE: f64 = 1e-3;
+
+fn check_finite(what: &str, values: &[f64]) -> Result<(), FfiError> {
+    if values.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(FfiError::new(
+            VrpStatus::NotFinite,
+            format!("{what} contains NaN or infinity"),
+        ))
+    }
+}
+
+impl VrpPose {
+    pub(crate) fn to_core(self, what: &str) -> Result<Pose, FfiError> {
+        let p = self.position;
+        let q = self.rotation;
+        let position = [p.x as f64, p.y as f64, p.z as f64];
+        let rotation = [q.x as f64, q.y as f64, q.z as f64, q.w as f64];
+        check_finite(what, &position)?;
+        check_finite(what, &rotation)?;
+        let norm = rotation.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if (norm - 1.0).abs() > UNIT_TOLERANCE {
+            return Err(FfiError::new(
+                VrpStatus::NotUnitQuaternion,
+                format!("{what}.rotation has norm {norm:.6}, expected 1 (within 1e-3)"),
+            ));
+        }
+        Pose::from_unity(position, rotation)
+            .map_err(|m| FfiError::new(VrpStatus::InvalidArgument, format!("{what}: {m}")))
+    }
+
+    pub(crate) fn from_core(pose: &Pose) -> VrpPose {
+        let [px, py, pz] = pose.position_array();
+        let [qx, qy, qz, qw] = pose.rotation_xyzw();
+        VrpPose {
+            position: VrpVec3 {
+                x: px as f32,
+                y: py as f32,
+                z: pz as f32,
+            },
+            rotation: VrpQuat {
+                x: qx as f32,
+                y: qy as f32,
+                z: qz as f32,
+                w: qw as f32,
+            },
+        }
+    }
+}
+
+impl VrpCvPose {
+    /// The Unity-convention `camera_from_marker` of this OpenCV pose.
+    pub(crate) fn to_core(self, what: &str) -> Result<Pose, FfiError> {
+        check_finite(what, &self.rvec)?;
+        check_finite(what, &self.tvec)?;
+        let rotation_cv = Rotation3::from_scaled_axis(Vector3::from(self.rvec));
+        Ok(opencv_to_unity(
+            rotation_cv.matrix(),
+            &Vector3::from(self.tvec),
+        ))
+    }
+}
+
+pub(crate) fn method_from_raw(raw: VrpMethod) -> Result<Method, FfiError> {
+    match raw {
+        VRP_METHOD_WORLD_YAW => Ok(Method::WorldYaw),
+        VRP_METHOD_PAPER => Ok(Method::Paper),
+        VRP_METHOD_FULL => Ok(Method::Full),
+        other => Err(FfiError::new(
+            VrpStatus::InvalidArgument,
+            format!("method {other} is not one of VRP_METHOD_WORLD_YAW (0), VRP_METHOD_PAPER (1), VRP_METHOD_FULL (2)"),
+        )),
+    }
+}
+
+pub(crate) fn method_to_raw(method: Method) -> VrpMethod {
+    match method {
+        Method::WorldYaw => VRP_METHOD_WORLD_YAW,
+        Method::Paper => VRP_METHOD_PAPER,
+        Method::Full => VRP_METHOD_FULL,
+    }
+}
+
+fn marker_size(what: &str, size_m: f32) -> Result<f64, FfiError> {
+    check_finite(what, &[size_m as f64])?;
+    Ok(size_m as f64)
+}
+
+impl VrpConfig {
+    pub(crate) fn from_core(c: &CalibrationConfig) -> VrpConfig {
+        VrpConfig {
+            table_marker_id: c.table_marker.id,
+            table_marker_size_m: c.table_marker.size_m as f32,
+            head_marker_id: c.head_marker.id,
+            head_marker_size_m: c.head_marker.size_m as f32,
+            world_from_table_marker: VrpPose::from_core(&c.world_from_table_marker),
+            center_eye_from_head_marker: VrpPose::from_core(&c.center_eye_from_head_marker),
+            method: method_to_raw(c.method),
+            sample_count: u32::try_from(c.sample_count).unwrap_or(u32::MAX),
+        }
+    }
+
+    /// Checks and converts; the core's `validate` runs afterwards on the result.
+    pub(crate) fn to_core(self) -> Result<CalibrationConfig, FfiError> {
+        Ok(CalibrationConfig {
+            table_marker: MarkerSpec {
+                id: self.table_marker_id,
+                size_m: marker_size("config.table_marker_size_m", self.table_marker_size_m)?,
+            },
+            head_marker: MarkerSpec {
+                id: self.head_marker_id,
+                size_m: marker_size("config.head_marker_size_m", self.head_marker_size_m)?,
+            },
+            world_from_table_marker: self
+                .world_from_table_marker
+                .to_core("config.world_from_table_marker")?,
+            center_eye_from_head_marker: self
+                .center_eye_from_head_marker
+                .to_core("config.center_eye_from_head_marker")?,
+            method: method_from_raw(self.method)?,
+            sample_count: self.sample_count as usize,
+        })
+    }
+}
+
+impl VrpSessionState {
+    pub(crate) fn from_core(s: SessionState) -> VrpSessionState {
+        match s {
+            SessionState::Idle => VrpSessionState::Idle,
+            SessionState::Collecting => VrpSessionState::Collecting,
+            SessionState::Converged => VrpSessionState::Converged,
+            SessionState::Failed => VrpSessionState::Failed,
+            SessionState::Cancelled => VrpSessionState::Cancelled,
+        }
+    }
+}
+
+fn saturate_u32(n: usize) -> u32 {
+    u32::try_from(n).unwrap_or(u32::MAX)
+}
+
+impl VrpStatusInfo {
+    pub(crate) fn from_core(s: &SessionStatus, samples_required: usize) -> VrpStatusInfo {
+        VrpStatusInfo {
+            observations_received: s.observations_received,
+            samples_without_vr_pose: s.samples_without_vr_pose,
+            samples_collected: saturate_u32(s.samples_collected),
+            samples_required: saturate_u32(samples_required),
+            state: VrpSessionState::from_core(s.state),
+            progress: s.progress.clamp(0.0, 1.0) as f32,
+        }
+    }
+}
+
+impl VrpResult {
+    pub(crate) fn from_core(r: &CalibrationResult, generation: u64) -> VrpResult {
+        let q = &r.quality;
+        VrpResult {
+            generation,
+            world_from_rig: VrpPose::from_core(&r.world_from_rig),
+            method: method_to_raw(r.method),
+            samples_used: saturate_u32(q.samples_used),
+            samples_rejected: saturate_u32(q.samples_rejected),
+            position_residual_rms_mm: q.position_residual_rms_mm as f32,
+            position_std_error_mm: q.position_std_error_mm as f32,
+            yaw_spread_deg: q.yaw_spread_deg as f32,
+            yaw_std_error_deg: q.yaw_std_error_deg as f32,
+            discarded_tilt_deg: q.discarded_tilt_deg as f32,
+            floor_tilt_deg: q.floor_tilt_deg as f32,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::unity_to_opencv;
+    use nalgebra::UnitQuaternion;
+
+    fn pose(p: [f32; 3], q: [f32; 4]) -> VrpPose {
+        VrpPose {
+            position: VrpVec3 {
+                x: p[0],
+                y: p[1],
+                z: p[2],
+            },
+            rotation: VrpQuat {
+                x: q[0],
+                y: q[1],
+                z: q[2],
+                w: q[3],
+            },
+        }
+    }
+
+    #[test]
+    fn pose_checks_classify_bad_input() {
+        let e = pose([f32::NAN, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0])
+            .to_core("p")
+            .unwrap_err();
+        assert_eq!(e.status, VrpStatus::NotFinite);
+        let e = pose([0.0; 3], [0.0, 0.0, 0.0, f32::INFINITY])
+            .to_core("p")
+            .unwrap_err();
+        assert_eq!(e.status, VrpStatus::NotFinite);
+        let e = pose([0.0; 3], [0.0, 0.0, 0.0, 1.01])
+            .to_core("p")
+            .unwrap_err();
+        assert_eq!(e.status, VrpStatus::NotUnitQuaternion);
+        assert!(e.message.contains("p.rotation"), "{}", e.message);
+        // Within tolerance: accepted and renormalised.
+        let p = pose([1.0, 2.0, 3.0], [0.0, 0.0, 0.0, 1.0005])
+            .to_core("p")
+            .unwrap();
+        assert!((p.rotation.quaternion().norm() - 1.0).abs() < 1e-12);
+        assert_eq!(p.position_array(), [1.0, 2.0, 3.0]);
+    }
+
+    #[test]
+    fn opencv_pose_matches_the_core_conversion() {
+        let truth = Pose::new(
+            UnitQuaternion::from_euler_angles(0.3, -0.8, 0.2),
+            Vector3::new(0.2, -0.1, 1.9),
+        );
+        let (r_cv, t_cv) = unity_to_opencv(&truth);
+        let rvec = Rotation3::from_matrix(&r_cv).scaled_axis();
+        let cv = VrpCvPose {
+            rvec: [rvec.x, rvec.y, rvec.z],
+            tvec: [t_cv.x, t_cv.y, t_cv.z],
+        };
+        let back = cv.to_core("cv").unwrap();
+        assert!(back.angle_to(&truth) < 1e-12);
+        assert!((back.translation - truth.translation).norm() < 1e-12);
+        let bad = VrpCvPose {
+            rvec: [0.0, f64::NAN, 0.0],
+            ..cv
+        };
+        assert_eq!(bad.to_core("cv").unwrap_err().status, VrpStatus::NotFinite);
+    }
+
+    #[test]
+    fn config_roundtrips_and_rejects_unknown_method() {
+        let core = CalibrationConfig::default();
+        let c = VrpConfig::from_core(&core);
+        let back = c.to_core().unwrap();
+        assert_eq!(back.table_marker.id, core.table_marker.id);
+        assert!((back.head_marker.size_m - core.head_marker.size_m).abs() < 1e-7);
+        assert_eq!(back.sample_count, core.sample_count);
+        assert_eq!(back.method, core.method);
+        assert!(
+            back.center_eye_from_head_marker
+                .angle_to(&core.center_eye_from_head_marker)
+                < 1e-6
+        );
+        let e = VrpConfig { method: 7, ..c }.to_core().unwrap_err();
+        assert_eq!(e.status, VrpStatus::InvalidArgument);
+    }
+}
