@@ -300,6 +300,23 @@ typedef struct VrpResult {
    * Tilt of the new rig's floor relative to the old one, degrees (0 for world-yaw).
    */
   float floor_tilt_deg;
+  /**
+   * Yaw of the correction from the correction rotations alone, degrees.
+   */
+  float yaw_from_rotation_deg;
+  /**
+   * Yaw of the correction from the head-marker trajectory, degrees; valid
+   * only if `has_yaw_from_positions` is 1 (the head moved enough).
+   */
+  float yaw_from_positions_deg;
+  /**
+   * 1 if `yaw_from_positions_deg` is valid, else 0.
+   */
+  uint32_t has_yaw_from_positions;
+  /**
+   * RMS horizontal spread of the head-marker positions, metres.
+   */
+  float head_motion_m;
 } VrpResult;
 
 /**
@@ -399,8 +416,10 @@ VrpStatus vrp_set_config(struct VrpContext *ctx, const struct VrpConfig *config)
  * Feeds the VR tracking state at `timestamp_us` (on the `vrp_clock_us` clock):
  * the rig's current pose in the world and the centre eye's pose in the rig
  * (Unity: the XR origin's pose and the main camera's local pose). Call it every
- * VR frame, from any thread. Observations are paired with the VR pose at their
- * own timestamp.
+ * VR frame, from any thread, with non-decreasing timestamps (INVALID_ARGUMENT
+ * otherwise). Observations are paired with the VR pose interpolated at their
+ * own timestamp, so an observation waits for a VR pose at or after it: this
+ * call may complete (and publish) a calibration, or report CALIBRATION_FAILED.
  *
  * # Safety
  * `ctx` must be NULL or a live context; the poses NULL or readable `VrpPose`s.
@@ -414,9 +433,11 @@ VrpStatus vrp_feed_vr_pose(struct VrpContext *ctx,
  * Feeds one camera observation of both markers, taken at `timestamp_us`
  * (`vrp_clock_us` clock, the moment of exposure), in Unity convention: the
  * `camera_from_*` poses of the markers' Unity frames (DESIGN.md section 1). Ignored
- * (but counted) unless a calibration is collecting. The observation that
- * completes a calibration publishes its result (see `vrp_get_transform`);
- * CALIBRATION_FAILED if that calibration failed.
+ * (but counted) unless a calibration is collecting. It becomes a sample once
+ * a VR pose at or after its timestamp has been fed (observations outside the
+ * fed VR poses' span count as `samples_without_vr_pose`). The call that
+ * completes a calibration publishes its result (see `vrp_get_transform`), or
+ * returns CALIBRATION_FAILED if it failed (reason: `vrp_calibration_failure`).
  *
  * # Safety
  * `ctx` must be NULL or a live context; the poses NULL or readable `VrpPose`s.

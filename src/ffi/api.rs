@@ -5,9 +5,10 @@ use super::context::{Published, VrpContext};
 use super::status::{FfiError, VrpStatus};
 use super::types::{VrpConfig, VrpCvPose, VrpPose, VrpResult, VrpStatusInfo};
 use super::VRP_ABI_VERSION;
-use crate::calibration::CalibrationConfig;
+use crate::calibration::{CalibrationConfig, CalibrationResult, CalibrationSession, SessionState};
+use crate::geometry::Pose;
 use std::ffi::{c_char, CStr};
-use std::sync::OnceLock;
+use std::sync::{MutexGuard, OnceLock};
 use std::time::Instant;
 
 fn null_pointer(name: &str) -> FfiError {
@@ -202,8 +203,10 @@ pub unsafe extern "C" fn vrp_set_config(
 /// Feeds the VR tracking state at `timestamp_us` (on the `vrp_clock_us` clock):
 /// the rig's current pose in the world and the centre eye's pose in the rig
 /// (Unity: the XR origin's pose and the main camera's local pose). Call it every
-/// VR frame, from any thread. Observations are paired with the VR pose at their
-/// own timestamp.
+/// VR frame, from any thread, with non-decreasing timestamps (INVALID_ARGUMENT
+/// otherwise). Observations are paired with the VR pose interpolated at their
+/// own timestamp, so an observation waits for a VR pose at or after it: this
+/// call may complete (and publish) a calibration, or report CALIBRATION_FAILED.
 ///
 /// # Safety
 /// `ctx` must be NULL or a live context; the poses NULL or readable `VrpPose`s.
@@ -219,38 +222,64 @@ pub unsafe extern "C" fn vrp_feed_vr_pose(
         let rig_from_center_eye = unsafe { read_in(rig_from_center_eye, "rig_from_center_eye") }?;
         let world_from_rig = world_from_rig.to_core("world_from_rig")?;
         let rig_from_center_eye = rig_from_center_eye.to_core("rig_from_center_eye")?;
-        c.session()
-            .feed_vr_pose(timestamp_us, world_from_rig, rig_from_center_eye)?;
-        Ok(())
+        let mut session = c.session();
+        let before = session.status().state;
+        let completed = session.feed_vr_pose(timestamp_us, world_from_rig, rig_from_center_eye)?;
+        finish_feed(c, &session, before, completed)
     })
+}
+
+/// Publishes a calibration completed by a feed call, or reports one that failed
+/// during it. Either feed call can complete a calibration: the session holds
+/// observations until a VR pose at or after their timestamp arrives.
+fn finish_feed(
+    c: &VrpContext,
+    session: &MutexGuard<'_, CalibrationSession>,
+    state_before: SessionState,
+    completed: Option<CalibrationResult>,
+) -> Result<(), FfiError> {
+    if let Some(result) = completed {
+        c.shared
+            .published
+            .publish(session, &VrpPose::from_core(&result.world_from_rig));
+        return Ok(());
+    }
+    let status = session.status();
+    if state_before == SessionState::Collecting && status.state == SessionState::Failed {
+        return Err(FfiError::new(
+            VrpStatus::CalibrationFailed,
+            status
+                .failure
+                .unwrap_or_else(|| "the calibration failed".to_owned()),
+        ));
+    }
+    Ok(())
 }
 
 fn feed_observation_core(
     c: &VrpContext,
     timestamp_us: i64,
-    camera_from_table_marker: crate::geometry::Pose,
-    camera_from_head_marker: crate::geometry::Pose,
+    camera_from_table_marker: Pose,
+    camera_from_head_marker: Pose,
 ) -> Result<(), FfiError> {
     let mut session = c.session();
+    let before = session.status().state;
     let completed = session.feed_observation(
         timestamp_us,
         camera_from_table_marker,
         camera_from_head_marker,
     )?;
-    if let Some(result) = completed {
-        c.shared
-            .published
-            .publish(&session, &VrpPose::from_core(&result.world_from_rig));
-    }
-    Ok(())
+    finish_feed(c, &session, before, completed)
 }
 
 /// Feeds one camera observation of both markers, taken at `timestamp_us`
 /// (`vrp_clock_us` clock, the moment of exposure), in Unity convention: the
 /// `camera_from_*` poses of the markers' Unity frames (DESIGN.md section 1). Ignored
-/// (but counted) unless a calibration is collecting. The observation that
-/// completes a calibration publishes its result (see `vrp_get_transform`);
-/// CALIBRATION_FAILED if that calibration failed.
+/// (but counted) unless a calibration is collecting. It becomes a sample once
+/// a VR pose at or after its timestamp has been fed (observations outside the
+/// fed VR poses' span count as `samples_without_vr_pose`). The call that
+/// completes a calibration publishes its result (see `vrp_get_transform`), or
+/// returns CALIBRATION_FAILED if it failed (reason: `vrp_calibration_failure`).
 ///
 /// # Safety
 /// `ctx` must be NULL or a live context; the poses NULL or readable `VrpPose`s.

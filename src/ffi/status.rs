@@ -103,7 +103,7 @@ impl From<CalibrationError> for FfiError {
             CalibrationError::InvalidConfig(_) => VrpStatus::InvalidConfig,
             CalibrationError::InvalidInput(_) => VrpStatus::InvalidArgument,
             CalibrationError::Busy => VrpStatus::Busy,
-            CalibrationError::NotEnoughSamples => VrpStatus::NotEnoughSamples,
+            CalibrationError::NotEnoughSamples { .. } => VrpStatus::NotEnoughSamples,
             CalibrationError::Geometry(_) => VrpStatus::CalibrationFailed,
         };
         FfiError::new(status, e.to_string())

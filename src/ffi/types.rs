@@ -146,6 +146,15 @@ pub struct VrpResult {
     pub discarded_tilt_deg: f32,
     /// Tilt of the new rig's floor relative to the old one, degrees (0 for world-yaw).
     pub floor_tilt_deg: f32,
+    /// Yaw of the correction from the correction rotations alone, degrees.
+    pub yaw_from_rotation_deg: f32,
+    /// Yaw of the correction from the head-marker trajectory, degrees; valid
+    /// only if `has_yaw_from_positions` is 1 (the head moved enough).
+    pub yaw_from_positions_deg: f32,
+    /// 1 if `yaw_from_positions_deg` is valid, else 0.
+    pub has_yaw_from_positions: u32,
+    /// RMS horizontal spread of the head-marker positions, metres.
+    pub head_motion_m: f32,
 }
 
 // The layout is the ABI: C and C# rely on these exact sizes and offsets.
@@ -165,10 +174,11 @@ const _: () = {
     assert!(size_of::<VrpStatusInfo>() == 32);
     assert!(offset_of!(VrpStatusInfo, state) == 24);
     assert!(offset_of!(VrpStatusInfo, progress) == 28);
-    assert!(size_of::<VrpResult>() == 72);
+    assert!(size_of::<VrpResult>() == 88);
     assert!(offset_of!(VrpResult, world_from_rig) == 8);
     assert!(offset_of!(VrpResult, method) == 36);
     assert!(offset_of!(VrpResult, floor_tilt_deg) == 68);
+    assert!(offset_of!(VrpResult, head_motion_m) == 84);
     assert!(size_of::<super::VrpStatus>() == 4);
 };
 
@@ -343,6 +353,10 @@ impl VrpResult {
             yaw_std_error_deg: q.yaw_std_error_deg as f32,
             discarded_tilt_deg: q.discarded_tilt_deg as f32,
             floor_tilt_deg: q.floor_tilt_deg as f32,
+            yaw_from_rotation_deg: q.yaw_from_rotation_deg as f32,
+            yaw_from_positions_deg: q.yaw_from_positions_deg.unwrap_or(0.0) as f32,
+            has_yaw_from_positions: u32::from(q.yaw_from_positions_deg.is_some()),
+            head_motion_m: q.head_motion_m as f32,
         }
     }
 }

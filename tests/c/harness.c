@@ -27,7 +27,7 @@ _Static_assert(sizeof(VrpCvPose) == 48 && offsetof(VrpCvPose, tvec) == 24, "VrpC
 _Static_assert(sizeof(VrpConfig) == 80 && offsetof(VrpConfig, method) == 72, "VrpConfig layout");
 _Static_assert(sizeof(VrpStatusInfo) == 32 && offsetof(VrpStatusInfo, state) == 24,
                "VrpStatusInfo layout");
-_Static_assert(sizeof(VrpResult) == 72 && offsetof(VrpResult, world_from_rig) == 8,
+_Static_assert(sizeof(VrpResult) == 88 && offsetof(VrpResult, world_from_rig) == 8,
                "VrpResult layout");
 _Static_assert(sizeof(VrpStatus) == 4, "VrpStatus is 32-bit");
 
@@ -303,19 +303,20 @@ static void test_calibration(void) {
     OK(ctx, vrp_get_config(ctx, &c));
     EXPECT(ctx, vrp_set_config(ctx, &c), VRP_STATUS_BUSY);
 
-    /* An observation before any VR pose cannot be paired. */
+    /* An observation before any VR pose waits for one, then cannot be paired
+     * (it is before the first VR pose). */
     {
         Sample smp = make_sample(&s);
         VrpPose table = to_vrp(smp.camera_from_table_marker);
         VrpPose head = to_vrp(smp.camera_from_head_marker);
         OK(ctx, vrp_feed_observation(ctx, t, &table, &head));
         OK(ctx, vrp_calibration_status(ctx, &st));
-        assert(st.samples_without_vr_pose == 1 && st.samples_collected == 0);
-        assert(st.observations_received == 1);
+        assert(st.samples_collected == 0 && st.observations_received == 1);
     }
 
     feed_samples(ctx, &s, (int)samples / 2, &t, 0);
     OK(ctx, vrp_calibration_status(ctx, &st));
+    assert(st.samples_without_vr_pose == 1);
     assert(st.state == VRP_SESSION_STATE_COLLECTING);
     assert(st.samples_collected == samples / 2);
     assert(st.progress > 0.f && st.progress < 1.f);
@@ -357,6 +358,56 @@ static void test_calibration(void) {
 
     vrp_context_destroy(ctx);
     printf("ok calibration\n");
+}
+
+/* A table marker configured upside down (a half turn about X) makes the
+ * correction a half turn about a horizontal axis: its yaw is undefined and the
+ * calibration must fail cleanly, reporting why. */
+static void test_calibration_failure(void) {
+    Scene s = make_scene();
+    s.world_from_table_marker.q = quat_axis_angle(0, 1, 0, 0);
+    s.world_from_rig_tracked = s.world_from_rig_true;
+    VrpContext *ctx = NULL;
+    OK(NULL, vrp_context_create(&ctx));
+    configure(ctx, &s, 5);
+    VrpConfig c;
+    OK(ctx, vrp_get_config(ctx, &c));
+    VrpQuat flipped = {1, 0, 0, 0};
+    c.world_from_table_marker.rotation = flipped;
+    OK(ctx, vrp_set_config(ctx, &c));
+
+    int64_t t = 1000000;
+    OK(ctx, vrp_calibration_begin(ctx));
+    feed_samples(ctx, &s, 4, &t, 0);
+    /* The fifth sample completes (and fails) the calibration. */
+    Sample smp = make_sample(&s);
+    VrpPose rig = to_vrp(s.world_from_rig_tracked);
+    VrpPose table = to_vrp(smp.camera_from_table_marker);
+    VrpPose head = to_vrp(smp.camera_from_head_marker);
+    t += 200000;
+    OK(ctx, vrp_feed_vr_pose(ctx, t, &rig, &smp.rig_from_center_eye));
+    EXPECT(ctx, vrp_feed_observation(ctx, t, &table, &head), VRP_STATUS_CALIBRATION_FAILED);
+
+    VrpStatusInfo st;
+    OK(ctx, vrp_calibration_status(ctx, &st));
+    assert(st.state == VRP_SESSION_STATE_FAILED);
+    char why[256], err[256];
+    size_t needed = 0;
+    OK(ctx, vrp_calibration_failure(ctx, why, sizeof why, &needed));
+    assert(needed > 1 && strlen(why) == needed - 1);
+    OK(ctx, vrp_last_error(ctx, err, sizeof err, NULL));
+    assert(strstr(err, why) != NULL); /* the failing call reported the same reason */
+    printf("  failure reported: %s\n", why);
+    VrpPose pose;
+    uint64_t generation;
+    EXPECT(ctx, vrp_get_transform(ctx, &pose, &generation), VRP_STATUS_NO_RESULT);
+
+    /* VR timestamps must not go backwards. */
+    EXPECT(ctx, vrp_feed_vr_pose(ctx, t - 1, &rig, &smp.rig_from_center_eye),
+           VRP_STATUS_INVALID_ARGUMENT);
+
+    vrp_context_destroy(ctx);
+    printf("ok calibration failure\n");
 }
 
 static void test_null_pointers(void) {
@@ -526,6 +577,7 @@ static void test_last_error(void) {
 int main(void) {
     printf("vrparity C harness against %s (ABI %u)\n", vrp_version_string(), vrp_abi_version());
     test_calibration();
+    test_calibration_failure();
     test_null_pointers();
     test_bad_numbers();
     test_last_error();

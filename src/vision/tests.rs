@@ -1,0 +1,620 @@
+//! Tests with an independent analytic renderer: each pixel's value is the
+//! exact expected coverage (stratified jittered supersampling, unbiased) of
+//! the marker plane, intersected along the camera ray through the sample, so
+//! the true corners are the projections of the 3D corners.
+
+use super::*;
+use crate::camera::GrayImage;
+use crate::geometry::CameraIntrinsics;
+use nalgebra::{Matrix3, Rotation3, Vector2, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_distr::{Distribution, Normal};
+
+type V2 = Vector2<f64>;
+
+pub(super) const BLACK: f64 = 20.0;
+pub(super) const WHITE: f64 = 230.0;
+pub(super) const BACKGROUND: f64 = 120.0;
+
+/// OpenCV-convention pose of a marker facing the camera, turned by `roll`
+/// about its normal and tilted by `yaw`/`pitch`, at `t`.
+pub(super) fn marker_pose_cv(
+    roll: f64,
+    pitch: f64,
+    yaw: f64,
+    t: Vector3<f64>,
+) -> (Matrix3<f64>, Vector3<f64>) {
+    let facing = Matrix3::from_diagonal(&Vector3::new(1.0, -1.0, -1.0));
+    let tilt = Rotation3::from_axis_angle(&Vector3::y_axis(), yaw)
+        * Rotation3::from_axis_angle(&Vector3::x_axis(), pitch);
+    let r = tilt.matrix() * facing * Rotation3::from_axis_angle(&Vector3::z_axis(), roll).matrix();
+    (r, t)
+}
+
+pub(super) struct Render {
+    pub image: GrayImage,
+    pub corners_px: [V2; 4],
+}
+
+pub(super) struct RenderSpec<'a> {
+    pub intrinsics: &'a CameraIntrinsics,
+    pub rotation: Matrix3<f64>,
+    pub translation: Vector3<f64>,
+    pub size_m: f64,
+    pub pattern: &'a MarkerPattern,
+    /// White margin around the black square, in cells.
+    pub quiet_cells: f64,
+    pub blur_sigma: f64,
+    pub noise_sigma: f64,
+    pub supersample: usize,
+    pub seed: u64,
+}
+
+pub(super) fn render(spec: &RenderSpec) -> Render {
+    let k = spec.intrinsics;
+    let (w, h) = (k.width as usize, k.height as usize);
+    let n = spec.pattern.cells;
+    let cell = spec.size_m / n as f64;
+    let half = spec.size_m / 2.0;
+    let outer = half + spec.quiet_cells * cell;
+    let r_t = spec.rotation.transpose();
+    let origin_m = -(r_t * spec.translation); // camera centre in marker frame
+    let value_at = |px: V2| -> f64 {
+        let ray_m = r_t * k.unproject_cv(&px);
+        if ray_m.z.abs() < 1e-12 {
+            return BACKGROUND;
+        }
+        let lambda = -origin_m.z / ray_m.z;
+        if lambda <= 0.0 {
+            return BACKGROUND;
+        }
+        let p = origin_m + ray_m * lambda;
+        if p.x.abs() > outer || p.y.abs() > outer {
+            return BACKGROUND;
+        }
+        if p.x.abs() >= half || p.y.abs() >= half {
+            return WHITE;
+        }
+        let col = (((p.x + half) / cell) as usize).min(n - 1);
+        let row = (((half - p.y) / cell) as usize).min(n - 1);
+        if spec.pattern.bits[row * n + col] {
+            WHITE
+        } else {
+            BLACK
+        }
+    };
+    let project = |p: Vector3<f64>| {
+        k.project_cv(&(spec.rotation * p + spec.translation))
+            .unwrap()
+    };
+    let corners_px = [
+        project(Vector3::new(-half, half, 0.0)),
+        project(Vector3::new(half, half, 0.0)),
+        project(Vector3::new(half, -half, 0.0)),
+        project(Vector3::new(-half, -half, 0.0)),
+    ];
+    // Only pixels near the tile need supersampling.
+    let tile: Vec<V2> = [(-1.0, 1.0), (1.0, 1.0), (1.0, -1.0), (-1.0, -1.0)]
+        .iter()
+        .map(|&(x, y)| project(Vector3::new(x * outer, y * outer, 0.0)))
+        .collect();
+    let x0 = tile
+        .iter()
+        .map(|p| p.x)
+        .fold(f64::INFINITY, f64::min)
+        .floor() as i64
+        - 3;
+    let x1 = tile
+        .iter()
+        .map(|p| p.x)
+        .fold(f64::NEG_INFINITY, f64::max)
+        .ceil() as i64
+        + 3;
+    let y0 = tile
+        .iter()
+        .map(|p| p.y)
+        .fold(f64::INFINITY, f64::min)
+        .floor() as i64
+        - 3;
+    let y1 = tile
+        .iter()
+        .map(|p| p.y)
+        .fold(f64::NEG_INFINITY, f64::max)
+        .ceil() as i64
+        + 3;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(spec.seed);
+    let mut img = vec![BACKGROUND; w * h];
+    let ss = spec.supersample;
+    for y in y0.max(0)..y1.min(h as i64) {
+        for x in x0.max(0)..x1.min(w as i64) {
+            let mut sum = 0.0;
+            for j in 0..ss {
+                for i in 0..ss {
+                    // Pixel (x, y) covers [x − ½, x + ½] (OpenCV convention).
+                    let dx = (i as f64 + rng.gen::<f64>()) / ss as f64 - 0.5;
+                    let dy = (j as f64 + rng.gen::<f64>()) / ss as f64 - 0.5;
+                    sum += value_at(V2::new(x as f64 + dx, y as f64 + dy));
+                }
+            }
+            img[y as usize * w + x as usize] = sum / (ss * ss) as f64;
+        }
+    }
+    if spec.blur_sigma > 0.0 {
+        img = gaussian_blur(&img, w, h, spec.blur_sigma);
+    }
+    let noise = Normal::new(0.0, spec.noise_sigma.max(1e-12)).unwrap();
+    let pixels = img
+        .iter()
+        .map(|&v| {
+            let v = if spec.noise_sigma > 0.0 {
+                v + noise.sample(&mut rng)
+            } else {
+                v
+            };
+            v.round().clamp(0.0, 255.0) as u8
+        })
+        .collect();
+    Render {
+        image: GrayImage::from_pixels(k.width, k.height, pixels).unwrap(),
+        corners_px,
+    }
+}
+
+fn gaussian_blur(img: &[f64], w: usize, h: usize, sigma: f64) -> Vec<f64> {
+    let r = (4.0 * sigma).ceil() as i64;
+    let kernel: Vec<f64> = (-r..=r)
+        .map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp())
+        .collect();
+    let total: f64 = kernel.iter().sum();
+    let kernel: Vec<f64> = kernel.iter().map(|v| v / total).collect();
+    let pass = |src: &[f64], horizontal: bool| -> Vec<f64> {
+        let mut out = vec![0.0; w * h];
+        for y in 0..h as i64 {
+            for x in 0..w as i64 {
+                let mut s = 0.0;
+                for (ki, kv) in kernel.iter().enumerate() {
+                    let o = ki as i64 - r;
+                    let (sx, sy) = if horizontal {
+                        ((x + o).clamp(0, w as i64 - 1), y)
+                    } else {
+                        (x, (y + o).clamp(0, h as i64 - 1))
+                    };
+                    s += kv * src[sy as usize * w + sx as usize];
+                }
+                out[y as usize * w + x as usize] = s;
+            }
+        }
+        out
+    };
+    pass(&pass(img, true), false)
+}
+
+fn spec<'a>(
+    intrinsics: &'a CameraIntrinsics,
+    pattern: &'a MarkerPattern,
+    pose: (Matrix3<f64>, Vector3<f64>),
+    size_m: f64,
+    seed: u64,
+) -> RenderSpec<'a> {
+    RenderSpec {
+        intrinsics,
+        rotation: pose.0,
+        translation: pose.1,
+        size_m,
+        pattern,
+        quiet_cells: 1.5,
+        blur_sigma: 0.8,
+        noise_sigma: 2.0,
+        supersample: 8,
+        seed,
+    }
+}
+
+fn max_corner_error(a: &[V2; 4], b: &[V2; 4]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| (p - q).norm())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn every_dictionary_family_is_detected() {
+    let cam = CameraIntrinsics::ideal(320, 240, 400.0);
+    for (i, dict) in Dictionary::ALL.into_iter().enumerate() {
+        let id = (dict.count() - 1) as i32;
+        let pattern = marker_pattern(dict, id).unwrap();
+        let pose = marker_pose_cv(0.3, 0.2, -0.25, Vector3::new(0.01, -0.005, 0.5));
+        let r = render(&spec(&cam, &pattern, pose, 0.1, i as u64));
+        let mut det = Detector::new(dict).unwrap();
+        let found = det.detect(&r.image).unwrap();
+        assert_eq!(found.len(), 1, "{dict}: {found:?}");
+        assert_eq!(found[0].id, id, "{dict}");
+        let err = max_corner_error(&found[0].corners_px, &r.corners_px);
+        assert!(err < 0.3, "{dict}: corner error {err} px");
+    }
+}
+
+#[test]
+fn corner_order_follows_the_printed_marker_for_all_rotations() {
+    let cam = CameraIntrinsics::ideal(320, 240, 400.0);
+    let dict = Dictionary::AprilTag36h11;
+    let pattern = marker_pattern(dict, 7).unwrap();
+    for quarter in 0..4 {
+        let roll = quarter as f64 * std::f64::consts::FRAC_PI_2 + 0.05;
+        let pose = marker_pose_cv(roll, 0.1, 0.15, Vector3::new(0.0, 0.0, 0.45));
+        let r = render(&spec(&cam, &pattern, pose, 0.1, 100 + quarter));
+        for refinement in CornerRefinement::ALL {
+            let mut det = Detector::with_refinement(dict, refinement).unwrap();
+            let found = det.detect(&r.image).unwrap();
+            assert_eq!(found.len(), 1, "{refinement:?} rotation {quarter}");
+            assert_eq!(found[0].id, 7);
+            // Each returned corner is the printed corner of the same index.
+            let err = max_corner_error(&found[0].corners_px, &r.corners_px);
+            assert!(
+                err < 1.5,
+                "{refinement:?} rotation {quarter}: corner error {err} px"
+            );
+        }
+    }
+}
+
+#[test]
+fn blank_and_noise_frames_give_nothing() {
+    let (w, h) = (320u32, 240u32);
+    let blank = GrayImage::from_pixels(w, h, vec![128; (w * h) as usize]).unwrap();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(9);
+    let noise =
+        GrayImage::from_pixels(w, h, (0..w * h).map(|_| rng.gen::<u8>()).collect()).unwrap();
+    for dict in [
+        Dictionary::AprilTag36h11,
+        Dictionary::Aruco4x4_50,
+        Dictionary::AprilTag16h5,
+    ] {
+        let mut det = Detector::new(dict).unwrap();
+        assert!(det.detect(&blank).unwrap().is_empty(), "{dict}");
+        assert!(det.detect(&noise).unwrap().is_empty(), "{dict}");
+    }
+}
+
+#[test]
+fn bad_input_is_a_clear_error() {
+    let mut det = Detector::new(Dictionary::default()).unwrap();
+    let empty = GrayImage::new(0, 0);
+    match det.detect(&empty) {
+        Err(VisionError::InvalidInput(m)) => assert!(m.contains("empty"), "{m}"),
+        other => panic!("{other:?}"),
+    }
+    let inconsistent = GrayImage {
+        width: 10,
+        height: 10,
+        pixels: vec![0; 5],
+    };
+    assert!(matches!(
+        det.detect(&inconsistent),
+        Err(VisionError::InvalidInput(_))
+    ));
+
+    let cam = CameraIntrinsics::ideal(640, 480, 600.0);
+    let corners = [
+        V2::new(300.0, 200.0),
+        V2::new(340.0, 200.0),
+        V2::new(340.0, 240.0),
+        V2::new(300.0, 240.0),
+    ];
+    for size in [0.0, -0.1, f64::NAN] {
+        match estimate_pose(&corners, size, &cam) {
+            Err(VisionError::InvalidInput(m)) => assert!(m.contains("size"), "{m}"),
+            other => panic!("{other:?}"),
+        }
+    }
+    let mut nan = corners;
+    nan[2].x = f64::NAN;
+    assert!(matches!(
+        estimate_pose(&nan, 0.1, &cam),
+        Err(VisionError::InvalidInput(_))
+    ));
+    let collinear = [
+        V2::new(300.0, 200.0),
+        V2::new(310.0, 200.0),
+        V2::new(320.0, 200.0),
+        V2::new(330.0, 200.0),
+    ];
+    assert!(matches!(
+        estimate_pose(&collinear, 0.1, &cam),
+        Err(VisionError::Degenerate(_))
+    ));
+    assert!(estimate_pose(&corners, 0.1, &CameraIntrinsics { fx: 0.0, ..cam }).is_err());
+    assert!(marker_sheet_svg(Dictionary::default(), &[0], 0.0).is_err());
+    assert!(marker_sheet_svg(Dictionary::default(), &[9999], 50.0).is_err());
+}
+
+/// Corners of the OpenCV-frame pose, projected exactly.
+fn project_corners(
+    cam: &CameraIntrinsics,
+    pose: &(Matrix3<f64>, Vector3<f64>),
+    size_m: f64,
+) -> [V2; 4] {
+    let h = size_m / 2.0;
+    [(-h, h), (h, h), (h, -h), (-h, -h)].map(|(x, y)| {
+        cam.project_cv(&(pose.0 * Vector3::new(x, y, 0.0) + pose.1))
+            .unwrap()
+    })
+}
+
+#[test]
+fn pose_matches_truth_in_unity_convention() {
+    let mut cam = CameraIntrinsics::d435i_like(1280, 720);
+    cam.distortion = [0.08, -0.2, 0.001, -0.0005, 0.05];
+    let pose_cv = marker_pose_cv(0.4, 0.5, -0.6, Vector3::new(0.2, -0.1, 1.2));
+    let corners = project_corners(&cam, &pose_cv, 0.15);
+    let p = estimate_pose(&corners, 0.15, &cam).unwrap();
+    let truth = crate::geometry::opencv_to_unity(&pose_cv.0, &pose_cv.1);
+    assert!((p.camera_from_marker.translation - truth.translation).norm() < 1e-6);
+    assert!(p.camera_from_marker.angle_to(&truth) < 1e-6);
+    assert!(p.reprojection_error_px < 1e-6);
+    assert!(!p.ambiguous, "{p:?}");
+    assert!(p.alternative_reprojection_error_px > 1.0, "{p:?}");
+    // Unity convention: the marker is in front (+Z) and its +Y is up when
+    // upright (cv +Y down).
+    let upright = marker_pose_cv(0.0, 0.0, 0.0, Vector3::new(0.0, 0.0, 1.0));
+    let p = estimate_pose(&project_corners(&cam, &upright, 0.1), 0.1, &cam).unwrap();
+    assert!(
+        p.camera_from_marker
+            .angle_to(&crate::geometry::Pose::IDENTITY)
+            < 1e-6
+    );
+}
+
+#[test]
+fn small_distant_facing_marker_is_ambiguous() {
+    let cam = CameraIntrinsics::d435i_like(1280, 720);
+    let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+    let noise = Normal::new(0.0, 0.05).unwrap();
+    // 4 cm at 3 m: about 12 px wide, seen straight on.
+    let pose_cv = marker_pose_cv(0.0, 0.02, 0.03, Vector3::new(0.05, 0.02, 3.0));
+    let mut corners = project_corners(&cam, &pose_cv, 0.04);
+    for c in corners.iter_mut() {
+        *c += V2::new(noise.sample(&mut rng), noise.sample(&mut rng));
+    }
+    let p = estimate_pose(&corners, 0.04, &cam).unwrap();
+    assert!(p.ambiguous, "{p:?}");
+    // The same marker large and near, tilted, is not.
+    let near = marker_pose_cv(0.0, 0.4, 0.3, Vector3::new(0.05, 0.02, 0.8));
+    let p = estimate_pose(&project_corners(&cam, &near, 0.15), 0.15, &cam).unwrap();
+    assert!(!p.ambiguous, "{p:?}");
+}
+
+/// Corner error statistics of one refinement over many rendered views.
+#[derive(Debug, Default, Clone, Copy)]
+pub(super) struct CornerStats {
+    /// Mean error along the centre→corner direction, px (negative = inwards).
+    pub radial_bias_px: f64,
+    /// Norm of the mean error vector, px.
+    pub mean_vector_px: f64,
+    /// RMS of the error norm, px.
+    pub rms_px: f64,
+    pub corners: usize,
+    pub missed: usize,
+}
+
+pub(super) fn accumulate(
+    found: &[MarkerDetection],
+    id: i32,
+    truth: &[V2; 4],
+    acc: &mut Vec<V2>,
+    radial: &mut Vec<f64>,
+) -> bool {
+    let Some(d) = found.iter().find(|d| d.id == id) else {
+        return false;
+    };
+    let centre = truth.iter().fold(V2::zeros(), |s, c| s + c) / 4.0;
+    for (c, t) in d.corners_px.iter().zip(truth) {
+        let e = c - t;
+        acc.push(e);
+        radial.push(e.dot(&(t - centre).normalize()));
+    }
+    true
+}
+
+pub(super) fn stats(errors: &[V2], radial: &[f64], missed: usize) -> CornerStats {
+    let n = errors.len().max(1) as f64;
+    CornerStats {
+        radial_bias_px: radial.iter().sum::<f64>() / n,
+        mean_vector_px: (errors.iter().fold(V2::zeros(), |s, e| s + e) / n).norm(),
+        rms_px: (errors.iter().map(|e| e.norm_squared()).sum::<f64>() / n).sqrt(),
+        corners: errors.len(),
+        missed,
+    }
+}
+
+/// Several poses (roll, pitch, yaw, distance), including axis-aligned sides.
+pub(super) fn bias_poses() -> Vec<(Matrix3<f64>, Vector3<f64>)> {
+    let mut v = Vec::new();
+    for (i, &(roll, pitch, yaw, z)) in [
+        (0.0, 0.0, 0.0, 0.6),
+        (0.3, 0.2, -0.25, 0.7),
+        (1.1, -0.5, 0.3, 0.8),
+        (-0.6, 0.6, 0.5, 0.9),
+        (2.0, 0.1, -0.7, 0.6),
+        (0.785, -0.3, -0.2, 1.1),
+    ]
+    .iter()
+    .enumerate()
+    {
+        let x = 0.03 * (i as f64 - 2.5);
+        v.push(marker_pose_cv(roll, pitch, yaw, Vector3::new(x, 0.02, z)));
+    }
+    v
+}
+
+/// Renders each pose `seeds` times and measures every refinement on the same images.
+fn measure_local(
+    refinements: &[CornerRefinement],
+    cam: &CameraIntrinsics,
+    poses: &[(Matrix3<f64>, Vector3<f64>)],
+    seeds: u64,
+    supersample: usize,
+) -> Vec<CornerStats> {
+    let dict = Dictionary::AprilTag36h11;
+    let id = 11;
+    let pattern = marker_pattern(dict, id).unwrap();
+    let mut detectors: Vec<Detector> = refinements
+        .iter()
+        .map(|&r| {
+            let mut d = Detector::with_refinement(dict, r).unwrap();
+            d.set_intrinsics(Some(*cam));
+            d
+        })
+        .collect();
+    let mut acc = vec![(Vec::new(), Vec::new(), 0usize); refinements.len()];
+    for (i, pose) in poses.iter().enumerate() {
+        for seed in 0..seeds {
+            let mut sp = spec(cam, &pattern, *pose, 0.1, 1000 * i as u64 + seed);
+            sp.supersample = supersample;
+            let r = render(&sp);
+            for (det, (errors, radial, missed)) in detectors.iter_mut().zip(acc.iter_mut()) {
+                let found = det.detect(&r.image).unwrap();
+                if !accumulate(&found, id, &r.corners_px, errors, radial) {
+                    *missed += 1;
+                }
+            }
+        }
+    }
+    acc.iter().map(|(e, r, m)| stats(e, r, *m)).collect()
+}
+
+#[test]
+fn edge_refinement_is_unbiased_on_analytic_renders() {
+    // Blur σ 0.8 px, noise σ 2 grey levels, 6 poses × 2 noise seeds.
+    let cam = CameraIntrinsics::ideal(640, 480, 600.0);
+    let s = measure_local(&[CornerRefinement::Edge], &cam, &bias_poses(), 2, 8)[0];
+    println!("edge, analytic renderer: {s:?}");
+    assert_eq!(s.missed, 0, "{s:?}");
+    assert!(s.radial_bias_px.abs() <= 0.02, "{s:?}");
+    assert!(s.mean_vector_px <= 0.02, "{s:?}");
+    assert!(s.rms_px <= 0.1, "{s:?}");
+}
+
+#[test]
+fn edge_refinement_handles_lens_distortion() {
+    let mut cam = CameraIntrinsics::ideal(640, 480, 600.0);
+    cam.distortion = [-0.25, 0.08, 0.001, -0.001, 0.0];
+    // Fewer, coarser renders: undistorting every sample ray is slow in debug builds.
+    let poses = &bias_poses()[1..4];
+    let s = measure_local(&[CornerRefinement::Edge], &cam, poses, 1, 4)[0];
+    println!("edge, distorted camera: {s:?}");
+    assert_eq!(s.missed, 0, "{s:?}");
+    assert!(s.radial_bias_px.abs() <= 0.03, "{s:?}");
+    assert!(s.rms_px <= 0.12, "{s:?}");
+}
+
+/// The comparison table (run with `--ignored --nocapture`).
+#[test]
+#[ignore]
+fn corner_bias_table_analytic() {
+    let cam = CameraIntrinsics::ideal(640, 480, 600.0);
+    println!("| refinement | radial bias px | |mean err| px | RMS px | corners | missed |");
+    let all = measure_local(&CornerRefinement::ALL, &cam, &bias_poses(), 4, 8);
+    for (r, s) in CornerRefinement::ALL.iter().zip(all) {
+        println!(
+            "| {} | {:+.3} | {:.3} | {:.3} | {} | {} |",
+            r.name(),
+            s.radial_bias_px,
+            s.mean_vector_px,
+            s.rms_px,
+            s.corners,
+            s.missed
+        );
+    }
+}
+
+fn decode_png(bytes: &[u8]) -> (png::OutputInfo, Vec<u8>, Option<png::PixelDimensions>) {
+    let decoder = png::Decoder::new(bytes);
+    let mut reader = decoder.read_info().unwrap();
+    let dims = reader.info().pixel_dims;
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    buf.truncate(info.buffer_size());
+    (info, buf, dims)
+}
+
+#[test]
+fn marker_sheet_png_is_true_scale_and_detectable() {
+    let dict = Dictionary::Aruco4x4_50;
+    let ids = [0, 3, 17, 49];
+    let size_mm = 40.0;
+    let png_bytes = marker_sheet_png(dict, &ids, size_mm).unwrap();
+    let (info, pixels, dims) = decode_png(&png_bytes);
+    assert_eq!(info.color_type, png::ColorType::Grayscale);
+    // A4 at 300 dpi.
+    assert_eq!((info.width, info.height), (2480, 3508));
+    let dims = dims.expect("pHYs chunk");
+    assert_eq!(dims.xppu, 11811);
+    let image = GrayImage::from_pixels(info.width, info.height, pixels).unwrap();
+    let mut det = Detector::new(dict).unwrap();
+    let mut found: Vec<MarkerDetection> = det.detect(&image).unwrap();
+    found.sort_by_key(|d| d.id);
+    assert_eq!(found.iter().map(|d| d.id).collect::<Vec<_>>(), ids);
+    let px_per_mm = 300.0 / 25.4;
+    for d in &found {
+        for k in 0..4 {
+            let side_mm = (d.corners_px[(k + 1) % 4] - d.corners_px[k]).norm() / px_per_mm;
+            assert!(
+                (side_mm - size_mm).abs() < 0.1,
+                "id {}: side {side_mm} mm",
+                d.id
+            );
+        }
+    }
+}
+
+#[test]
+fn marker_sheet_svg_has_true_scale_markers_labels_and_ruler() {
+    let dict = Dictionary::AprilTag36h11;
+    let svg = marker_sheet_svg(dict, &[0, 1, 2], 50.0).unwrap();
+    assert!(
+        svg.contains(r#"width="210mm" height="297mm" viewBox="0 0 210 297""#),
+        "{svg}"
+    );
+    for id in 0..3 {
+        assert!(svg.contains(&format!("APRILTAG_36h11 id {id} · 50 mm")));
+    }
+    // 101 ruler ticks plus its base line, 3 tile outlines.
+    assert_eq!(svg.matches("<line ").count(), 102);
+    assert_eq!(svg.matches("stroke-dasharray").count(), 3);
+    // The outer rows of black cells span exactly 50 mm (8 cells of 6.25 mm).
+    assert!(svg.contains(r#"width="50" height="6.25"/>"#));
+    // Too big for A4: the page grows instead of clipping.
+    let big = marker_sheet_svg(dict, &[5], 250.0).unwrap();
+    assert!(!big.contains(r#"width="210mm""#));
+}
+
+#[test]
+fn overlay_draws_outline_and_axes() {
+    let cam = CameraIntrinsics::ideal(320, 240, 400.0);
+    let dict = Dictionary::AprilTag36h11;
+    let pattern = marker_pattern(dict, 4).unwrap();
+    let pose = marker_pose_cv(0.2, 0.3, -0.2, Vector3::new(0.0, 0.0, 0.5));
+    let r = render(&spec(&cam, &pattern, pose, 0.1, 77));
+    let found = Detector::new(dict).unwrap().detect(&r.image).unwrap();
+    assert_eq!(found.len(), 1);
+    let p = estimate_pose(&found[0].corners_px, 0.1, &cam).unwrap();
+    let rgb = draw_overlay(&r.image, &found, &[Some(p)], &cam).unwrap();
+    assert_eq!(rgb.pixels.len(), 320 * 240 * 3);
+    let at = |v: V2| {
+        let i = 3 * (v.y.round() as usize * 320 + v.x.round() as usize);
+        [rgb.pixels[i], rgb.pixels[i + 1], rgb.pixels[i + 2]]
+    };
+    // The bottom side's midpoint (no axis ends there) is on the green outline.
+    let mid = (found[0].corners_px[2] + found[0].corners_px[3]) / 2.0;
+    let c = at(mid);
+    assert!(c[1] > 150 && c[0] < 100 && c[2] < 100, "{c:?}");
+    // Some pure-ish red (X axis) exists; grey input has none.
+    let red = rgb
+        .pixels
+        .chunks(3)
+        .filter(|p| p[0] > 200 && p[1] < 60 && p[2] < 60)
+        .count();
+    assert!(red > 10, "{red}");
+    assert!(rgb.to_png().unwrap().starts_with(b"\x89PNG"));
+}
