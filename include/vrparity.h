@@ -28,8 +28,10 @@
 /**
  * Result of a vrparity call. Values are stable across versions of ABI v1;
  * new codes may be added, existing ones never change meaning.
- * On any status but `VRP_STATUS_OK`, `vrp_last_error` gives a message
- * (except for calls that have no context, and `vrp_get_transform`).
+ * On any status but `VRP_STATUS_OK` from a call taking a context,
+ * `vrp_last_error` gives a message naming the function and the argument;
+ * `vrp_get_transform`, `vrp_last_error` and `vrp_calibration_failure` leave
+ * the last error unchanged (except on a panic).
  */
 enum VrpStatus
 #if defined(__cplusplus) || __STDC_VERSION__ >= 202311L
@@ -213,7 +215,7 @@ typedef struct VrpConfig {
    */
   VrpMethod method;
   /**
-   * Number of samples (observations paired with a VR pose) to collect.
+   * Number of samples (observations paired with a VR pose) to collect, 1 to 1000.
    */
   uint32_t sample_count;
 } VrpConfig;
@@ -239,7 +241,9 @@ typedef struct VrpStatusInfo {
    */
   uint64_t observations_received;
   /**
-   * Observations that could not be paired with a VR pose at their timestamp.
+   * Observations of the current calibration that could not be paired with
+   * a VR pose: outside the fed VR poses' time span, or in a gap of more than
+   * 0.1 s between them. Reset by `vrp_calibration_begin`.
    */
   uint64_t samples_without_vr_pose;
   /**
@@ -385,7 +389,7 @@ void vrp_context_destroy(struct VrpContext *ctx);
 /**
  * Fills `*out` with the default configuration: table marker id 0 of 0.15 m
  * at the world origin, head marker id 1 of 0.08 m 3 cm above and 7 cm in
- * front of the eyes facing forward, `VRP_METHOD_WORLD_YAW`, default sample count.
+ * front of the eyes facing forward, `VRP_METHOD_WORLD_YAW`, 30 samples.
  *
  * # Safety
  * `out` must be NULL or point to a writable `VrpConfig`.

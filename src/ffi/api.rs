@@ -150,7 +150,7 @@ pub unsafe extern "C" fn vrp_context_destroy(ctx: *mut VrpContext) {
 
 /// Fills `*out` with the default configuration: table marker id 0 of 0.15 m
 /// at the world origin, head marker id 1 of 0.08 m 3 cm above and 7 cm in
-/// front of the eyes facing forward, `VRP_METHOD_WORLD_YAW`, default sample count.
+/// front of the eyes facing forward, `VRP_METHOD_WORLD_YAW`, 30 samples.
 ///
 /// # Safety
 /// `out` must be NULL or point to a writable `VrpConfig`.
@@ -568,6 +568,43 @@ mod tests {
     }
 
     #[test]
+    fn a_panic_inside_an_exported_function_is_caught_and_the_context_recovers() {
+        let mut ctx = null_mut();
+        unsafe { vrp_context_create(&mut ctx) };
+        let mut config = std::mem::MaybeUninit::<VrpConfig>::uninit();
+        unsafe { vrp_get_config(ctx, config.as_mut_ptr()) };
+        let config = VrpConfig {
+            sample_count: 7,
+            ..unsafe { config.assume_init() }
+        };
+        assert_eq!(unsafe { vrp_set_config(ctx, &config) }, VrpStatus::Ok);
+        assert_eq!(unsafe { vrp_calibration_begin(ctx) }, VrpStatus::Ok);
+
+        let hook = std::panic::take_hook();
+        std::panic::set_hook(Box::new(|_| {}));
+        crate::ffi::context::test_hooks::PANIC_WHILE_LOCKED.with(|p| p.set(true));
+        let s = unsafe { vrp_calibration_cancel(ctx) };
+        std::panic::set_hook(hook);
+        assert_eq!(s, VrpStatus::Panic);
+        assert_eq!(
+            message(ctx),
+            "vrp_calibration_cancel panicked: test-only panic while the session is locked"
+        );
+
+        // The poisoned session was restarted with its configuration kept.
+        let mut info = std::mem::MaybeUninit::<VrpStatusInfo>::uninit();
+        assert_eq!(
+            unsafe { vrp_calibration_status(ctx, info.as_mut_ptr()) },
+            VrpStatus::Ok
+        );
+        let info = unsafe { info.assume_init() };
+        assert_eq!(info.state, crate::ffi::VrpSessionState::Idle);
+        assert_eq!(info.samples_required, 7);
+        assert_eq!(unsafe { vrp_calibration_begin(ctx) }, VrpStatus::Ok);
+        unsafe { vrp_context_destroy(ctx) };
+    }
+
+    #[test]
     fn transform_is_absent_before_calibration_and_outputs_untouched() {
         let mut ctx = null_mut();
         unsafe { vrp_context_create(&mut ctx) };
@@ -590,6 +627,26 @@ mod tests {
         assert_eq!(s, VrpStatus::NoResult);
         assert_eq!((pose, generation), (sentinel, 77));
         unsafe { vrp_context_destroy(ctx) };
+    }
+
+    #[test]
+    fn default_config_is_the_documented_one() {
+        let mut c = std::mem::MaybeUninit::<VrpConfig>::uninit();
+        assert_eq!(unsafe { vrp_config_default(c.as_mut_ptr()) }, VrpStatus::Ok);
+        let c = unsafe { c.assume_init() };
+        assert_eq!((c.table_marker_id, c.head_marker_id), (0, 1));
+        assert_eq!((c.table_marker_size_m, c.head_marker_size_m), (0.15, 0.08));
+        assert_eq!(
+            (c.method, c.sample_count),
+            (crate::ffi::VRP_METHOD_WORLD_YAW, 30)
+        );
+        let eye = c.center_eye_from_head_marker;
+        assert_eq!((eye.position.y, eye.position.z), (0.03, 0.07));
+        assert!((eye.rotation.y.abs() - 1.0).abs() < 1e-6);
+        assert_eq!(
+            unsafe { vrp_config_default(null_mut()) },
+            VrpStatus::NullPointer
+        );
     }
 
     #[test]

@@ -42,6 +42,15 @@ impl VrpContext {
     /// updated) is restarted with the same configuration; the published
     /// transform is untouched.
     pub(crate) fn session(&self) -> MutexGuard<'_, CalibrationSession> {
+        let guard = self.lock_session();
+        #[cfg(test)]
+        if test_hooks::PANIC_WHILE_LOCKED.with(|p| p.replace(false)) {
+            panic!("test-only panic while the session is locked");
+        }
+        guard
+    }
+
+    fn lock_session(&self) -> MutexGuard<'_, CalibrationSession> {
         match self.shared.session.lock() {
             Ok(guard) => guard,
             Err(poisoned) => {
@@ -70,6 +79,16 @@ impl VrpContext {
             .lock()
             .unwrap_or_else(|p| p.into_inner())
             .clone()
+    }
+}
+
+/// A hidden trigger for the tests of the panic boundary: the next `session()`
+/// call on this thread panics while holding the lock (poisoning it).
+#[cfg(test)]
+pub(crate) mod test_hooks {
+    use std::cell::Cell;
+    thread_local! {
+        pub(crate) static PANIC_WHILE_LOCKED: Cell<bool> = const { Cell::new(false) };
     }
 }
 

@@ -5,8 +5,10 @@ use std::ffi::CStr;
 
 /// Result of a vrparity call. Values are stable across versions of ABI v1;
 /// new codes may be added, existing ones never change meaning.
-/// On any status but `VRP_STATUS_OK`, `vrp_last_error` gives a message
-/// (except for calls that have no context, and `vrp_get_transform`).
+/// On any status but `VRP_STATUS_OK` from a call taking a context,
+/// `vrp_last_error` gives a message naming the function and the argument;
+/// `vrp_get_transform`, `vrp_last_error` and `vrp_calibration_failure` leave
+/// the last error unchanged (except on a panic).
 #[repr(u32)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum VrpStatus {

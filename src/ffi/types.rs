@@ -100,7 +100,7 @@ pub struct VrpConfig {
     pub center_eye_from_head_marker: VrpPose,
     /// One of `VRP_METHOD_*`.
     pub method: VrpMethod,
-    /// Number of samples (observations paired with a VR pose) to collect.
+    /// Number of samples (observations paired with a VR pose) to collect, 1 to 1000.
     pub sample_count: u32,
 }
 
@@ -110,7 +110,9 @@ pub struct VrpConfig {
 pub struct VrpStatusInfo {
     /// Observations fed since the context was created.
     pub observations_received: u64,
-    /// Observations that could not be paired with a VR pose at their timestamp.
+    /// Observations of the current calibration that could not be paired with
+    /// a VR pose: outside the fed VR poses' time span, or in a gap of more than
+    /// 0.1 s between them. Reset by `vrp_calibration_begin`.
     pub samples_without_vr_pose: u64,
     /// Samples collected by the current (or last) calibration.
     pub samples_collected: u32,
