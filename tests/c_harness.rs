@@ -94,6 +94,7 @@ fn c_harness_passes() {
         .arg(&lib)
         .arg(format!("-Wl,-rpath,{}", lib_dir.display()))
         .arg("-lm")
+        .arg("-pthread")
         .arg("-o")
         .arg(&exe);
     run(cc);

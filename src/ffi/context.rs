@@ -5,7 +5,15 @@
 //! behind a mutex (feeding and control calls take it briefly); the published
 //! transform is a seqlock of atomics, so `vrp_get_transform` — called every VR
 //! frame — never takes a lock. The shared state is behind an `Arc` so that a
-//! detection worker thread (the future `vrp_feed_frame`) can hold it too.
+//! detection worker thread can hold it too.
+//!
+//! Planned `vrp_feed_frame` (pixels, width, height, stride < 0 for bottom-up
+//! rows, GRAY8/RGB24/RGBA32/BGRA32, timestamp): the calling thread converts
+//! into a reused grey buffer and swaps it into a one-slot mailbox (newest frame
+//! wins, a dropped frame is counted); a worker thread owned by `VrpContext`
+//! (joined in its `Drop`, so `vrp_context_destroy` stops it) detects, estimates
+//! both marker poses and feeds them through the same `session()` path as
+//! `vrp_feed_observation`, publishing like it does.
 
 use super::types::VrpPose;
 use crate::calibration::{CalibrationConfig, CalibrationSession};

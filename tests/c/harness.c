@@ -11,6 +11,9 @@
 #undef NDEBUG
 #include <assert.h>
 #include <math.h>
+#include <pthread.h>
+#include <sched.h>
+#include <stdatomic.h>
 #include <stddef.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -410,6 +413,68 @@ static void test_calibration_failure(void) {
     printf("ok calibration failure\n");
 }
 
+/* One thread reads the transform every "frame" while the main thread runs
+ * several calibrations with different truths: every pose read must be the
+ * whole pose of the generation read with it, never a mix. */
+enum { ROUNDS = 4 };
+static Pose round_truth[ROUNDS];
+static atomic_int reader_stop;
+
+typedef struct {
+    VrpContext *ctx;
+    long reads_ok;
+    uint64_t last_generation;
+} Reader;
+
+static void *reader_main(void *arg) {
+    Reader *r = arg;
+    while (!atomic_load(&reader_stop)) {
+        VrpPose pose;
+        uint64_t generation;
+        VrpStatus st = vrp_get_transform(r->ctx, &pose, &generation);
+        if (st == VRP_STATUS_NO_RESULT || st == VRP_STATUS_BUSY) continue;
+        assert(st == VRP_STATUS_OK);
+        assert(generation >= r->last_generation && generation >= 1 && generation <= ROUNDS);
+        Pose g = from_vrp(pose), truth = round_truth[generation - 1];
+        assert(distance(g.p, truth.p) < 1e-4 && angle_deg(g.q, truth.q) < 1e-3);
+        r->last_generation = generation;
+        r->reads_ok++;
+    }
+    return NULL;
+}
+
+static void test_concurrent_reads(void) {
+    Scene s = make_scene();
+    VrpContext *ctx = NULL;
+    OK(NULL, vrp_context_create(&ctx));
+    configure(ctx, &s, 10);
+    Reader reader = {ctx, 0, 0};
+    pthread_t thread;
+    atomic_store(&reader_stop, 0);
+    assert(pthread_create(&thread, NULL, reader_main, &reader) == 0);
+    int64_t t = 0;
+    for (int round = 0; round < ROUNDS; round++) {
+        s.world_from_rig_true = pose_make(uniform(-1, 1), 0, uniform(-1, 1),
+                                          quat_axis_angle(0, 1, 0, uniform(-PI, PI)));
+        round_truth[round] = s.world_from_rig_true;
+        OK(ctx, vrp_calibration_begin(ctx));
+        feed_samples(ctx, &s, 10, &t, round % 2);
+    }
+    /* Let the reader see the last generation before stopping it. */
+    while (reader.last_generation < ROUNDS) {
+        VrpPose pose;
+        uint64_t generation = 0;
+        OK(ctx, vrp_get_transform(ctx, &pose, &generation));
+        assert(generation == ROUNDS);
+        sched_yield();
+    }
+    atomic_store(&reader_stop, 1);
+    assert(pthread_join(thread, NULL) == 0);
+    printf("  %ld concurrent reads, all whole\n", reader.reads_ok);
+    vrp_context_destroy(ctx);
+    printf("ok concurrent reads\n");
+}
+
 static void test_null_pointers(void) {
     VrpContext *ctx = NULL;
     OK(NULL, vrp_context_create(&ctx));
@@ -578,6 +643,7 @@ int main(void) {
     printf("vrparity C harness against %s (ABI %u)\n", vrp_version_string(), vrp_abi_version());
     test_calibration();
     test_calibration_failure();
+    test_concurrent_reads();
     test_null_pointers();
     test_bad_numbers();
     test_last_error();
