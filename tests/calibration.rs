@@ -14,6 +14,8 @@ fn samples(rig: &mut SimRig, n: usize) -> Vec<Sample> {
                 timestamp_us: f.timestamp_us,
                 camera_from_table_marker: f.camera_from_table_marker,
                 camera_from_head_marker: f.camera_from_head_marker,
+                camera_from_table_marker_alt: None,
+                camera_from_head_marker_alt: None,
                 world_from_rig: f.world_from_rig,
                 rig_from_center_eye: f.rig_from_center_eye,
             }

@@ -31,8 +31,14 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// Samples averaged per calibration.
-        #[arg(long, default_value_t = 90)]
+        #[arg(long, default_value_t = 30)]
         samples: usize,
+        /// Skip rendering and detection: feed noisy marker poses directly.
+        #[arg(long)]
+        poses: bool,
+        /// Camera resolution of the rendered frames (640x480, 1280x720 or 1920x1080).
+        #[arg(long, default_value = "1280x720")]
+        resolution: String,
     },
     /// Calibrate from a recorded session folder (session.json, frames.csv, vr_poses.csv).
     Replay {
@@ -98,7 +104,18 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let outcome = match cli.command {
-        Command::Demo { seed, samples } => demo(seed, samples),
+        Command::Demo {
+            seed,
+            samples,
+            poses,
+            resolution,
+        } => {
+            if poses {
+                demo(seed, samples)
+            } else {
+                parse_resolution(&resolution).and_then(|(w, h)| demo_rendered(seed, samples, w, h))
+            }
+        }
         Command::Replay {
             folder,
             method,
@@ -214,6 +231,129 @@ fn run(rig: &SimRig, method: Method, samples: usize, label: &str) -> Result<Row,
     })
 }
 
+fn parse_resolution(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s
+        .split_once('x')
+        .ok_or_else(|| format!("--resolution '{s}' is not WIDTHxHEIGHT"))?;
+    let w: u32 = w
+        .parse()
+        .map_err(|_| format!("--resolution: bad width '{w}'"))?;
+    let h: u32 = h
+        .parse()
+        .map_err(|_| format!("--resolution: bad height '{h}'"))?;
+    Ok((w, h))
+}
+
+fn print_report(all: &[(&str, Vec<Row>)]) {
+    println!("report                        method      head error   yaw error   floor tilt   samples (rejected)");
+    for (name, rows) in all {
+        for r in rows {
+            println!(
+                "  {:<28}{:<12}{:>8.2} mm {:>9.3}° {:>10.3e}°   {:>4} ({})",
+                name,
+                r.method.name(),
+                r.head_error_mm,
+                r.yaw_error_deg,
+                r.tilt_deg,
+                r.used,
+                r.rejected
+            );
+        }
+    }
+    println!("\nhead error: distance between where the calibrated rig puts the head marker and where it is;");
+    println!("yaw error: rotation about the vertical between the calibrated and the true rig;");
+    println!("floor tilt: angle between the calibrated and the true rig's up axes.");
+    println!("world-yaw restricts the correction about world +Y: the floor never tilts.");
+    println!("paper restricts about the head marker's own Y axis: a pitched head tilts the floor.");
+}
+
+/// The demo on rendered frames: every frame goes through detection, our corner
+/// refinement, IPPE pose and the calibration session, as in the plugin.
+fn demo_rendered(seed: u64, samples: usize, width: u32, height: u32) -> Result<(), String> {
+    use vrparity::camera::replay::Pipeline;
+    use vrparity::camera::GrayImage;
+    use vrparity::synth::session::VR_INTERVAL_US;
+    println!(
+        "vrparity demo — simulated rig, rendered {width}x{height} frames through the detector"
+    );
+    println!(
+        "  camera 2 m in front of the table; table marker 15 cm; head marker 8 cm at about 2.6 m"
+    );
+    println!(
+        "  frames rendered exactly (area coverage), blur σ 0.8 px, noise σ 2 grey levels, clutter"
+    );
+    println!("  {samples} samples per calibration (30 fps camera, 90 Hz VR tracking)\n");
+    let mut all = Vec::new();
+    for (name, scenario) in [
+        ("level head, still", Scenario::Still),
+        ("level head, swaying", Scenario::Sway),
+        ("head pitched 20°, rolled 5°", Scenario::Pitched),
+    ] {
+        let mut sim = SimSession::new(scenario, width, height, seed)?;
+        println!("scenario: {name}");
+        println!("  true rig      {}", describe(&sim.rig.world_from_rig_true));
+        println!(
+            "  current rig   {}",
+            describe(&sim.rig.world_from_rig_current)
+        );
+        let methods = [Method::WorldYaw, Method::Paper];
+        let mut pipelines = methods
+            .iter()
+            .map(|&method| {
+                let mut config = sim.rig.config.clone();
+                config.method = method;
+                config.sample_count = samples;
+                Pipeline::new(config, sim.dictionary, sim.scene.intrinsics)
+            })
+            .collect::<Result<Vec<_>, String>>()?;
+        let mut image = GrayImage::new(width, height);
+        let mut vr_t = 0;
+        let max_frames = samples * 3;
+        for i in 0..max_frames {
+            let ts = sim.render_frame(i, &mut image);
+            while vr_t <= ts + VR_INTERVAL_US {
+                let pose = sim.vr_pose(vr_t);
+                for p in &mut pipelines {
+                    p.feed_vr_pose(&pose)?;
+                }
+                vr_t += VR_INTERVAL_US;
+            }
+            for p in pipelines.iter_mut().filter(|p| p.result().is_none()) {
+                p.feed_frame(ts, &image)?;
+            }
+            progress_bar(name, pipelines[0].status().progress);
+            if pipelines.iter().all(|p| p.result().is_some()) {
+                break;
+            }
+        }
+        let mut rows = Vec::new();
+        for (p, method) in pipelines.into_iter().zip(methods) {
+            let report = p.finish(method);
+            let r = report.result.ok_or_else(|| {
+                format!(
+                    "{name}, {method}: {}",
+                    report.failure.as_deref().unwrap_or("no result")
+                )
+            })?;
+            let (head, yaw, tilt) = sim.errors(&r.world_from_rig);
+            println!("  {:<10}    {}", method.name(), describe(&r.world_from_rig));
+            rows.push(Row {
+                method,
+                estimate: r.world_from_rig,
+                head_error_mm: head * 1e3,
+                yaw_error_deg: yaw.to_degrees(),
+                tilt_deg: tilt,
+                used: r.quality.samples_used,
+                rejected: r.quality.samples_rejected,
+            });
+        }
+        println!();
+        all.push((name, rows));
+    }
+    print_report(&all);
+    Ok(())
+}
+
 fn demo(seed: u64, samples: usize) -> Result<(), String> {
     println!("vrparity demo — simulated rig (pose-level marker noise)");
     println!("  camera 2 m in front of the table; table marker 15 cm; head marker 8 cm");
@@ -243,23 +383,7 @@ fn demo(seed: u64, samples: usize) -> Result<(), String> {
         println!();
         all.push((name, rows));
     }
-    println!("report                        method      head error   yaw error   floor tilt   samples (rejected)");
-    for (name, rows) in &all {
-        for r in rows {
-            println!(
-                "  {:<28}{:<12}{:>8.2} mm {:>9.3}° {:>10.3e}°   {:>4} ({})",
-                name,
-                r.method.name(),
-                r.head_error_mm,
-                r.yaw_error_deg,
-                r.tilt_deg,
-                r.used,
-                r.rejected
-            );
-        }
-    }
-    println!("\nworld-yaw restricts the correction about world +Y: the floor never tilts.");
-    println!("paper restricts about the head marker's own Y axis: a pitched head tilts the floor.");
+    print_report(&all);
     Ok(())
 }
 
@@ -308,8 +432,8 @@ fn print_replay(folder: &std::path::Path, report: &ReplayReport) {
     let f = &report.frames;
     println!("session {}", folder.display());
     println!(
-        "  frames {}: usable {}, table marker not seen {}, head marker not seen {}, ambiguous {}, duplicate id {}",
-        f.frames, f.usable, f.table_marker_not_seen, f.head_marker_not_seen, f.ambiguous_pose, f.duplicate_id
+        "  frames {}: usable {} (ambiguous, resolved: {}), table marker not seen {}, head marker not seen {}, duplicate id {}",
+        f.frames, f.usable, f.ambiguous_pose, f.table_marker_not_seen, f.head_marker_not_seen, f.duplicate_id
     );
     match &report.result {
         Some(r) => {

@@ -101,11 +101,62 @@ pub fn calibrate(
             }
         }
     }
+    let resolved = resolve_ambiguities(config, samples)?;
+    let samples = &resolved[..];
     match config.method {
         Method::WorldYaw => world_yaw(config, samples, true),
         Method::Full => world_yaw(config, samples, false),
         Method::Paper => paper(config, samples),
     }
+}
+
+/// Picks, in each sample, the planar solution of each marker that agrees with
+/// everything else, and returns the samples with the alternatives consumed.
+///
+/// - Table marker: the camera stands on a tripod, so `camera_from_table_marker`
+///   is the same in every sample; the solution closer to the geodesic median of
+///   the best solutions wins.
+/// - Head marker: the correction is a yaw, which leaves the direction of gravity
+///   in the head marker's frame unchanged; the solution whose "up" agrees best with
+///   the VR tracking's wins. A pitched head no longer relies on the marker's own,
+///   ambiguous tilt.
+pub fn resolve_ambiguities(
+    config: &CalibrationConfig,
+    samples: &[Sample],
+) -> Result<Vec<Sample>, CalibrationError> {
+    let mut out = samples.to_vec();
+    if out.iter().any(|s| s.camera_from_table_marker_alt.is_some()) {
+        let best: Vec<UnitQuaternion<f64>> = out
+            .iter()
+            .map(|s| s.camera_from_table_marker.rotation)
+            .collect();
+        let centre = mean_robust(&best, K_MAD, ROTATION_FLOOR_RAD)?.median;
+        for s in &mut out {
+            if let Some(alt) = s.camera_from_table_marker_alt.take() {
+                if alt.rotation.angle_to(&centre)
+                    < s.camera_from_table_marker.rotation.angle_to(&centre)
+                {
+                    s.camera_from_table_marker = alt;
+                }
+            }
+        }
+    }
+    let up_in = |world_from_marker: &Pose| world_from_marker.rotation.inverse() * Vector3::y();
+    for s in &mut out {
+        if let Some(alt) = s.camera_from_head_marker_alt.take() {
+            let up_virtual = up_in(&s.world_from_virtual_head_marker(config, &s.world_from_rig));
+            let up_best = up_in(&s.world_from_real_head_marker(config));
+            let alternative = Sample {
+                camera_from_head_marker: alt,
+                ..*s
+            };
+            let up_alt = up_in(&alternative.world_from_real_head_marker(config));
+            if up_alt.angle(&up_virtual) < up_best.angle(&up_virtual) {
+                s.camera_from_head_marker = alt;
+            }
+        }
+    }
+    Ok(out)
 }
 
 struct Branches {

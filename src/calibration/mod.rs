@@ -10,8 +10,8 @@ mod sample;
 mod session;
 
 pub use config::{CalibrationConfig, MarkerSpec, Method, MAX_SAMPLE_COUNT};
-pub use method::{calibrate, CalibrationResult, Quality};
-pub use sample::Sample;
+pub use method::{calibrate, resolve_ambiguities, CalibrationResult, Quality};
+pub use sample::{ObservedPose, Sample};
 pub use session::{CalibrationSession, SessionState, SessionStatus, VrPose};
 
 use crate::geometry::GeometryError;

@@ -8,9 +8,31 @@ pub struct Sample {
     /// As the detector gives it, converted to Unity convention.
     pub camera_from_table_marker: Pose,
     pub camera_from_head_marker: Pose,
+    /// The other planar (IPPE) solution of each marker, when the detector found one.
+    /// A small or distant marker has two nearly equally good poses; `calibrate`
+    /// picks, per sample, the one consistent with the rest (see `resolve_ambiguities`).
+    pub camera_from_table_marker_alt: Option<Pose>,
+    pub camera_from_head_marker_alt: Option<Pose>,
     /// VR tracking at the frame's timestamp.
     pub world_from_rig: Pose,
     pub rig_from_center_eye: Pose,
+}
+
+/// A marker pose as a planar detector reports it: the best solution and, when
+/// it found a distinct one, the alternative.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObservedPose {
+    pub best: Pose,
+    pub alternative: Option<Pose>,
+}
+
+impl From<Pose> for ObservedPose {
+    fn from(best: Pose) -> Self {
+        ObservedPose {
+            best,
+            alternative: None,
+        }
+    }
 }
 
 impl Sample {

@@ -1,7 +1,9 @@
 //! A calibration session: buffers VR poses, pairs each observation with the VR
 //! pose interpolated at its timestamp, and calibrates once enough samples are in.
 
-use super::{calibrate, CalibrationConfig, CalibrationError, CalibrationResult, Sample};
+use super::{
+    calibrate, CalibrationConfig, CalibrationError, CalibrationResult, ObservedPose, Sample,
+};
 use crate::geometry::Pose;
 use serde::Serialize;
 use std::collections::VecDeque;
@@ -69,8 +71,8 @@ impl VrPose {
 #[derive(Debug, Clone, Copy)]
 struct Observation {
     timestamp_us: i64,
-    camera_from_table_marker: Pose,
-    camera_from_head_marker: Pose,
+    table: ObservedPose,
+    head: ObservedPose,
 }
 
 #[derive(Debug, Clone)]
@@ -153,7 +155,23 @@ impl CalibrationSession {
         camera_from_table_marker: Pose,
         camera_from_head_marker: Pose,
     ) -> Result<Option<CalibrationResult>, CalibrationError> {
-        if !camera_from_table_marker.is_finite() || !camera_from_head_marker.is_finite() {
+        self.feed_marker_poses(
+            timestamp_us,
+            camera_from_table_marker.into(),
+            camera_from_head_marker.into(),
+        )
+    }
+
+    /// Like [`Self::feed_observation`], with each marker's alternative planar solution.
+    pub fn feed_marker_poses(
+        &mut self,
+        timestamp_us: i64,
+        table: ObservedPose,
+        head: ObservedPose,
+    ) -> Result<Option<CalibrationResult>, CalibrationError> {
+        let finite =
+            |o: &ObservedPose| o.best.is_finite() && o.alternative.is_none_or(|a| a.is_finite());
+        if !finite(&table) || !finite(&head) {
             return Err(CalibrationError::InvalidInput(
                 "marker pose contains NaN or infinity".into(),
             ));
@@ -169,8 +187,8 @@ impl CalibrationSession {
         }
         self.pending.push_back(Observation {
             timestamp_us,
-            camera_from_table_marker,
-            camera_from_head_marker,
+            table,
+            head,
         });
         self.process_pending()
     }
@@ -214,8 +232,10 @@ impl CalibrationSession {
             match self.vr_pose_at(obs.timestamp_us) {
                 Some(vr) => self.samples.push(Sample {
                     timestamp_us: obs.timestamp_us,
-                    camera_from_table_marker: obs.camera_from_table_marker,
-                    camera_from_head_marker: obs.camera_from_head_marker,
+                    camera_from_table_marker: obs.table.best,
+                    camera_from_head_marker: obs.head.best,
+                    camera_from_table_marker_alt: obs.table.alternative,
+                    camera_from_head_marker_alt: obs.head.alternative,
                     world_from_rig: vr.world_from_rig,
                     rig_from_center_eye: vr.rig_from_center_eye,
                 }),

@@ -1,22 +1,25 @@
-//! Replays a recorded session through the same detection and calibration path
-//! as the plugin: VR poses and frames are fed in timestamp order.
+//! Runs frames and VR poses through the same detection and calibration path as
+//! the plugin. [`Pipeline`] takes them one by one; [`replay`] feeds a recorded
+//! session to it in timestamp order.
 
-use super::RecordedSession;
+use super::{GrayImage, RecordedSession};
 use crate::calibration::{
-    CalibrationConfig, CalibrationResult, CalibrationSession, Method, SessionStatus,
+    CalibrationConfig, CalibrationResult, CalibrationSession, Method, SessionStatus, VrPose,
     MAX_SAMPLE_COUNT,
 };
-use crate::vision::{FrameProcessor, FrameRejection};
+use crate::geometry::CameraIntrinsics;
+use crate::vision::{Dictionary, FrameProcessor, FrameRejection};
 use serde::Serialize;
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
 pub struct FrameCounts {
     pub frames: usize,
     pub usable: usize,
+    /// Usable frames where a marker pose was ambiguous (both solutions passed on).
+    pub ambiguous_pose: usize,
     pub table_marker_not_seen: usize,
     pub head_marker_not_seen: usize,
     pub duplicate_id: usize,
-    pub ambiguous_pose: usize,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -26,6 +29,106 @@ pub struct ReplayReport {
     pub failure: Option<String>,
     pub frames: FrameCounts,
     pub status: SessionStatus,
+}
+
+/// Detection + calibration session, fed frame by frame.
+pub struct Pipeline {
+    processor: FrameProcessor,
+    session: CalibrationSession,
+    counts: FrameCounts,
+    result: Option<CalibrationResult>,
+}
+
+impl Pipeline {
+    /// Starts collecting right away.
+    pub fn new(
+        config: CalibrationConfig,
+        dictionary: Dictionary,
+        camera: CameraIntrinsics,
+    ) -> Result<Self, String> {
+        let processor =
+            FrameProcessor::new(dictionary, camera, config.table_marker, config.head_marker)
+                .map_err(|e| e.to_string())?;
+        let mut session = CalibrationSession::new(config);
+        session.begin().map_err(|e| e.to_string())?;
+        Ok(Pipeline {
+            processor,
+            session,
+            counts: FrameCounts::default(),
+            result: None,
+        })
+    }
+
+    pub fn processor_mut(&mut self) -> &mut FrameProcessor {
+        &mut self.processor
+    }
+
+    /// The first converged result, once there is one.
+    pub fn result(&self) -> Option<&CalibrationResult> {
+        self.result.as_ref()
+    }
+
+    pub fn status(&self) -> SessionStatus {
+        self.session.status()
+    }
+
+    pub fn counts(&self) -> FrameCounts {
+        self.counts
+    }
+
+    pub fn feed_vr_pose(&mut self, pose: &VrPose) -> Result<(), String> {
+        let r = self
+            .session
+            .feed_vr_pose(
+                pose.timestamp_us,
+                pose.world_from_rig,
+                pose.rig_from_center_eye,
+            )
+            .map_err(|e| e.to_string())?;
+        if self.result.is_none() {
+            self.result = r;
+        }
+        Ok(())
+    }
+
+    pub fn feed_frame(&mut self, timestamp_us: i64, image: &GrayImage) -> Result<(), String> {
+        let observation = self.processor.process(image).map_err(|e| e.to_string())?;
+        self.counts.frames += 1;
+        match observation.sample_poses() {
+            Ok((table, head)) => {
+                self.counts.usable += 1;
+                if table.alternative.is_some() || head.alternative.is_some() {
+                    self.counts.ambiguous_pose += 1;
+                }
+                let r = self
+                    .session
+                    .feed_marker_poses(timestamp_us, table, head)
+                    .map_err(|e| e.to_string())?;
+                if self.result.is_none() {
+                    self.result = r;
+                }
+            }
+            Err(FrameRejection::TableMarkerNotSeen) => self.counts.table_marker_not_seen += 1,
+            Err(FrameRejection::HeadMarkerNotSeen) => self.counts.head_marker_not_seen += 1,
+            Err(FrameRejection::DuplicateId) => self.counts.duplicate_id += 1,
+        }
+        Ok(())
+    }
+
+    /// Ends the input: a calibration still collecting is finished with what it has.
+    pub fn finish(mut self, method: Method) -> ReplayReport {
+        if self.result.is_none() {
+            self.result = self.session.finish_now();
+        }
+        let status = self.session.status();
+        ReplayReport {
+            method,
+            result: self.result,
+            failure: status.failure.clone(),
+            frames: self.counts,
+            status,
+        }
+    }
 }
 
 /// Replays `session`. `sample_count` defaults to every frame of the session; a
@@ -44,18 +147,9 @@ pub fn replay(
             .clamp(1, MAX_SAMPLE_COUNT),
         ..CalibrationConfig::default()
     });
-    let mut calibration = CalibrationSession::new(config);
-    calibration.begin().map_err(|e| e.to_string())?;
-    let info = &session.info;
-    let mut processor = FrameProcessor::new(
-        info.dictionary,
-        info.camera,
-        info.table_marker,
-        info.head_marker,
-    )
-    .map_err(|e| format!("{}: {e}", session.folder.join("session.json").display()))?;
-    let mut counts = FrameCounts::default();
-    let mut result = None;
+    let info_path = session.folder.join("session.json");
+    let mut pipeline = Pipeline::new(config, session.info.dictionary, session.info.camera)
+        .map_err(|e| format!("{}: {e}", info_path.display()))?;
     let mut next_pose = 0;
     let n = session.frames.len();
     for (i, frame) in session.frames.iter().enumerate() {
@@ -63,60 +157,22 @@ pub fn replay(
         while next_pose < session.vr_poses.len()
             && (next_pose == 0 || session.vr_poses[next_pose - 1].timestamp_us < frame.timestamp_us)
         {
-            let p = &session.vr_poses[next_pose];
-            if let Some(r) = calibration
-                .feed_vr_pose(p.timestamp_us, p.world_from_rig, p.rig_from_center_eye)
-                .map_err(|e| e.to_string())?
-            {
-                result.get_or_insert(r);
-            }
+            pipeline.feed_vr_pose(&session.vr_poses[next_pose])?;
             next_pose += 1;
         }
         let image = session.load_frame(i)?;
-        let observation = processor
-            .process(&image)
+        pipeline
+            .feed_frame(frame.timestamp_us, &image)
             .map_err(|e| format!("{}: {e}", session.folder.join(&frame.file).display()))?;
-        counts.frames += 1;
-        match observation.sample_poses() {
-            Ok((table, head)) => {
-                counts.usable += 1;
-                if let Some(r) = calibration
-                    .feed_observation(frame.timestamp_us, table, head)
-                    .map_err(|e| e.to_string())?
-                {
-                    result.get_or_insert(r);
-                }
-            }
-            Err(FrameRejection::TableMarkerNotSeen) => counts.table_marker_not_seen += 1,
-            Err(FrameRejection::HeadMarkerNotSeen) => counts.head_marker_not_seen += 1,
-            Err(FrameRejection::DuplicateId) => counts.duplicate_id += 1,
-            Err(FrameRejection::AmbiguousPose) => counts.ambiguous_pose += 1,
-        }
         progress((i + 1) as f64 / n.max(1) as f64);
-        if result.is_some() {
+        if pipeline.result().is_some() {
             break;
         }
     }
-    // Observations still waiting for a later VR pose: feed the rest of the poses.
-    while result.is_none() && next_pose < session.vr_poses.len() {
-        let p = &session.vr_poses[next_pose];
-        if let Some(r) = calibration
-            .feed_vr_pose(p.timestamp_us, p.world_from_rig, p.rig_from_center_eye)
-            .map_err(|e| e.to_string())?
-        {
-            result = Some(r);
-        }
+    // Observations may still wait for a later VR pose.
+    while pipeline.result().is_none() && next_pose < session.vr_poses.len() {
+        pipeline.feed_vr_pose(&session.vr_poses[next_pose])?;
         next_pose += 1;
     }
-    if result.is_none() {
-        result = calibration.finish_now();
-    }
-    let status = calibration.status();
-    Ok(ReplayReport {
-        method,
-        result,
-        failure: status.failure.clone(),
-        frames: counts,
-        status,
-    })
+    Ok(pipeline.finish(method))
 }

@@ -2,9 +2,9 @@
 //! The same code runs in the plugin's detection worker and in `replay`.
 
 use super::{estimate_pose, Detector, Dictionary, MarkerDetection, MarkerPose, VisionError};
-use crate::calibration::MarkerSpec;
+use crate::calibration::{MarkerSpec, ObservedPose};
 use crate::camera::GrayImage;
-use crate::geometry::{CameraIntrinsics, Pose};
+use crate::geometry::CameraIntrinsics;
 use serde::Serialize;
 
 /// A decoded marker and, for the table and head markers (whose sizes are known), its pose.
@@ -22,8 +22,6 @@ pub enum FrameRejection {
     HeadMarkerNotSeen,
     /// The same id was decoded twice: which one is the real marker is unknown.
     DuplicateId,
-    /// The two planar pose solutions explain the corners equally well.
-    AmbiguousPose,
 }
 
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -34,8 +32,10 @@ pub struct FrameObservation {
 }
 
 impl FrameObservation {
-    /// `(camera_from_table_marker, camera_from_head_marker)` when the frame is usable.
-    pub fn sample_poses(&self) -> Result<(Pose, Pose), FrameRejection> {
+    /// `(camera_from_table_marker, camera_from_head_marker)` with their alternative
+    /// planar solutions, when the frame is usable. Ambiguous poses are passed on with
+    /// both solutions: the calibration resolves them against the other samples.
+    pub fn sample_poses(&self) -> Result<(ObservedPose, ObservedPose), FrameRejection> {
         let count = |id: i32| self.markers.iter().filter(|m| m.detection.id == id).count();
         let table = self.table.ok_or(FrameRejection::TableMarkerNotSeen)?;
         let head = self.head.ok_or(FrameRejection::HeadMarkerNotSeen)?;
@@ -46,10 +46,15 @@ impl FrameObservation {
         {
             return Err(FrameRejection::DuplicateId);
         }
-        if table.ambiguous || head.ambiguous {
-            return Err(FrameRejection::AmbiguousPose);
-        }
-        Ok((table.camera_from_marker, head.camera_from_marker))
+        let observed = |p: &MarkerPose| ObservedPose {
+            best: p.camera_from_marker,
+            alternative: if p.ambiguous {
+                p.alternative_camera_from_marker
+            } else {
+                None
+            },
+        };
+        Ok((observed(&table), observed(&head)))
     }
 }
 
