@@ -29,6 +29,8 @@ pub enum Dictionary {
     Aruco7x7_100,
     Aruco7x7_250,
     Aruco7x7_1000,
+    /// Minimum Hamming distance 0: a few markers (e.g. id 1023) read the same
+    /// when turned, so their corner order is undefined. Prefer another dictionary.
     ArucoOriginal,
     AprilTag16h5,
     AprilTag25h9,

@@ -147,7 +147,7 @@ pub fn estimate_pose(
     let (r, t, best) = *solutions.first().ok_or_else(|| {
         VisionError::Degenerate("no pose solution puts the marker in front of the camera".into())
     })?;
-    if !(t.z > 0.0) {
+    if t.z.is_nan() || t.z <= 0.0 {
         return Err(VisionError::Degenerate(
             "pose puts the marker behind the camera".into(),
         ));

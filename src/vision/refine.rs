@@ -85,7 +85,7 @@ pub fn refine_corners_edge(
     let limit = 2.0 + 0.5 * side / cells as f64;
     for k in 0..4 {
         let moved = (corners_u[k] - initial_u[k]).norm();
-        if !(moved <= limit) {
+        if moved.is_nan() || moved > limit {
             return Err(VisionError::Degenerate(format!(
                 "edge refinement moved corner {k} by {moved:.2} px (limit {limit:.2} px)"
             )));
@@ -242,7 +242,7 @@ fn locate_edge(
         area += profile[1..steps].iter().sum::<f64>();
         let area = (area * h - dark * 2.0 * half_width) / contrast;
         let next = c + half_width - area;
-        if !(next.abs() <= max_shift) {
+        if next.is_nan() || next.abs() > max_shift {
             return None;
         }
         let done = (next - c).abs() < 1e-4;
@@ -266,7 +266,7 @@ fn fit_side(
     let b = corners_u[(k + 1) % 4];
     let length = (b - a).norm();
     let cell_px = length / cells as f64;
-    if !(cell_px >= 0.75) {
+    if cell_px.is_nan() || cell_px < 0.75 {
         return Err(VisionError::Degenerate(format!(
             "marker side {k} is {length:.1} px long: too small to refine"
         )));
@@ -298,7 +298,7 @@ fn fit_side(
         // a symmetric blur, so the distortion's non-conformality is harmless.
         let n_d = lens.distort(p_u + normal * 0.5) - lens.distort(p_u - normal * 0.5);
         let n_len = n_d.norm();
-        if !(n_len > 1e-9) {
+        if n_len.is_nan() || n_len <= 1e-9 {
             continue;
         }
         let n_d = n_d / n_len;

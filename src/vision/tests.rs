@@ -218,23 +218,6 @@ fn max_corner_error(a: &[V2; 4], b: &[V2; 4]) -> f64 {
 }
 
 #[test]
-fn every_dictionary_family_is_detected() {
-    let cam = CameraIntrinsics::ideal(320, 240, 400.0);
-    for (i, dict) in Dictionary::ALL.into_iter().enumerate() {
-        let id = (dict.count() - 1) as i32;
-        let pattern = marker_pattern(dict, id).unwrap();
-        let pose = marker_pose_cv(0.3, 0.2, -0.25, Vector3::new(0.01, -0.005, 0.5));
-        let r = render(&spec(&cam, &pattern, pose, 0.1, i as u64));
-        let mut det = Detector::new(dict).unwrap();
-        let found = det.detect(&r.image).unwrap();
-        assert_eq!(found.len(), 1, "{dict}: {found:?}");
-        assert_eq!(found[0].id, id, "{dict}");
-        let err = max_corner_error(&found[0].corners_px, &r.corners_px);
-        assert!(err < 0.3, "{dict}: corner error {err} px");
-    }
-}
-
-#[test]
 fn corner_order_follows_the_printed_marker_for_all_rotations() {
     let cam = CameraIntrinsics::ideal(320, 240, 400.0);
     let dict = Dictionary::AprilTag36h11;
@@ -495,37 +478,40 @@ fn edge_refinement_is_unbiased_on_analytic_renders() {
     assert!(s.rms_px <= 0.1, "{s:?}");
 }
 
-#[test]
-fn edge_refinement_handles_lens_distortion() {
-    let mut cam = CameraIntrinsics::ideal(640, 480, 600.0);
-    cam.distortion = [-0.25, 0.08, 0.001, -0.001, 0.0];
-    // Fewer, coarser renders: undistorting every sample ray is slow in debug builds.
-    let poses = &bias_poses()[1..4];
-    let s = measure_local(&[CornerRefinement::Edge], &cam, poses, 1, 4)[0];
-    println!("edge, distorted camera: {s:?}");
-    assert_eq!(s.missed, 0, "{s:?}");
-    assert!(s.radial_bias_px.abs() <= 0.03, "{s:?}");
-    assert!(s.rms_px <= 0.12, "{s:?}");
-}
-
-/// The comparison table (run with `--ignored --nocapture`).
+/// The comparison tables in docs/vision-accuracy.md:
+/// `cargo test --lib vision::tests::corner_bias_table -- --ignored --nocapture`.
 #[test]
 #[ignore]
-fn corner_bias_table_analytic() {
+fn corner_bias_table() {
     let cam = CameraIntrinsics::ideal(640, 480, 600.0);
-    println!("| refinement | radial bias px | |mean err| px | RMS px | corners | missed |");
-    let all = measure_local(&CornerRefinement::ALL, &cam, &bias_poses(), 4, 8);
-    for (r, s) in CornerRefinement::ALL.iter().zip(all) {
-        println!(
-            "| {} | {:+.3} | {:.3} | {:.3} | {} | {} |",
-            r.name(),
-            s.radial_bias_px,
-            s.mean_vector_px,
-            s.rms_px,
-            s.corners,
-            s.missed
-        );
-    }
+    let print = |title: &str, all: Vec<CornerStats>| {
+        println!("{title}\n| refinement | radial bias px | mean error vector px | RMS px | corners | missed |");
+        println!("|---|---|---|---|---|---|");
+        for (r, s) in CornerRefinement::ALL.iter().zip(all) {
+            println!(
+                "| {} | {:+.3} | {:.3} | {:.3} | {} | {} |",
+                r.name(),
+                s.radial_bias_px,
+                s.mean_vector_px,
+                s.rms_px,
+                s.corners,
+                s.missed
+            );
+        }
+    };
+    print(
+        "synth renderer, 6 poses x 10 seeds",
+        measure_synth(&CornerRefinement::ALL, &cam, &bias_poses(), 0.1, 10),
+    );
+    print(
+        "independent jittered-supersampling renderer, 6 poses x 4 seeds",
+        measure_local(&CornerRefinement::ALL, &cam, &bias_poses(), 4, 8),
+    );
+    // Smaller markers: 5 cm at the same distances (sides about 25–50 px).
+    print(
+        "synth renderer, 5 cm marker (sides 25-50 px), 6 poses x 10 seeds",
+        measure_synth(&CornerRefinement::ALL, &cam, &bias_poses(), 0.05, 10),
+    );
 }
 
 fn decode_png(bytes: &[u8]) -> (png::OutputInfo, Vec<u8>, Option<png::PixelDimensions>) {
@@ -617,4 +603,244 @@ fn overlay_draws_outline_and_axes() {
         .count();
     assert!(red > 10, "{red}");
     assert!(rgb.to_png().unwrap().starts_with(b"\x89PNG"));
+}
+
+// ---- Tests on scenes of the synth renderer (exact area coverage) -----------
+
+use crate::geometry::{opencv_to_unity, Pose};
+use crate::synth::{Occluder, Scene, SceneMarker};
+
+/// A scene with one marker at the OpenCV-convention pose, camera at the origin.
+fn synth_scene(
+    cam: &CameraIntrinsics,
+    dict: Dictionary,
+    id: i32,
+    pose_cv: &(Matrix3<f64>, Vector3<f64>),
+    size_m: f64,
+    seed: u64,
+) -> Scene {
+    let mut scene = Scene::new(*cam);
+    let camera_from_marker: Pose = opencv_to_unity(&pose_cv.0, &pose_cv.1);
+    let mut marker = SceneMarker::new(
+        marker_pattern(dict, id).unwrap(),
+        size_m,
+        camera_from_marker,
+    );
+    marker.quiet_zone_cells = 1.5;
+    scene.markers.push(marker);
+    scene.blur_sigma_px = 0.8;
+    scene.noise_sigma = 2.0;
+    scene.seed = seed;
+    scene
+}
+
+/// Bias and RMS of each refinement on synth scenes (same images for all).
+fn measure_synth(
+    refinements: &[CornerRefinement],
+    cam: &CameraIntrinsics,
+    poses: &[(Matrix3<f64>, Vector3<f64>)],
+    size_m: f64,
+    seeds: u64,
+) -> Vec<CornerStats> {
+    let (dict, id) = (Dictionary::AprilTag36h11, 11);
+    let mut detectors: Vec<Detector> = refinements
+        .iter()
+        .map(|&r| {
+            let mut d = Detector::with_refinement(dict, r).unwrap();
+            d.set_intrinsics(Some(*cam));
+            d
+        })
+        .collect();
+    let mut acc = vec![(Vec::new(), Vec::new(), 0usize); refinements.len()];
+    for (i, pose) in poses.iter().enumerate() {
+        for seed in 0..seeds {
+            let scene = synth_scene(cam, dict, id, pose, size_m, 7919 * i as u64 + seed);
+            let truth = scene.marker_corners_px(0).unwrap();
+            let image = scene.render();
+            for (det, (errors, radial, missed)) in detectors.iter_mut().zip(acc.iter_mut()) {
+                let found = det.detect(&image).unwrap();
+                if !accumulate(&found, id, &truth, errors, radial) {
+                    *missed += 1;
+                }
+            }
+        }
+    }
+    acc.iter().map(|(e, r, m)| stats(e, r, *m)).collect()
+}
+
+#[test]
+fn edge_refinement_meets_the_bias_target_on_synth_scenes() {
+    // Blur σ 0.8 px, noise σ 2 grey levels; 6 poses × 3 seeds, 10 cm marker
+    // 0.6–1.1 m from a 640×480 camera (sides about 50–100 px).
+    let cam = CameraIntrinsics::ideal(640, 480, 600.0);
+    let all = CornerRefinement::ALL;
+    let stats = measure_synth(&all, &cam, &bias_poses(), 0.1, 3);
+    for (r, s) in all.iter().zip(&stats) {
+        println!("{:>16}: {s:?}", r.name());
+    }
+    let edge = stats[0];
+    assert_eq!(edge.missed, 0, "{edge:?}");
+    assert!(edge.radial_bias_px.abs() <= 0.02, "{edge:?}");
+    assert!(edge.mean_vector_px <= 0.02, "{edge:?}");
+    assert!(edge.rms_px <= 0.1, "{edge:?}");
+    // The stock refinements are measurably biased inwards: the reason ours exists.
+    let none = stats[1];
+    assert!(none.radial_bias_px < -0.2, "{none:?}");
+}
+
+#[test]
+fn edge_refinement_is_unbiased_with_lens_distortion_on_synth_scenes() {
+    let mut cam = CameraIntrinsics::ideal(640, 480, 600.0);
+    cam.distortion = [-0.25, 0.08, 0.001, -0.001, 0.0];
+    // Off-centre poses, where distortion bends the sides the most.
+    let poses: Vec<_> = bias_poses()
+        .into_iter()
+        .map(|(r, t)| (r, Vector3::new(t.x * 4.0 + 0.1, t.y - 0.12, t.z)))
+        .collect();
+    let s = measure_synth(&[CornerRefinement::Edge], &cam, &poses, 0.1, 2)[0];
+    println!("edge, distorted: {s:?}");
+    assert_eq!(s.missed, 0, "{s:?}");
+    assert!(s.radial_bias_px.abs() <= 0.02, "{s:?}");
+    assert!(s.rms_px <= 0.1, "{s:?}");
+    // Without the camera model the curved sides bias the corners.
+    let mut det = Detector::new(Dictionary::AprilTag36h11).unwrap();
+    det.set_intrinsics(Some(cam));
+    let mut plain = Detector::new(Dictionary::AprilTag36h11).unwrap();
+    let scene = synth_scene(&cam, Dictionary::AprilTag36h11, 11, &poses[2], 0.1, 5);
+    let truth = scene.marker_corners_px(0).unwrap();
+    let image = scene.render();
+    let with = max_corner_error(&det.detect(&image).unwrap()[0].corners_px, &truth);
+    let without = max_corner_error(&plain.detect(&image).unwrap()[0].corners_px, &truth);
+    assert!(
+        with < 0.1 && without > with,
+        "with model {with}, without {without}"
+    );
+}
+
+/// Whether the pattern equals itself turned by 90° or 180°.
+fn rotation_symmetric(p: &MarkerPattern) -> bool {
+    let n = p.cells;
+    let at = |r: usize, c: usize| p.bits[r * n + c];
+    let rot90 = (0..n).all(|r| (0..n).all(|c| at(r, c) == at(n - 1 - c, r)));
+    let rot180 = (0..n).all(|r| (0..n).all(|c| at(r, c) == at(n - 1 - r, n - 1 - c)));
+    rot90 || rot180
+}
+
+#[test]
+fn every_dictionary_family_is_detected_in_synth_scenes() {
+    let cam = CameraIntrinsics::ideal(320, 240, 400.0);
+    for (i, dict) in Dictionary::ALL.into_iter().enumerate() {
+        for id in [0, (dict.count() / 2) as i32, (dict.count() - 1) as i32] {
+            if rotation_symmetric(&marker_pattern(dict, id).unwrap()) {
+                // Only in ARUCO_ORIGINAL (minimum distance 0): such a marker
+                // reads the same turned, so its corner order is undefined.
+                assert_eq!(dict, Dictionary::ArucoOriginal);
+                continue;
+            }
+            let pose = marker_pose_cv(0.3 + i as f64, 0.2, -0.25, Vector3::new(0.01, -0.005, 0.5));
+            let scene = synth_scene(&cam, dict, id, &pose, 0.1, i as u64);
+            let found = Detector::new(dict)
+                .unwrap()
+                .detect(&scene.render())
+                .unwrap();
+            assert_eq!(
+                found.iter().map(|d| d.id).collect::<Vec<_>>(),
+                [id],
+                "{dict}"
+            );
+            let err = max_corner_error(&found[0].corners_px, &scene.marker_corners_px(0).unwrap());
+            assert!(err < 0.2, "{dict} id {id}: corner error {err} px");
+        }
+    }
+}
+
+#[test]
+fn rotated_markers_keep_the_printed_corner_order_in_synth_scenes() {
+    let cam = CameraIntrinsics::ideal(320, 240, 400.0);
+    let dict = Dictionary::Aruco5x5_100;
+    for quarter in 0..4 {
+        // Exact quarter turns: axis-aligned sides, the hardest case for
+        // sampling-phase errors.
+        let roll = quarter as f64 * std::f64::consts::FRAC_PI_2;
+        let pose = marker_pose_cv(roll, 0.0, 0.0, Vector3::new(0.003, 0.002, 0.45));
+        let scene = synth_scene(&cam, dict, 42, &pose, 0.1, 50 + quarter);
+        let truth = scene.marker_corners_px(0).unwrap();
+        let found = Detector::new(dict)
+            .unwrap()
+            .detect(&scene.render())
+            .unwrap();
+        assert_eq!(found.len(), 1);
+        assert_eq!(found[0].id, 42);
+        let err = max_corner_error(&found[0].corners_px, &truth);
+        assert!(err < 0.1, "rotation {quarter}: corner error {err} px");
+        // Corner 0 is the printed top-left: after a half turn it is at the bottom right.
+        let centre = truth.iter().fold(V2::zeros(), |s, c| s + c) / 4.0;
+        let tl = found[0].corners_px[0] - centre;
+        let expected = [(-1.0, -1.0), (-1.0, 1.0), (1.0, 1.0), (1.0, -1.0)][quarter as usize];
+        assert!(
+            tl.x.signum() == expected.0 && tl.y.signum() == expected.1,
+            "rotation {quarter}: {tl:?}"
+        );
+    }
+}
+
+#[test]
+fn partly_occluded_side_is_still_refined() {
+    let cam = CameraIntrinsics::ideal(640, 480, 600.0);
+    let pose = marker_pose_cv(0.35, 0.2, -0.1, Vector3::new(0.0, 0.0, 0.6));
+    let mut scene = synth_scene(&cam, Dictionary::AprilTag36h11, 3, &pose, 0.1, 8);
+    let truth = scene.marker_corners_px(0).unwrap();
+    // A mid-grey finger over 20 % of side 1 (top-right → bottom-right).
+    let (a, b) = (truth[1], truth[2]);
+    let along = (b - a).normalize();
+    let out = V2::new(along.y, -along.x);
+    let p0 = a + (b - a) * 0.4;
+    let p1 = a + (b - a) * 0.6;
+    scene.occluders.push(Occluder {
+        polygon: vec![
+            p0 - out * 8.0,
+            p1 - out * 8.0,
+            p1 + out * 8.0,
+            p0 + out * 8.0,
+        ],
+        level: 0.55,
+    });
+    let image = scene.render();
+    // Start from OpenCV-like inward-biased corners.
+    let centre = truth.iter().fold(V2::zeros(), |s, c| s + c) / 4.0;
+    let start = truth.map(|c| c + (centre - c).normalize() * 0.6);
+    let refined =
+        refine_corners_edge(&image, &start, Dictionary::AprilTag36h11.cells(), None).unwrap();
+    let err = max_corner_error(&refined, &truth);
+    assert!(err < 0.1, "corner error {err} px");
+}
+
+#[test]
+fn refinement_rejects_unusable_input() {
+    let cam = CameraIntrinsics::ideal(320, 240, 400.0);
+    let blank = GrayImage::from_pixels(320, 240, vec![128; 320 * 240]).unwrap();
+    let quad = [
+        V2::new(100.0, 100.0),
+        V2::new(160.0, 100.0),
+        V2::new(160.0, 160.0),
+        V2::new(100.0, 160.0),
+    ];
+    assert!(matches!(
+        refine_corners_edge(&blank, &quad, 8, Some(&cam)),
+        Err(VisionError::Degenerate(_))
+    ));
+    assert!(matches!(
+        refine_corners_edge(&blank, &quad, 2, None),
+        Err(VisionError::InvalidInput(_))
+    ));
+    let mut nan = quad;
+    nan[0].y = f64::NAN;
+    assert!(matches!(
+        refine_corners_edge(&blank, &nan, 8, None),
+        Err(VisionError::InvalidInput(_))
+    ));
+    assert!(matches!(
+        refine_corners_edge(&GrayImage::new(0, 5), &quad, 8, None),
+        Err(VisionError::InvalidInput(_))
+    ));
 }
