@@ -10,8 +10,9 @@
 //! moving makes the window symmetric about the edge, and a symmetric blur
 //! (any point-spread function with `psf(−x) = psf(x)`, pixel integration
 //! included) then gives zero bias, even with truncated blur tails. The window
-//! half-width stays below half a cell so the inner edge of the one-cell black
-//! border (inner bits may be white) never enters the window.
+//! half-width is 0.3 cell (measured best; see docs/vision-accuracy.md) so the
+//! blurred inner edge of the one-cell black border (inner bits may be white)
+//! stays out of the window.
 //!
 //! Sides are straight only without lens distortion, so points are fitted in
 //! undistorted pixel coordinates and the corners mapped back with the model.
@@ -277,8 +278,9 @@ fn fit_side(
     if normal.dot(&(a - centre)) < 0.0 {
         normal = -normal;
     }
-    // Below half a cell: the border's inner edge stays out of the window.
-    let half_width = (0.45 * cell_px).clamp(0.6, 3.0);
+    // 0.3 cell keeps the border's blurred inner edge out of the window; a
+    // narrower window only adds noise (truncation itself is unbiased).
+    let half_width = (0.3 * cell_px).clamp(0.8, 3.0);
     let max_shift = half_width.min(0.35 * cell_px + 1.0).max(1.0);
     // Skip the ends, where the adjacent side's edge blurs into the profile.
     let mut margin = (0.1 * length).max(half_width + 2.5);

@@ -501,7 +501,7 @@ fn corner_bias_table() {
     };
     print(
         "synth renderer, 6 poses x 10 seeds",
-        measure_synth(&CornerRefinement::ALL, &cam, &bias_poses(), 0.1, 10),
+        measure_synth(&CornerRefinement::ALL, &cam, &bias_poses(), 0.1, 10, 0.8),
     );
     print(
         "independent jittered-supersampling renderer, 6 poses x 4 seeds",
@@ -510,7 +510,15 @@ fn corner_bias_table() {
     // Smaller markers: 5 cm at the same distances (sides about 25–50 px).
     print(
         "synth renderer, 5 cm marker (sides 25-50 px), 6 poses x 10 seeds",
-        measure_synth(&CornerRefinement::ALL, &cam, &bias_poses(), 0.05, 10),
+        measure_synth(&CornerRefinement::ALL, &cam, &bias_poses(), 0.05, 10, 0.8),
+    );
+    print(
+        "synth renderer, blur sigma 1.5 px, 10 cm marker, 6 poses x 10 seeds",
+        measure_synth(&CornerRefinement::ALL, &cam, &bias_poses(), 0.1, 10, 1.5),
+    );
+    print(
+        "synth renderer, blur sigma 1.5 px, 5 cm marker, 6 poses x 10 seeds",
+        measure_synth(&CornerRefinement::ALL, &cam, &bias_poses(), 0.05, 10, 1.5),
     );
 }
 
@@ -641,6 +649,7 @@ fn measure_synth(
     poses: &[(Matrix3<f64>, Vector3<f64>)],
     size_m: f64,
     seeds: u64,
+    blur_sigma_px: f64,
 ) -> Vec<CornerStats> {
     let (dict, id) = (Dictionary::AprilTag36h11, 11);
     let mut detectors: Vec<Detector> = refinements
@@ -654,7 +663,8 @@ fn measure_synth(
     let mut acc = vec![(Vec::new(), Vec::new(), 0usize); refinements.len()];
     for (i, pose) in poses.iter().enumerate() {
         for seed in 0..seeds {
-            let scene = synth_scene(cam, dict, id, pose, size_m, 7919 * i as u64 + seed);
+            let mut scene = synth_scene(cam, dict, id, pose, size_m, 7919 * i as u64 + seed);
+            scene.blur_sigma_px = blur_sigma_px;
             let truth = scene.marker_corners_px(0).unwrap();
             let image = scene.render();
             for (det, (errors, radial, missed)) in detectors.iter_mut().zip(acc.iter_mut()) {
@@ -674,7 +684,7 @@ fn edge_refinement_meets_the_bias_target_on_synth_scenes() {
     // 0.6–1.1 m from a 640×480 camera (sides about 50–100 px).
     let cam = CameraIntrinsics::ideal(640, 480, 600.0);
     let all = CornerRefinement::ALL;
-    let stats = measure_synth(&all, &cam, &bias_poses(), 0.1, 3);
+    let stats = measure_synth(&all, &cam, &bias_poses(), 0.1, 3, 0.8);
     for (r, s) in all.iter().zip(&stats) {
         println!("{:>16}: {s:?}", r.name());
     }
@@ -697,7 +707,7 @@ fn edge_refinement_is_unbiased_with_lens_distortion_on_synth_scenes() {
         .into_iter()
         .map(|(r, t)| (r, Vector3::new(t.x * 4.0 + 0.1, t.y - 0.12, t.z)))
         .collect();
-    let s = measure_synth(&[CornerRefinement::Edge], &cam, &poses, 0.1, 2)[0];
+    let s = measure_synth(&[CornerRefinement::Edge], &cam, &poses, 0.1, 2, 0.8)[0];
     println!("edge, distorted: {s:?}");
     assert_eq!(s.missed, 0, "{s:?}");
     assert!(s.radial_bias_px.abs() <= 0.02, "{s:?}");
