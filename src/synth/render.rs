@@ -61,7 +61,7 @@ impl RayGrid {
         if !cam.has_distortion() || n > MAX_CACHED_CORNERS {
             return None;
         }
-        if slot.as_ref().map_or(true, |g| g.camera != *cam) {
+        if slot.as_ref().is_none_or(|g| g.camera != *cam) {
             *slot = Some(RayGrid {
                 camera: *cam,
                 stride,
@@ -489,7 +489,7 @@ impl Scene {
                     let hit = p.hit(&ray);
                     if hit.depth.is_finite()
                         && p.in_region(hit.s, hit.t)
-                        && best.map_or(true, |(d, _)| hit.depth < d)
+                        && best.is_none_or(|(d, _)| hit.depth < d)
                     {
                         best = Some((hit.depth, p.colour_at(hit.s, hit.t)));
                     }
@@ -640,7 +640,7 @@ impl<'a> Prep<'a> {
         let tiny = !full
             && ((xmax - xmin) < 4.0 || (ymax - ymin) < 4.0 || {
                 let c = scene.marker_corners_px_of(&camera_from_marker, m);
-                c.map_or(true, |c| {
+                c.is_none_or(|c| {
                     (0..4)
                         .map(|i| (c[(i + 1) % 4] - c[i]).norm())
                         .fold(f64::MAX, f64::min)
@@ -869,7 +869,7 @@ fn front_uniform(preps: &[Prep], touched: &[usize], u: usize, v: usize) -> Optio
             let h = preps[k].corner_hits(u, v)[corner];
             if h.depth.is_finite()
                 && preps[k].in_region(h.s, h.t)
-                && best.map_or(true, |(_, d)| h.depth < d)
+                && best.is_none_or(|(_, d)| h.depth < d)
             {
                 best = Some((k, h.depth));
             }
