@@ -84,7 +84,8 @@ fn cli_replay_json_and_bad_input() {
     assert!(v["quality"]["position_residual_rms_mm"].as_f64().unwrap() >= 0.0);
 
     let bad = temp_dir("bad");
-    let cases: Vec<(&str, Box<dyn Fn(&Path)>, &str)> = vec![
+    type Corruption = Box<dyn Fn(&Path)>;
+    let cases: Vec<(&str, Corruption, &str)> = vec![
         (
             "missing frames.csv",
             Box::new(|d: &Path| fs::remove_file(d.join("frames.csv")).unwrap()),
