@@ -417,6 +417,9 @@ fn replay_command(
 fn replay_json(report: &ReplayReport) -> String {
     let q = report.result.map(|r| r.quality);
     let value = serde_json::json!({
+        "state": report.status.state,
+        "failure_reason": report.status.failure_reason,
+        "rejected": report.status.rejected,
         "method": report.method,
         "world_from_rig": report.result.map(|r| r.world_from_rig),
         "samples_used": q.map_or(0, |q| q.samples_used),
@@ -430,10 +433,19 @@ fn replay_json(report: &ReplayReport) -> String {
 
 fn print_replay(folder: &std::path::Path, report: &ReplayReport) {
     let f = &report.frames;
+    let r = &report.status.rejected;
     println!("session {}", folder.display());
     println!(
-        "  frames {}: usable {} (ambiguous, resolved: {}), table marker not seen {}, head marker not seen {}, duplicate id {}",
-        f.frames, f.usable, f.ambiguous_pose, f.table_marker_not_seen, f.head_marker_not_seen, f.duplicate_id
+        "  frames        {} read, {} with both markers ({} ambiguous, resolved), {} samples",
+        f.frames, f.usable, f.ambiguous_pose, report.status.samples_collected
+    );
+    println!(
+        "  rejected      {} table marker not seen, {} head marker not seen, {} duplicate id, {} no VR pose,",
+        r.table_marker_not_seen, r.head_marker_not_seen, r.duplicate_id, report.status.samples_without_vr_pose
+    );
+    println!(
+        "                {} reprojection error, {} marker too small, {} ambiguous, {} head moving",
+        r.reprojection_error, r.marker_too_small, r.ambiguous, r.head_moving
     );
     match &report.result {
         Some(r) => {
@@ -456,6 +468,16 @@ fn print_replay(folder: &std::path::Path, report: &ReplayReport) {
                 "  tilt          discarded {:.3}°, floor tilt {:.1e}°",
                 q.discarded_tilt_deg, q.floor_tilt_deg
             );
+            let w = &q.warnings;
+            if w.large_tilt_discarded {
+                println!("  WARNING       the restriction discarded {:.2}° of pitch/roll: is the table marker level with its virtual twin, and the head-marker offset right?", q.discarded_tilt_deg);
+            }
+            if w.precision_not_reached {
+                println!("  WARNING       stopped at the sample limit before reaching the target precision");
+            }
+            if w.many_outliers {
+                println!("  WARNING       more than a quarter of the samples were outliers");
+            }
         }
         None => println!(
             "  no result: {}",

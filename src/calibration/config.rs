@@ -62,8 +62,72 @@ pub struct CalibrationConfig {
     /// Local pose of the head-marker Quad under the centre-eye camera.
     pub center_eye_from_head_marker: Pose,
     pub method: Method,
-    /// Samples averaged per calibration.
+    /// The most samples one calibration collects; it stops earlier once converged.
     pub sample_count: usize,
+    /// Which samples are used at all.
+    #[serde(default)]
+    pub gates: Gates,
+    /// When a calibration is good enough to stop.
+    #[serde(default)]
+    pub convergence: Convergence,
+    /// Camera latency (µs): a frame stamped `t` was captured at `t − camera_latency_us`,
+    /// and is paired with the VR pose of that moment. Use 0 when frames are stamped with
+    /// their capture time (the plugin's own RealSense source); a D435i's colour stream
+    /// stamped on arrival is 60–140 ms late.
+    #[serde(default)]
+    pub camera_latency_us: i64,
+}
+
+/// Sample gating (DESIGN §6): each rejected frame is counted by reason.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Gates {
+    /// Largest RMS reprojection error of a marker pose (px).
+    pub max_reprojection_error_px: f64,
+    /// Smallest marker side in the image (px): below it the pose is too noisy.
+    pub min_marker_width_px: f64,
+    /// Reject poses whose two planar solutions are about equally good, instead of
+    /// resolving them against the other samples.
+    pub reject_ambiguous: bool,
+    /// Fastest head motion at which a sample is used (m/s): latency errors grow with speed.
+    pub max_head_speed_m_s: f64,
+    /// Fastest head rotation at which a sample is used (deg/s).
+    pub max_head_angular_speed_deg_s: f64,
+}
+
+impl Default for Gates {
+    fn default() -> Self {
+        Gates {
+            max_reprojection_error_px: 1.0,
+            min_marker_width_px: 16.0,
+            reject_ambiguous: false,
+            max_head_speed_m_s: 0.6,
+            max_head_angular_speed_deg_s: 45.0,
+        }
+    }
+}
+
+/// Stop when the standard errors are below the targets (after at least
+/// `min_samples`), or at `sample_count`; fail after `timeout_us`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Convergence {
+    pub target_position_std_error_mm: f64,
+    pub target_yaw_std_error_deg: f64,
+    pub min_samples: usize,
+    /// From the first frame or VR pose after `begin` (µs on the feeding clock).
+    pub timeout_us: i64,
+}
+
+impl Default for Convergence {
+    fn default() -> Self {
+        Convergence {
+            target_position_std_error_mm: 0.5,
+            target_yaw_std_error_deg: 0.05,
+            min_samples: 10,
+            timeout_us: 10_000_000,
+        }
+    }
 }
 
 impl Default for CalibrationConfig {
@@ -85,6 +149,9 @@ impl Default for CalibrationConfig {
             ),
             method: Method::WorldYaw,
             sample_count: 30,
+            gates: Gates::default(),
+            convergence: Convergence::default(),
+            camera_latency_us: 0,
         }
     }
 }
@@ -130,6 +197,48 @@ impl CalibrationConfig {
             return bad(format!(
                 "sample_count = {} must be between 1 and {MAX_SAMPLE_COUNT}",
                 self.sample_count
+            ));
+        }
+        let g = &self.gates;
+        for (name, v) in [
+            (
+                "gates.max_reprojection_error_px",
+                g.max_reprojection_error_px,
+            ),
+            ("gates.min_marker_width_px", g.min_marker_width_px),
+            ("gates.max_head_speed_m_s", g.max_head_speed_m_s),
+            (
+                "gates.max_head_angular_speed_deg_s",
+                g.max_head_angular_speed_deg_s,
+            ),
+            (
+                "convergence.target_position_std_error_mm",
+                self.convergence.target_position_std_error_mm,
+            ),
+            (
+                "convergence.target_yaw_std_error_deg",
+                self.convergence.target_yaw_std_error_deg,
+            ),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(format!("{name} = {v} must be a non-negative number"));
+            }
+        }
+        if self.convergence.min_samples == 0 {
+            return bad(
+                "convergence.min_samples must be at least 1 (it is capped at sample_count)".into(),
+            );
+        }
+        if self.convergence.timeout_us <= 0 {
+            return bad(format!(
+                "convergence.timeout_us = {} must be positive",
+                self.convergence.timeout_us
+            ));
+        }
+        if !(0..=2_000_000).contains(&self.camera_latency_us) {
+            return bad(format!(
+                "camera_latency_us = {} must be between 0 and 2 s",
+                self.camera_latency_us
             ));
         }
         Ok(())

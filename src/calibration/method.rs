@@ -16,6 +16,27 @@ const POSITION_FLOOR_M: f64 = 1e-6;
 /// The head trajectory informs the yaw only once it spreads this far horizontally (RMS, m).
 const MIN_HEAD_SPREAD_M: f64 = 0.02;
 
+/// Discarded pitch/roll above this (deg) is a warning: the physical table marker
+/// is probably not level with its virtual twin, or the head-marker offset is wrong.
+pub const TILT_WARNING_DEG: f64 = 1.0;
+
+/// Things a lab engineer should look at before trusting the result.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Default)]
+pub struct QualityWarnings {
+    /// The restriction discarded more than [`TILT_WARNING_DEG`] of pitch/roll.
+    pub large_tilt_discarded: bool,
+    /// Stopped at the sample limit before the standard errors reached the targets.
+    pub precision_not_reached: bool,
+    /// More than a quarter of the samples were rejected as outliers.
+    pub many_outliers: bool,
+}
+
+impl QualityWarnings {
+    pub fn any(&self) -> bool {
+        self.large_tilt_discarded || self.precision_not_reached || self.many_outliers
+    }
+}
+
 /// How good a calibration is, in units a lab engineer reads.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
 pub struct Quality {
@@ -40,6 +61,7 @@ pub struct Quality {
     pub yaw_from_positions_deg: Option<f64>,
     /// RMS horizontal spread of the head-marker positions (m).
     pub head_motion_m: f64,
+    pub warnings: QualityWarnings,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -345,6 +367,11 @@ fn world_yaw(
             yaw_from_rotation_deg: yaw_rot.to_degrees(),
             yaw_from_positions_deg: yaw_from_positions.map(f64::to_degrees),
             head_motion_m: head_motion,
+            warnings: QualityWarnings {
+                large_tilt_discarded: restrict && discarded_tilt_deg > TILT_WARNING_DEG,
+                precision_not_reached: false,
+                many_outliers: 4 * (n - used) > n,
+            },
         },
         method: if restrict {
             Method::WorldYaw
@@ -422,6 +449,10 @@ fn paper(
             yaw_from_rotation_deg: yaw_of(&d_mean_rotation)?.to_degrees(),
             yaw_from_positions_deg: None,
             head_motion_m: 0.0,
+            warnings: QualityWarnings {
+                large_tilt_discarded: tilt_of(&d_mean_rotation)?.to_degrees() > TILT_WARNING_DEG,
+                ..QualityWarnings::default()
+            },
         },
         method: Method::Paper,
     })

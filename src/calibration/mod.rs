@@ -5,14 +5,18 @@
 //! Pure Rust: no raw pointers, no OpenCV.
 
 mod config;
+mod gating;
 mod method;
 mod sample;
 mod session;
 
-pub use config::{CalibrationConfig, MarkerSpec, Method, MAX_SAMPLE_COUNT};
-pub use method::{calibrate, resolve_ambiguities, CalibrationResult, Quality};
+pub use config::{CalibrationConfig, Convergence, Gates, MarkerSpec, Method, MAX_SAMPLE_COUNT};
+pub use gating::{Rejection, RejectionCounts};
+pub use method::{
+    calibrate, resolve_ambiguities, CalibrationResult, Quality, QualityWarnings, TILT_WARNING_DEG,
+};
 pub use sample::{ObservedPose, Sample};
-pub use session::{CalibrationSession, SessionState, SessionStatus, VrPose};
+pub use session::{CalibrationSession, FailureReason, SessionState, SessionStatus, VrPose};
 
 use crate::geometry::GeometryError;
 use std::fmt;

@@ -24,13 +24,23 @@ pub struct Sample {
 pub struct ObservedPose {
     pub best: Pose,
     pub alternative: Option<Pose>,
+    /// RMS reprojection error of `best` (px); 0 when unknown.
+    pub reprojection_error_px: f64,
+    /// Shortest side of the marker in the image (px); infinite when unknown.
+    pub width_px: f64,
+    /// The two planar solutions explain the corners about equally well.
+    pub ambiguous: bool,
 }
 
 impl From<Pose> for ObservedPose {
+    /// A pose from outside the plugin's detector: nothing known to gate on.
     fn from(best: Pose) -> Self {
         ObservedPose {
             best,
             alternative: None,
+            reprojection_error_px: 0.0,
+            width_px: f64::INFINITY,
+            ambiguous: false,
         }
     }
 }

@@ -1,6 +1,12 @@
-//! A calibration session: buffers VR poses, pairs each observation with the VR
-//! pose interpolated at its timestamp, and calibrates once enough samples are in.
+//! A calibration session (DESIGN §5, issue 4): buffers VR poses, pairs each
+//! observation with the VR pose interpolated at its capture time, gates the
+//! samples, and stops once the estimate has converged.
+//!
+//! States: `Idle → Collecting → Converged | Failed | Cancelled`. The last
+//! converged result stays available while a new calibration runs and is replaced
+//! only by a newer converged one.
 
+use super::gating::{Rejection, RejectionCounts};
 use super::{
     calibrate, CalibrationConfig, CalibrationError, CalibrationResult, ObservedPose, Sample,
 };
@@ -14,6 +20,10 @@ const VR_BUFFER_LEN: usize = 1200;
 const PENDING_LEN: usize = 64;
 /// Two VR poses further apart than this are not interpolated between (µs).
 const MAX_VR_GAP_US: i64 = 100_000;
+/// At the sample limit, a result whose standard errors are within this factor of
+/// the targets is still accepted (with `precision_not_reached`); beyond it the
+/// calibration fails as "spread too large".
+const ACCEPT_FACTOR: f64 = 4.0;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
@@ -25,16 +35,39 @@ pub enum SessionState {
     Cancelled,
 }
 
+/// Why a calibration failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FailureReason {
+    /// Most frames did not show both markers.
+    MarkersNotSeen,
+    /// Most frames with both markers were taken while the head moved too fast.
+    HeadMoving,
+    /// The samples disagree too much for the targets (bad marker size or offset, a moving table).
+    SpreadTooLarge,
+    /// Not enough samples before the timeout, for no single dominant reason.
+    Timeout,
+    /// The samples do not determine a correction (degenerate geometry).
+    Degenerate,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SessionStatus {
     pub state: SessionState,
-    /// 0–1 while collecting; 1 once converged.
+    /// 0–1 while collecting: the larger of the sample fraction and the precision reached.
     pub progress: f64,
     pub observations_received: u64,
     pub samples_collected: usize,
     /// Observations outside the buffered VR poses' time span (or in a gap of them).
     pub samples_without_vr_pose: u64,
+    /// Frames rejected, by reason (the VR-span case is `samples_without_vr_pose`).
+    pub rejected: RejectionCounts,
+    pub failure_reason: Option<FailureReason>,
+    /// A sentence for people, naming the reason.
     pub failure: Option<String>,
+    /// Latest standard errors while collecting (mm, deg), once computable.
+    pub position_std_error_mm: Option<f64>,
+    pub yaw_std_error_deg: Option<f64>,
 }
 
 /// The VR tracking at one instant.
@@ -84,7 +117,12 @@ pub struct CalibrationSession {
     samples: Vec<Sample>,
     observations_received: u64,
     samples_without_vr_pose: u64,
+    rejected: RejectionCounts,
+    /// First timestamp seen after `begin`: the timeout runs from it.
+    started_us: Option<i64>,
+    latest: Option<CalibrationResult>,
     result: Option<CalibrationResult>,
+    failure_reason: Option<FailureReason>,
     failure: Option<String>,
 }
 
@@ -98,7 +136,11 @@ impl CalibrationSession {
             samples: Vec::new(),
             observations_received: 0,
             samples_without_vr_pose: 0,
+            rejected: RejectionCounts::default(),
+            started_us: None,
+            latest: None,
             result: None,
+            failure_reason: None,
             failure: None,
         }
     }
@@ -144,7 +186,9 @@ impl CalibrationSession {
             world_from_rig,
             rig_from_center_eye,
         });
-        self.process_pending()
+        let done = self.process_pending()?;
+        self.check_timeout(timestamp_us);
+        Ok(done)
     }
 
     /// One camera frame with both markers: poses in Unity convention.
@@ -162,7 +206,8 @@ impl CalibrationSession {
         )
     }
 
-    /// Like [`Self::feed_observation`], with each marker's alternative planar solution.
+    /// Like [`Self::feed_observation`], with what the detector knows of each pose
+    /// (alternative solution, reprojection error, size in the image).
     pub fn feed_marker_poses(
         &mut self,
         timestamp_us: i64,
@@ -180,6 +225,24 @@ impl CalibrationSession {
         if self.state != SessionState::Collecting {
             return Ok(None);
         }
+        self.started_us.get_or_insert(timestamp_us);
+        let g = &self.config.gates;
+        let gate = if table.reprojection_error_px > g.max_reprojection_error_px
+            || head.reprojection_error_px > g.max_reprojection_error_px
+        {
+            Some(Rejection::ReprojectionError)
+        } else if table.width_px < g.min_marker_width_px || head.width_px < g.min_marker_width_px {
+            Some(Rejection::MarkerTooSmall)
+        } else if g.reject_ambiguous && (table.ambiguous || head.ambiguous) {
+            Some(Rejection::Ambiguous)
+        } else {
+            None
+        };
+        if let Some(reason) = gate {
+            self.rejected.count(reason);
+            self.check_timeout(timestamp_us);
+            return Ok(None);
+        }
         if self.pending.len() == PENDING_LEN {
             // The VR poses stopped arriving: the oldest observation can never be paired.
             self.pending.pop_front();
@@ -190,29 +253,75 @@ impl CalibrationSession {
             table,
             head,
         });
-        self.process_pending()
+        let done = self.process_pending()?;
+        self.check_timeout(timestamp_us);
+        Ok(done)
+    }
+
+    /// A frame that gave no observation (a marker not seen, …): counted, and the
+    /// timeout advances with its timestamp.
+    pub fn reject_frame(&mut self, timestamp_us: i64, reason: Rejection) {
+        if self.state != SessionState::Collecting {
+            return;
+        }
+        self.started_us.get_or_insert(timestamp_us);
+        self.rejected.count(reason);
+        self.check_timeout(timestamp_us);
     }
 
     /// The VR pose at `timestamp_us`, interpolated; `None` outside the buffered span or in a gap.
     pub fn vr_pose_at(&self, timestamp_us: i64) -> Option<VrPose> {
+        let (a, b) = self.bracket(timestamp_us)?;
+        if a.timestamp_us == timestamp_us {
+            return Some(*a);
+        }
+        Some(VrPose::interpolate(a, b, timestamp_us))
+    }
+
+    /// The buffered poses on either side of `t` (equal when one is exactly at `t`).
+    fn bracket(&self, t: i64) -> Option<(&VrPose, &VrPose)> {
         let first = self.vr_poses.front()?;
         let last = self.vr_poses.back()?;
-        if timestamp_us < first.timestamp_us || timestamp_us > last.timestamp_us {
+        if t < first.timestamp_us || t > last.timestamp_us {
             return None;
         }
-        // First pose with a timestamp >= t.
-        let i = self
-            .vr_poses
-            .partition_point(|p| p.timestamp_us < timestamp_us);
+        let i = self.vr_poses.partition_point(|p| p.timestamp_us < t);
         let b = &self.vr_poses[i];
-        if b.timestamp_us == timestamp_us {
-            return Some(*b);
+        if b.timestamp_us == t {
+            return Some((b, b));
         }
         let a = &self.vr_poses[i - 1];
         if b.timestamp_us - a.timestamp_us > MAX_VR_GAP_US {
             return None;
         }
-        Some(VrPose::interpolate(a, b, timestamp_us))
+        Some((a, b))
+    }
+
+    /// Head linear (m/s) and angular (deg/s) speed at `t`, from the VR poses on
+    /// either side of it (the larger of the two neighbouring intervals; intervals
+    /// across a gap in the tracking are not used). `None` when nothing is known.
+    pub fn head_speed_at(&self, t: i64) -> Option<(f64, f64)> {
+        let i = self.vr_poses.partition_point(|p| p.timestamp_us < t);
+        let speed = |lo: usize| -> Option<(f64, f64)> {
+            let (a, b) = (self.vr_poses.get(lo)?, self.vr_poses.get(lo + 1)?);
+            let dt_us = b.timestamp_us - a.timestamp_us;
+            if dt_us <= 0 || dt_us > MAX_VR_GAP_US {
+                return None;
+            }
+            let dt = dt_us as f64 * 1e-6;
+            // The head in the rig frame: what the user does, not the rig being moved.
+            let (da, db) = (a.rig_from_center_eye, b.rig_from_center_eye);
+            Some((
+                (db.translation - da.translation).norm() / dt,
+                da.angle_to(&db).to_degrees() / dt,
+            ))
+        };
+        let before = i.checked_sub(1).and_then(speed);
+        let after = speed(i);
+        match (before, after) {
+            (Some(x), Some(y)) => Some((x.0.max(y.0), x.1.max(y.1))),
+            (x, y) => x.or(y),
+        }
     }
 
     fn process_pending(&mut self) -> Result<Option<CalibrationResult>, CalibrationError> {
@@ -220,63 +329,155 @@ impl CalibrationSession {
             Some(p) => p.timestamp_us,
             None => return Ok(None),
         };
+        let latency = self.config.camera_latency_us;
         let mut completed = None;
         while let Some(obs) = self.pending.front().copied() {
-            if obs.timestamp_us > latest {
+            let captured = obs.timestamp_us - latency;
+            if captured > latest {
                 break; // wait for a VR pose newer than the frame
             }
             self.pending.pop_front();
             if self.state != SessionState::Collecting {
                 continue;
             }
-            match self.vr_pose_at(obs.timestamp_us) {
-                Some(vr) => self.samples.push(Sample {
-                    timestamp_us: obs.timestamp_us,
-                    camera_from_table_marker: obs.table.best,
-                    camera_from_head_marker: obs.head.best,
-                    camera_from_table_marker_alt: obs.table.alternative,
-                    camera_from_head_marker_alt: obs.head.alternative,
-                    world_from_rig: vr.world_from_rig,
-                    rig_from_center_eye: vr.rig_from_center_eye,
-                }),
-                None => self.samples_without_vr_pose += 1,
+            let vr = match self.vr_pose_at(captured) {
+                Some(vr) => vr,
+                None => {
+                    self.samples_without_vr_pose += 1;
+                    continue;
+                }
+            };
+            let g = self.config.gates;
+            if let Some((v, w)) = self.head_speed_at(captured) {
+                if v > g.max_head_speed_m_s || w > g.max_head_angular_speed_deg_s {
+                    self.rejected.count(Rejection::HeadMoving);
+                    continue;
+                }
             }
-            if self.samples.len() >= self.config.sample_count {
-                completed = self.finish();
+            self.samples.push(Sample {
+                timestamp_us: captured,
+                camera_from_table_marker: obs.table.best,
+                camera_from_head_marker: obs.head.best,
+                camera_from_table_marker_alt: obs.table.alternative,
+                camera_from_head_marker_alt: obs.head.alternative,
+                world_from_rig: vr.world_from_rig,
+                rig_from_center_eye: vr.rig_from_center_eye,
+            });
+            if let Some(r) = self.check_convergence() {
+                completed = Some(r);
             }
         }
         Ok(completed)
     }
 
-    fn finish(&mut self) -> Option<CalibrationResult> {
+    /// After each sample: converged once the standard errors meet the targets
+    /// (with at least `min_samples`), or decided at `sample_count`.
+    fn check_convergence(&mut self) -> Option<CalibrationResult> {
+        let n = self.samples.len();
+        let c = self.config.convergence;
+        let at_limit = n >= self.config.sample_count;
+        if n < c.min_samples.min(self.config.sample_count) {
+            return None;
+        }
         match calibrate(&self.config, &self.samples) {
-            Ok(result) => {
-                self.state = SessionState::Converged;
-                self.result = Some(result);
-                self.failure = None;
-                Some(result)
+            Ok(mut r) => {
+                let ratio = precision_ratio(&self.config, &r);
+                self.latest = Some(r);
+                if ratio <= 1.0 {
+                    Some(self.converge(r))
+                } else if at_limit && ratio <= ACCEPT_FACTOR {
+                    r.quality.warnings.precision_not_reached = true;
+                    Some(self.converge(r))
+                } else if at_limit {
+                    let q = &r.quality;
+                    self.fail(
+                        FailureReason::SpreadTooLarge,
+                        format!(
+                            "the samples disagree: position standard error {:.2} mm and yaw {:.3}° after {n} samples \
+                             (targets {:.2} mm, {:.3}°); residual {:.1} mm RMS — check the marker sizes, the \
+                             head-marker offset and that the table did not move",
+                            q.position_std_error_mm,
+                            q.yaw_std_error_deg,
+                            c.target_position_std_error_mm,
+                            c.target_yaw_std_error_deg,
+                            q.position_residual_rms_mm
+                        ),
+                    );
+                    None
+                } else {
+                    None
+                }
             }
             Err(e) => {
-                self.state = SessionState::Failed;
-                self.failure = Some(e.to_string());
+                if at_limit {
+                    self.fail(FailureReason::Degenerate, e.to_string());
+                }
                 None
             }
         }
     }
 
-    /// Starts collecting `sample_count` new samples. The last result stays
-    /// available until a new one converges.
-    pub fn begin(&mut self) -> Result<(), CalibrationError> {
-        if self.state == SessionState::Collecting {
-            return Err(CalibrationError::Busy);
-        }
-        self.config.validate()?;
-        self.samples.clear();
-        self.pending.clear();
-        self.samples_without_vr_pose = 0;
+    fn converge(&mut self, r: CalibrationResult) -> CalibrationResult {
+        self.state = SessionState::Converged;
+        self.result = Some(r);
         self.failure = None;
-        self.state = SessionState::Collecting;
-        Ok(())
+        self.failure_reason = None;
+        r
+    }
+
+    fn fail(&mut self, reason: FailureReason, message: String) {
+        self.state = SessionState::Failed;
+        self.failure_reason = Some(reason);
+        self.failure = Some(message);
+        self.pending.clear();
+    }
+
+    fn check_timeout(&mut self, now_us: i64) {
+        if self.state != SessionState::Collecting {
+            return;
+        }
+        let Some(start) = self.started_us else {
+            return;
+        };
+        if now_us - start <= self.config.convergence.timeout_us {
+            return;
+        }
+        let r = &self.rejected;
+        let seen =
+            self.samples.len() as u64 + r.head_moving + r.reprojection_error + r.marker_too_small;
+        let (reason, why) = if r.markers_not_seen() > seen {
+            (
+                FailureReason::MarkersNotSeen,
+                format!(
+                    "the camera did not see both markers ({} frames without the table marker, {} without the head marker)",
+                    r.table_marker_not_seen, r.head_marker_not_seen
+                ),
+            )
+        } else if r.head_moving > self.samples.len() as u64 {
+            (
+                FailureReason::HeadMoving,
+                format!(
+                    "the head moved too fast in {} frames: ask the user to stand still for a second",
+                    r.head_moving
+                ),
+            )
+        } else {
+            (
+                FailureReason::Timeout,
+                format!(
+                    "only {} usable samples (rejected: {} no VR pose, {} reprojection error, {} marker too small)",
+                    self.samples.len(),
+                    self.samples_without_vr_pose,
+                    r.reprojection_error,
+                    r.marker_too_small
+                ),
+            )
+        };
+        let secs = self.config.convergence.timeout_us as f64 * 1e-6;
+        self.fail(
+            reason,
+            format!("no converged calibration after {secs:.1} s: {why}"),
+        );
     }
 
     /// Ends collection now and calibrates with the samples collected so far
@@ -285,13 +486,43 @@ impl CalibrationSession {
         if self.state != SessionState::Collecting {
             return None;
         }
-        if self.samples.is_empty() {
-            self.state = SessionState::Failed;
-            self.failure =
-                Some(CalibrationError::NotEnoughSamples { needed: 1, got: 0 }.to_string());
-            return None;
+        match calibrate(&self.config, &self.samples) {
+            Ok(mut r) => {
+                if precision_ratio(&self.config, &r) > 1.0 {
+                    r.quality.warnings.precision_not_reached = true;
+                }
+                Some(self.converge(r))
+            }
+            Err(e) => {
+                let reason = if self.samples.is_empty() && self.rejected.markers_not_seen() > 0 {
+                    FailureReason::MarkersNotSeen
+                } else if self.samples.is_empty() && self.rejected.head_moving > 0 {
+                    FailureReason::HeadMoving
+                } else {
+                    FailureReason::Degenerate
+                };
+                self.fail(reason, e.to_string());
+                None
+            }
         }
-        self.finish()
+    }
+
+    /// Starts a new calibration. The last result stays available until a new one converges.
+    pub fn begin(&mut self) -> Result<(), CalibrationError> {
+        if self.state == SessionState::Collecting {
+            return Err(CalibrationError::Busy);
+        }
+        self.config.validate()?;
+        self.samples.clear();
+        self.pending.clear();
+        self.samples_without_vr_pose = 0;
+        self.rejected = RejectionCounts::default();
+        self.started_us = None;
+        self.latest = None;
+        self.failure = None;
+        self.failure_reason = None;
+        self.state = SessionState::Collecting;
+        Ok(())
     }
 
     pub fn cancel(&mut self) {
@@ -302,9 +533,13 @@ impl CalibrationSession {
     }
 
     pub fn status(&self) -> SessionStatus {
+        let by_count = self.samples.len() as f64 / self.config.sample_count.max(1) as f64;
+        let by_precision = self
+            .latest
+            .map_or(0.0, |r| 1.0 / precision_ratio(&self.config, &r).max(1.0));
         let progress = match self.state {
             SessionState::Converged => 1.0,
-            _ => (self.samples.len() as f64 / self.config.sample_count.max(1) as f64).min(1.0),
+            _ => by_count.max(by_precision).min(1.0),
         };
         SessionStatus {
             state: self.state,
@@ -312,7 +547,11 @@ impl CalibrationSession {
             observations_received: self.observations_received,
             samples_collected: self.samples.len(),
             samples_without_vr_pose: self.samples_without_vr_pose,
+            rejected: self.rejected,
+            failure_reason: self.failure_reason,
             failure: self.failure.clone(),
+            position_std_error_mm: self.latest.map(|r| r.quality.position_std_error_mm),
+            yaw_std_error_deg: self.latest.map(|r| r.quality.yaw_std_error_deg),
         }
     }
 
@@ -321,8 +560,27 @@ impl CalibrationSession {
         self.result.as_ref()
     }
 
+    /// Restores a result (from a saved file); the state becomes `Converged`.
+    pub fn restore_result(&mut self, result: CalibrationResult) -> Result<(), CalibrationError> {
+        if self.state == SessionState::Collecting {
+            return Err(CalibrationError::Busy);
+        }
+        self.result = Some(result);
+        self.state = SessionState::Converged;
+        Ok(())
+    }
+
     /// The samples of the current (or last) calibration.
     pub fn samples(&self) -> &[Sample] {
         &self.samples
     }
+}
+
+/// How far the standard errors are from the targets: ≤ 1 means both are met.
+fn precision_ratio(config: &CalibrationConfig, r: &CalibrationResult) -> f64 {
+    let c = &config.convergence;
+    let q = &r.quality;
+    let pos = q.position_std_error_mm / c.target_position_std_error_mm.max(1e-12);
+    let yaw = q.yaw_std_error_deg / c.target_yaw_std_error_deg.max(1e-12);
+    pos.max(yaw)
 }

@@ -8,18 +8,17 @@ use crate::calibration::{
     MAX_SAMPLE_COUNT,
 };
 use crate::geometry::CameraIntrinsics;
-use crate::vision::{Dictionary, FrameProcessor, FrameRejection};
+use crate::vision::{Dictionary, FrameProcessor};
 use serde::Serialize;
 
+/// Frames fed; why the others gave no sample is in the status (`rejected`).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
 pub struct FrameCounts {
     pub frames: usize,
+    /// Frames with both markers seen, handed to the calibration session.
     pub usable: usize,
     /// Usable frames where a marker pose was ambiguous (both solutions passed on).
     pub ambiguous_pose: usize,
-    pub table_marker_not_seen: usize,
-    pub head_marker_not_seen: usize,
-    pub duplicate_id: usize,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -108,9 +107,7 @@ impl Pipeline {
                     self.result = r;
                 }
             }
-            Err(FrameRejection::TableMarkerNotSeen) => self.counts.table_marker_not_seen += 1,
-            Err(FrameRejection::HeadMarkerNotSeen) => self.counts.head_marker_not_seen += 1,
-            Err(FrameRejection::DuplicateId) => self.counts.duplicate_id += 1,
+            Err(reason) => self.session.reject_frame(timestamp_us, reason),
         }
         Ok(())
     }

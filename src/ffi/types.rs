@@ -307,6 +307,8 @@ impl VrpConfig {
                 .to_core("config.center_eye_from_head_marker")?,
             method: method_from_raw(self.method)?,
             sample_count: self.sample_count as usize,
+            // Gating, convergence and latency are not in ABI v1's struct: defaults.
+            ..CalibrationConfig::default()
         })
     }
 }

@@ -2,10 +2,9 @@
 //! The same code runs in the plugin's detection worker and in `replay`.
 
 use super::{estimate_pose, Detector, Dictionary, MarkerDetection, MarkerPose, VisionError};
-use crate::calibration::{MarkerSpec, ObservedPose};
+use crate::calibration::{MarkerSpec, ObservedPose, Rejection};
 use crate::camera::GrayImage;
 use crate::geometry::CameraIntrinsics;
-use serde::Serialize;
 
 /// A decoded marker and, for the table and head markers (whose sizes are known), its pose.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -14,47 +13,58 @@ pub struct SeenMarker {
     pub pose: Option<MarkerPose>,
 }
 
-/// Why a frame gives no calibration sample.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum FrameRejection {
-    TableMarkerNotSeen,
-    HeadMarkerNotSeen,
-    /// The same id was decoded twice: which one is the real marker is unknown.
-    DuplicateId,
-}
-
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct FrameObservation {
     pub markers: Vec<SeenMarker>,
     pub table: Option<MarkerPose>,
     pub head: Option<MarkerPose>,
+    pub table_id: i32,
+    pub head_id: i32,
+}
+
+/// The shortest side of a detected quad, in pixels.
+pub fn shortest_side_px(d: &MarkerDetection) -> f64 {
+    (0..4)
+        .map(|k| (d.corners_px[(k + 1) % 4] - d.corners_px[k]).norm())
+        .fold(f64::INFINITY, f64::min)
 }
 
 impl FrameObservation {
     /// `(camera_from_table_marker, camera_from_head_marker)` with their alternative
     /// planar solutions, when the frame is usable. Ambiguous poses are passed on with
     /// both solutions: the calibration resolves them against the other samples.
-    pub fn sample_poses(&self) -> Result<(ObservedPose, ObservedPose), FrameRejection> {
+    pub fn sample_poses(&self) -> Result<(ObservedPose, ObservedPose), Rejection> {
         let count = |id: i32| self.markers.iter().filter(|m| m.detection.id == id).count();
-        let table = self.table.ok_or(FrameRejection::TableMarkerNotSeen)?;
-        let head = self.head.ok_or(FrameRejection::HeadMarkerNotSeen)?;
+        let table = self.table.ok_or(Rejection::TableMarkerNotSeen)?;
+        let head = self.head.ok_or(Rejection::HeadMarkerNotSeen)?;
         if self
             .markers
             .iter()
             .any(|m| count(m.detection.id) > 1 && m.pose.is_some())
         {
-            return Err(FrameRejection::DuplicateId);
+            return Err(Rejection::DuplicateId);
         }
-        let observed = |p: &MarkerPose| ObservedPose {
+        let width = |id: i32| {
+            self.markers
+                .iter()
+                .find(|m| m.detection.id == id)
+                .map_or(0.0, |m| shortest_side_px(&m.detection))
+        };
+        let observed = |p: &MarkerPose, id: i32| ObservedPose {
             best: p.camera_from_marker,
             alternative: if p.ambiguous {
                 p.alternative_camera_from_marker
             } else {
                 None
             },
+            reprojection_error_px: p.reprojection_error_px,
+            width_px: width(id),
+            ambiguous: p.ambiguous,
         };
-        Ok((observed(&table), observed(&head)))
+        Ok((
+            observed(&table, self.table_id),
+            observed(&head, self.head_id),
+        ))
     }
 }
 
@@ -102,7 +112,11 @@ impl FrameProcessor {
             )));
         }
         let detections = self.detector.detect(image)?;
-        let mut out = FrameObservation::default();
+        let mut out = FrameObservation {
+            table_id: self.table.id,
+            head_id: self.head.id,
+            ..FrameObservation::default()
+        };
         for detection in detections {
             let size = if detection.id == self.table.id {
                 Some(self.table.size_m)

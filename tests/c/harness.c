@@ -280,7 +280,7 @@ static void check_against_truth(const Scene *s, VrpPose got, const char *what) {
 }
 
 static void test_calibration(void) {
-    const uint32_t samples = 20;
+    const uint32_t samples = 16; /* converges at 10 (exact data, convergence.min_samples) */
     Scene s = make_scene();
     VrpContext *ctx = NULL;
     OK(NULL, vrp_context_create(&ctx));
