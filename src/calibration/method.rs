@@ -6,7 +6,7 @@ use crate::geometry::{
     up_axis_tilt_deg, yaw_of, yaw_rotation, GeometryError, Pose,
 };
 use nalgebra::{UnitQuaternion, Vector3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Outliers are inputs further than `K_MAD · 1.4826 · MAD` from the robust centre.
 const K_MAD: f64 = 3.0;
@@ -21,7 +21,7 @@ const MIN_HEAD_SPREAD_M: f64 = 0.02;
 pub const TILT_WARNING_DEG: f64 = 1.0;
 
 /// Things a lab engineer should look at before trusting the result.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 pub struct QualityWarnings {
     /// The restriction discarded more than [`TILT_WARNING_DEG`] of pitch/roll.
     pub large_tilt_discarded: bool,
@@ -38,7 +38,7 @@ impl QualityWarnings {
 }
 
 /// How good a calibration is, in units a lab engineer reads.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub struct Quality {
     pub samples_used: usize,
     pub samples_rejected: usize,
@@ -64,7 +64,7 @@ pub struct Quality {
     pub warnings: QualityWarnings,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CalibrationResult {
     /// Where to put the rig so the virtual world sits on the real one.
     pub world_from_rig: Pose,

@@ -7,6 +7,7 @@
 mod config;
 mod gating;
 mod method;
+pub mod persist;
 mod sample;
 mod session;
 
@@ -15,6 +16,7 @@ pub use gating::{Rejection, RejectionCounts};
 pub use method::{
     calibrate, resolve_ambiguities, CalibrationResult, Quality, QualityWarnings, TILT_WARNING_DEG,
 };
+pub use persist::{write_atomic, SavedCalibration};
 pub use sample::{ObservedPose, Sample};
 pub use session::{CalibrationSession, FailureReason, SessionState, SessionStatus, VrPose};
 

@@ -7,6 +7,7 @@
 //! only by a newer converged one.
 
 use super::gating::{Rejection, RejectionCounts};
+use super::persist::SavedCalibration;
 use super::{
     calibrate, CalibrationConfig, CalibrationError, CalibrationResult, ObservedPose, Sample,
 };
@@ -560,13 +561,23 @@ impl CalibrationSession {
         self.result.as_ref()
     }
 
-    /// Restores a result (from a saved file); the state becomes `Converged`.
-    pub fn restore_result(&mut self, result: CalibrationResult) -> Result<(), CalibrationError> {
+    /// The configuration and the last result, to be saved.
+    pub fn to_saved(&self) -> SavedCalibration {
+        SavedCalibration::new(self.config.clone(), self.result)
+    }
+
+    /// Takes the configuration and result of a loaded file, all or nothing: on
+    /// error (a calibration running, an invalid configuration) nothing changes.
+    pub fn apply_saved(&mut self, saved: &SavedCalibration) -> Result<(), CalibrationError> {
         if self.state == SessionState::Collecting {
             return Err(CalibrationError::Busy);
         }
-        self.result = Some(result);
-        self.state = SessionState::Converged;
+        saved.config.validate()?;
+        self.config = saved.config.clone();
+        if let Some(r) = saved.result {
+            self.result = Some(r);
+            self.state = SessionState::Converged;
+        }
         Ok(())
     }
 

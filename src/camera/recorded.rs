@@ -1,6 +1,7 @@
 //! The recorded-session folder (DESIGN §7): `session.json`, `frames.csv` with
 //! PNG frames, and `vr_poses.csv`. What the plugin records and `replay` reads.
 
+pub use crate::calibration::write_atomic;
 use crate::calibration::{CalibrationConfig, MarkerSpec, VrPose};
 use crate::camera::GrayImage;
 use crate::geometry::{CameraIntrinsics, Pose};
@@ -297,20 +298,4 @@ impl SessionWriter {
         write_atomic(&self.folder.join("frames.csv"), self.frames_csv.as_bytes())?;
         Ok(self.folder)
     }
-}
-
-/// Temporary file, fsync, rename: the file is either the old one or the whole new one.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), String> {
-    use std::io::Write;
-    let tmp = path.with_extension("tmp~");
-    let result = (|| -> std::io::Result<()> {
-        let mut f = fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        fs::rename(&tmp, path)
-    })();
-    result.map_err(|e| {
-        let _ = fs::remove_file(&tmp);
-        format!("{}: cannot write: {e}", path.display())
-    })
 }

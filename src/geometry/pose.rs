@@ -90,8 +90,15 @@ impl Pose {
                 "rotation quaternion has norm {n:.6}, expected 1 (within 1e-3)"
             ));
         }
+        // A quaternion that is unit to rounding is kept bit for bit, so saved
+        // poses load back identical; others are renormalised.
+        let rotation = if (n - 1.0).abs() <= 4.0 * f64::EPSILON {
+            UnitQuaternion::new_unchecked(q)
+        } else {
+            UnitQuaternion::from_quaternion(q)
+        };
         Ok(Pose::new(
-            UnitQuaternion::from_quaternion(q),
+            rotation,
             Vector3::new(position[0], position[1], position[2]),
         ))
     }
