@@ -26,6 +26,11 @@
 #define VRP_ABI_VERSION 1
 
 /**
+ * The largest accepted camera width and height, pixels.
+ */
+#define VRP_MAX_FRAME_SIDE 16384
+
+/**
  * Result of a vrparity call. Values are stable across versions of ABI v1;
  * new codes may be added, existing ones never change meaning.
  * On any status but `VRP_STATUS_OK` from a call taking a context,
@@ -83,6 +88,14 @@ enum VrpStatus
    * The configuration was rejected.
    */
   VRP_STATUS_INVALID_CONFIG = 10,
+  /**
+   * `vrp_feed_frame` was called before `vrp_set_camera`.
+   */
+  VRP_STATUS_CAMERA_NOT_SET = 11,
+  /**
+   * A waiting call (`vrp_flush`) gave up after its timeout.
+   */
+  VRP_STATUS_TIMEOUT = 12,
   /**
    * A Rust panic was caught at the boundary. The context stays usable.
    */
@@ -324,6 +337,140 @@ typedef struct VrpResult {
 } VrpResult;
 
 /**
+ * A marker dictionary: one of the `VRP_DICTIONARY_*` values, which are the
+ * values of OpenCV's `cv::aruco::PREDEFINED_DICTIONARY_NAME` (`DICT_4X4_50`
+ * = 0 ... `DICT_APRILTAG_36h11` = 20), so an OpenCV id can be passed as is.
+ */
+typedef uint32_t VrpDictionary;
+
+/**
+ * The camera that produces the frames given to `vrp_feed_frame`, set with
+ * `vrp_set_camera`. Intrinsics and distortion are OpenCV's
+ * (`calibrateCamera`): pixel (0, 0) is the centre of the top-left pixel of
+ * the image as the camera delivers it, top row first — whatever row order
+ * the frames are later passed in.
+ */
+typedef struct VrpCameraConfig {
+  /**
+   * Frame size in pixels, 1 to `VRP_MAX_FRAME_SIDE`; every frame must have it.
+   */
+  uint32_t width;
+  uint32_t height;
+  /**
+   * Focal lengths, pixels (positive).
+   */
+  double fx;
+  double fy;
+  /**
+   * Principal point, pixels.
+   */
+  double cx;
+  double cy;
+  /**
+   * OpenCV distortion k1, k2, p1, p2, k3 (all 0 for none).
+   */
+  double distortion[5];
+  /**
+   * One of `VRP_DICTIONARY_*`.
+   */
+  VrpDictionary dictionary;
+} VrpCameraConfig;
+
+/**
+ * Layout of the pixels given to `vrp_feed_frame`; one of the
+ * `VRP_PIXEL_FORMAT_*` values (8 bits per channel; 0 is deliberately invalid,
+ * so a zero-initialised value is caught).
+ */
+typedef uint32_t VrpPixelFormat;
+
+/**
+ * A point in pixels, OpenCV pixel convention: origin at the centre of the
+ * top-left pixel of the (top-down) image, +x right, +y down.
+ */
+typedef struct VrpPoint2 {
+  double x;
+  double y;
+} VrpPoint2;
+
+/**
+ * One marker found in a frame, from `vrp_get_detections`.
+ */
+typedef struct VrpDetection {
+  /**
+   * Id in the camera's dictionary.
+   */
+  int32_t id;
+  /**
+   * 1 if the pose fields are valid: the marker is the table or head marker
+   * of the configuration (whose sizes are known) and its pose was solved.
+   */
+  uint32_t has_pose;
+  /**
+   * Corners of the outer black square in OpenCV order: top-left, top-right,
+   * bottom-right, bottom-left as printed. For an overlay on a bottom-up
+   * texture use `height - 1 - y`.
+   */
+  struct VrpPoint2 corners_px[4];
+  /**
+   * The marker's pose in the camera, Unity convention (camera: +X right,
+   * +Y up, +Z forward; marker: +Y to its top edge, +Z into the printed face).
+   */
+  struct VrpPose camera_from_marker;
+  /**
+   * RMS distance between the corners and the pose's reprojected corners, px.
+   */
+  float reprojection_error_px;
+  /**
+   * The same for the other planar solution (the "flipped" pose), px.
+   */
+  float alternative_reprojection_error_px;
+  /**
+   * 1 if the two planar solutions explain the corners about equally well
+   * (the pose may flip; such a frame gives no calibration sample).
+   */
+  uint32_t ambiguous;
+} VrpDetection;
+
+/**
+ * Counters of the frame pipeline, from `vrp_frame_stats`. At any moment
+ * `frames_received == frames_processed + frames_dropped + frames_pending`.
+ */
+typedef struct VrpFrameStats {
+  /**
+   * Frames accepted by `vrp_feed_frame` (rejected calls are not counted).
+   */
+  uint64_t frames_received;
+  /**
+   * Frames the worker finished, successfully or not.
+   */
+  uint64_t frames_processed;
+  /**
+   * Frames dropped unprocessed because the queue was full (oldest first).
+   */
+  uint64_t frames_dropped;
+  /**
+   * Processed frames whose detection failed or panicked (see `last_worker_status`).
+   */
+  uint64_t detection_errors;
+  /**
+   * Processed frames that gave a calibration observation (both markers seen,
+   * unambiguous), fed to the session.
+   */
+  uint64_t frames_usable;
+  /**
+   * Frames queued or being processed right now.
+   */
+  uint32_t frames_pending;
+  /**
+   * Outcome of the last processed frame: OK; INVALID_CONFIG, INVALID_ARGUMENT
+   * or INTERNAL if detection failed; CALIBRATION_FAILED if its observation
+   * completed a calibration that failed; PANIC if the worker panicked (it
+   * keeps running). The message is in `vrp_last_error`.
+   */
+  VrpStatus last_worker_status;
+} VrpFrameStats;
+
+/**
  * Yaw about world +Y plus a translation: the floor never tilts (default).
  */
 #define VRP_METHOD_WORLD_YAW 0
@@ -338,6 +485,71 @@ typedef struct VrpResult {
  * No restriction (full rotation). Diagnostics only.
  */
 #define VRP_METHOD_FULL 2
+
+/**
+ * One byte per pixel, grey.
+ */
+#define VRP_PIXEL_FORMAT_GRAY8 1
+
+/**
+ * Bytes R, G, B.
+ */
+#define VRP_PIXEL_FORMAT_RGB24 2
+
+/**
+ * Bytes R, G, B, A: Unity's `Color32` / `TextureFormat.RGBA32`.
+ */
+#define VRP_PIXEL_FORMAT_RGBA32 3
+
+/**
+ * Bytes B, G, R, A: `TextureFormat.BGRA32`, most Windows capture APIs.
+ */
+#define VRP_PIXEL_FORMAT_BGRA32 4
+
+#define VRP_DICTIONARY_4X4_50 0
+
+#define VRP_DICTIONARY_4X4_100 1
+
+#define VRP_DICTIONARY_4X4_250 2
+
+#define VRP_DICTIONARY_4X4_1000 3
+
+#define VRP_DICTIONARY_5X5_50 4
+
+#define VRP_DICTIONARY_5X5_100 5
+
+#define VRP_DICTIONARY_5X5_250 6
+
+#define VRP_DICTIONARY_5X5_1000 7
+
+#define VRP_DICTIONARY_6X6_50 8
+
+#define VRP_DICTIONARY_6X6_100 9
+
+#define VRP_DICTIONARY_6X6_250 10
+
+#define VRP_DICTIONARY_6X6_1000 11
+
+#define VRP_DICTIONARY_7X7_50 12
+
+#define VRP_DICTIONARY_7X7_100 13
+
+#define VRP_DICTIONARY_7X7_250 14
+
+#define VRP_DICTIONARY_7X7_1000 15
+
+#define VRP_DICTIONARY_ARUCO_ORIGINAL 16
+
+#define VRP_DICTIONARY_APRILTAG_16H5 17
+
+#define VRP_DICTIONARY_APRILTAG_25H9 18
+
+#define VRP_DICTIONARY_APRILTAG_36H10 19
+
+/**
+ * The default of the project's tools and simulations.
+ */
+#define VRP_DICTIONARY_APRILTAG_36H11 20
 
 #ifdef __cplusplus
 extern "C" {
@@ -407,7 +619,8 @@ VrpStatus vrp_get_config(struct VrpContext *ctx, struct VrpConfig *out);
 /**
  * Replaces the configuration. Poses are checked (NOT_FINITE,
  * NOT_UNIT_QUATERNION), then the whole configuration (INVALID_CONFIG, e.g.
- * equal marker ids, a non-positive size or a zero sample count; INVALID_ARGUMENT
+ * equal marker ids, a non-positive size, a zero sample count or, once
+ * `vrp_set_camera` was called, a marker id outside its dictionary; INVALID_ARGUMENT
  * for an unknown method). BUSY while a calibration is collecting. On any
  * error the old configuration stays.
  *
@@ -544,6 +757,101 @@ VrpStatus vrp_get_transform(struct VrpContext *ctx,
  * bytes; `out_needed` NULL or writable.
  */
 VrpStatus vrp_last_error(struct VrpContext *ctx, char *buf, size_t len, size_t *out_needed);
+
+/**
+ * Sets the camera whose frames `vrp_feed_frame` will receive: its size,
+ * OpenCV intrinsics and distortion, and the marker dictionary. Checked:
+ * INVALID_ARGUMENT names the bad field (`camera.fx`, `camera.dictionary`,
+ * ...; NOT_FINITE for NaN/Inf), INVALID_CONFIG if the configuration's marker
+ * ids are not in the dictionary. Frames already queued are still processed
+ * with the camera they were fed with; later frames must have the new size.
+ * The camera may be changed at any time, but changing it while a calibration
+ * is collecting mixes observations of two cameras.
+ *
+ * # Safety
+ * `ctx` must be NULL or a live context; `camera` NULL or a readable `VrpCameraConfig`.
+ */
+VrpStatus vrp_set_camera(struct VrpContext *ctx, const struct VrpCameraConfig *camera);
+
+/**
+ * Hands one camera frame, exposed at `timestamp_us` (`vrp_clock_us` clock),
+ * to the detection worker. This call only converts the pixels to grey (BT.601
+ * luma, alpha ignored) into a pooled buffer and queues it; it never waits for
+ * detection. Detection, marker poses and the calibration feed (as
+ * `vrp_feed_observation` would, for frames showing both markers unambiguously)
+ * run on the context's worker thread, started by the first frame. At most 2
+ * frames wait: when full, the oldest waiting frame is dropped and counted
+ * (`vrp_frame_stats`). Results: `vrp_get_detections`, `vrp_get_transform`.
+ *
+ * Memory layout: `pixels` points at the frame's LOWEST address. Each row is
+ * `width` pixels of `format` (`VRP_PIXEL_FORMAT_*`); consecutive rows in
+ * memory start `|stride_bytes|` apart (at least `width * bytes per pixel`;
+ * padding is ignored). `stride_bytes > 0`: the first row in memory is the
+ * image's top row (top-down, most camera APIs). `stride_bytes < 0`: the first
+ * row in memory is the image's BOTTOM row (bottom-up, as Unity's
+ * `Texture2D.GetPixels32`/`GetRawTextureData` give it: pass
+ * `-(width * 4)` with `VRP_PIXEL_FORMAT_RGBA32`). Either way the call reads
+ * `(height - 1) * |stride_bytes| + width * bytes per pixel` bytes from
+ * `pixels`, and `pixels` may be freed or reused as soon as it returns.
+ *
+ * Errors (nothing queued, nothing counted): NULL_POINTER for NULL `pixels`;
+ * INVALID_ARGUMENT for an unknown `format`, `width` or `height` 0, a stride
+ * smaller than a row, a frame too large to address, or a size other than the
+ * camera's; CAMERA_NOT_SET before `vrp_set_camera`. The last error names the
+ * argument.
+ *
+ * # Safety
+ * `ctx` must be NULL or a live context; `pixels` NULL or readable for the
+ * byte count above.
+ */
+VrpStatus vrp_feed_frame(struct VrpContext *ctx,
+                         const uint8_t *pixels,
+                         uint32_t width,
+                         uint32_t height,
+                         int32_t stride_bytes,
+                         VrpPixelFormat format,
+                         int64_t timestamp_us);
+
+/**
+ * Copies the markers detected in the most recently processed frame (all
+ * decoded ids, with poses for the table and head markers) into `out`, at most
+ * `capacity` of them. `*out_count` receives the number detected; if it
+ * exceeds `capacity` the first `capacity` are copied and BUFFER_TOO_SMALL
+ * returned. `*out_timestamp_us` (if not NULL) receives the frame's
+ * timestamp. `out` may be NULL only when `capacity` is 0. NO_RESULT (with
+ * `*out_count` = 0) before the worker processed any frame. A short lock held
+ * only by the copy: fine to call every VR frame.
+ *
+ * # Safety
+ * `ctx` must be NULL or a live context; `out` NULL or writable for `capacity`
+ * `VrpDetection`s; `out_count` NULL or writable; `out_timestamp_us` NULL or writable.
+ */
+VrpStatus vrp_get_detections(struct VrpContext *ctx,
+                             struct VrpDetection *out,
+                             size_t capacity,
+                             size_t *out_count,
+                             int64_t *out_timestamp_us);
+
+/**
+ * The frame pipeline's counters (received, processed, dropped, errors,
+ * pending) and the outcome of the last processed frame.
+ *
+ * # Safety
+ * `ctx` must be NULL or a live context; `out` NULL or a writable `VrpFrameStats`.
+ */
+VrpStatus vrp_frame_stats(struct VrpContext *ctx, struct VrpFrameStats *out);
+
+/**
+ * BLOCKS until every frame fed so far was processed or dropped (nothing
+ * queued or in progress), or `timeout_ms` elapsed: then TIMEOUT. Meant for
+ * tests, tools and shutdown; never call it on Unity's main thread in a hot
+ * path (detection of a frame takes milliseconds). OK at once if no frame is
+ * pending. Frames fed by other threads meanwhile extend the wait.
+ *
+ * # Safety
+ * `ctx` must be NULL or a live context.
+ */
+VrpStatus vrp_flush(struct VrpContext *ctx, uint32_t timeout_ms);
 
 #ifdef __cplusplus
 }  // extern "C"

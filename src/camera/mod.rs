@@ -4,5 +4,5 @@ mod frame;
 pub mod recorded;
 pub mod replay;
 
-pub use frame::GrayImage;
+pub use frame::{luma_bt601, FrameLayout, GrayImage, PixelFormat};
 pub use recorded::{RecordedSession, SessionInfo, SessionWriter};

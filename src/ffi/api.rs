@@ -20,7 +20,7 @@ fn null_pointer(name: &str) -> FfiError {
 
 /// Reads a `Copy` input struct. Every field type of the ABI's input structs
 /// accepts any bit pattern, so reading never creates an invalid Rust value.
-unsafe fn read_in<T: Copy>(p: *const T, name: &str) -> Result<T, FfiError> {
+pub(crate) unsafe fn read_in<T: Copy>(p: *const T, name: &str) -> Result<T, FfiError> {
     if p.is_null() || !p.is_aligned() {
         return Err(null_pointer(name));
     }
@@ -29,7 +29,7 @@ unsafe fn read_in<T: Copy>(p: *const T, name: &str) -> Result<T, FfiError> {
 
 /// Checks an output pointer before any work is done, so a call either fails
 /// without side effects or writes its outputs.
-fn check_out<T>(p: *mut T, name: &str) -> Result<(), FfiError> {
+pub(crate) fn check_out<T>(p: *mut T, name: &str) -> Result<(), FfiError> {
     if p.is_null() || !p.is_aligned() {
         return Err(null_pointer(name));
     }
@@ -181,7 +181,8 @@ pub unsafe extern "C" fn vrp_get_config(ctx: *mut VrpContext, out: *mut VrpConfi
 
 /// Replaces the configuration. Poses are checked (NOT_FINITE,
 /// NOT_UNIT_QUATERNION), then the whole configuration (INVALID_CONFIG, e.g.
-/// equal marker ids, a non-positive size or a zero sample count; INVALID_ARGUMENT
+/// equal marker ids, a non-positive size, a zero sample count or, once
+/// `vrp_set_camera` was called, a marker id outside its dictionary; INVALID_ARGUMENT
 /// for an unknown method). BUSY while a calibration is collecting. On any
 /// error the old configuration stays.
 ///
@@ -195,6 +196,7 @@ pub unsafe extern "C" fn vrp_set_config(
     ffi_boundary!(ctx, "vrp_set_config", |c| {
         let config = unsafe { read_in(config, "config") }?.to_core()?;
         config.validate()?;
+        super::frames::check_markers_in_camera_dictionary(c, &config)?;
         c.session().set_config(config)?;
         Ok(())
     })
@@ -238,22 +240,7 @@ fn finish_feed(
     state_before: SessionState,
     completed: Option<CalibrationResult>,
 ) -> Result<(), FfiError> {
-    if let Some(result) = completed {
-        c.shared
-            .published
-            .publish(session, &VrpPose::from_core(&result.world_from_rig));
-        return Ok(());
-    }
-    let status = session.status();
-    if state_before == SessionState::Collecting && status.state == SessionState::Failed {
-        return Err(FfiError::new(
-            VrpStatus::CalibrationFailed,
-            status
-                .failure
-                .unwrap_or_else(|| "the calibration failed".to_owned()),
-        ));
-    }
-    Ok(())
+    super::worker::publish_completed(&c.shared, session, state_before, completed)
 }
 
 fn feed_observation_core(

@@ -7,31 +7,41 @@
 //! frame — never takes a lock. The shared state is behind an `Arc` so that a
 //! detection worker thread can hold it too.
 //!
-//! Planned `vrp_feed_frame` (pixels, width, height, stride < 0 for bottom-up
-//! rows, GRAY8/RGB24/RGBA32/BGRA32, timestamp): the calling thread converts
-//! into a reused grey buffer and swaps it into a one-slot mailbox (newest frame
-//! wins, a dropped frame is counted); a worker thread owned by `VrpContext`
-//! (joined in its `Drop`, so `vrp_context_destroy` stops it) detects, estimates
-//! both marker poses and feeds them through the same `session()` path as
-//! `vrp_feed_observation`, publishing like it does.
+//! Frames (`vrp_feed_frame`): the calling thread converts into a pooled grey
+//! buffer and pushes it into a bounded queue (the oldest frame is dropped and
+//! counted when full); a worker thread owned by `VrpContext` (joined in its
+//! `Drop`, so `vrp_context_destroy` stops it) detects, estimates the marker
+//! poses and feeds them through the same session path as
+//! `vrp_feed_observation`, publishing like it does. See `worker.rs`.
 
 use super::types::VrpPose;
+use super::worker::{CameraSetup, DetectionSnapshot, FrameQueue};
 use crate::calibration::{CalibrationConfig, CalibrationSession};
 use std::hint::spin_loop;
 use std::sync::atomic::{fence, AtomicU32, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
+use std::thread::JoinHandle;
 
 /// An opaque vrparity plugin instance: one calibration session, its
 /// configuration, the last published transform and the last error message.
 /// Create with `vrp_context_create`, release with `vrp_context_destroy`.
 pub struct VrpContext {
     pub(crate) shared: Arc<Shared>,
+    /// The detection worker, started by the first accepted frame; stopped and
+    /// joined when the context is dropped, so it never outlives it.
+    pub(crate) worker: Mutex<Option<JoinHandle<()>>>,
 }
 
 pub(crate) struct Shared {
     session: Mutex<CalibrationSession>,
     pub(crate) published: PublishedTransform,
     last_error: Mutex<String>,
+    /// Set by `vrp_set_camera`; each queued frame holds the one it was checked against.
+    pub(crate) camera: Mutex<Option<Arc<CameraSetup>>>,
+    pub(crate) frames: FrameQueue,
+    pub(crate) detections: Mutex<DetectionSnapshot>,
+    #[cfg(test)]
+    pub(crate) hooks: test_hooks::WorkerHooks,
 }
 
 impl VrpContext {
@@ -41,16 +51,19 @@ impl VrpContext {
                 session: Mutex::new(CalibrationSession::new(CalibrationConfig::default())),
                 published: PublishedTransform::new(),
                 last_error: Mutex::new(String::new()),
+                camera: Mutex::new(None),
+                frames: FrameQueue::new(),
+                detections: Mutex::new(DetectionSnapshot::default()),
+                #[cfg(test)]
+                hooks: test_hooks::WorkerHooks::default(),
             }),
+            worker: Mutex::new(None),
         })
     }
 
-    /// Locks the session. A mutex poisoned by a caught panic does not make the
-    /// context unusable: the session (whose state the panic may have left half
-    /// updated) is restarted with the same configuration; the published
-    /// transform is untouched.
+    /// Locks the session (see [`Shared::session`]).
     pub(crate) fn session(&self) -> MutexGuard<'_, CalibrationSession> {
-        let guard = self.lock_session();
+        let guard = self.shared.session();
         #[cfg(test)]
         if test_hooks::PANIC_WHILE_LOCKED.with(|p| p.replace(false)) {
             panic!("test-only panic while the session is locked");
@@ -58,27 +71,8 @@ impl VrpContext {
         guard
     }
 
-    fn lock_session(&self) -> MutexGuard<'_, CalibrationSession> {
-        match self.shared.session.lock() {
-            Ok(guard) => guard,
-            Err(poisoned) => {
-                let mut guard = poisoned.into_inner();
-                let config = guard.config().clone();
-                *guard = CalibrationSession::new(config);
-                self.shared.session.clear_poison();
-                guard
-            }
-        }
-    }
-
     pub(crate) fn set_error(&self, message: &str) {
-        let mut e = self
-            .shared
-            .last_error
-            .lock()
-            .unwrap_or_else(|p| p.into_inner());
-        e.clear();
-        e.push_str(message);
+        self.shared.set_error(message);
     }
 
     pub(crate) fn last_error(&self) -> String {
@@ -90,13 +84,64 @@ impl VrpContext {
     }
 }
 
+impl Drop for VrpContext {
+    fn drop(&mut self) {
+        self.shared.frames.stop();
+        let handle = self
+            .worker
+            .get_mut()
+            .unwrap_or_else(|p| p.into_inner())
+            .take();
+        if let Some(handle) = handle {
+            // The worker catches its own panics; an Err here has nothing left to report to.
+            let _ = handle.join();
+        }
+    }
+}
+
+impl Shared {
+    /// Locks the session. A mutex poisoned by a caught panic does not make the
+    /// context unusable: the session (whose state the panic may have left half
+    /// updated) is restarted with the same configuration; the published
+    /// transform is untouched.
+    pub(crate) fn session(&self) -> MutexGuard<'_, CalibrationSession> {
+        match self.session.lock() {
+            Ok(guard) => guard,
+            Err(poisoned) => {
+                let mut guard = poisoned.into_inner();
+                let config = guard.config().clone();
+                *guard = CalibrationSession::new(config);
+                self.session.clear_poison();
+                guard
+            }
+        }
+    }
+
+    pub(crate) fn set_error(&self, message: &str) {
+        let mut e = self.last_error.lock().unwrap_or_else(|p| p.into_inner());
+        e.clear();
+        e.push_str(message);
+    }
+}
+
 /// A hidden trigger for the tests of the panic boundary: the next `session()`
 /// call on this thread panics while holding the lock (poisoning it).
 #[cfg(test)]
 pub(crate) mod test_hooks {
     use std::cell::Cell;
+    use std::sync::atomic::AtomicBool;
+    use std::sync::Mutex;
     thread_local! {
         pub(crate) static PANIC_WHILE_LOCKED: Cell<bool> = const { Cell::new(false) };
+    }
+
+    /// Hooks into the detection worker (other thread, so not thread-locals).
+    #[derive(Default)]
+    pub(crate) struct WorkerHooks {
+        /// The worker locks this before processing each frame: holding it pauses the worker.
+        pub(crate) gate: Mutex<()>,
+        /// The worker panics while processing the next frame.
+        pub(crate) panic_next_frame: AtomicBool,
     }
 }
 

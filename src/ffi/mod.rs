@@ -22,10 +22,13 @@
 mod boundary;
 mod api;
 mod context;
+mod frames;
 mod status;
 mod types;
+mod worker;
 
 pub use api::*;
+pub use frames::*;
 pub use context::VrpContext;
 pub use status::VrpStatus;
 pub use types::*;

@@ -35,6 +35,10 @@ pub enum VrpStatus {
     BufferTooSmall = 9,
     /// The configuration was rejected.
     InvalidConfig = 10,
+    /// `vrp_feed_frame` was called before `vrp_set_camera`.
+    CameraNotSet = 11,
+    /// A waiting call (`vrp_flush`) gave up after its timeout.
+    Timeout = 12,
     /// A Rust panic was caught at the boundary. The context stays usable.
     Panic = 100,
     /// An internal error that should not happen; please report it.
@@ -55,13 +59,15 @@ impl VrpStatus {
             VrpStatus::CalibrationFailed => c"VRP_STATUS_CALIBRATION_FAILED",
             VrpStatus::BufferTooSmall => c"VRP_STATUS_BUFFER_TOO_SMALL",
             VrpStatus::InvalidConfig => c"VRP_STATUS_INVALID_CONFIG",
+            VrpStatus::CameraNotSet => c"VRP_STATUS_CAMERA_NOT_SET",
+            VrpStatus::Timeout => c"VRP_STATUS_TIMEOUT",
             VrpStatus::Panic => c"VRP_STATUS_PANIC",
             VrpStatus::Internal => c"VRP_STATUS_INTERNAL",
         }
     }
 
     /// All codes, for the name lookup of a raw value coming from C.
-    pub(crate) const ALL: [VrpStatus; 13] = [
+    pub(crate) const ALL: [VrpStatus; 15] = [
         VrpStatus::Ok,
         VrpStatus::NullPointer,
         VrpStatus::InvalidArgument,
@@ -73,6 +79,8 @@ impl VrpStatus {
         VrpStatus::CalibrationFailed,
         VrpStatus::BufferTooSmall,
         VrpStatus::InvalidConfig,
+        VrpStatus::CameraNotSet,
+        VrpStatus::Timeout,
         VrpStatus::Panic,
         VrpStatus::Internal,
     ];

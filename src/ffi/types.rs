@@ -7,7 +7,9 @@ use super::status::{FfiError, VrpStatus};
 use crate::calibration::{
     CalibrationConfig, CalibrationResult, MarkerSpec, Method, SessionState, SessionStatus,
 };
-use crate::geometry::{opencv_to_unity, Pose};
+use crate::camera::PixelFormat;
+use crate::geometry::{opencv_to_unity, CameraIntrinsics, Pose};
+use crate::vision::{Dictionary, SeenMarker};
 use nalgebra::{Rotation3, Vector3};
 use std::mem::{align_of, offset_of, size_of};
 
@@ -159,6 +161,131 @@ pub struct VrpResult {
     pub head_motion_m: f32,
 }
 
+/// Layout of the pixels given to `vrp_feed_frame`; one of the
+/// `VRP_PIXEL_FORMAT_*` values (8 bits per channel; 0 is deliberately invalid,
+/// so a zero-initialised value is caught).
+pub type VrpPixelFormat = u32;
+/// One byte per pixel, grey.
+pub const VRP_PIXEL_FORMAT_GRAY8: VrpPixelFormat = 1;
+/// Bytes R, G, B.
+pub const VRP_PIXEL_FORMAT_RGB24: VrpPixelFormat = 2;
+/// Bytes R, G, B, A: Unity's `Color32` / `TextureFormat.RGBA32`.
+pub const VRP_PIXEL_FORMAT_RGBA32: VrpPixelFormat = 3;
+/// Bytes B, G, R, A: `TextureFormat.BGRA32`, most Windows capture APIs.
+pub const VRP_PIXEL_FORMAT_BGRA32: VrpPixelFormat = 4;
+
+/// A marker dictionary: one of the `VRP_DICTIONARY_*` values, which are the
+/// values of OpenCV's `cv::aruco::PREDEFINED_DICTIONARY_NAME` (`DICT_4X4_50`
+/// = 0 ... `DICT_APRILTAG_36h11` = 20), so an OpenCV id can be passed as is.
+pub type VrpDictionary = u32;
+pub const VRP_DICTIONARY_4X4_50: VrpDictionary = 0;
+pub const VRP_DICTIONARY_4X4_100: VrpDictionary = 1;
+pub const VRP_DICTIONARY_4X4_250: VrpDictionary = 2;
+pub const VRP_DICTIONARY_4X4_1000: VrpDictionary = 3;
+pub const VRP_DICTIONARY_5X5_50: VrpDictionary = 4;
+pub const VRP_DICTIONARY_5X5_100: VrpDictionary = 5;
+pub const VRP_DICTIONARY_5X5_250: VrpDictionary = 6;
+pub const VRP_DICTIONARY_5X5_1000: VrpDictionary = 7;
+pub const VRP_DICTIONARY_6X6_50: VrpDictionary = 8;
+pub const VRP_DICTIONARY_6X6_100: VrpDictionary = 9;
+pub const VRP_DICTIONARY_6X6_250: VrpDictionary = 10;
+pub const VRP_DICTIONARY_6X6_1000: VrpDictionary = 11;
+pub const VRP_DICTIONARY_7X7_50: VrpDictionary = 12;
+pub const VRP_DICTIONARY_7X7_100: VrpDictionary = 13;
+pub const VRP_DICTIONARY_7X7_250: VrpDictionary = 14;
+pub const VRP_DICTIONARY_7X7_1000: VrpDictionary = 15;
+pub const VRP_DICTIONARY_ARUCO_ORIGINAL: VrpDictionary = 16;
+pub const VRP_DICTIONARY_APRILTAG_16H5: VrpDictionary = 17;
+pub const VRP_DICTIONARY_APRILTAG_25H9: VrpDictionary = 18;
+pub const VRP_DICTIONARY_APRILTAG_36H10: VrpDictionary = 19;
+/// The default of the project's tools and simulations.
+pub const VRP_DICTIONARY_APRILTAG_36H11: VrpDictionary = 20;
+
+/// The largest accepted camera width and height, pixels.
+pub const VRP_MAX_FRAME_SIDE: u32 = 16384;
+
+/// The camera that produces the frames given to `vrp_feed_frame`, set with
+/// `vrp_set_camera`. Intrinsics and distortion are OpenCV's
+/// (`calibrateCamera`): pixel (0, 0) is the centre of the top-left pixel of
+/// the image as the camera delivers it, top row first — whatever row order
+/// the frames are later passed in.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VrpCameraConfig {
+    /// Frame size in pixels, 1 to `VRP_MAX_FRAME_SIDE`; every frame must have it.
+    pub width: u32,
+    pub height: u32,
+    /// Focal lengths, pixels (positive).
+    pub fx: f64,
+    pub fy: f64,
+    /// Principal point, pixels.
+    pub cx: f64,
+    pub cy: f64,
+    /// OpenCV distortion k1, k2, p1, p2, k3 (all 0 for none).
+    pub distortion: [f64; 5],
+    /// One of `VRP_DICTIONARY_*`.
+    pub dictionary: VrpDictionary,
+}
+
+/// A point in pixels, OpenCV pixel convention: origin at the centre of the
+/// top-left pixel of the (top-down) image, +x right, +y down.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct VrpPoint2 {
+    pub x: f64,
+    pub y: f64,
+}
+
+/// One marker found in a frame, from `vrp_get_detections`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VrpDetection {
+    /// Id in the camera's dictionary.
+    pub id: i32,
+    /// 1 if the pose fields are valid: the marker is the table or head marker
+    /// of the configuration (whose sizes are known) and its pose was solved.
+    pub has_pose: u32,
+    /// Corners of the outer black square in OpenCV order: top-left, top-right,
+    /// bottom-right, bottom-left as printed. For an overlay on a bottom-up
+    /// texture use `height - 1 - y`.
+    pub corners_px: [VrpPoint2; 4],
+    /// The marker's pose in the camera, Unity convention (camera: +X right,
+    /// +Y up, +Z forward; marker: +Y to its top edge, +Z into the printed face).
+    pub camera_from_marker: VrpPose,
+    /// RMS distance between the corners and the pose's reprojected corners, px.
+    pub reprojection_error_px: f32,
+    /// The same for the other planar solution (the "flipped" pose), px.
+    pub alternative_reprojection_error_px: f32,
+    /// 1 if the two planar solutions explain the corners about equally well
+    /// (the pose may flip; such a frame gives no calibration sample).
+    pub ambiguous: u32,
+}
+
+/// Counters of the frame pipeline, from `vrp_frame_stats`. At any moment
+/// `frames_received == frames_processed + frames_dropped + frames_pending`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VrpFrameStats {
+    /// Frames accepted by `vrp_feed_frame` (rejected calls are not counted).
+    pub frames_received: u64,
+    /// Frames the worker finished, successfully or not.
+    pub frames_processed: u64,
+    /// Frames dropped unprocessed because the queue was full (oldest first).
+    pub frames_dropped: u64,
+    /// Processed frames whose detection failed or panicked (see `last_worker_status`).
+    pub detection_errors: u64,
+    /// Processed frames that gave a calibration observation (both markers seen,
+    /// unambiguous), fed to the session.
+    pub frames_usable: u64,
+    /// Frames queued or being processed right now.
+    pub frames_pending: u32,
+    /// Outcome of the last processed frame: OK; INVALID_CONFIG, INVALID_ARGUMENT
+    /// or INTERNAL if detection failed; CALIBRATION_FAILED if its observation
+    /// completed a calibration that failed; PANIC if the worker panicked (it
+    /// keeps running). The message is in `vrp_last_error`.
+    pub last_worker_status: super::VrpStatus,
+}
+
 // The layout is the ABI: C and C# rely on these exact sizes and offsets.
 const _: () = {
     assert!(size_of::<VrpVec3>() == 12 && align_of::<VrpVec3>() == 4);
@@ -182,6 +309,19 @@ const _: () = {
     assert!(offset_of!(VrpResult, floor_tilt_deg) == 68);
     assert!(offset_of!(VrpResult, head_motion_m) == 84);
     assert!(size_of::<super::VrpStatus>() == 4);
+    assert!(size_of::<VrpCameraConfig>() == 88);
+    assert!(offset_of!(VrpCameraConfig, fx) == 8);
+    assert!(offset_of!(VrpCameraConfig, distortion) == 40);
+    assert!(offset_of!(VrpCameraConfig, dictionary) == 80);
+    assert!(size_of::<VrpPoint2>() == 16);
+    assert!(size_of::<VrpDetection>() == 112 && align_of::<VrpDetection>() == 8);
+    assert!(offset_of!(VrpDetection, corners_px) == 8);
+    assert!(offset_of!(VrpDetection, camera_from_marker) == 72);
+    assert!(offset_of!(VrpDetection, reprojection_error_px) == 100);
+    assert!(offset_of!(VrpDetection, ambiguous) == 108);
+    assert!(size_of::<VrpFrameStats>() == 48);
+    assert!(offset_of!(VrpFrameStats, frames_pending) == 40);
+    assert!(offset_of!(VrpFrameStats, last_worker_status) == 44);
 };
 
 /// Largest accepted `| |q| - 1 |`; the same tolerance as `Pose::from_unity`.
@@ -359,6 +499,111 @@ impl VrpResult {
             yaw_from_positions_deg: q.yaw_from_positions_deg.unwrap_or(0.0) as f32,
             has_yaw_from_positions: u32::from(q.yaw_from_positions_deg.is_some()),
             head_motion_m: q.head_motion_m as f32,
+        }
+    }
+}
+
+pub(crate) fn pixel_format_from_raw(raw: VrpPixelFormat) -> Result<PixelFormat, FfiError> {
+    match raw {
+        VRP_PIXEL_FORMAT_GRAY8 => Ok(PixelFormat::Gray8),
+        VRP_PIXEL_FORMAT_RGB24 => Ok(PixelFormat::Rgb24),
+        VRP_PIXEL_FORMAT_RGBA32 => Ok(PixelFormat::Rgba32),
+        VRP_PIXEL_FORMAT_BGRA32 => Ok(PixelFormat::Bgra32),
+        other => Err(FfiError::new(
+            VrpStatus::InvalidArgument,
+            format!(
+                "format {other} is not one of VRP_PIXEL_FORMAT_GRAY8 (1), RGB24 (2), RGBA32 (3), BGRA32 (4)"
+            ),
+        )),
+    }
+}
+
+pub(crate) fn dictionary_from_raw(raw: VrpDictionary) -> Result<Dictionary, FfiError> {
+    // Dictionary::ALL is in OpenCV's enum order, which is the VRP_DICTIONARY_* order.
+    usize::try_from(raw)
+        .ok()
+        .and_then(|i| Dictionary::ALL.get(i).copied())
+        .ok_or_else(|| {
+            FfiError::new(
+                VrpStatus::InvalidArgument,
+                format!(
+                    "camera.dictionary {raw} is not a VRP_DICTIONARY_* value (0 to {})",
+                    Dictionary::ALL.len() - 1
+                ),
+            )
+        })
+}
+
+impl VrpCameraConfig {
+    /// Checks and converts; the message names the field (`camera.fx`, ...).
+    pub(crate) fn to_core(self) -> Result<(Dictionary, CameraIntrinsics), FfiError> {
+        let dictionary = dictionary_from_raw(self.dictionary)?;
+        for (name, v) in [("width", self.width), ("height", self.height)] {
+            if v == 0 || v > VRP_MAX_FRAME_SIDE {
+                return Err(FfiError::new(
+                    VrpStatus::InvalidArgument,
+                    format!("camera.{name} {v} is not between 1 and {VRP_MAX_FRAME_SIDE}"),
+                ));
+            }
+        }
+        let numbers = [
+            ("fx", self.fx),
+            ("fy", self.fy),
+            ("cx", self.cx),
+            ("cy", self.cy),
+        ];
+        for (name, v) in numbers {
+            check_finite(&format!("camera.{name}"), &[v])?;
+        }
+        check_finite("camera.distortion", &self.distortion)?;
+        let intrinsics = CameraIntrinsics {
+            width: self.width,
+            height: self.height,
+            fx: self.fx,
+            fy: self.fy,
+            cx: self.cx,
+            cy: self.cy,
+            distortion: self.distortion,
+        };
+        intrinsics.validate().map_err(|m| {
+            FfiError::new(VrpStatus::InvalidArgument, format!("{m} (camera config)"))
+        })?;
+        Ok((dictionary, intrinsics))
+    }
+}
+
+impl VrpDetection {
+    pub(crate) fn from_core(m: &SeenMarker) -> VrpDetection {
+        let corners_px = m
+            .detection
+            .corners_px
+            .map(|c| VrpPoint2 { x: c.x, y: c.y });
+        let identity = VrpPose {
+            position: VrpVec3::default(),
+            rotation: VrpQuat {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+                w: 1.0,
+            },
+        };
+        let (pose, error, alternative, ambiguous) = match &m.pose {
+            Some(p) => (
+                VrpPose::from_core(&p.camera_from_marker),
+                p.reprojection_error_px as f32,
+                p.alternative_reprojection_error_px as f32,
+                u32::from(p.ambiguous),
+            ),
+            None => (identity, 0.0, 0.0, 0),
+        };
+        VrpDetection {
+            id: m.detection.id,
+            has_pose: u32::from(m.pose.is_some()),
+            corners_px,
+            camera_from_marker: pose,
+            reprojection_error_px: error,
+            alternative_reprojection_error_px: alternative,
+            ambiguous,
         }
     }
 }

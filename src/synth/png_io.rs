@@ -1,6 +1,6 @@
 //! PNG frames of the recorded-session format (DESIGN §7).
 
-use crate::camera::GrayImage;
+use crate::camera::{luma_bt601, GrayImage};
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::Path;
@@ -34,7 +34,7 @@ pub fn write_png(image: &GrayImage, path: impl AsRef<Path>) -> Result<(), String
 }
 
 /// Reads a PNG (grey, grey+alpha, RGB, RGBA, palette; 8 or 16 bit) as grey.
-/// Colour becomes ITU-R BT.601 luma (0.299 R + 0.587 G + 0.114 B); alpha is ignored.
+/// Colour becomes ITU-R BT.601 luma ([`luma_bt601`], the plugin's conversion too); alpha is ignored.
 pub fn read_png(path: impl AsRef<Path>) -> Result<GrayImage, String> {
     let path = path.as_ref();
     let file = File::open(path).map_err(|e| format!("cannot open {}: {e}", path.display()))?;
@@ -68,12 +68,11 @@ pub fn read_png(path: impl AsRef<Path>) -> Result<GrayImage, String> {
     let mut pixels = Vec::with_capacity(w * h);
     for row in buf.chunks(info.line_size).take(h) {
         for px in row.chunks(channels).take(w) {
-            let y = if channels >= 3 {
-                0.299 * px[0] as f64 + 0.587 * px[1] as f64 + 0.114 * px[2] as f64
+            pixels.push(if channels >= 3 {
+                luma_bt601(px[0], px[1], px[2])
             } else {
-                px[0] as f64
-            };
-            pixels.push(y.round().clamp(0.0, 255.0) as u8);
+                px[0]
+            });
         }
     }
     GrayImage::from_pixels(info.width, info.height, pixels)

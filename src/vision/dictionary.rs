@@ -262,6 +262,14 @@ mod tests {
     }
 
     #[test]
+    fn all_is_in_opencv_enum_order() {
+        // The C ABI's VRP_DICTIONARY_* values are indices into ALL.
+        for (i, d) in Dictionary::ALL.iter().enumerate() {
+            assert_eq!(d.opencv_name() as usize, i, "{d}");
+        }
+    }
+
+    #[test]
     fn counts_and_sizes_match_opencv() {
         for d in Dictionary::ALL {
             let cv = d.opencv().unwrap();

@@ -1,0 +1,289 @@
+//! The exported frame functions: camera setup, `vrp_feed_frame`, and what the
+//! detection worker (src/ffi/worker.rs) reports back.
+
+use super::api::{check_out, read_in};
+use super::context::VrpContext;
+use super::status::{FfiError, VrpStatus};
+use super::types::{
+    pixel_format_from_raw, VrpCameraConfig, VrpDetection, VrpFrameStats, VrpPixelFormat,
+};
+use super::worker::{self, CameraSetup, QueuedFrame};
+use crate::calibration::CalibrationConfig;
+use crate::camera::FrameLayout;
+use crate::vision::Dictionary;
+use std::sync::Arc;
+use std::time::Duration;
+
+fn check_marker_ids(dictionary: Dictionary, config: &CalibrationConfig) -> Result<(), FfiError> {
+    for (what, id) in [
+        ("table_marker_id", config.table_marker.id),
+        ("head_marker_id", config.head_marker.id),
+    ] {
+        dictionary.check_id(id).map_err(|e| {
+            FfiError::new(
+                VrpStatus::InvalidConfig,
+                format!("{what} {id} does not fit the camera's dictionary {dictionary}: {e}"),
+            )
+        })?;
+    }
+    Ok(())
+}
+
+/// For `vrp_set_config`: once a camera is set, the markers must be in its dictionary.
+pub(crate) fn check_markers_in_camera_dictionary(
+    c: &VrpContext,
+    config: &CalibrationConfig,
+) -> Result<(), FfiError> {
+    let camera = c
+        .shared
+        .camera
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .clone();
+    match camera {
+        Some(camera) => check_marker_ids(camera.dictionary, config),
+        None => Ok(()),
+    }
+}
+
+/// Starts the detection worker if it is not running (first frame, or it died).
+fn ensure_worker(c: &VrpContext) -> Result<(), FfiError> {
+    let mut slot = c.worker.lock().unwrap_or_else(|p| p.into_inner());
+    if slot.as_ref().is_some_and(|h| !h.is_finished()) {
+        return Ok(());
+    }
+    if let Some(old) = slot.take() {
+        // It already finished: joining does not wait.
+        let _ = old.join();
+    }
+    let shared = c.shared.clone();
+    let handle = std::thread::Builder::new()
+        .name("vrparity-detect".into())
+        .spawn(move || worker::run(shared))
+        .map_err(|e| {
+            FfiError::new(
+                VrpStatus::Internal,
+                format!("cannot start the detection worker thread: {e}"),
+            )
+        })?;
+    *slot = Some(handle);
+    Ok(())
+}
+
+/// Sets the camera whose frames `vrp_feed_frame` will receive: its size,
+/// OpenCV intrinsics and distortion, and the marker dictionary. Checked:
+/// INVALID_ARGUMENT names the bad field (`camera.fx`, `camera.dictionary`,
+/// ...; NOT_FINITE for NaN/Inf), INVALID_CONFIG if the configuration's marker
+/// ids are not in the dictionary. Frames already queued are still processed
+/// with the camera they were fed with; later frames must have the new size.
+/// The camera may be changed at any time, but changing it while a calibration
+/// is collecting mixes observations of two cameras.
+///
+/// # Safety
+/// `ctx` must be NULL or a live context; `camera` NULL or a readable `VrpCameraConfig`.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_set_camera(
+    ctx: *mut VrpContext,
+    camera: *const VrpCameraConfig,
+) -> VrpStatus {
+    ffi_boundary!(ctx, "vrp_set_camera", |c| {
+        let (dictionary, intrinsics) = unsafe { read_in(camera, "camera") }?.to_core()?;
+        check_marker_ids(dictionary, c.session().config())?;
+        let setup = Arc::new(CameraSetup {
+            dictionary,
+            intrinsics,
+        });
+        *c.shared.camera.lock().unwrap_or_else(|p| p.into_inner()) = Some(setup);
+        Ok(())
+    })
+}
+
+/// Hands one camera frame, exposed at `timestamp_us` (`vrp_clock_us` clock),
+/// to the detection worker. This call only converts the pixels to grey (BT.601
+/// luma, alpha ignored) into a pooled buffer and queues it; it never waits for
+/// detection. Detection, marker poses and the calibration feed (as
+/// `vrp_feed_observation` would, for frames showing both markers unambiguously)
+/// run on the context's worker thread, started by the first frame. At most 2
+/// frames wait: when full, the oldest waiting frame is dropped and counted
+/// (`vrp_frame_stats`). Results: `vrp_get_detections`, `vrp_get_transform`.
+///
+/// Memory layout: `pixels` points at the frame's LOWEST address. Each row is
+/// `width` pixels of `format` (`VRP_PIXEL_FORMAT_*`); consecutive rows in
+/// memory start `|stride_bytes|` apart (at least `width * bytes per pixel`;
+/// padding is ignored). `stride_bytes > 0`: the first row in memory is the
+/// image's top row (top-down, most camera APIs). `stride_bytes < 0`: the first
+/// row in memory is the image's BOTTOM row (bottom-up, as Unity's
+/// `Texture2D.GetPixels32`/`GetRawTextureData` give it: pass
+/// `-(width * 4)` with `VRP_PIXEL_FORMAT_RGBA32`). Either way the call reads
+/// `(height - 1) * |stride_bytes| + width * bytes per pixel` bytes from
+/// `pixels`, and `pixels` may be freed or reused as soon as it returns.
+///
+/// Errors (nothing queued, nothing counted): NULL_POINTER for NULL `pixels`;
+/// INVALID_ARGUMENT for an unknown `format`, `width` or `height` 0, a stride
+/// smaller than a row, a frame too large to address, or a size other than the
+/// camera's; CAMERA_NOT_SET before `vrp_set_camera`. The last error names the
+/// argument.
+///
+/// # Safety
+/// `ctx` must be NULL or a live context; `pixels` NULL or readable for the
+/// byte count above.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_feed_frame(
+    ctx: *mut VrpContext,
+    pixels: *const u8,
+    width: u32,
+    height: u32,
+    stride_bytes: i32,
+    format: VrpPixelFormat,
+    timestamp_us: i64,
+) -> VrpStatus {
+    ffi_boundary!(ctx, "vrp_feed_frame", |c| {
+        if pixels.is_null() {
+            return Err(FfiError::new(VrpStatus::NullPointer, "pixels is NULL"));
+        }
+        let layout = FrameLayout {
+            width,
+            height,
+            stride_bytes: stride_bytes.into(),
+            format: pixel_format_from_raw(format)?,
+        };
+        let len = layout
+            .byte_len()
+            .map_err(|m| FfiError::new(VrpStatus::InvalidArgument, m))?;
+        let camera = c
+            .shared
+            .camera
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .clone()
+            .ok_or_else(|| {
+                FfiError::new(
+                    VrpStatus::CameraNotSet,
+                    "no camera is set: call vrp_set_camera before feeding frames",
+                )
+            })?;
+        let (cw, ch) = (camera.intrinsics.width, camera.intrinsics.height);
+        if (width, height) != (cw, ch) {
+            return Err(FfiError::new(
+                VrpStatus::InvalidArgument,
+                format!(
+                    "width x height {width}x{height} does not match the camera's {cw}x{ch} (vrp_set_camera)"
+                ),
+            ));
+        }
+        ensure_worker(c)?;
+        // SAFETY: the caller guarantees `len` readable bytes (see above); len
+        // fits in isize (checked by byte_len).
+        let data = unsafe { std::slice::from_raw_parts(pixels, len) };
+        let mut image = c.shared.frames.take_buffer();
+        if let Err(m) = image.convert_from(&layout, data) {
+            c.shared.frames.give_back(image);
+            return Err(FfiError::new(VrpStatus::Internal, m));
+        }
+        c.shared.frames.push(QueuedFrame {
+            image,
+            timestamp_us,
+            camera,
+        });
+        Ok(())
+    })
+}
+
+/// Copies the markers detected in the most recently processed frame (all
+/// decoded ids, with poses for the table and head markers) into `out`, at most
+/// `capacity` of them. `*out_count` receives the number detected; if it
+/// exceeds `capacity` the first `capacity` are copied and BUFFER_TOO_SMALL
+/// returned. `*out_timestamp_us` (if not NULL) receives the frame's
+/// timestamp. `out` may be NULL only when `capacity` is 0. NO_RESULT (with
+/// `*out_count` = 0) before the worker processed any frame. A short lock held
+/// only by the copy: fine to call every VR frame.
+///
+/// # Safety
+/// `ctx` must be NULL or a live context; `out` NULL or writable for `capacity`
+/// `VrpDetection`s; `out_count` NULL or writable; `out_timestamp_us` NULL or writable.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_get_detections(
+    ctx: *mut VrpContext,
+    out: *mut VrpDetection,
+    capacity: usize,
+    out_count: *mut usize,
+    out_timestamp_us: *mut i64,
+) -> VrpStatus {
+    ffi_boundary!(ctx, "vrp_get_detections", |c| {
+        check_out(out_count, "out_count")?;
+        if capacity != 0 {
+            check_out(out, "out")?;
+        }
+        if !out_timestamp_us.is_null() {
+            check_out(out_timestamp_us, "out_timestamp_us")?;
+        }
+        let snapshot = c
+            .shared
+            .detections
+            .lock()
+            .unwrap_or_else(|p| p.into_inner());
+        let Some(timestamp_us) = snapshot.timestamp_us else {
+            drop(snapshot);
+            unsafe { out_count.write(0) };
+            return Err(FfiError::new(
+                VrpStatus::NoResult,
+                "no frame has been processed yet",
+            ));
+        };
+        let n = snapshot.markers.len();
+        let copied = n.min(capacity);
+        if copied > 0 {
+            // SAFETY: out is writable for capacity >= copied elements (caller contract).
+            unsafe { std::ptr::copy_nonoverlapping(snapshot.markers.as_ptr(), out, copied) };
+        }
+        drop(snapshot);
+        unsafe { out_count.write(n) };
+        if !out_timestamp_us.is_null() {
+            unsafe { out_timestamp_us.write(timestamp_us) };
+        }
+        if n > capacity {
+            return Err(FfiError::new(
+                VrpStatus::BufferTooSmall,
+                format!("{n} markers detected but capacity is {capacity}"),
+            ));
+        }
+        Ok(())
+    })
+}
+
+/// The frame pipeline's counters (received, processed, dropped, errors,
+/// pending) and the outcome of the last processed frame.
+///
+/// # Safety
+/// `ctx` must be NULL or a live context; `out` NULL or a writable `VrpFrameStats`.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_frame_stats(ctx: *mut VrpContext, out: *mut VrpFrameStats) -> VrpStatus {
+    ffi_boundary!(ctx, "vrp_frame_stats", |c| {
+        check_out(out, "out")?;
+        let stats = c.shared.frames.stats();
+        unsafe { out.write(stats) };
+        Ok(())
+    })
+}
+
+/// BLOCKS until every frame fed so far was processed or dropped (nothing
+/// queued or in progress), or `timeout_ms` elapsed: then TIMEOUT. Meant for
+/// tests, tools and shutdown; never call it on Unity's main thread in a hot
+/// path (detection of a frame takes milliseconds). OK at once if no frame is
+/// pending. Frames fed by other threads meanwhile extend the wait.
+///
+/// # Safety
+/// `ctx` must be NULL or a live context.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_flush(ctx: *mut VrpContext, timeout_ms: u32) -> VrpStatus {
+    ffi_boundary!(ctx, "vrp_flush", |c| {
+        if c.shared.frames.flush(Duration::from_millis(timeout_ms.into())) {
+            Ok(())
+        } else {
+            Err(FfiError::new(
+                VrpStatus::Timeout,
+                format!("frames were still pending after {timeout_ms} ms"),
+            ))
+        }
+    })
+}
