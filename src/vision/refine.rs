@@ -10,8 +10,9 @@
 //! moving makes the window symmetric about the edge, and a symmetric blur
 //! (any point-spread function with `psf(−x) = psf(x)`, pixel integration
 //! included) then gives zero bias, even with truncated blur tails. The window
-//! half-width stays below half a cell so the inner edge of the one-cell black
-//! border (inner bits may be white) never enters the window.
+//! half-width is 0.3 cell (measured best; see docs/vision-accuracy.md) so the
+//! blurred inner edge of the one-cell black border (inner bits may be white)
+//! stays out of the window.
 //!
 //! Sides are straight only without lens distortion, so points are fitted in
 //! undistorted pixel coordinates and the corners mapped back with the model.
@@ -85,7 +86,7 @@ pub fn refine_corners_edge(
     let limit = 2.0 + 0.5 * side / cells as f64;
     for k in 0..4 {
         let moved = (corners_u[k] - initial_u[k]).norm();
-        if !(moved <= limit) {
+        if moved.is_nan() || moved > limit {
             return Err(VisionError::Degenerate(format!(
                 "edge refinement moved corner {k} by {moved:.2} px (limit {limit:.2} px)"
             )));
@@ -242,7 +243,7 @@ fn locate_edge(
         area += profile[1..steps].iter().sum::<f64>();
         let area = (area * h - dark * 2.0 * half_width) / contrast;
         let next = c + half_width - area;
-        if !(next.abs() <= max_shift) {
+        if next.is_nan() || next.abs() > max_shift {
             return None;
         }
         let done = (next - c).abs() < 1e-4;
@@ -266,7 +267,7 @@ fn fit_side(
     let b = corners_u[(k + 1) % 4];
     let length = (b - a).norm();
     let cell_px = length / cells as f64;
-    if !(cell_px >= 0.75) {
+    if cell_px.is_nan() || cell_px < 0.75 {
         return Err(VisionError::Degenerate(format!(
             "marker side {k} is {length:.1} px long: too small to refine"
         )));
@@ -277,8 +278,9 @@ fn fit_side(
     if normal.dot(&(a - centre)) < 0.0 {
         normal = -normal;
     }
-    // Below half a cell: the border's inner edge stays out of the window.
-    let half_width = (0.45 * cell_px).clamp(0.6, 3.0);
+    // 0.3 cell keeps the border's blurred inner edge out of the window; a
+    // narrower window only adds noise (truncation itself is unbiased).
+    let half_width = (0.3 * cell_px).clamp(0.8, 3.0);
     let max_shift = half_width.min(0.35 * cell_px + 1.0).max(1.0);
     // Skip the ends, where the adjacent side's edge blurs into the profile.
     let mut margin = (0.1 * length).max(half_width + 2.5);
@@ -298,7 +300,7 @@ fn fit_side(
         // a symmetric blur, so the distortion's non-conformality is harmless.
         let n_d = lens.distort(p_u + normal * 0.5) - lens.distort(p_u - normal * 0.5);
         let n_len = n_d.norm();
-        if !(n_len > 1e-9) {
+        if n_len.is_nan() || n_len <= 1e-9 {
             continue;
         }
         let n_d = n_d / n_len;
