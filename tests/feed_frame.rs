@@ -246,7 +246,8 @@ fn every_format_and_row_order_gives_the_processors_detections() {
     assert_eq!((stats.detection_errors, stats.frames_pending), (0, 0));
     assert_eq!(stats.last_worker_status, VrpStatus::Ok);
     // Not collecting, but a usable frame is still fed as an observation.
-    let observations = if usable { 8 } else { 0 };
+    assert!(usable, "both markers are seen once each");
+    let observations = 8;
     assert_eq!(stats.frames_usable, observations);
     let mut info = std::mem::MaybeUninit::<VrpStatusInfo>::uninit();
     unsafe { vrp_calibration_status(ctx, info.as_mut_ptr()) };

@@ -102,7 +102,7 @@ pub unsafe extern "C" fn vrp_set_camera(
 /// to the detection worker. This call only converts the pixels to grey (BT.601
 /// luma, alpha ignored) into a pooled buffer and queues it; it never waits for
 /// detection. Detection, marker poses and the calibration feed (as
-/// `vrp_feed_observation` would, for frames showing both markers unambiguously)
+/// `vrp_feed_observation` would, for frames showing both markers once each)
 /// run on the context's worker thread, started by the first frame. At most 2
 /// frames wait: when full, the oldest waiting frame is dropped and counted
 /// (`vrp_frame_stats`). Results: `vrp_get_detections`, `vrp_get_transform`.
@@ -286,4 +286,135 @@ pub unsafe extern "C" fn vrp_flush(ctx: *mut VrpContext, timeout_ms: u32) -> Vrp
             ))
         }
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ffi::api::{vrp_context_create, vrp_context_destroy, vrp_last_error};
+    use crate::ffi::types::{VRP_DICTIONARY_APRILTAG_36H11, VRP_PIXEL_FORMAT_GRAY8};
+    use std::ptr::null_mut;
+    use std::sync::atomic::Ordering;
+
+    const W: u32 = 64;
+    const H: u32 = 48;
+
+    fn context() -> *mut VrpContext {
+        let mut ctx = null_mut();
+        assert_eq!(unsafe { vrp_context_create(&mut ctx) }, VrpStatus::Ok);
+        let camera = VrpCameraConfig {
+            width: W,
+            height: H,
+            fx: 50.0,
+            fy: 50.0,
+            cx: 31.5,
+            cy: 23.5,
+            distortion: [0.0; 5],
+            dictionary: VRP_DICTIONARY_APRILTAG_36H11,
+        };
+        assert_eq!(unsafe { vrp_set_camera(ctx, &camera) }, VrpStatus::Ok);
+        ctx
+    }
+
+    fn feed(ctx: *mut VrpContext, pixels: &[u8], timestamp_us: i64) -> VrpStatus {
+        unsafe {
+            vrp_feed_frame(
+                ctx,
+                pixels.as_ptr(),
+                W,
+                H,
+                W as i32,
+                VRP_PIXEL_FORMAT_GRAY8,
+                timestamp_us,
+            )
+        }
+    }
+
+    fn stats(ctx: *mut VrpContext) -> VrpFrameStats {
+        let mut s = std::mem::MaybeUninit::<VrpFrameStats>::uninit();
+        assert_eq!(unsafe { vrp_frame_stats(ctx, s.as_mut_ptr()) }, VrpStatus::Ok);
+        unsafe { s.assume_init() }
+    }
+
+    fn message(ctx: *mut VrpContext) -> String {
+        let mut buf = [0 as std::ffi::c_char; 256];
+        unsafe { vrp_last_error(ctx, buf.as_mut_ptr(), buf.len(), null_mut()) };
+        unsafe { std::ffi::CStr::from_ptr(buf.as_ptr()) }
+            .to_string_lossy()
+            .into_owned()
+    }
+
+    #[test]
+    fn a_full_queue_drops_the_oldest_frames_and_keeps_the_newest() {
+        let ctx = context();
+        let c = unsafe { &*ctx };
+        let pixels = vec![128u8; (W * H) as usize];
+        let gate = c.shared.hooks.gate.lock().unwrap();
+        for t in 0..10 {
+            assert_eq!(feed(ctx, &pixels, t), VrpStatus::Ok);
+        }
+        // The worker holds at most one frame (paused at the gate); the queue the newest two.
+        let s = stats(ctx);
+        assert_eq!(s.frames_received, 10);
+        assert!(s.frames_dropped == 7 || s.frames_dropped == 8, "{s:?}");
+        assert_eq!(s.frames_processed, 0);
+        assert_eq!(s.frames_dropped + s.frames_pending as u64, 10);
+        assert_eq!(unsafe { vrp_flush(ctx, 0) }, VrpStatus::Timeout);
+        assert!(message(ctx).contains("still pending"));
+        drop(gate);
+        assert_eq!(unsafe { vrp_flush(ctx, 60_000) }, VrpStatus::Ok);
+        let s = stats(ctx);
+        assert_eq!(s.frames_processed + s.frames_dropped, 10);
+        assert_eq!((s.frames_pending, s.detection_errors), (0, 0));
+        let mut n = 1usize;
+        let mut ts = -1i64;
+        let status = unsafe { vrp_get_detections(ctx, null_mut(), 0, &mut n, &mut ts) };
+        assert_eq!((status, n, ts), (VrpStatus::Ok, 0, 9));
+        // After warm-up every buffer comes from the pool.
+        let pooled = c.shared.frames.take_buffer();
+        assert_eq!(pooled.pixels.capacity(), (W * H) as usize);
+        unsafe { vrp_context_destroy(ctx) };
+    }
+
+    #[test]
+    fn a_panic_in_the_worker_is_reported_and_the_worker_goes_on() {
+        let ctx = context();
+        let c = unsafe { &*ctx };
+        let pixels = vec![0u8; (W * H) as usize];
+        let hook = std::panic::take_hook();
+        std::panic::set_hook(Box::new(|_| {}));
+        c.shared.hooks.panic_next_frame.store(true, Ordering::Relaxed);
+        assert_eq!(feed(ctx, &pixels, 1), VrpStatus::Ok);
+        assert_eq!(unsafe { vrp_flush(ctx, 60_000) }, VrpStatus::Ok);
+        std::panic::set_hook(hook);
+        let s = stats(ctx);
+        assert_eq!((s.frames_processed, s.detection_errors), (1, 1));
+        assert_eq!(s.last_worker_status, VrpStatus::Panic);
+        assert_eq!(
+            message(ctx),
+            "detection worker panicked: test-only panic in the detection worker"
+        );
+        assert_eq!(feed(ctx, &pixels, 2), VrpStatus::Ok);
+        assert_eq!(unsafe { vrp_flush(ctx, 60_000) }, VrpStatus::Ok);
+        let s = stats(ctx);
+        assert_eq!((s.frames_processed, s.detection_errors), (2, 1));
+        assert_eq!(s.last_worker_status, VrpStatus::Ok);
+        unsafe { vrp_context_destroy(ctx) };
+    }
+
+    #[test]
+    fn destroy_stops_a_busy_worker() {
+        let ctx = context();
+        let c = unsafe { &*ctx };
+        let pixels = vec![0u8; (W * H) as usize];
+        let gate = c.shared.hooks.gate.lock().unwrap();
+        for t in 0..3 {
+            assert_eq!(feed(ctx, &pixels, t), VrpStatus::Ok);
+        }
+        let shared = c.shared.clone();
+        drop(gate);
+        unsafe { vrp_context_destroy(ctx) };
+        // The worker was joined: only this test's reference to the state is left.
+        assert_eq!(Arc::strong_count(&shared), 1);
+    }
 }

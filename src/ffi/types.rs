@@ -257,7 +257,7 @@ pub struct VrpDetection {
     /// The same for the other planar solution (the "flipped" pose), px.
     pub alternative_reprojection_error_px: f32,
     /// 1 if the two planar solutions explain the corners about equally well
-    /// (the pose may flip; such a frame gives no calibration sample).
+    /// (the pose may flip; the calibration then considers both).
     pub ambiguous: u32,
 }
 
@@ -274,8 +274,9 @@ pub struct VrpFrameStats {
     pub frames_dropped: u64,
     /// Processed frames whose detection failed or panicked (see `last_worker_status`).
     pub detection_errors: u64,
-    /// Processed frames that gave a calibration observation (both markers seen,
-    /// unambiguous), fed to the session.
+    /// Processed frames that gave a calibration observation (both markers seen
+    /// once each), fed to the session; an ambiguous pose is passed on with both
+    /// planar solutions, which the calibration resolves.
     pub frames_usable: u64,
     /// Frames queued or being processed right now.
     pub frames_pending: u32,

@@ -303,7 +303,8 @@ fn process(shared: &Shared, state: &mut WorkerState, frame: &QueuedFrame) -> Out
         snapshot.timestamp_us = Some(frame.timestamp_us);
     }
 
-    let Ok((camera_from_table_marker, camera_from_head_marker)) = observation.sample_poses() else {
+    // As replay's Pipeline: ambiguous poses go on with both solutions.
+    let Ok((table, head)) = observation.sample_poses() else {
         return Outcome {
             status: VrpStatus::Ok,
             usable: false,
@@ -311,11 +312,7 @@ fn process(shared: &Shared, state: &mut WorkerState, frame: &QueuedFrame) -> Out
     };
     let mut session = shared.session();
     let before = session.status().state;
-    let completed = match session.feed_observation(
-        frame.timestamp_us,
-        camera_from_table_marker,
-        camera_from_head_marker,
-    ) {
+    let completed = match session.feed_marker_poses(frame.timestamp_us, table, head) {
         Ok(c) => c,
         Err(e) => {
             drop(session);
