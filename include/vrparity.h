@@ -426,7 +426,7 @@ typedef struct VrpDetection {
   float alternative_reprojection_error_px;
   /**
    * 1 if the two planar solutions explain the corners about equally well
-   * (the pose may flip; such a frame gives no calibration sample).
+   * (the pose may flip; the calibration then considers both).
    */
   uint32_t ambiguous;
 } VrpDetection;
@@ -453,8 +453,9 @@ typedef struct VrpFrameStats {
    */
   uint64_t detection_errors;
   /**
-   * Processed frames that gave a calibration observation (both markers seen,
-   * unambiguous), fed to the session.
+   * Processed frames that gave a calibration observation (both markers seen
+   * once each), fed to the session; an ambiguous pose is passed on with both
+   * planar solutions, which the calibration resolves.
    */
   uint64_t frames_usable;
   /**
@@ -778,7 +779,7 @@ VrpStatus vrp_set_camera(struct VrpContext *ctx, const struct VrpCameraConfig *c
  * to the detection worker. This call only converts the pixels to grey (BT.601
  * luma, alpha ignored) into a pooled buffer and queues it; it never waits for
  * detection. Detection, marker poses and the calibration feed (as
- * `vrp_feed_observation` would, for frames showing both markers unambiguously)
+ * `vrp_feed_observation` would, for frames showing both markers once each)
  * run on the context's worker thread, started by the first frame. At most 2
  * frames wait: when full, the oldest waiting frame is dropped and counted
  * (`vrp_frame_stats`). Results: `vrp_get_detections`, `vrp_get_transform`.

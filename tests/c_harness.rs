@@ -16,6 +16,9 @@
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use vrparity::camera::GrayImage;
+use vrparity::synth::session::{Scenario, SimSession};
+use vrparity::vision::FrameProcessor;
 
 const C_FLAGS: &[&str] = &["-std=c11", "-Wall", "-Wextra", "-Werror", "-pedantic"];
 
@@ -99,11 +102,62 @@ fn c_harness_passes() {
         .arg(&exe);
     run(cc);
 
-    let out = run(Command::new(&exe));
+    // A rendered frame for the harness's vrp_feed_frame check: RGBA32 rows
+    // bottom-up, as Unity's GetPixels32 returns them.
+    let mut sim = SimSession::new(Scenario::Still, 1280, 720, 21).expect("simulated session");
+    let mut grey = GrayImage::new(1280, 720);
+    sim.render_frame(0, &mut grey);
+    let mut rgba = Vec::with_capacity(grey.pixels.len() * 4);
+    for row in grey.pixels.chunks_exact(1280).rev() {
+        for &v in row {
+            rgba.extend_from_slice(&[v, v, v, 255]);
+        }
+    }
+    let frame = out_dir.join("frame.rgba");
+    std::fs::write(&frame, &rgba).expect("write the harness frame");
+    let k = sim.scene.intrinsics;
+    let mut cmd = Command::new(&exe);
+    cmd.arg(&frame)
+        .arg(k.width.to_string())
+        .arg(k.height.to_string());
+    for v in [k.fx, k.fy, k.cx, k.cy] {
+        // `{:?}` prints the shortest string that parses back to the same double.
+        cmd.arg(format!("{v:?}"));
+    }
+
+    let out = run(cmd);
     let stdout = String::from_utf8_lossy(&out.stdout);
     print!("{stdout}");
     assert!(
         stdout.contains("all C harness checks passed"),
         "harness did not finish:\n{stdout}"
     );
+
+    // Grey R = G = B has luma v: the harness's detections must be exactly ours.
+    let c = &sim.rig.config;
+    let (mut table, mut head) = (c.table_marker, c.head_marker);
+    // The default ABI configuration stores sizes as f32.
+    table.size_m = table.size_m as f32 as f64;
+    head.size_m = head.size_m as f32 as f64;
+    let want = FrameProcessor::new(sim.dictionary, k, table, head)
+        .and_then(|mut p| p.process(&grey))
+        .expect("reference detection");
+    let got: Vec<Vec<&str>> = stdout
+        .lines()
+        .filter_map(|l| l.strip_prefix("detection "))
+        .map(|l| l.split(' ').collect())
+        .collect();
+    assert_eq!(got.len(), want.markers.len(), "{stdout}");
+    for (g, w) in got.iter().zip(&want.markers) {
+        assert_eq!(g[0].parse::<i32>().unwrap(), w.detection.id);
+        assert_eq!(g[1] == "1", w.pose.is_some());
+        for (k, corner) in w.detection.corners_px.iter().enumerate() {
+            let x: f64 = g[2 + 2 * k].parse().unwrap();
+            let y: f64 = g[3 + 2 * k].parse().unwrap();
+            assert_eq!(
+                (x.to_bits(), y.to_bits()),
+                (corner.x.to_bits(), corner.y.to_bits())
+            );
+        }
+    }
 }

@@ -219,11 +219,12 @@ fn every_format_and_row_order_gives_the_processors_detections() {
             let (data, stride, expected) = encode(&grey, format, pad, bottom_up);
             let want = reference(&sim, &expected);
             let ids: Vec<i32> = want.markers.iter().map(|m| m.detection.id).collect();
-            assert!(ids.contains(&0) && ids.contains(&1), "scene shows both markers: {ids:?}");
+            assert!(
+                ids.contains(&0) && ids.contains(&1),
+                "scene shows both markers: {ids:?}"
+            );
             let stamp = ts + count;
-            let s = unsafe {
-                vrp_feed_frame(ctx, data.as_ptr(), 1280, 720, stride, format, stamp)
-            };
+            let s = unsafe { vrp_feed_frame(ctx, data.as_ptr(), 1280, 720, stride, format, stamp) };
             assert_eq!(s, VrpStatus::Ok, "{}", last_error(ctx));
             drop(data);
             assert_eq!(unsafe { vrp_flush(ctx, FLUSH_MS) }, VrpStatus::Ok);
@@ -240,7 +241,11 @@ fn every_format_and_row_order_gives_the_processors_detections() {
     );
     let stats = unsafe { stats.assume_init() };
     assert_eq!(
-        (stats.frames_received, stats.frames_processed, stats.frames_dropped),
+        (
+            stats.frames_received,
+            stats.frames_processed,
+            stats.frames_dropped
+        ),
         (8, 8, 0)
     );
     assert_eq!((stats.detection_errors, stats.frames_pending), (0, 0));
@@ -251,7 +256,10 @@ fn every_format_and_row_order_gives_the_processors_detections() {
     assert_eq!(stats.frames_usable, observations);
     let mut info = std::mem::MaybeUninit::<VrpStatusInfo>::uninit();
     unsafe { vrp_calibration_status(ctx, info.as_mut_ptr()) };
-    assert_eq!(unsafe { info.assume_init() }.observations_received, observations);
+    assert_eq!(
+        unsafe { info.assume_init() }.observations_received,
+        observations
+    );
     unsafe { vrp_context_destroy(ctx) };
 }
 
@@ -266,28 +274,110 @@ fn bad_frames_give_clear_statuses_and_are_not_counted() {
         vrp_feed_frame(ctx, p, w, h, stride, f, 0)
     };
     // Before the camera is set.
-    assert_eq!(feed(px.as_ptr(), 64, 48, 256, rgba), VrpStatus::CameraNotSet);
-    assert!(last_error(ctx).contains("vrp_set_camera"), "{}", last_error(ctx));
+    assert_eq!(
+        feed(px.as_ptr(), 64, 48, 256, rgba),
+        VrpStatus::CameraNotSet
+    );
+    assert!(
+        last_error(ctx).contains("vrp_set_camera"),
+        "{}",
+        last_error(ctx)
+    );
     assert_eq!(
         unsafe { vrp_set_camera(ctx, &camera_of(&sim)) },
         VrpStatus::Ok
     );
     let cases: [(*const u8, u32, u32, i32, u32, VrpStatus, &str); 9] = [
-        (null(), 64, 48, 256, rgba, VrpStatus::NullPointer, "pixels is NULL"),
-        (px.as_ptr(), 64, 48, 256, 0, VrpStatus::InvalidArgument, "format 0"),
-        (px.as_ptr(), 64, 48, 256, 5, VrpStatus::InvalidArgument, "format 5"),
-        (px.as_ptr(), 0, 48, 256, rgba, VrpStatus::InvalidArgument, "width is 0"),
-        (px.as_ptr(), 64, 0, 256, rgba, VrpStatus::InvalidArgument, "height is 0"),
-        (px.as_ptr(), 64, 48, 255, rgba, VrpStatus::InvalidArgument, "stride_bytes 255 is smaller than a row"),
-        (px.as_ptr(), 64, 48, -255, rgba, VrpStatus::InvalidArgument, "stride_bytes -255"),
+        (
+            null(),
+            64,
+            48,
+            256,
+            rgba,
+            VrpStatus::NullPointer,
+            "pixels is NULL",
+        ),
+        (
+            px.as_ptr(),
+            64,
+            48,
+            256,
+            0,
+            VrpStatus::InvalidArgument,
+            "format 0",
+        ),
+        (
+            px.as_ptr(),
+            64,
+            48,
+            256,
+            5,
+            VrpStatus::InvalidArgument,
+            "format 5",
+        ),
+        (
+            px.as_ptr(),
+            0,
+            48,
+            256,
+            rgba,
+            VrpStatus::InvalidArgument,
+            "width is 0",
+        ),
+        (
+            px.as_ptr(),
+            64,
+            0,
+            256,
+            rgba,
+            VrpStatus::InvalidArgument,
+            "height is 0",
+        ),
+        (
+            px.as_ptr(),
+            64,
+            48,
+            255,
+            rgba,
+            VrpStatus::InvalidArgument,
+            "stride_bytes 255 is smaller than a row",
+        ),
+        (
+            px.as_ptr(),
+            64,
+            48,
+            -255,
+            rgba,
+            VrpStatus::InvalidArgument,
+            "stride_bytes -255",
+        ),
         // 2^32 - 1 rows of 2^31 bytes: addressable on 64 bits, never read.
-        (px.as_ptr(), 1 << 31, u32::MAX, i32::MIN, VRP_PIXEL_FORMAT_GRAY8, VrpStatus::InvalidArgument, "does not match the camera's"),
-        (px.as_ptr(), 32, 48, 256, rgba, VrpStatus::InvalidArgument, "does not match the camera's 64x48"),
+        (
+            px.as_ptr(),
+            1 << 31,
+            u32::MAX,
+            i32::MIN,
+            VRP_PIXEL_FORMAT_GRAY8,
+            VrpStatus::InvalidArgument,
+            "does not match the camera's",
+        ),
+        (
+            px.as_ptr(),
+            32,
+            48,
+            256,
+            rgba,
+            VrpStatus::InvalidArgument,
+            "does not match the camera's 64x48",
+        ),
     ];
     for (p, w, h, stride, f, status, message) in cases {
         assert_eq!(feed(p, w, h, stride, f), status, "{message}");
         let e = last_error(ctx);
-        assert!(e.starts_with("vrp_feed_frame: ") && e.contains(message), "{e}");
+        assert!(
+            e.starts_with("vrp_feed_frame: ") && e.contains(message),
+            "{e}"
+        );
     }
     // A huge width overflows a row before any stride can hold it.
     assert_eq!(
@@ -331,17 +421,49 @@ fn bad_camera_configs_name_the_field() {
     unsafe { vrp_context_create(&mut ctx) };
     let good = camera_of(&sim);
     let cases = [
-        (VrpCameraConfig { width: 0, ..good }, VrpStatus::InvalidArgument, "camera.width 0"),
-        (VrpCameraConfig { height: 20_000, ..good }, VrpStatus::InvalidArgument, "camera.height 20000"),
-        (VrpCameraConfig { fx: f64::NAN, ..good }, VrpStatus::NotFinite, "camera.fx"),
-        (VrpCameraConfig { fy: -1.0, ..good }, VrpStatus::InvalidArgument, "fy"),
-        (VrpCameraConfig { dictionary: 21, ..good }, VrpStatus::InvalidArgument, "camera.dictionary 21"),
+        (
+            VrpCameraConfig { width: 0, ..good },
+            VrpStatus::InvalidArgument,
+            "camera.width 0",
+        ),
+        (
+            VrpCameraConfig {
+                height: 20_000,
+                ..good
+            },
+            VrpStatus::InvalidArgument,
+            "camera.height 20000",
+        ),
+        (
+            VrpCameraConfig {
+                fx: f64::NAN,
+                ..good
+            },
+            VrpStatus::NotFinite,
+            "camera.fx",
+        ),
+        (
+            VrpCameraConfig { fy: -1.0, ..good },
+            VrpStatus::InvalidArgument,
+            "fy",
+        ),
+        (
+            VrpCameraConfig {
+                dictionary: 21,
+                ..good
+            },
+            VrpStatus::InvalidArgument,
+            "camera.dictionary 21",
+        ),
     ];
     for (camera, status, message) in cases {
         assert_eq!(unsafe { vrp_set_camera(ctx, &camera) }, status, "{message}");
         assert!(last_error(ctx).contains(message), "{}", last_error(ctx));
     }
-    assert_eq!(unsafe { vrp_set_camera(ctx, null()) }, VrpStatus::NullPointer);
+    assert_eq!(
+        unsafe { vrp_set_camera(ctx, null()) },
+        VrpStatus::NullPointer
+    );
     // AprilTag 16h5 has 30 markers: ids 0 and 1 fit, 40 does not.
     let small = VrpCameraConfig {
         dictionary: VRP_DICTIONARY_APRILTAG_16H5,
@@ -358,7 +480,11 @@ fn bad_camera_configs_name_the_field() {
         unsafe { vrp_set_config(ctx, &config) },
         VrpStatus::InvalidConfig
     );
-    assert!(last_error(ctx).contains("head_marker_id 40"), "{}", last_error(ctx));
+    assert!(
+        last_error(ctx).contains("head_marker_id 40"),
+        "{}",
+        last_error(ctx)
+    );
     unsafe { vrp_context_destroy(ctx) };
 }
 
@@ -372,7 +498,15 @@ fn feeding_faster_than_the_worker_drops_the_oldest_frames() {
     let n = 40;
     for i in 0..n {
         let s = unsafe {
-            vrp_feed_frame(ctx, grey.pixels.as_ptr(), 1280, 720, 1280, VRP_PIXEL_FORMAT_GRAY8, i)
+            vrp_feed_frame(
+                ctx,
+                grey.pixels.as_ptr(),
+                1280,
+                720,
+                1280,
+                VRP_PIXEL_FORMAT_GRAY8,
+                i,
+            )
         };
         assert_eq!(s, VrpStatus::Ok);
     }
@@ -382,7 +516,10 @@ fn feeding_faster_than_the_worker_drops_the_oldest_frames() {
     let stats = unsafe { stats.assume_init() };
     assert_eq!(stats.frames_received, n as u64);
     assert!(stats.frames_dropped > 0, "{stats:?}");
-    assert_eq!(stats.frames_processed + stats.frames_dropped, stats.frames_received);
+    assert_eq!(
+        stats.frames_processed + stats.frames_dropped,
+        stats.frames_received
+    );
     assert_eq!(stats.frames_pending, 0);
     // The newest frame is never the one dropped.
     let (_, ts) = detections(ctx);
@@ -404,11 +541,21 @@ fn the_worker_calibrates_from_frames() {
             let [qx, qy, qz, qw] = p.rotation_xyzw().map(|v| v as f32);
             VrpPose {
                 position: VrpVec3 { x, y, z },
-                rotation: VrpQuat { x: qx, y: qy, z: qz, w: qw },
+                rotation: VrpQuat {
+                    x: qx,
+                    y: qy,
+                    z: qz,
+                    w: qw,
+                },
             }
         };
         let s = unsafe {
-            vrp_feed_vr_pose(ctx, t, &pose(&p.world_from_rig), &pose(&p.rig_from_center_eye))
+            vrp_feed_vr_pose(
+                ctx,
+                t,
+                &pose(&p.world_from_rig),
+                &pose(&p.rig_from_center_eye),
+            )
         };
         assert_eq!(s, VrpStatus::Ok, "{}", last_error(ctx));
     };
@@ -416,12 +563,25 @@ fn the_worker_calibrates_from_frames() {
     let mut generation = 0u64;
     let mut world_from_rig = VrpPose {
         position: VrpVec3::default(),
-        rotation: VrpQuat { x: 0.0, y: 0.0, z: 0.0, w: 1.0 },
+        rotation: VrpQuat {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 1.0,
+        },
     };
     for i in 0..(samples as usize + 4) {
         let ts = sim.render_frame(i, &mut grey);
         let s = unsafe {
-            vrp_feed_frame(ctx, grey.pixels.as_ptr(), 1280, 720, 1280, VRP_PIXEL_FORMAT_GRAY8, ts)
+            vrp_feed_frame(
+                ctx,
+                grey.pixels.as_ptr(),
+                1280,
+                720,
+                1280,
+                VRP_PIXEL_FORMAT_GRAY8,
+                ts,
+            )
         };
         assert_eq!(s, VrpStatus::Ok);
         assert_eq!(unsafe { vrp_flush(ctx, FLUSH_MS) }, VrpStatus::Ok);
@@ -435,14 +595,31 @@ fn the_worker_calibrates_from_frames() {
             break;
         }
     }
-    assert_eq!(generation, 1, "calibrated through the worker: {}", last_error(ctx));
+    assert_eq!(
+        generation,
+        1,
+        "calibrated through the worker: {}",
+        last_error(ctx)
+    );
     let p = world_from_rig;
     let estimate = vrparity::geometry::Pose::from_unity(
-        [p.position.x as f64, p.position.y as f64, p.position.z as f64],
-        [p.rotation.x as f64, p.rotation.y as f64, p.rotation.z as f64, p.rotation.w as f64],
+        [
+            p.position.x as f64,
+            p.position.y as f64,
+            p.position.z as f64,
+        ],
+        [
+            p.rotation.x as f64,
+            p.rotation.y as f64,
+            p.rotation.z as f64,
+            p.rotation.w as f64,
+        ],
     )
     .unwrap();
     let (position_m, yaw_rad, _) = sim.errors(&estimate);
-    assert!(position_m < 0.02 && yaw_rad.abs() < 1f64.to_radians(), "{position_m} m, {yaw_rad} rad");
+    assert!(
+        position_m < 0.02 && yaw_rad.abs() < 1f64.to_radians(),
+        "{position_m} m, {yaw_rad} rad"
+    );
     unsafe { vrp_context_destroy(ctx) };
 }

@@ -160,7 +160,11 @@ impl GrayImage {
         self.height = layout.height;
         self.pixels.resize(w * h, 0);
         for (y, out) in self.pixels.chunks_exact_mut(w).enumerate() {
-            let memory_row = if layout.stride_bytes < 0 { h - 1 - y } else { y };
+            let memory_row = if layout.stride_bytes < 0 {
+                h - 1 - y
+            } else {
+                y
+            };
             let start = memory_row * stride;
             let src = &data[start..start + row_len];
             match layout.format {
@@ -262,7 +266,10 @@ mod tests {
                     let (layout, data) = frame(format, pad, bottom_up);
                     img.convert_from(&layout, &data).unwrap();
                     assert_eq!((img.width, img.height), (3, 2));
-                    assert_eq!(img.pixels, expected, "{format:?} pad {pad} bottom-up {bottom_up}");
+                    assert_eq!(
+                        img.pixels, expected,
+                        "{format:?} pad {pad} bottom-up {bottom_up}"
+                    );
                 }
             }
         }

@@ -257,7 +257,10 @@ pub unsafe extern "C" fn vrp_get_detections(
 /// # Safety
 /// `ctx` must be NULL or a live context; `out` NULL or a writable `VrpFrameStats`.
 #[no_mangle]
-pub unsafe extern "C" fn vrp_frame_stats(ctx: *mut VrpContext, out: *mut VrpFrameStats) -> VrpStatus {
+pub unsafe extern "C" fn vrp_frame_stats(
+    ctx: *mut VrpContext,
+    out: *mut VrpFrameStats,
+) -> VrpStatus {
     ffi_boundary!(ctx, "vrp_frame_stats", |c| {
         check_out(out, "out")?;
         let stats = c.shared.frames.stats();
@@ -277,7 +280,10 @@ pub unsafe extern "C" fn vrp_frame_stats(ctx: *mut VrpContext, out: *mut VrpFram
 #[no_mangle]
 pub unsafe extern "C" fn vrp_flush(ctx: *mut VrpContext, timeout_ms: u32) -> VrpStatus {
     ffi_boundary!(ctx, "vrp_flush", |c| {
-        if c.shared.frames.flush(Duration::from_millis(timeout_ms.into())) {
+        if c.shared
+            .frames
+            .flush(Duration::from_millis(timeout_ms.into()))
+        {
             Ok(())
         } else {
             Err(FfiError::new(
@@ -332,7 +338,10 @@ mod tests {
 
     fn stats(ctx: *mut VrpContext) -> VrpFrameStats {
         let mut s = std::mem::MaybeUninit::<VrpFrameStats>::uninit();
-        assert_eq!(unsafe { vrp_frame_stats(ctx, s.as_mut_ptr()) }, VrpStatus::Ok);
+        assert_eq!(
+            unsafe { vrp_frame_stats(ctx, s.as_mut_ptr()) },
+            VrpStatus::Ok
+        );
         unsafe { s.assume_init() }
     }
 
@@ -383,7 +392,10 @@ mod tests {
         let pixels = vec![0u8; (W * H) as usize];
         let hook = std::panic::take_hook();
         std::panic::set_hook(Box::new(|_| {}));
-        c.shared.hooks.panic_next_frame.store(true, Ordering::Relaxed);
+        c.shared
+            .hooks
+            .panic_next_frame
+            .store(true, Ordering::Relaxed);
         assert_eq!(feed(ctx, &pixels, 1), VrpStatus::Ok);
         assert_eq!(unsafe { vrp_flush(ctx, 60_000) }, VrpStatus::Ok);
         std::panic::set_hook(hook);

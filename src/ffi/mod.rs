@@ -28,8 +28,8 @@ mod types;
 mod worker;
 
 pub use api::*;
-pub use frames::*;
 pub use context::VrpContext;
+pub use frames::*;
 pub use status::VrpStatus;
 pub use types::*;
 

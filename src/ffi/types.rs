@@ -575,10 +575,7 @@ impl VrpCameraConfig {
 
 impl VrpDetection {
     pub(crate) fn from_core(m: &SeenMarker) -> VrpDetection {
-        let corners_px = m
-            .detection
-            .corners_px
-            .map(|c| VrpPoint2 { x: c.x, y: c.y });
+        let corners_px = m.detection.corners_px.map(|c| VrpPoint2 { x: c.x, y: c.y });
         let identity = VrpPose {
             position: VrpVec3::default(),
             rotation: VrpQuat {

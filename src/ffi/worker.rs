@@ -89,7 +89,10 @@ impl FrameQueue {
 
     /// A buffer to convert the next frame into: a pooled one after warm-up.
     pub(crate) fn take_buffer(&self) -> GrayImage {
-        self.lock().pool.pop().unwrap_or_else(|| GrayImage::new(0, 0))
+        self.lock()
+            .pool
+            .pop()
+            .unwrap_or_else(|| GrayImage::new(0, 0))
     }
 
     /// Returns a buffer that was not queued (the conversion failed).
@@ -162,10 +165,7 @@ impl FrameQueue {
                 s.busy = true;
                 return Some(frame);
             }
-            s = self
-                .wake_worker
-                .wait(s)
-                .unwrap_or_else(|p| p.into_inner());
+            s = self.wake_worker.wait(s).unwrap_or_else(|p| p.into_inner());
         }
     }
 
@@ -295,10 +295,7 @@ fn process(shared: &Shared, state: &mut WorkerState, frame: &QueuedFrame) -> Out
         .detections
         .extend(observation.markers.iter().map(VrpDetection::from_core));
     {
-        let mut snapshot = shared
-            .detections
-            .lock()
-            .unwrap_or_else(|p| p.into_inner());
+        let mut snapshot = shared.detections.lock().unwrap_or_else(|p| p.into_inner());
         std::mem::swap(&mut snapshot.markers, &mut state.detections);
         snapshot.timestamp_us = Some(frame.timestamp_us);
     }

@@ -6,7 +6,8 @@
  * a random yaw and translation, computes the exact marker poses a camera would
  * report, calibrates through the ABI and compares with the truth. Then it
  * checks the error paths: NULL pointers, NaN, non-unit quaternions, busy
- * states and last-error truncation.
+ * states and last-error truncation. Given a raw RGBA frame (see
+ * tests/c_harness.rs) it feeds it bottom-up and prints the detections.
  */
 #undef NDEBUG
 #include <assert.h>
@@ -33,6 +34,12 @@ _Static_assert(sizeof(VrpStatusInfo) == 32 && offsetof(VrpStatusInfo, state) == 
 _Static_assert(sizeof(VrpResult) == 88 && offsetof(VrpResult, world_from_rig) == 8,
                "VrpResult layout");
 _Static_assert(sizeof(VrpStatus) == 4, "VrpStatus is 32-bit");
+_Static_assert(sizeof(VrpCameraConfig) == 88 && offsetof(VrpCameraConfig, dictionary) == 80,
+               "VrpCameraConfig layout");
+_Static_assert(sizeof(VrpDetection) == 112 && offsetof(VrpDetection, camera_from_marker) == 72,
+               "VrpDetection layout");
+_Static_assert(sizeof(VrpFrameStats) == 48 && offsetof(VrpFrameStats, last_worker_status) == 44,
+               "VrpFrameStats layout");
 
 static const double PI = 3.14159265358979323846;
 
@@ -639,7 +646,91 @@ static void test_last_error(void) {
     printf("ok last error\n");
 }
 
-int main(void) {
+/* ---- frames: RGBA32 bottom-up, as Unity's GetPixels32 gives them ---- */
+
+/* Reads the raw RGBA frame written by tests/c_harness.rs (rows bottom-up),
+ * feeds it, waits for the worker and prints every detection as
+ * "detection id has_pose x0 y0 x1 y1 x2 y2 x3 y3" (%.17g: exact doubles) for
+ * the Rust side to compare with its own FrameProcessor run. */
+static void test_feed_frame(int argc, char **argv) {
+    if (argc != 8) {
+        printf("skipped feed_frame (no frame given: run through cargo test --test c_harness)\n");
+        return;
+    }
+    VrpCameraConfig cam;
+    memset(&cam, 0, sizeof cam);
+    cam.width = (uint32_t)strtoul(argv[2], NULL, 10);
+    cam.height = (uint32_t)strtoul(argv[3], NULL, 10);
+    cam.fx = strtod(argv[4], NULL);
+    cam.fy = strtod(argv[5], NULL);
+    cam.cx = strtod(argv[6], NULL);
+    cam.cy = strtod(argv[7], NULL);
+    cam.dictionary = VRP_DICTIONARY_APRILTAG_36H11;
+    size_t row = (size_t)cam.width * 4, size = row * cam.height;
+    uint8_t *pixels = malloc(size);
+    assert(pixels);
+    FILE *f = fopen(argv[1], "rb");
+    assert(f && fread(pixels, 1, size, f) == size);
+    fclose(f);
+
+    VrpContext *ctx = NULL;
+    OK(NULL, vrp_context_create(&ctx));
+    int32_t stride = -(int32_t)row;
+    EXPECT(ctx, vrp_feed_frame(ctx, pixels, cam.width, cam.height, stride, VRP_PIXEL_FORMAT_RGBA32, 7),
+           VRP_STATUS_CAMERA_NOT_SET);
+    OK(ctx, vrp_set_camera(ctx, &cam));
+    EXPECT(ctx, vrp_feed_frame(ctx, pixels, cam.width, cam.height, stride + 1, VRP_PIXEL_FORMAT_RGBA32, 7),
+           VRP_STATUS_INVALID_ARGUMENT);
+    char msg[512];
+    OK(ctx, vrp_last_error(ctx, msg, sizeof msg, NULL));
+    assert(strstr(msg, "stride_bytes") != NULL);
+    EXPECT(ctx, vrp_feed_frame(ctx, pixels, cam.width, cam.height, stride, 99, 7), VRP_STATUS_INVALID_ARGUMENT);
+    size_t count = 0;
+    EXPECT(ctx, vrp_get_detections(ctx, NULL, 0, &count, NULL), VRP_STATUS_NO_RESULT);
+
+    OK(ctx, vrp_feed_frame(ctx, pixels, cam.width, cam.height, stride, VRP_PIXEL_FORMAT_RGBA32, 7));
+    free(pixels); /* the call copied what it needs */
+    OK(ctx, vrp_flush(ctx, 60000));
+
+    VrpFrameStats stats;
+    OK(ctx, vrp_frame_stats(ctx, &stats));
+    assert(stats.frames_received == 1 && stats.frames_processed == 1 && stats.frames_dropped == 0);
+    assert(stats.frames_pending == 0 && stats.detection_errors == 0);
+    assert(stats.last_worker_status == VRP_STATUS_OK);
+
+    VrpDetection one;
+    int64_t ts = 0;
+    EXPECT(ctx, vrp_get_detections(ctx, &one, 1, &count, &ts), VRP_STATUS_BUFFER_TOO_SMALL);
+    assert(count >= 2 && ts == 7);
+    VrpDetection *all = calloc(count, sizeof *all);
+    assert(all);
+    size_t again = 0;
+    OK(ctx, vrp_get_detections(ctx, all, count, &again, &ts));
+    assert(again == count && all[0].id == one.id);
+    int seen_table = 0, seen_head = 0;
+    for (size_t i = 0; i < count; i++) {
+        const VrpDetection *d = &all[i];
+        printf("detection %d %u", d->id, d->has_pose);
+        for (int k = 0; k < 4; k++) {
+            printf(" %.17g %.17g", d->corners_px[k].x, d->corners_px[k].y);
+        }
+        printf("\n");
+        if (d->id == 0 || d->id == 1) {
+            assert(d->has_pose == 1);
+            /* In front of the camera (Unity camera: +Z forward). */
+            assert(d->camera_from_marker.position.z > 0.1f);
+            assert(d->reprojection_error_px >= 0.0f && d->reprojection_error_px < 1.0f);
+            seen_table |= d->id == 0;
+            seen_head |= d->id == 1;
+        }
+    }
+    assert(seen_table && seen_head);
+    free(all);
+    vrp_context_destroy(ctx);
+    printf("ok feed_frame (%zu detections)\n", count);
+}
+
+int main(int argc, char **argv) {
     printf("vrparity C harness against %s (ABI %u)\n", vrp_version_string(), vrp_abi_version());
     test_calibration();
     test_calibration_failure();
@@ -647,6 +738,7 @@ int main(void) {
     test_null_pointers();
     test_bad_numbers();
     test_last_error();
+    test_feed_frame(argc, argv);
     printf("all C harness checks passed\n");
     return 0;
 }
