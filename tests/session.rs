@@ -3,7 +3,7 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 use vrparity::calibration::{
-    CalibrationSession, FailureReason, ObservedPose, Rejection, SessionState,
+    CalibrationSession, FailureReason, Hint, ObservedPose, Rejection, SessionState,
 };
 use vrparity::geometry::{yaw_rotation, Pose};
 use vrparity::synth::rig::{PoseNoise, SimRig};
@@ -122,13 +122,17 @@ fn cancel_keeps_the_last_result_and_timeout_fails_with_a_reason() {
     s.begin().unwrap();
     let timeout = rig.config.convergence.timeout_us;
     let mut t = 10_000_000;
+    let mut hinted = false;
     while s.status().state == SessionState::Collecting {
         s.reject_frame(t, Rejection::HeadMarkerNotSeen);
+        hinted |= s.status().hint == Some(Hint::ShowMarkers);
         t += 33_333;
         assert!(t < 10_000_000 + 2 * timeout, "never timed out");
     }
+    assert!(hinted, "the host was told to show the markers");
     let st = s.status();
     assert_eq!(st.state, SessionState::Failed);
+    assert_eq!(st.hint, None);
     assert_eq!(st.failure_reason, Some(FailureReason::MarkersNotSeen));
     assert!(st.failure.unwrap().contains("head marker"));
     assert!(t - 10_000_000 > timeout);
@@ -378,4 +382,26 @@ fn an_outlier_burst_does_not_move_the_result() {
     let moved = (clean.world_from_rig.translation - burst.world_from_rig.translation).norm();
     // The burst replaces 6 of 60 samples: what remains differs by noise only.
     assert!(moved < 0.003, "moved {} mm", moved * 1e3);
+}
+
+#[test]
+fn a_still_head_with_an_imprecise_yaw_is_asked_to_step() {
+    let mut rig = SimRig::lab(17);
+    rig.noise = PoseNoise {
+        flip_probability: 0.0,
+        ..PoseNoise::typical()
+    };
+    rig.head.sway_m = 0.0;
+    rig.head.sway_rad = 0.0;
+    rig.config.sample_count = 40;
+    let mut s = CalibrationSession::new(rig.config.clone());
+    s.begin().unwrap();
+    let mut hints = Vec::new();
+    for i in 0..39 {
+        feed(&mut s, &mut rig, i);
+        hints.push(s.status().hint);
+    }
+    // 1.5° of rotation noise: the yaw standard error stays far above 0.05°.
+    assert!(hints[..10].iter().all(|h| h.is_none()), "{hints:?}");
+    assert_eq!(hints[30], Some(Hint::StepTowardsCamera), "{hints:?}");
 }

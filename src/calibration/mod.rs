@@ -18,7 +18,7 @@ pub use method::{
 };
 pub use persist::{write_atomic, SavedCalibration};
 pub use sample::{ObservedPose, Sample};
-pub use session::{CalibrationSession, FailureReason, SessionState, SessionStatus, VrPose};
+pub use session::{CalibrationSession, FailureReason, Hint, SessionState, SessionStatus, VrPose};
 
 use crate::geometry::GeometryError;
 use std::fmt;

@@ -52,6 +52,19 @@ pub enum FailureReason {
     Degenerate,
 }
 
+/// What the user could do to help the calibration along, for the host to show.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Hint {
+    /// Most recent frames miss a marker: face the camera, clear the line of sight.
+    ShowMarkers,
+    /// The head moves too fast to be used: hold still for a moment.
+    HoldStill,
+    /// The yaw is what is still imprecise and the head has hardly moved: a slow step
+    /// towards (or away from) the camera makes it observable from the head's path.
+    StepTowardsCamera,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SessionStatus {
     pub state: SessionState,
@@ -69,6 +82,8 @@ pub struct SessionStatus {
     /// Latest standard errors while collecting (mm, deg), once computable.
     pub position_std_error_mm: Option<f64>,
     pub yaw_std_error_deg: Option<f64>,
+    /// While collecting: the most useful thing the user could do now, if any.
+    pub hint: Option<Hint>,
 }
 
 /// The VR tracking at one instant.
@@ -553,7 +568,29 @@ impl CalibrationSession {
             failure: self.failure.clone(),
             position_std_error_mm: self.latest.map(|r| r.quality.position_std_error_mm),
             yaw_std_error_deg: self.latest.map(|r| r.quality.yaw_std_error_deg),
+            hint: self.hint(),
         }
+    }
+
+    fn hint(&self) -> Option<Hint> {
+        if self.state != SessionState::Collecting {
+            return None;
+        }
+        let r = &self.rejected;
+        let used = self.samples.len() as u64;
+        if r.markers_not_seen() > used.max(5) {
+            return Some(Hint::ShowMarkers);
+        }
+        if r.head_moving > used.max(5) {
+            return Some(Hint::HoldStill);
+        }
+        let c = &self.config.convergence;
+        let latest = self.latest?;
+        let q = &latest.quality;
+        let yaw_ratio = q.yaw_std_error_deg / c.target_yaw_std_error_deg.max(1e-12);
+        // Half the samples gone and the yaw still imprecise: motion will help it.
+        let halfway = 2 * self.samples.len() >= self.config.sample_count;
+        (halfway && yaw_ratio > 1.0 && q.head_motion_m < 0.05).then_some(Hint::StepTowardsCamera)
     }
 
     /// The last converged result, if any.
