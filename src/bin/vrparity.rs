@@ -54,21 +54,24 @@ enum Command {
     },
     /// Write a simulated session (rendered frames and VR poses) to a folder.
     Synth {
+        /// still, sway, pitched, step, fast, occluded, distractors or latency.
         #[arg(long, default_value = "still")]
         scenario: Scenario,
         #[arg(long)]
         out: PathBuf,
-        #[arg(long, default_value_t = 30)]
-        frames: usize,
+        /// Frames at 30 fps (default: enough for the scenario, 30–90).
+        #[arg(long)]
+        frames: Option<usize>,
         #[arg(long, default_value_t = 1280)]
         width: u32,
         #[arg(long, default_value_t = 720)]
         height: u32,
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Camera latency put into the frame timestamps, milliseconds.
-        #[arg(long, default_value_t = 0.0)]
-        latency_ms: f64,
+        /// Camera latency put into the frame timestamps, milliseconds
+        /// (default: the scenario's, 80 for latency, else 0).
+        #[arg(long)]
+        latency_ms: Option<f64>,
     },
     /// Detect markers in an image and print them (and their poses) as JSON.
     Detect {
@@ -467,14 +470,23 @@ fn print_replay(folder: &std::path::Path, report: &ReplayReport) {
 fn synth_command(
     scenario: Scenario,
     out: &std::path::Path,
-    frames: usize,
+    frames: Option<usize>,
     width: u32,
     height: u32,
     seed: u64,
-    latency_ms: f64,
+    latency_ms: Option<f64>,
 ) -> Result<(), String> {
     let mut sim = SimSession::new(scenario, width, height, seed)?;
-    sim.latency_us = (latency_ms * 1e3).round() as i64;
+    if let Some(ms) = latency_ms {
+        if !(ms.is_finite() && (0.0..=10_000.0).contains(&ms)) {
+            return Err(format!("--latency-ms {ms} must be between 0 and 10000"));
+        }
+        sim.latency_us = (ms * 1e3).round() as i64;
+    }
+    let frames = frames.unwrap_or(scenario.default_frames());
+    if frames == 0 {
+        return Err("--frames must be at least 1".into());
+    }
     sim.write(out, frames)?;
     println!(
         "wrote {} frames of scenario '{}' to {}",

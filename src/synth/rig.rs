@@ -52,6 +52,57 @@ pub struct HeadMotion {
     /// Sway amplitude (m) and angular sway amplitude (rad); 0 for a still head.
     pub sway_m: f64,
     pub sway_rad: f64,
+    /// A step (e.g. towards the camera) during the session.
+    pub step: Option<HeadStep>,
+    /// A burst of fast motion during the session.
+    pub shake: Option<HeadShake>,
+}
+
+/// A smooth displacement of the head: a minimum-jerk profile (zero velocity and
+/// acceleration at both ends), as a person's step is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeadStep {
+    pub start_s: f64,
+    pub duration_s: f64,
+    /// Total displacement, in the rig frame, metres.
+    pub displacement: Vector3<f64>,
+}
+
+impl HeadStep {
+    /// Fraction of the displacement done at time `t`: 0 before, 1 after.
+    pub fn progress(&self, t: f64) -> f64 {
+        let s = ((t - self.start_s) / self.duration_s).clamp(0.0, 1.0);
+        s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
+    }
+}
+
+/// Fast head motion for a while: the head shakes about the vertical and sways
+/// sideways, under a sin² envelope so it starts and ends at rest.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeadShake {
+    pub start_s: f64,
+    pub duration_s: f64,
+    pub frequency_hz: f64,
+    /// Yaw amplitude, radians.
+    pub yaw_rad: f64,
+    /// Sideways amplitude, in the rig frame, metres.
+    pub lateral: Vector3<f64>,
+}
+
+impl HeadShake {
+    /// (yaw offset, position offset) at time `t`; zero outside the burst.
+    pub fn offset(&self, t: f64) -> (f64, Vector3<f64>) {
+        let tau = t - self.start_s;
+        if !(tau > 0.0 && tau < self.duration_s) {
+            return (0.0, Vector3::zeros());
+        }
+        let envelope = (std::f64::consts::PI * tau / self.duration_s).sin().powi(2);
+        let phase = 2.0 * std::f64::consts::PI * self.frequency_hz * tau;
+        (
+            self.yaw_rad * envelope * phase.sin(),
+            self.lateral * (envelope * phase.sin()),
+        )
+    }
 }
 
 impl HeadMotion {
@@ -63,6 +114,8 @@ impl HeadMotion {
             position,
             sway_m: 0.0,
             sway_rad: 0.0,
+            step: None,
+            shake: None,
         }
     }
 }
@@ -148,6 +201,8 @@ impl SimRig {
             position: rig_from_head.translation,
             sway_m: 0.01,
             sway_rad: 1f64.to_radians(),
+            step: None,
+            shake: None,
         };
         SimRig {
             config,
@@ -161,15 +216,40 @@ impl SimRig {
         }
     }
 
-    /// `rig_from_center_eye` at time `t` (seconds): the head pose with a slow sway.
+    /// `rig_from_center_eye` at time `t` (seconds): the head pose with a slow
+    /// sway, the step and the fast burst. The single source of the head pose:
+    /// the VR poses and the rendered frames both come from here.
     pub fn rig_from_center_eye(&self, t: f64) -> Pose {
         let h = &self.head;
         let s1 = (t * 2.0 * std::f64::consts::PI * 0.3).sin();
         let s2 = (t * 2.0 * std::f64::consts::PI * 0.47).cos();
+        let mut yaw = h.yaw + h.sway_rad * s2;
+        let mut position =
+            h.position + Vector3::new(h.sway_m * s1, 0.3 * h.sway_m * s2, h.sway_m * s2);
+        if let Some(step) = &h.step {
+            position += step.displacement * step.progress(t);
+        }
+        if let Some(shake) = &h.shake {
+            let (dyaw, dp) = shake.offset(t);
+            yaw += dyaw;
+            position += dp;
+        }
         Pose::new(
-            head_rotation(h.yaw + h.sway_rad * s2, h.pitch + h.sway_rad * s1, h.roll),
-            h.position + Vector3::new(h.sway_m * s1, 0.3 * h.sway_m * s2, h.sway_m * s2),
+            head_rotation(yaw, h.pitch + h.sway_rad * s1, h.roll),
+            position,
         )
+    }
+
+    /// A horizontal direction in the rig frame (unit): `world_direction` with its
+    /// vertical part removed, seen from the true rig.
+    pub fn rig_direction(&self, world_direction: Vector3<f64>) -> Vector3<f64> {
+        let flat = Vector3::new(world_direction.x, 0.0, world_direction.z);
+        self.world_from_rig_true.rotation.inverse() * flat.normalize()
+    }
+
+    /// The camera's viewing direction (its +Z) in the world.
+    pub fn camera_axis(&self) -> Vector3<f64> {
+        self.world_from_camera.rotation * Vector3::z()
     }
 
     /// The camera's view of a marker, with this rig's noise model.

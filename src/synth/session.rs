@@ -1,18 +1,21 @@
 //! Simulated sessions: the pose-level rig of [`super::rig`] rendered frame by
 //! frame with the exact renderer, written in the recorded-session format.
 
-use super::rig::SimRig;
-use super::{Clutter, Scene, SceneMarker};
+use super::rig::{HeadShake, HeadStep, SimRig};
+use super::{Clutter, Occluder, Scene, SceneMarker};
 use crate::calibration::VrPose;
 use crate::camera::{GrayImage, SessionInfo, SessionWriter};
-use crate::geometry::{CameraIntrinsics, Pose};
+use crate::geometry::{yaw_rotation, CameraIntrinsics, Pose};
 use crate::vision::{marker_pattern, Dictionary};
+use nalgebra::{Vector2, Vector3};
 use std::path::Path;
 use std::str::FromStr;
 
 /// VR tracking runs at 90 Hz.
 pub const VR_INTERVAL_US: i64 = 11_111;
 
+/// A simulated session's story. Names are kebab-case and stable: scripts and
+/// recorded test data refer to them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Scenario {
     /// Level head, standing still.
@@ -21,16 +24,95 @@ pub enum Scenario {
     Sway,
     /// Head pitched 20° and rolled 5°, still.
     Pitched,
+    /// Still, then a 0.3 m step towards the camera over 1 s ([`STEP_START_S`]),
+    /// then still. The step runs along the camera's line of sight: the direction
+    /// of the real displacement is then fixed by the marker's lateral position,
+    /// which the camera measures far better than depth, so the trajectory
+    /// carries the most yaw information.
+    Step,
+    /// Still, then 1.2 s of fast motion ([`FAST_START_S`]): the head shakes at
+    /// up to about 150°/s and sways sideways at up to about 1 m/s; then still.
+    /// A calibration must gate the fast part out.
+    Fast,
+    /// Swaying head hidden by a hand-sized occluder in every third frame
+    /// (frames 2, 5, 8, …): those frames see no head marker.
+    Occluded,
+    /// Other markers of the same dictionary in the scene (ids 2, 7, 23 on the
+    /// table and the back wall), and one of another dictionary with the head
+    /// marker's id ([`DISTRACTOR_OTHER_DICTIONARY`]).
+    Distractors,
+    /// A swaying head (4 cm, 3°) filmed by a camera with 80 ms latency: frame
+    /// timestamps are the capture time + [`LATENCY_SCENARIO_US`].
+    Latency,
 }
 
+/// When the step of [`Scenario::Step`] starts and how long it takes (s), and its length (m).
+pub const STEP_START_S: f64 = 0.5;
+pub const STEP_DURATION_S: f64 = 1.0;
+pub const STEP_LENGTH_M: f64 = 0.3;
+/// When the fast part of [`Scenario::Fast`] starts and how long it lasts (s).
+pub const FAST_START_S: f64 = 0.8;
+pub const FAST_DURATION_S: f64 = 1.2;
+/// The camera latency of [`Scenario::Latency`], µs.
+pub const LATENCY_SCENARIO_US: i64 = 80_000;
+/// Same-dictionary distractor ids of [`Scenario::Distractors`].
+pub const DISTRACTOR_IDS: [i32; 3] = [2, 7, 23];
+/// The foreign marker of [`Scenario::Distractors`]: another dictionary, with the head marker's id.
+pub const DISTRACTOR_OTHER_DICTIONARY: Dictionary = Dictionary::Aruco6x6_250;
+
 impl Scenario {
-    pub const ALL: [Scenario; 3] = [Scenario::Still, Scenario::Sway, Scenario::Pitched];
+    pub const ALL: [Scenario; 8] = [
+        Scenario::Still,
+        Scenario::Sway,
+        Scenario::Pitched,
+        Scenario::Step,
+        Scenario::Fast,
+        Scenario::Occluded,
+        Scenario::Distractors,
+        Scenario::Latency,
+    ];
+
     pub fn name(self) -> &'static str {
         match self {
             Scenario::Still => "still",
             Scenario::Sway => "sway",
             Scenario::Pitched => "pitched",
+            Scenario::Step => "step",
+            Scenario::Fast => "fast",
+            Scenario::Occluded => "occluded",
+            Scenario::Distractors => "distractors",
+            Scenario::Latency => "latency",
         }
+    }
+
+    /// One line for `--help` and error messages.
+    pub fn description(self) -> &'static str {
+        match self {
+            Scenario::Still => "level head, standing still",
+            Scenario::Sway => "level head, slow sway of about 1 cm and 1°",
+            Scenario::Pitched => "head pitched 20° and rolled 5°, still",
+            Scenario::Step => "still, a 0.3 m step towards the camera over 1 s, still",
+            Scenario::Fast => "still, 1.2 s of fast head motion (~150°/s, ~1 m/s), still",
+            Scenario::Occluded => "swaying head, head marker occluded in every third frame",
+            Scenario::Distractors => "extra markers of the same and of another dictionary",
+            Scenario::Latency => "swaying head, camera latency 80 ms in the frame timestamps",
+        }
+    }
+
+    /// Frames (at 30 fps) that cover the whole story: the step and the fast
+    /// scenarios need still parts before and after their motion.
+    pub fn default_frames(self) -> usize {
+        match self {
+            Scenario::Step => 60,
+            Scenario::Fast => 90,
+            _ => 30,
+        }
+    }
+}
+
+impl std::fmt::Display for Scenario {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
     }
 }
 
@@ -41,12 +123,28 @@ impl FromStr for Scenario {
             .into_iter()
             .find(|x| x.name() == s)
             .ok_or_else(|| {
-                let names: Vec<&str> = Scenario::ALL.iter().map(|x| x.name()).collect();
+                let names: Vec<String> = Scenario::ALL
+                    .iter()
+                    .map(|x| format!("  {:<12} {}", x.name(), x.description()))
+                    .collect();
                 format!(
-                    "unknown scenario '{s}' (expected one of: {})",
-                    names.join(", ")
+                    "unknown scenario '{s}'; expected one of:\n{}",
+                    names.join("\n")
                 )
             })
+    }
+}
+
+/// Frames where an occluder hides the head marker: every `every`-th frame, from `first`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Occlusion {
+    pub every: usize,
+    pub first: usize,
+}
+
+impl Occlusion {
+    pub fn hides(&self, frame: usize) -> bool {
+        self.every > 0 && frame >= self.first && (frame - self.first) % self.every == 0
     }
 }
 
@@ -57,24 +155,63 @@ pub struct SimSession {
     pub scene: Scene,
     /// Added to every frame's timestamp: the camera's latency (0 = none).
     pub latency_us: i64,
+    /// Frames whose head marker is hidden by an occluder.
+    pub occlusion: Option<Occlusion>,
+    pub scenario: Scenario,
 }
+
+/// Index of the head marker in `scene.markers` (the table marker is 0).
+const HEAD_MARKER: usize = 1;
 
 impl SimSession {
     /// The lab of [`SimRig::lab`] seen by a D435i-like camera at the given resolution,
     /// rendered with blur σ 0.8 px, noise σ 2 grey levels and some background clutter.
     pub fn new(scenario: Scenario, width: u32, height: u32, seed: u64) -> Result<Self, String> {
         let mut rig = SimRig::lab(seed);
+        let mut latency_us = 0;
+        let mut occlusion = None;
         match scenario {
             Scenario::Still => {
                 rig.head.sway_m = 0.0;
                 rig.head.sway_rad = 0.0;
             }
-            Scenario::Sway => {}
+            Scenario::Sway | Scenario::Distractors => {}
             Scenario::Pitched => {
                 rig.head.sway_m = 0.0;
                 rig.head.sway_rad = 0.0;
                 rig.head.pitch = 20f64.to_radians();
                 rig.head.roll = 5f64.to_radians();
+            }
+            Scenario::Step => {
+                // Breathing-level sway only: the step is the motion.
+                rig.head.sway_m = 0.002;
+                rig.head.sway_rad = 0.2f64.to_radians();
+                rig.head.step = Some(HeadStep {
+                    start_s: STEP_START_S,
+                    duration_s: STEP_DURATION_S,
+                    displacement: rig.rig_direction(-rig.camera_axis()) * STEP_LENGTH_M,
+                });
+            }
+            Scenario::Fast => {
+                rig.head.sway_m = 0.002;
+                rig.head.sway_rad = 0.2f64.to_radians();
+                let sideways = rig.rig_direction(Vector3::y().cross(&rig.camera_axis()));
+                // Peak rates 2π·f·A: 2π·1.5·18° ≈ 170°/s and 2π·1.5·0.11 m ≈ 1 m/s at the envelope's top.
+                rig.head.shake = Some(HeadShake {
+                    start_s: FAST_START_S,
+                    duration_s: FAST_DURATION_S,
+                    frequency_hz: 1.5,
+                    yaw_rad: 18f64.to_radians(),
+                    lateral: sideways * 0.11,
+                });
+            }
+            Scenario::Occluded => {
+                occlusion = Some(Occlusion { every: 3, first: 2 });
+            }
+            Scenario::Latency => {
+                rig.head.sway_m = 0.04;
+                rig.head.sway_rad = 3f64.to_radians();
+                latency_us = LATENCY_SCENARIO_US;
             }
         }
         let dictionary = Dictionary::default();
@@ -100,6 +237,25 @@ impl SimSession {
         ));
         // A printed sheet leaves a white margin; with only one cell of it against a
         // mid-grey background OpenCV 4.6 misses the marker.
+        if scenario == Scenario::Distractors {
+            for (id, size_m, position, yaw_deg) in [
+                // On the table beside the table marker, and on the wall behind the user.
+                (DISTRACTOR_IDS[0], 0.10, Vector3::new(0.45, 0.9, 0.05), 10.0),
+                (DISTRACTOR_IDS[1], 0.20, Vector3::new(-0.9, 1.5, 2.5), -5.0),
+                (DISTRACTOR_IDS[2], 0.15, Vector3::new(0.9, 1.1, 2.5), 0.0),
+            ] {
+                scene.markers.push(SceneMarker::new(
+                    marker_pattern(dictionary, id)?,
+                    size_m,
+                    Pose::new(yaw_rotation(f64::to_radians(yaw_deg)), position),
+                ));
+            }
+            scene.markers.push(SceneMarker::new(
+                marker_pattern(DISTRACTOR_OTHER_DICTIONARY, c.head_marker.id)?,
+                0.10,
+                Pose::new(yaw_rotation(0.0), Vector3::new(-0.45, 0.92, 0.05)),
+            ));
+        }
         for m in &mut scene.markers {
             m.quiet_zone_cells = 2.0;
         }
@@ -107,7 +263,9 @@ impl SimSession {
             rig,
             dictionary,
             scene,
-            latency_us: 0,
+            latency_us,
+            occlusion,
+            scenario,
         })
     }
 
@@ -128,13 +286,36 @@ impl SimSession {
     pub fn render_frame(&mut self, i: usize, out: &mut GrayImage) -> i64 {
         let captured_us = i as i64 * self.rig.frame_interval_us;
         let t = captured_us as f64 * 1e-6;
-        let head = self.rig.world_from_rig_true
-            * self.rig.rig_from_center_eye(t)
-            * self.rig.config.center_eye_from_head_marker;
-        self.scene.markers[1].world_from_marker = head;
+        self.scene.markers[HEAD_MARKER].world_from_marker = self.world_from_head_marker(t);
+        self.scene.occluders.clear();
+        if self.occlusion.is_some_and(|o| o.hides(i)) {
+            if let Some(corners) = self.scene.marker_corners_px(HEAD_MARKER) {
+                // A hand in front of the headset: the marker's quad, grown about its centre.
+                let centre = corners.iter().sum::<Vector2<f64>>() / 4.0;
+                self.scene.occluders.push(Occluder {
+                    polygon: corners
+                        .iter()
+                        .map(|c| centre + (c - centre) * 1.8)
+                        .collect(),
+                    level: 0.55,
+                });
+            }
+        }
         self.scene.seed = self.scene.seed.wrapping_add(1);
         self.scene.render_into(out);
         captured_us + self.latency_us
+    }
+
+    /// Where the real head marker is at capture time `t` (s), in the world.
+    pub fn world_from_head_marker(&self, t: f64) -> Pose {
+        self.rig.world_from_rig_true
+            * self.rig.rig_from_center_eye(t)
+            * self.rig.config.center_eye_from_head_marker
+    }
+
+    /// Whether frame `i` has its head marker hidden.
+    pub fn is_occluded(&self, i: usize) -> bool {
+        self.occlusion.is_some_and(|o| o.hides(i))
     }
 
     /// Writes `frames` frames and the VR poses covering them to `folder`.
