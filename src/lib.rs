@@ -13,5 +13,6 @@ pub mod calibration;
 pub mod camera;
 pub mod ffi;
 pub mod geometry;
+pub mod report;
 pub mod synth;
 pub mod vision;

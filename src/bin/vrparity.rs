@@ -73,6 +73,18 @@ enum Command {
         #[arg(long)]
         latency_ms: Option<f64>,
     },
+    /// Draw a PNG of a recorded session's calibration: real and virtual head-marker
+    /// positions before and after (top-down and side views) and per-sample residuals.
+    Report {
+        folder: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value = "world-yaw")]
+        method: Method,
+        /// Samples per calibration (default: every frame of the session).
+        #[arg(long)]
+        samples: Option<usize>,
+    },
     /// Detect markers in an image and print them (and their poses) as JSON.
     Detect {
         image: PathBuf,
@@ -134,6 +146,12 @@ fn main() -> ExitCode {
             seed,
             latency_ms,
         } => synth_command(scenario, &out, frames, width, height, seed, latency_ms),
+        Command::Report {
+            folder,
+            out,
+            method,
+            samples,
+        } => report_command(&folder, &out, method, samples),
         Command::Detect {
             image,
             camera,
@@ -499,6 +517,29 @@ fn synth_command(
         "  current rig   {}",
         describe(&sim.rig.world_from_rig_current)
     );
+    Ok(())
+}
+
+fn report_command(
+    folder: &std::path::Path,
+    out: &std::path::Path,
+    method: Method,
+    samples: Option<usize>,
+) -> Result<(), String> {
+    let trace = vrparity::report::write_report(folder, out, method, samples)?;
+    match trace.result {
+        Some(r) => println!(
+            "wrote {}: {} samples, residual {:.2} mm RMS",
+            out.display(),
+            trace.samples.len(),
+            r.quality.position_residual_rms_mm
+        ),
+        None => println!(
+            "wrote {}: no calibration ({})",
+            out.display(),
+            trace.failure.as_deref().unwrap_or("no usable frames")
+        ),
+    }
     Ok(())
 }
 
