@@ -22,11 +22,14 @@
 mod boundary;
 mod api;
 mod context;
+mod frames;
 mod status;
 mod types;
+mod worker;
 
 pub use api::*;
 pub use context::VrpContext;
+pub use frames::*;
 pub use status::VrpStatus;
 pub use types::*;
 
