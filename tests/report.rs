@@ -3,7 +3,7 @@
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use vrparity::calibration::CalibrationConfig;
+use vrparity::calibration::{CalibrationConfig, RejectionCounts};
 use vrparity::camera::replay::FrameCounts;
 use vrparity::report::{render_report, CalibrationTrace, REPORT_HEIGHT, REPORT_WIDTH};
 use vrparity::synth::session::{Scenario, SimSession};
@@ -91,6 +91,7 @@ fn a_failed_calibration_still_draws() {
         result: None,
         failure: Some("not enough usable samples: 0 of at least 1".into()),
         frames: FrameCounts::default(),
+        rejected: RejectionCounts::default(),
     };
     let picture = render_report(&trace);
     assert_eq!(

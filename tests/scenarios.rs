@@ -4,7 +4,7 @@
 use std::collections::BTreeSet;
 use std::fs;
 use std::path::PathBuf;
-use vrparity::calibration::Method;
+use vrparity::calibration::{Method, Rejection};
 use vrparity::camera::replay::replay;
 use vrparity::camera::RecordedSession;
 use vrparity::geometry::{yaw_of, Pose};
@@ -12,7 +12,7 @@ use vrparity::synth::session::{
     Scenario, SimSession, DISTRACTOR_IDS, FAST_DURATION_S, FAST_START_S, LATENCY_SCENARIO_US,
     STEP_DURATION_S, STEP_START_S, VR_INTERVAL_US,
 };
-use vrparity::vision::{FrameProcessor, FrameRejection};
+use vrparity::vision::FrameProcessor;
 
 const W: u32 = 1280;
 const H: u32 = 720;
@@ -238,7 +238,7 @@ fn occluded_frames_see_no_head_marker() {
         if sim.is_occluded(i) {
             assert_eq!(
                 obs.sample_poses().unwrap_err(),
-                FrameRejection::HeadMarkerNotSeen,
+                Rejection::HeadMarkerNotSeen,
                 "frame {i}"
             );
             assert!(
@@ -256,12 +256,12 @@ fn occluded_frames_see_no_head_marker() {
     let report = replay(&session, Method::WorldYaw, None, |_| {}).unwrap();
     assert_eq!(report.frames.frames, frames);
     assert_eq!(
-        report.frames.head_marker_not_seen,
+        report.status.rejected.head_marker_not_seen as usize,
         frames - seen_when_free,
         "{:?}",
         report.frames
     );
-    assert!(report.frames.head_marker_not_seen >= occluded.len());
+    assert!(report.status.rejected.head_marker_not_seen as usize >= occluded.len());
     fs::remove_dir_all(dir).unwrap();
 }
 
@@ -286,7 +286,7 @@ fn distractors_are_detected_but_not_confused() {
         );
         assert_ne!(
             obs.sample_poses().err(),
-            Some(FrameRejection::DuplicateId),
+            Some(Rejection::DuplicateId),
             "frame {i}"
         );
         for m in &obs.markers {

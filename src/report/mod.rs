@@ -10,13 +10,13 @@ mod plot;
 pub use canvas::Canvas;
 
 use crate::calibration::{
-    resolve_ambiguities, CalibrationConfig, CalibrationResult, CalibrationSession, Method, Sample,
-    MAX_SAMPLE_COUNT,
+    resolve_ambiguities, CalibrationConfig, CalibrationResult, CalibrationSession, Method,
+    RejectionCounts, Sample, MAX_SAMPLE_COUNT,
 };
 use crate::camera::replay::FrameCounts;
 use crate::camera::RecordedSession;
 use crate::geometry::yaw_of;
-use crate::vision::{FrameProcessor, FrameRejection};
+use crate::vision::FrameProcessor;
 use canvas::{Rgb, BLACK, GREY, WHITE};
 use nalgebra::Vector3;
 use plot::{legend, Axes, Range};
@@ -46,6 +46,8 @@ pub struct CalibrationTrace {
     pub result: Option<CalibrationResult>,
     pub failure: Option<String>,
     pub frames: FrameCounts,
+    /// Frames that gave no sample, by reason.
+    pub rejected: RejectionCounts,
 }
 
 /// Runs `session` through detection and a calibration session, as
@@ -111,9 +113,7 @@ pub fn trace_session(
                     result.get_or_insert(r);
                 }
             }
-            Err(FrameRejection::TableMarkerNotSeen) => counts.table_marker_not_seen += 1,
-            Err(FrameRejection::HeadMarkerNotSeen) => counts.head_marker_not_seen += 1,
-            Err(FrameRejection::DuplicateId) => counts.duplicate_id += 1,
+            Err(reason) => calibration.reject_frame(frame.timestamp_us, reason),
         }
         if result.is_some() {
             break;
@@ -131,13 +131,15 @@ pub fn trace_session(
     }
     let samples = calibration.samples().to_vec();
     let samples = resolve_ambiguities(&config, &samples).unwrap_or(samples);
+    let status = calibration.status();
     Ok(CalibrationTrace {
         folder: session.folder.clone(),
         config,
         samples,
         result,
-        failure: calibration.status().failure,
+        failure: status.failure,
         frames: counts,
+        rejected: status.rejected,
     })
 }
 
@@ -308,6 +310,7 @@ fn draw_residuals(c: &mut Canvas, rect: [f64; 4], p: &Positions) {
 
 fn key_numbers(trace: &CalibrationTrace, p: &Positions) -> Vec<String> {
     let f = &trace.frames;
+    let j = &trace.rejected;
     let name = trace
         .folder
         .file_name()
@@ -319,12 +322,17 @@ fn key_numbers(trace: &CalibrationTrace, p: &Positions) -> Vec<String> {
         format!("FRAMES {}  USABLE {}", f.frames, f.usable),
         format!(
             "NOT SEEN: TABLE {}  HEAD {}",
-            f.table_marker_not_seen, f.head_marker_not_seen
+            j.table_marker_not_seen, j.head_marker_not_seen
         ),
         format!(
-            "AMBIGUOUS {}  DUPLICATE ID {}",
-            f.ambiguous_pose, f.duplicate_id
+            "REJECTED: MOVING {}  NO VR POSE {}",
+            j.head_moving, j.no_vr_pose
         ),
+        format!(
+            " SMALL {}  REPROJ {}  DUP ID {}",
+            j.marker_too_small, j.reprojection_error, j.duplicate_id
+        ),
+        format!("AMBIGUOUS POSES {}", f.ambiguous_pose),
         format!(
             "BEFORE: MEAN |REAL-VIRTUAL| {:.3} M",
             mean_distance(&p.real, &p.before)
