@@ -349,3 +349,22 @@ fn latency_frames_are_stamped_80_ms_after_capture() {
     );
     fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn fast_motion_is_gated_and_the_still_parts_calibrate() {
+    let frames = Scenario::Fast.default_frames();
+    let (dir, sim, session) = write(Scenario::Fast, frames, 5);
+    let report = replay(&session, Method::WorldYaw, None, |_| {}).unwrap();
+    let moving = report.status.rejected.head_moving;
+    // About a third of the session is fast; the gate must catch a good part of it.
+    assert!(
+        moving >= 10,
+        "only {moving} frames gated as moving: {:?}",
+        report.status.rejected
+    );
+    let r = report.result.expect("the still parts calibrate");
+    let (head, yaw, _) = sim.errors(&r.world_from_rig);
+    assert!(head < 0.01, "head error {} mm", head * 1e3);
+    assert!(yaw.to_degrees() < 1.0, "yaw error {}°", yaw.to_degrees());
+    fs::remove_dir_all(dir).unwrap();
+}
