@@ -432,10 +432,10 @@ pub fn render_report(trace: &CalibrationTrace) -> Canvas {
         x += 20.0 + Canvas::text_width(text, 2) + 40.0;
     }
     draw_residuals(&mut c, [130.0, 700.0, 1080.0, 1030.0], &p);
-    let mut y = 700.0;
+    let mut y = 680.0;
     for line in key_numbers(trace, &p) {
         c.text(1130.0, y, &line, 2, BLACK);
-        y += 24.0;
+        y += 21.0;
     }
     c
 }
