@@ -54,21 +54,36 @@ enum Command {
     },
     /// Write a simulated session (rendered frames and VR poses) to a folder.
     Synth {
+        /// still, sway, pitched, step, fast, occluded, distractors or latency.
         #[arg(long, default_value = "still")]
         scenario: Scenario,
         #[arg(long)]
         out: PathBuf,
-        #[arg(long, default_value_t = 30)]
-        frames: usize,
+        /// Frames at 30 fps (default: enough for the scenario, 30–90).
+        #[arg(long)]
+        frames: Option<usize>,
         #[arg(long, default_value_t = 1280)]
         width: u32,
         #[arg(long, default_value_t = 720)]
         height: u32,
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Camera latency put into the frame timestamps, milliseconds.
-        #[arg(long, default_value_t = 0.0)]
-        latency_ms: f64,
+        /// Camera latency put into the frame timestamps, milliseconds
+        /// (default: the scenario's, 80 for latency, else 0).
+        #[arg(long)]
+        latency_ms: Option<f64>,
+    },
+    /// Draw a PNG of a recorded session's calibration: real and virtual head-marker
+    /// positions before and after (top-down and side views) and per-sample residuals.
+    Report {
+        folder: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value = "world-yaw")]
+        method: Method,
+        /// Samples per calibration (default: every frame of the session).
+        #[arg(long)]
+        samples: Option<usize>,
     },
     /// Detect markers in an image and print them (and their poses) as JSON.
     Detect {
@@ -131,6 +146,12 @@ fn main() -> ExitCode {
             seed,
             latency_ms,
         } => synth_command(scenario, &out, frames, width, height, seed, latency_ms),
+        Command::Report {
+            folder,
+            out,
+            method,
+            samples,
+        } => report_command(&folder, &out, method, samples),
         Command::Detect {
             image,
             camera,
@@ -489,14 +510,23 @@ fn print_replay(folder: &std::path::Path, report: &ReplayReport) {
 fn synth_command(
     scenario: Scenario,
     out: &std::path::Path,
-    frames: usize,
+    frames: Option<usize>,
     width: u32,
     height: u32,
     seed: u64,
-    latency_ms: f64,
+    latency_ms: Option<f64>,
 ) -> Result<(), String> {
     let mut sim = SimSession::new(scenario, width, height, seed)?;
-    sim.latency_us = (latency_ms * 1e3).round() as i64;
+    if let Some(ms) = latency_ms {
+        if !(ms.is_finite() && (0.0..=10_000.0).contains(&ms)) {
+            return Err(format!("--latency-ms {ms} must be between 0 and 10000"));
+        }
+        sim.latency_us = (ms * 1e3).round() as i64;
+    }
+    let frames = frames.unwrap_or(scenario.default_frames());
+    if frames == 0 {
+        return Err("--frames must be at least 1".into());
+    }
     sim.write(out, frames)?;
     println!(
         "wrote {} frames of scenario '{}' to {}",
@@ -509,6 +539,29 @@ fn synth_command(
         "  current rig   {}",
         describe(&sim.rig.world_from_rig_current)
     );
+    Ok(())
+}
+
+fn report_command(
+    folder: &std::path::Path,
+    out: &std::path::Path,
+    method: Method,
+    samples: Option<usize>,
+) -> Result<(), String> {
+    let trace = vrparity::report::write_report(folder, out, method, samples)?;
+    match trace.result {
+        Some(r) => println!(
+            "wrote {}: {} samples, residual {:.2} mm RMS",
+            out.display(),
+            trace.samples.len(),
+            r.quality.position_residual_rms_mm
+        ),
+        None => println!(
+            "wrote {}: no calibration ({})",
+            out.display(),
+            trace.failure.as_deref().unwrap_or("no usable frames")
+        ),
+    }
     Ok(())
 }
 
