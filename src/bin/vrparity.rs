@@ -1,11 +1,11 @@
 //! The vrparity command line: `demo` runs the simulated rig end to end.
 
 use clap::{Parser, Subcommand};
-use std::io::Write;
+use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use vrparity::calibration::{CalibrationSession, MarkerSpec, Method};
-use vrparity::camera::replay::{replay, ReplayReport};
+use vrparity::camera::replay::{replay, ReplayOptions, ReplayReport};
 use vrparity::camera::RecordedSession;
 use vrparity::geometry::{yaw_of, CameraIntrinsics, Pose};
 use vrparity::synth::rig::{PoseNoise, SimRig};
@@ -21,6 +21,36 @@ use vrparity::vision::{Dictionary, FrameProcessor};
 struct Cli {
     #[command(subcommand)]
     command: Command,
+}
+
+/// How a recorded session is calibrated (`replay`, `report`).
+#[derive(clap::Args)]
+struct ReplayArgs {
+    #[arg(long, default_value = "world-yaw")]
+    method: Method,
+    /// Most samples per calibration (default: every frame of the session); it
+    /// stops earlier once the standard errors meet the targets.
+    #[arg(long)]
+    samples: Option<usize>,
+    /// Camera latency to compensate, milliseconds: a frame stamped t was captured at t − latency.
+    #[arg(long, default_value_t = 0.0)]
+    latency_ms: f64,
+}
+
+impl ReplayArgs {
+    fn options(&self) -> Result<ReplayOptions, String> {
+        if !(self.latency_ms.is_finite() && (0.0..=2000.0).contains(&self.latency_ms)) {
+            return Err(format!(
+                "--latency-ms {} must be between 0 and 2000",
+                self.latency_ms
+            ));
+        }
+        Ok(ReplayOptions {
+            method: self.method,
+            sample_count: self.samples,
+            camera_latency_us: (self.latency_ms * 1e3).round() as i64,
+        })
+    }
 }
 
 #[derive(Subcommand)]
@@ -43,11 +73,8 @@ enum Command {
     /// Calibrate from a recorded session folder (session.json, frames.csv, vr_poses.csv).
     Replay {
         folder: PathBuf,
-        #[arg(long, default_value = "world-yaw")]
-        method: Method,
-        /// Samples per calibration (default: every frame of the session).
-        #[arg(long)]
-        samples: Option<usize>,
+        #[command(flatten)]
+        options: ReplayArgs,
         /// Print one JSON object instead of the readable summary.
         #[arg(long)]
         json: bool,
@@ -79,11 +106,8 @@ enum Command {
         folder: PathBuf,
         #[arg(long)]
         out: PathBuf,
-        #[arg(long, default_value = "world-yaw")]
-        method: Method,
-        /// Samples per calibration (default: every frame of the session).
-        #[arg(long)]
-        samples: Option<usize>,
+        #[command(flatten)]
+        options: ReplayArgs,
     },
     /// Detect markers in an image and print them (and their poses) as JSON.
     Detect {
@@ -133,10 +157,11 @@ fn main() -> ExitCode {
         }
         Command::Replay {
             folder,
-            method,
-            samples,
+            options,
             json,
-        } => replay_command(&folder, method, samples, json),
+        } => options
+            .options()
+            .and_then(|o| replay_command(&folder, o, json)),
         Command::Synth {
             scenario,
             out,
@@ -149,9 +174,10 @@ fn main() -> ExitCode {
         Command::Report {
             folder,
             out,
-            method,
-            samples,
-        } => report_command(&folder, &out, method, samples),
+            options,
+        } => options
+            .options()
+            .and_then(|o| report_command(&folder, &out, o)),
         Command::Detect {
             image,
             camera,
@@ -410,13 +436,12 @@ fn demo(seed: u64, samples: usize) -> Result<(), String> {
 
 fn replay_command(
     folder: &std::path::Path,
-    method: Method,
-    samples: Option<usize>,
+    options: ReplayOptions,
     json: bool,
 ) -> Result<(), String> {
     let session = RecordedSession::load(folder)?;
-    let long = session.frames.len() > 30 && !json;
-    let report = replay(&session, method, samples, |f| {
+    let long = session.frames.len() > 30 && !json && std::io::stderr().is_terminal();
+    let report = replay(&session, options, |f| {
         if long {
             progress_bar("replaying", f)
         }
@@ -545,10 +570,9 @@ fn synth_command(
 fn report_command(
     folder: &std::path::Path,
     out: &std::path::Path,
-    method: Method,
-    samples: Option<usize>,
+    options: ReplayOptions,
 ) -> Result<(), String> {
-    let trace = vrparity::report::write_report(folder, out, method, samples)?;
+    let trace = vrparity::report::write_report(folder, out, options)?;
     match trace.result {
         Some(r) => println!(
             "wrote {}: {} samples, residual {:.2} mm RMS",

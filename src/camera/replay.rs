@@ -4,8 +4,8 @@
 
 use super::{GrayImage, RecordedSession};
 use crate::calibration::{
-    CalibrationConfig, CalibrationResult, CalibrationSession, Method, SessionStatus, VrPose,
-    MAX_SAMPLE_COUNT,
+    CalibrationConfig, CalibrationResult, CalibrationSession, Method, Sample, SessionStatus,
+    VrPose, MAX_SAMPLE_COUNT,
 };
 use crate::geometry::CameraIntrinsics;
 use crate::vision::{Dictionary, FrameProcessor};
@@ -28,6 +28,20 @@ pub struct ReplayReport {
     pub failure: Option<String>,
     pub frames: FrameCounts,
     pub status: SessionStatus,
+    /// The configuration used and the samples collected (for reports and plots).
+    #[serde(skip)]
+    pub config: CalibrationConfig,
+    #[serde(skip)]
+    pub samples: Vec<Sample>,
+}
+
+/// How to replay: the method, the sample limit (default: every frame) and the
+/// camera latency to compensate (µs; see `CalibrationConfig::camera_latency_us`).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ReplayOptions {
+    pub method: Method,
+    pub sample_count: Option<usize>,
+    pub camera_latency_us: i64,
 }
 
 /// Detection + calibration session, fed frame by frame.
@@ -124,24 +138,28 @@ impl Pipeline {
             failure: status.failure.clone(),
             frames: self.counts,
             status,
+            config: self.session.config().clone(),
+            samples: self.session.samples().to_vec(),
         }
     }
 }
 
-/// Replays `session`. `sample_count` defaults to every frame of the session; a
-/// calibration still collecting when the frames run out is finished with the
-/// samples it has. `progress` is called with the fraction of frames done.
+/// Replays `session`. A calibration still collecting when the frames run out is
+/// finished with the samples it has. `progress` is called with the fraction of
+/// frames done.
 pub fn replay(
     session: &RecordedSession,
-    method: Method,
-    sample_count: Option<usize>,
+    options: ReplayOptions,
     mut progress: impl FnMut(f64),
 ) -> Result<ReplayReport, String> {
+    let method = options.method;
     let config = session.info.calibration_config(&CalibrationConfig {
         method,
-        sample_count: sample_count
+        sample_count: options
+            .sample_count
             .unwrap_or(session.frames.len())
             .clamp(1, MAX_SAMPLE_COUNT),
+        camera_latency_us: options.camera_latency_us,
         ..CalibrationConfig::default()
     });
     let info_path = session.folder.join("session.json");

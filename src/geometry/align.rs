@@ -3,7 +3,7 @@
 //! minimising `Σ w_i |real_i − (R_ψ · virtual_i + t)|²`.
 
 use super::{yaw_rotation, GeometryError};
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Matrix2, UnitQuaternion, Vector2, Vector3};
 
 #[derive(Debug, Clone, Copy)]
 pub struct YawAlignment {
@@ -49,21 +49,69 @@ pub fn align_yaw(
             "the head-marker positions do not spread horizontally, so they do not constrain a yaw",
         ));
     }
-    let yaw = s.atan2(c);
+    // The closed form weighs every direction alike. A camera measures a marker's
+    // lateral position far better than its depth, so the residuals are strongly
+    // anisotropic: refine ψ by Gauss–Newton on the Mahalanobis cost with the
+    // horizontal residual covariance, re-estimated each round.
+    let mut yaw = s.atan2(c);
+    let centred: Vec<(Vector3<f64>, Vector3<f64>)> = (0..n)
+        .map(|i| (virtual_points[i] - a_mean, real_points[i] - b_mean))
+        .collect();
+    let horizontal_residuals = |yaw: f64| -> Vec<Vector2<f64>> {
+        let r = yaw_rotation(yaw);
+        centred
+            .iter()
+            .map(|(a, b)| {
+                let d = b - r * a;
+                Vector2::new(d.x, d.z)
+            })
+            .collect()
+    };
+    let mut information = 0.0;
+    for _ in 0..8 {
+        let res = horizontal_residuals(yaw);
+        let mut cov = Matrix2::zeros();
+        for (i, r) in res.iter().enumerate() {
+            cov += r * r.transpose() * w(i);
+        }
+        cov /= wsum;
+        // A floor keeps exact data (zero residuals) well conditioned: (1 µm)².
+        cov += Matrix2::identity() * 1e-12;
+        let Some(inv) = cov.try_inverse() else { break };
+        let rot = yaw_rotation(yaw);
+        let (mut g, mut h) = (0.0, 0.0);
+        for (i, ((a, _), r)) in centred.iter().zip(&res).enumerate() {
+            let ra = rot * a;
+            // d(residual)/dψ = −d(R_ψ a)/dψ = −(z', −x') in the (x, z) plane.
+            let j = Vector2::new(-ra.z, ra.x);
+            g += w(i) * j.dot(&(inv * r));
+            h += w(i) * j.dot(&(inv * j));
+        }
+        if !(h > 0.0) {
+            break;
+        }
+        let step = -g / h;
+        yaw = (yaw + step + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+            - std::f64::consts::PI;
+        information = h;
+        if step.abs() < 1e-12 {
+            break;
+        }
+    }
     let rotation = yaw_rotation(yaw);
     let translation = b_mean - rotation * a_mean;
-    let (mut sq, mut sq_h) = (0.0, 0.0);
+    let mut sq = 0.0;
     for i in 0..n {
         let r = real_points[i] - (rotation * virtual_points[i] + translation);
         sq += w(i) * r.norm_squared();
-        sq_h += w(i) * (r.x * r.x + r.z * r.z);
     }
     let residual_rms = (sq / wsum).sqrt();
-    // 2n horizontal residual components, 3 parameters (ψ, t_x, t_z).
+    // 2n horizontal residual components, 3 parameters (ψ, t_x, t_z); the
+    // information above assumed the weights sum to n samples.
     let dof = 2.0 * n as f64 - 3.0;
-    let yaw_std_error = if dof > 0.0 && spread > 0.0 {
-        let sigma2 = sq_h / wsum * (2.0 * n as f64) / dof / 2.0;
-        (sigma2 / spread).sqrt()
+    let yaw_std_error = if dof > 0.0 && information > 0.0 {
+        let scale = (2.0 * n as f64) / dof * (wsum / n as f64);
+        (scale / information).sqrt()
     } else {
         f64::INFINITY
     };

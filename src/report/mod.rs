@@ -10,13 +10,11 @@ mod plot;
 pub use canvas::Canvas;
 
 use crate::calibration::{
-    resolve_ambiguities, CalibrationConfig, CalibrationResult, CalibrationSession, Method,
-    RejectionCounts, Sample, MAX_SAMPLE_COUNT,
+    resolve_ambiguities, CalibrationConfig, CalibrationResult, RejectionCounts, Sample,
 };
-use crate::camera::replay::FrameCounts;
+use crate::camera::replay::{replay, FrameCounts, ReplayOptions};
 use crate::camera::RecordedSession;
 use crate::geometry::yaw_of;
-use crate::vision::FrameProcessor;
 use canvas::{Rgb, BLACK, GREY, WHITE};
 use nalgebra::Vector3;
 use plot::{legend, Axes, Range};
@@ -50,96 +48,22 @@ pub struct CalibrationTrace {
     pub rejected: RejectionCounts,
 }
 
-/// Runs `session` through detection and a calibration session, as
-/// [`crate::camera::replay::replay`] does, keeping the samples.
+/// Replays `session` (the same path as `vrparity replay`), keeping the samples
+/// with their marker-pose ambiguities resolved as the calibration resolves them.
 pub fn trace_session(
     session: &RecordedSession,
-    method: Method,
-    sample_count: Option<usize>,
+    options: ReplayOptions,
 ) -> Result<CalibrationTrace, String> {
-    let config = session.info.calibration_config(&CalibrationConfig {
-        method,
-        sample_count: sample_count
-            .unwrap_or(session.frames.len())
-            .clamp(1, MAX_SAMPLE_COUNT),
-        ..CalibrationConfig::default()
-    });
-    let info_path = session.folder.join("session.json");
-    let named = |e: String| format!("{}: {e}", info_path.display());
-    let mut processor = FrameProcessor::new(
-        session.info.dictionary,
-        session.info.camera,
-        config.table_marker,
-        config.head_marker,
-    )
-    .map_err(|e| named(e.to_string()))?;
-    let mut calibration = CalibrationSession::new(config.clone());
-    calibration.begin().map_err(|e| named(e.to_string()))?;
-    let mut counts = FrameCounts::default();
-    let mut result = None;
-    let mut next_pose = 0;
-    let feed_pose = |calibration: &mut CalibrationSession, k: usize| {
-        let p = &session.vr_poses[k];
-        calibration
-            .feed_vr_pose(p.timestamp_us, p.world_from_rig, p.rig_from_center_eye)
-            .map_err(|e| format!("{}: VR pose {k}: {e}", session.folder.display()))
-    };
-    for (i, frame) in session.frames.iter().enumerate() {
-        // Every VR pose up to the frame's time, and one past it so it can be interpolated.
-        while next_pose < session.vr_poses.len()
-            && (next_pose == 0 || session.vr_poses[next_pose - 1].timestamp_us < frame.timestamp_us)
-        {
-            if let Some(r) = feed_pose(&mut calibration, next_pose)? {
-                result.get_or_insert(r);
-            }
-            next_pose += 1;
-        }
-        let frame_path = || session.folder.join(&frame.file).display().to_string();
-        let image = session.load_frame(i)?;
-        let observation = processor
-            .process(&image)
-            .map_err(|e| format!("{}: {e}", frame_path()))?;
-        counts.frames += 1;
-        match observation.sample_poses() {
-            Ok((table, head)) => {
-                counts.usable += 1;
-                if table.alternative.is_some() || head.alternative.is_some() {
-                    counts.ambiguous_pose += 1;
-                }
-                if let Some(r) = calibration
-                    .feed_marker_poses(frame.timestamp_us, table, head)
-                    .map_err(|e| format!("{}: {e}", frame_path()))?
-                {
-                    result.get_or_insert(r);
-                }
-            }
-            Err(reason) => calibration.reject_frame(frame.timestamp_us, reason),
-        }
-        if result.is_some() {
-            break;
-        }
-    }
-    // Observations may still wait for a later VR pose.
-    while result.is_none() && next_pose < session.vr_poses.len() {
-        if let Some(r) = feed_pose(&mut calibration, next_pose)? {
-            result = Some(r);
-        }
-        next_pose += 1;
-    }
-    if result.is_none() {
-        result = calibration.finish_now();
-    }
-    let samples = calibration.samples().to_vec();
-    let samples = resolve_ambiguities(&config, &samples).unwrap_or(samples);
-    let status = calibration.status();
+    let report = replay(session, options, |_| {})?;
+    let samples = resolve_ambiguities(&report.config, &report.samples).unwrap_or(report.samples);
     Ok(CalibrationTrace {
         folder: session.folder.clone(),
-        config,
+        config: report.config,
         samples,
-        result,
-        failure: status.failure,
-        frames: counts,
-        rejected: status.rejected,
+        result: report.result,
+        failure: report.failure,
+        frames: report.frames,
+        rejected: report.status.rejected,
     })
 }
 
@@ -444,11 +368,10 @@ pub fn render_report(trace: &CalibrationTrace) -> Canvas {
 pub fn write_report(
     folder: &Path,
     out: &Path,
-    method: Method,
-    sample_count: Option<usize>,
+    options: ReplayOptions,
 ) -> Result<CalibrationTrace, String> {
     let session = RecordedSession::load(folder)?;
-    let trace = trace_session(&session, method, sample_count)?;
+    let trace = trace_session(&session, options)?;
     let png = render_report(&trace).to_png()?;
     crate::camera::recorded::write_atomic(out, &png)?;
     Ok(trace)
