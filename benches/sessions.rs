@@ -1,0 +1,122 @@
+//! Session benchmark (issue 4 targets): frames and processing time from the first
+//! frame to a converged calibration, and the accuracy reached, per scenario.
+//!
+//!     cargo bench --bench sessions            # full run, markdown tables on stdout
+//!
+//! Without `--bench` (as `cargo test --all-targets` runs it) it does a one-seed
+//! smoke run of two scenarios and checks that the numbers are finite.
+
+use std::time::{Duration, Instant};
+use vrparity::camera::replay::Pipeline;
+use vrparity::camera::GrayImage;
+use vrparity::synth::session::{Scenario, SimSession, LATENCY_SCENARIO_US, VR_INTERVAL_US};
+
+struct Run {
+    frames_to_result: usize,
+    converged: bool,
+    processing: Duration,
+    head_error_mm: f64,
+    yaw_error_deg: f64,
+    tilt_deg: f64,
+    rejected_moving: u64,
+}
+
+fn run(scenario: Scenario, seed: u64) -> Result<Run, String> {
+    let (w, h) = (1280, 720);
+    let mut sim = SimSession::new(scenario, w, h, seed)?;
+    let mut config = sim.rig.config.clone();
+    config.sample_count = scenario.default_frames();
+    if scenario == Scenario::Latency {
+        config.camera_latency_us = LATENCY_SCENARIO_US;
+    }
+    let mut pipeline = Pipeline::new(config, sim.dictionary, sim.scene.intrinsics)?;
+    let mut image = GrayImage::new(w, h);
+    let mut vr_t = 0;
+    let mut processing = Duration::ZERO;
+    let frames = scenario.default_frames();
+    let mut fed = 0;
+    for i in 0..frames {
+        let ts = sim.render_frame(i, &mut image);
+        let start = Instant::now();
+        while vr_t <= ts + VR_INTERVAL_US {
+            pipeline.feed_vr_pose(&sim.vr_pose(vr_t))?;
+            vr_t += VR_INTERVAL_US;
+        }
+        pipeline.feed_frame(ts, &image)?;
+        processing += start.elapsed();
+        fed = i + 1;
+        if pipeline.result().is_some() {
+            break;
+        }
+    }
+    let converged = pipeline.result().is_some();
+    let rejected_moving = pipeline.status().rejected.head_moving;
+    let report = pipeline.finish(sim.rig.config.method);
+    let r = report.result.ok_or_else(|| {
+        format!(
+            "{}: {}",
+            scenario.name(),
+            report.failure.unwrap_or_default()
+        )
+    })?;
+    let (head, yaw, tilt) = sim.errors(&r.world_from_rig);
+    Ok(Run {
+        frames_to_result: fed,
+        converged,
+        processing,
+        head_error_mm: head * 1e3,
+        yaw_error_deg: yaw.to_degrees(),
+        tilt_deg: tilt,
+        rejected_moving,
+    })
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+fn main() {
+    let full = std::env::args().any(|a| a == "--bench");
+    let (scenarios, seeds): (Vec<Scenario>, Vec<u64>) = if full {
+        (Scenario::ALL.to_vec(), (1..=5).collect())
+    } else {
+        (vec![Scenario::Still, Scenario::Step], vec![1])
+    };
+    println!("| scenario | targets met early | frames to result (median / max) | processing ms (median) | head error mm (median / max) | yaw error ° (median / max) | floor tilt ° (max) | head-moving rejections |");
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
+    for scenario in scenarios {
+        let runs: Vec<Run> = seeds
+            .iter()
+            .map(|&s| run(scenario, s).unwrap_or_else(|e| panic!("{e}")))
+            .collect();
+        let col = |f: &dyn Fn(&Run) -> f64| runs.iter().map(f).collect::<Vec<f64>>();
+        let mut frames = col(&|r| r.frames_to_result as f64);
+        let mut ms = col(&|r| r.processing.as_secs_f64() * 1e3);
+        let mut head = col(&|r| r.head_error_mm);
+        let mut yaw = col(&|r| r.yaw_error_deg);
+        let tilt = col(&|r| r.tilt_deg).into_iter().fold(0.0, f64::max);
+        assert!(head.iter().chain(&yaw).all(|v| v.is_finite()));
+        let max = |v: &[f64]| v.iter().copied().fold(f64::MIN, f64::max);
+        println!(
+            "| {} | {}/{} | {:.0} / {:.0} | {:.0} | {:.2} / {:.2} | {:.3} / {:.3} | {:.1e} | {} |",
+            scenario.name(),
+            runs.iter().filter(|r| r.converged).count(),
+            runs.len(),
+            median(&mut frames),
+            max(&frames),
+            median(&mut ms),
+            median(&mut head),
+            max(&head),
+            median(&mut yaw),
+            max(&yaw),
+            tilt,
+            runs.iter().map(|r| r.rejected_moving).sum::<u64>(),
+        );
+    }
+}
