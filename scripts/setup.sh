@@ -7,6 +7,8 @@ packages=(
   build-essential pkg-config clang libclang-dev   # C harness; clang for the opencv crate's binding generator
   libopencv-dev libopencv-contrib-dev             # OpenCV 4.6 with the contrib aruco module
   libapriltag-dev                                 # AprilTag 3: reference detector in the accuracy benchmark
+  mono-mcs mono-runtime                           # C# compiler and runtime: the Unity package's tests (scripts/test-csharp.sh)
+  nunit-console libnunit-framework2.6.3-cil       # NUnit 2.6 runner and nunit.framework.dll
 )
 
 missing=()

@@ -1,0 +1,302 @@
+using System;
+using VrParity.Interop;
+
+namespace VrParity
+{
+    /// <summary>
+    /// One vrparity plugin instance: configure it, feed it VR poses and camera
+    /// frames (or marker observations), calibrate, read the transform to apply
+    /// to the VR rig. Plain C#, no UnityEngine dependency.
+    ///
+    /// Every method throws a <see cref="VrParityException"/> subclass carrying the
+    /// plugin's message when the plugin rejects a call, and
+    /// <see cref="ObjectDisposedException"/> after <see cref="Dispose"/>.
+    /// The per-frame calls (<see cref="FeedVrPose"/>, <see cref="TryGetTransform"/>,
+    /// <see cref="Poll"/>) allocate nothing on success.
+    /// </summary>
+    public sealed class VrParityContext : IDisposable
+    {
+        private ContextHandle handle;
+        private bool calibrating;
+        private uint lastSamplesCollected = uint.MaxValue;
+
+        /// <summary>Raised by <see cref="Poll"/> while collecting, when the sample count changed.</summary>
+        public event Action<VrpStatusInfo> CalibrationProgress;
+
+        /// <summary>Raised by <see cref="Poll"/> once a calibration begun here converged.</summary>
+        public event Action<VrpResult> CalibrationSucceeded;
+
+        /// <summary>Raised by <see cref="Poll"/> once a calibration begun here failed, with the plugin's reason.</summary>
+        public event Action<string> CalibrationFailed;
+
+        /// <summary>Creates a context with the default configuration. Throws if the library's ABI differs from this package's.</summary>
+        public VrParityContext()
+        {
+            CheckAbi();
+            ContextHandle h;
+            VrParityException.CheckNoContext(NativeMethods.vrp_context_create(out h), "vrp_context_create");
+            handle = h;
+        }
+
+        /// <summary>ABI version of the loaded native library.</summary>
+        public static uint LibraryAbiVersion
+        {
+            get { return NativeMethods.vrp_abi_version(); }
+        }
+
+        /// <summary>For example "vrparity 0.1.0".</summary>
+        public static string LibraryVersion
+        {
+            get { return Utf8.FromStatic(NativeMethods.vrp_version_string()) ?? "vrparity (unknown version)"; }
+        }
+
+        /// <summary>The plugin's monotonic clock, microseconds: stamp VR poses and frames with it.</summary>
+        public static long ClockUs
+        {
+            get { return NativeMethods.vrp_clock_us(); }
+        }
+
+        /// <summary>The library's default configuration.</summary>
+        public static VrpConfig DefaultConfig
+        {
+            get
+            {
+                VrpConfig c;
+                VrParityException.CheckNoContext(NativeMethods.vrp_config_default(out c), "vrp_config_default");
+                return c;
+            }
+        }
+
+        /// <summary>Throws <see cref="InvalidOperationException"/> if the native library is of another ABI version.</summary>
+        public static void CheckAbi()
+        {
+            uint abi = NativeMethods.vrp_abi_version();
+            if (abi != VrpConstants.VRP_ABI_VERSION)
+            {
+                throw new InvalidOperationException(string.Format(
+                    "the native library {0} has C ABI version {1}, this package needs version {2}: install matching versions",
+                    VrParity.Interop.Config.DllName, abi, VrpConstants.VRP_ABI_VERSION));
+            }
+        }
+
+        public bool IsDisposed
+        {
+            get { return handle == null || handle.IsClosed; }
+        }
+
+        /// <summary>The native handle, for direct <see cref="NativeMethods"/> calls.</summary>
+        public ContextHandle Handle
+        {
+            get
+            {
+                var h = handle;
+                if (h == null || h.IsClosed)
+                {
+                    throw new ObjectDisposedException("VrParityContext", "the vrparity context was disposed");
+                }
+                return h;
+            }
+        }
+
+        /// <summary>Destroys the native context and stops its threads. Safe to call more than once.</summary>
+        public void Dispose()
+        {
+            var h = handle;
+            handle = null;
+            if (h != null)
+            {
+                h.Dispose();
+            }
+            calibrating = false;
+        }
+
+        /// <summary>The configuration. Setting it is refused (BUSY) while a calibration collects.</summary>
+        public VrpConfig Config
+        {
+            get
+            {
+                var h = Handle;
+                VrpConfig c;
+                VrParityException.Check(NativeMethods.vrp_get_config(h, out c), h);
+                return c;
+            }
+            set
+            {
+                var h = Handle;
+                VrParityException.Check(NativeMethods.vrp_set_config(h, ref value), h);
+            }
+        }
+
+        /// <summary>
+        /// Feeds the VR tracking state at <paramref name="timestampUs"/>: the rig's pose
+        /// in the world and the centre eye's pose in the rig. Call it every VR frame.
+        /// May complete a calibration (see <see cref="Poll"/>); throws
+        /// <see cref="VrParityCalibrationFailedException"/> if that calibration failed.
+        /// </summary>
+        public void FeedVrPose(long timestampUs, VrpPose worldFromRig, VrpPose rigFromCenterEye)
+        {
+            var h = Handle;
+            VrParityException.Check(NativeMethods.vrp_feed_vr_pose(h, timestampUs, ref worldFromRig, ref rigFromCenterEye), h);
+        }
+
+        /// <summary>Feeds one camera observation of both markers, Unity convention.</summary>
+        public void FeedObservation(long timestampUs, VrpPose cameraFromTableMarker, VrpPose cameraFromHeadMarker)
+        {
+            var h = Handle;
+            VrParityException.Check(
+                NativeMethods.vrp_feed_observation(h, timestampUs, ref cameraFromTableMarker, ref cameraFromHeadMarker), h);
+        }
+
+        /// <summary>Feeds one observation with the marker poses as OpenCV's solvePnP gives them.</summary>
+        public void FeedObservationOpenCv(long timestampUs, VrpCvPose cameraFromTableMarker, VrpCvPose cameraFromHeadMarker)
+        {
+            var h = Handle;
+            VrParityException.Check(
+                NativeMethods.vrp_feed_observation_opencv(h, timestampUs, ref cameraFromTableMarker, ref cameraFromHeadMarker), h);
+        }
+
+        /// <summary>Starts collecting samples; <see cref="Poll"/> then reports progress, success or failure.</summary>
+        public void BeginCalibration()
+        {
+            var h = Handle;
+            VrParityException.Check(NativeMethods.vrp_calibration_begin(h), h);
+            calibrating = true;
+            lastSamplesCollected = uint.MaxValue;
+        }
+
+        /// <summary>Cancels a collecting calibration; the published transform stays.</summary>
+        public void CancelCalibration()
+        {
+            var h = Handle;
+            VrParityException.Check(NativeMethods.vrp_calibration_cancel(h), h);
+            calibrating = false;
+        }
+
+        /// <summary>State, progress and sample counts of the session.</summary>
+        public VrpStatusInfo Status
+        {
+            get
+            {
+                var h = Handle;
+                VrpStatusInfo s;
+                VrParityException.Check(NativeMethods.vrp_calibration_status(h, out s), h);
+                return s;
+            }
+        }
+
+        /// <summary>True while a calibration begun with <see cref="BeginCalibration"/> has not been reported by <see cref="Poll"/>.</summary>
+        public bool IsCalibrating
+        {
+            get { return calibrating; }
+        }
+
+        /// <summary>The last converged calibration; throws <see cref="VrParityNoResultException"/> before the first.</summary>
+        public VrpResult Result
+        {
+            get
+            {
+                var h = Handle;
+                VrpResult r;
+                VrParityException.Check(NativeMethods.vrp_calibration_result(h, out r), h);
+                return r;
+            }
+        }
+
+        /// <summary>The last converged calibration, or false before the first.</summary>
+        public bool TryGetResult(out VrpResult result)
+        {
+            var h = Handle;
+            var s = NativeMethods.vrp_calibration_result(h, out result);
+            if (s == VrpStatus.NoResult)
+            {
+                return false;
+            }
+            VrParityException.Check(s, h);
+            return true;
+        }
+
+        /// <summary>Why the last calibration failed; empty if it did not.</summary>
+        public string FailureReason
+        {
+            get
+            {
+                var h = Handle;
+                UIntPtr needed;
+                var s = NativeMethods.vrp_calibration_failure(h, null, UIntPtr.Zero, out needed);
+                if (s != VrpStatus.BufferTooSmall)
+                {
+                    VrParityException.Check(s, h);
+                }
+                var buf = new byte[(int)needed.ToUInt32()];
+                VrParityException.Check(NativeMethods.vrp_calibration_failure(h, buf, new UIntPtr((uint)buf.Length), out needed), h);
+                return Utf8.FromNulTerminated(buf);
+            }
+        }
+
+        /// <summary>
+        /// The published <c>world_from_rig</c> and its generation (apply it when the
+        /// generation changes). False before any calibration converged, or when a
+        /// publication was in progress (keep the previous pose this frame).
+        /// Lock-free in the plugin; allocates nothing.
+        /// </summary>
+        public bool TryGetTransform(out VrpPose worldFromRig, out ulong generation)
+        {
+            var h = Handle;
+            var s = NativeMethods.vrp_get_transform(h, out worldFromRig, out generation);
+            if (s == VrpStatus.NoResult || s == VrpStatus.Busy)
+            {
+                return false;
+            }
+            VrParityException.Check(s, h);
+            return true;
+        }
+
+        /// <summary>
+        /// Reads the session status and raises the calibration events: progress while
+        /// collecting, then success or failure once. Call it once per frame.
+        /// </summary>
+        public VrpStatusInfo Poll()
+        {
+            var status = Status;
+            if (!calibrating)
+            {
+                return status;
+            }
+            switch (status.state)
+            {
+                case VrpSessionState.Collecting:
+                    if (status.samples_collected != lastSamplesCollected)
+                    {
+                        lastSamplesCollected = status.samples_collected;
+                        var progress = CalibrationProgress;
+                        if (progress != null)
+                        {
+                            progress(status);
+                        }
+                    }
+                    break;
+                case VrpSessionState.Converged:
+                    calibrating = false;
+                    var succeeded = CalibrationSucceeded;
+                    if (succeeded != null)
+                    {
+                        succeeded(Result);
+                    }
+                    break;
+                case VrpSessionState.Failed:
+                    calibrating = false;
+                    var failed = CalibrationFailed;
+                    if (failed != null)
+                    {
+                        failed(FailureReason);
+                    }
+                    break;
+                default:
+                    // Idle or Cancelled: cancelled from elsewhere, nothing to report.
+                    calibrating = false;
+                    break;
+            }
+            return status;
+        }
+    }
+}

@@ -1,0 +1,76 @@
+// P/Invoke declarations of every function of include/vrparity.h, with the
+// header's parameter names. HeaderTests compares them with the header.
+// Conventions: `const T *` is `ref T`, an output `T *` is `out T`, `size_t` is
+// UIntPtr, strings are read from IntPtr or a caller-owned byte[].
+using System;
+using System.Runtime.InteropServices;
+
+namespace VrParity.Interop
+{
+    /// <summary>The raw C ABI. Prefer <see cref="VrParity.VrParityContext"/>.</summary>
+    public static class NativeMethods
+    {
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern uint vrp_abi_version();
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern IntPtr vrp_version_string();
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern long vrp_clock_us();
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern IntPtr vrp_status_name(uint status);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_context_create(out ContextHandle @out);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern void vrp_context_destroy(IntPtr ctx);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_config_default(out VrpConfig @out);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_get_config(ContextHandle ctx, out VrpConfig @out);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_set_config(ContextHandle ctx, ref VrpConfig config);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_feed_vr_pose(
+            ContextHandle ctx, long timestamp_us, ref VrpPose world_from_rig, ref VrpPose rig_from_center_eye);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_feed_observation(
+            ContextHandle ctx, long timestamp_us, ref VrpPose camera_from_table_marker, ref VrpPose camera_from_head_marker);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_feed_observation_opencv(
+            ContextHandle ctx, long timestamp_us, ref VrpCvPose camera_from_table_marker, ref VrpCvPose camera_from_head_marker);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_calibration_begin(ContextHandle ctx);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_calibration_cancel(ContextHandle ctx);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_calibration_status(ContextHandle ctx, out VrpStatusInfo @out);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_calibration_result(ContextHandle ctx, out VrpResult @out);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_calibration_failure(
+            ContextHandle ctx, [Out] byte[] buf, UIntPtr len, out UIntPtr out_needed);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_get_transform(
+            ContextHandle ctx, out VrpPose out_world_from_rig, out ulong out_generation);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_last_error(
+            ContextHandle ctx, [Out] byte[] buf, UIntPtr len, out UIntPtr out_needed);
+    }
+}

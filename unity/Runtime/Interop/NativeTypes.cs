@@ -1,0 +1,191 @@
+// Blittable mirrors of the structs, enums and constants of include/vrparity.h.
+// Field names and order are the header's: HeaderTests parses the header and
+// compares every struct, enum and #define with these declarations.
+using System;
+using System.Runtime.InteropServices;
+
+namespace VrParity.Interop
+{
+    /// <summary>The <c>#define</c>d constants of the C ABI, under their C names.</summary>
+    public static class VrpConstants
+    {
+        public const uint VRP_ABI_VERSION = 1;
+
+        public const uint VRP_METHOD_WORLD_YAW = 0;
+        public const uint VRP_METHOD_PAPER = 1;
+        public const uint VRP_METHOD_FULL = 2;
+    }
+
+    /// <summary>Result code of every fallible native call (<c>VrpStatus</c>).</summary>
+    public enum VrpStatus : uint
+    {
+        Ok = 0,
+        NullPointer = 1,
+        InvalidArgument = 2,
+        NotFinite = 3,
+        NotUnitQuaternion = 4,
+        Busy = 5,
+        NoResult = 6,
+        NotEnoughSamples = 7,
+        CalibrationFailed = 8,
+        BufferTooSmall = 9,
+        InvalidConfig = 10,
+        Panic = 100,
+        Internal = 101,
+    }
+
+    /// <summary>State of the calibration session (<c>VrpSessionState</c>).</summary>
+    public enum VrpSessionState : uint
+    {
+        Idle = 0,
+        Collecting = 1,
+        Converged = 2,
+        Failed = 3,
+        Cancelled = 4,
+    }
+
+    /// <summary>A position in metres, Unity convention; the layout of <c>UnityEngine.Vector3</c>.</summary>
+    [Serializable]
+    [StructLayout(LayoutKind.Sequential)]
+    public struct VrpVec3
+    {
+        public float x;
+        public float y;
+        public float z;
+
+        public VrpVec3(float x, float y, float z)
+        {
+            this.x = x;
+            this.y = y;
+            this.z = z;
+        }
+
+        public override string ToString()
+        {
+            return string.Format(System.Globalization.CultureInfo.InvariantCulture, "({0:F4}, {1:F4}, {2:F4})", x, y, z);
+        }
+    }
+
+    /// <summary>A rotation (x, y, z, w); the layout of <c>UnityEngine.Quaternion</c>.</summary>
+    [Serializable]
+    [StructLayout(LayoutKind.Sequential)]
+    public struct VrpQuat
+    {
+        public float x;
+        public float y;
+        public float z;
+        public float w;
+
+        public VrpQuat(float x, float y, float z, float w)
+        {
+            this.x = x;
+            this.y = y;
+            this.z = z;
+            this.w = w;
+        }
+
+        public static VrpQuat Identity
+        {
+            get { return new VrpQuat(0f, 0f, 0f, 1f); }
+        }
+
+        public override string ToString()
+        {
+            return string.Format(System.Globalization.CultureInfo.InvariantCulture, "({0:F5}, {1:F5}, {2:F5}, {3:F5})", x, y, z, w);
+        }
+    }
+
+    /// <summary>A rigid transform <c>a_from_b</c> in Unity convention.</summary>
+    [Serializable]
+    [StructLayout(LayoutKind.Sequential)]
+    public struct VrpPose
+    {
+        public VrpVec3 position;
+        public VrpQuat rotation;
+
+        public VrpPose(VrpVec3 position, VrpQuat rotation)
+        {
+            this.position = position;
+            this.rotation = rotation;
+        }
+
+        public static VrpPose Identity
+        {
+            get { return new VrpPose(new VrpVec3(0f, 0f, 0f), VrpQuat.Identity); }
+        }
+
+        public override string ToString()
+        {
+            return "position " + position + ", rotation " + rotation;
+        }
+    }
+
+    /// <summary>The calibration configuration (<c>VrpConfig</c>).</summary>
+    [Serializable]
+    [StructLayout(LayoutKind.Sequential)]
+    public struct VrpConfig
+    {
+        public int table_marker_id;
+        public float table_marker_size_m;
+        public int head_marker_id;
+        public float head_marker_size_m;
+        public VrpPose world_from_table_marker;
+        public VrpPose center_eye_from_head_marker;
+        /// <summary>One of <c>VrpConstants.VRP_METHOD_*</c>.</summary>
+        public uint method;
+        public uint sample_count;
+    }
+
+    /// <summary>A marker pose as OpenCV gives it: Rodrigues <c>rvec</c>, <c>tvec</c> in metres.</summary>
+    [StructLayout(LayoutKind.Sequential)]
+    public unsafe struct VrpCvPose
+    {
+        public fixed double rvec[3];
+        public fixed double tvec[3];
+
+        public static VrpCvPose Create(double rx, double ry, double rz, double tx, double ty, double tz)
+        {
+            var p = new VrpCvPose();
+            p.rvec[0] = rx;
+            p.rvec[1] = ry;
+            p.rvec[2] = rz;
+            p.tvec[0] = tx;
+            p.tvec[1] = ty;
+            p.tvec[2] = tz;
+            return p;
+        }
+    }
+
+    /// <summary>Progress of the calibration session (<c>VrpStatusInfo</c>).</summary>
+    [StructLayout(LayoutKind.Sequential)]
+    public struct VrpStatusInfo
+    {
+        public ulong observations_received;
+        public ulong samples_without_vr_pose;
+        public uint samples_collected;
+        public uint samples_required;
+        public VrpSessionState state;
+        public float progress;
+    }
+
+    /// <summary>A converged calibration and its quality figures (<c>VrpResult</c>).</summary>
+    [StructLayout(LayoutKind.Sequential)]
+    public struct VrpResult
+    {
+        public ulong generation;
+        public VrpPose world_from_rig;
+        public uint method;
+        public uint samples_used;
+        public uint samples_rejected;
+        public float position_residual_rms_mm;
+        public float position_std_error_mm;
+        public float yaw_spread_deg;
+        public float yaw_std_error_deg;
+        public float discarded_tilt_deg;
+        public float floor_tilt_deg;
+        public float yaw_from_rotation_deg;
+        public float yaw_from_positions_deg;
+        public uint has_yaw_from_positions;
+        public float head_motion_m;
+    }
+}

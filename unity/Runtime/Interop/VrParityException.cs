@@ -1,0 +1,181 @@
+using System;
+using System.Text;
+
+namespace VrParity
+{
+    using VrParity.Interop;
+
+    /// <summary>
+    /// A native call returned a status other than OK. <see cref="Exception.Message"/>
+    /// is the plugin's own message (<c>vrp_last_error</c>: the function and the
+    /// argument at fault); <see cref="Status"/> the code.
+    /// </summary>
+    public class VrParityException : Exception
+    {
+        public VrpStatus Status { get; private set; }
+
+        public VrParityException(VrpStatus status, string message) : base(message)
+        {
+            Status = status;
+        }
+
+        /// <summary>The exception type for <paramref name="status"/>, carrying <paramref name="message"/>.</summary>
+        public static VrParityException Create(VrpStatus status, string message)
+        {
+            switch (status)
+            {
+                case VrpStatus.NullPointer: return new VrParityNullPointerException(message);
+                case VrpStatus.InvalidArgument: return new VrParityArgumentException(status, message);
+                case VrpStatus.NotFinite: return new VrParityNotFiniteException(message);
+                case VrpStatus.NotUnitQuaternion: return new VrParityNotUnitQuaternionException(message);
+                case VrpStatus.Busy: return new VrParityBusyException(message);
+                case VrpStatus.NoResult: return new VrParityNoResultException(message);
+                case VrpStatus.NotEnoughSamples: return new VrParityNotEnoughSamplesException(message);
+                case VrpStatus.CalibrationFailed: return new VrParityCalibrationFailedException(status, message);
+                case VrpStatus.BufferTooSmall: return new VrParityBufferTooSmallException(message);
+                case VrpStatus.InvalidConfig: return new VrParityConfigException(message);
+                case VrpStatus.Panic: return new VrParityPanicException(message);
+                case VrpStatus.Internal: return new VrParityInternalException(message);
+                default: return new VrParityException(status, message);
+            }
+        }
+
+        /// <summary>Throws unless <paramref name="status"/> is OK; the message comes from the context.</summary>
+        public static void Check(VrpStatus status, ContextHandle ctx)
+        {
+            if (status != VrpStatus.Ok)
+            {
+                throw Create(status, LastError(ctx, status));
+            }
+        }
+
+        /// <summary>Throws unless OK, for calls without a context (no message to fetch).</summary>
+        public static void CheckNoContext(VrpStatus status, string function)
+        {
+            if (status != VrpStatus.Ok)
+            {
+                throw Create(status, function + ": " + StatusName(status));
+            }
+        }
+
+        public static string StatusName(VrpStatus status)
+        {
+            return Utf8.FromStatic(NativeMethods.vrp_status_name((uint)status)) ?? status.ToString();
+        }
+
+        /// <summary>The context's last error, as the exceptions carry it (for tests and logs).</summary>
+        public static string LastErrorForTests(ContextHandle ctx)
+        {
+            return LastError(ctx, VrpStatus.Ok);
+        }
+
+        /// <summary>The context's last error message (allocates: error path only).</summary>
+        internal static string LastError(ContextHandle ctx, VrpStatus status)
+        {
+            UIntPtr needed;
+            var s = NativeMethods.vrp_last_error(ctx, null, UIntPtr.Zero, out needed);
+            if (s != VrpStatus.Ok && s != VrpStatus.BufferTooSmall)
+            {
+                return StatusName(status);
+            }
+            var buf = new byte[(int)needed.ToUInt32()];
+            s = NativeMethods.vrp_last_error(ctx, buf, new UIntPtr((uint)buf.Length), out needed);
+            var message = Utf8.FromNulTerminated(buf);
+            return message.Length == 0 ? StatusName(status) : message;
+        }
+    }
+
+    /// <summary>An argument was rejected: INVALID_ARGUMENT, or a subclass for NULL_POINTER, NOT_FINITE, NOT_UNIT_QUATERNION.</summary>
+    public class VrParityArgumentException : VrParityException
+    {
+        public VrParityArgumentException(VrpStatus status, string message) : base(status, message) { }
+    }
+
+    public sealed class VrParityNullPointerException : VrParityArgumentException
+    {
+        public VrParityNullPointerException(string message) : base(VrpStatus.NullPointer, message) { }
+    }
+
+    public sealed class VrParityNotFiniteException : VrParityArgumentException
+    {
+        public VrParityNotFiniteException(string message) : base(VrpStatus.NotFinite, message) { }
+    }
+
+    public sealed class VrParityNotUnitQuaternionException : VrParityArgumentException
+    {
+        public VrParityNotUnitQuaternionException(string message) : base(VrpStatus.NotUnitQuaternion, message) { }
+    }
+
+    /// <summary>BUSY: not allowed while a calibration is collecting.</summary>
+    public sealed class VrParityBusyException : VrParityException
+    {
+        public VrParityBusyException(string message) : base(VrpStatus.Busy, message) { }
+    }
+
+    /// <summary>NO_RESULT: no calibration has converged yet.</summary>
+    public sealed class VrParityNoResultException : VrParityException
+    {
+        public VrParityNoResultException(string message) : base(VrpStatus.NoResult, message) { }
+    }
+
+    /// <summary>CALIBRATION_FAILED, or its subclass for NOT_ENOUGH_SAMPLES.</summary>
+    public class VrParityCalibrationFailedException : VrParityException
+    {
+        public VrParityCalibrationFailedException(VrpStatus status, string message) : base(status, message) { }
+    }
+
+    public sealed class VrParityNotEnoughSamplesException : VrParityCalibrationFailedException
+    {
+        public VrParityNotEnoughSamplesException(string message) : base(VrpStatus.NotEnoughSamples, message) { }
+    }
+
+    public sealed class VrParityBufferTooSmallException : VrParityException
+    {
+        public VrParityBufferTooSmallException(string message) : base(VrpStatus.BufferTooSmall, message) { }
+    }
+
+    /// <summary>INVALID_CONFIG: the configuration was rejected.</summary>
+    public sealed class VrParityConfigException : VrParityException
+    {
+        public VrParityConfigException(string message) : base(VrpStatus.InvalidConfig, message) { }
+    }
+
+    /// <summary>PANIC: a bug in the plugin was caught at the boundary; the context stays usable.</summary>
+    public sealed class VrParityPanicException : VrParityException
+    {
+        public VrParityPanicException(string message) : base(VrpStatus.Panic, message) { }
+    }
+
+    public sealed class VrParityInternalException : VrParityException
+    {
+        public VrParityInternalException(string message) : base(VrpStatus.Internal, message) { }
+    }
+
+    internal static class Utf8
+    {
+        public static string FromNulTerminated(byte[] buf)
+        {
+            int n = Array.IndexOf(buf, (byte)0);
+            if (n < 0)
+            {
+                n = buf.Length;
+            }
+            return Encoding.UTF8.GetString(buf, 0, n);
+        }
+
+        public static unsafe string FromStatic(IntPtr p)
+        {
+            if (p == IntPtr.Zero)
+            {
+                return null;
+            }
+            byte* b = (byte*)p;
+            int n = 0;
+            while (b[n] != 0)
+            {
+                n++;
+            }
+            return new string((sbyte*)b, 0, n, Encoding.UTF8);
+        }
+    }
+}

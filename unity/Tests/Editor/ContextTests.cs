@@ -1,0 +1,126 @@
+using System;
+using NUnit.Framework;
+using VrParity.Interop;
+
+namespace VrParity.Tests
+{
+    [TestFixture]
+    public class ContextTests
+    {
+        private VrParityContext ctx;
+
+        [SetUp]
+        public void Create()
+        {
+            ctx = new VrParityContext();
+        }
+
+        [TearDown]
+        public void Destroy()
+        {
+            ctx.Dispose();
+        }
+
+        [Test]
+        public void LibraryReportsTheAbiAndVersionOfThisPackage()
+        {
+            Assert.AreEqual(VrpConstants.VRP_ABI_VERSION, VrParityContext.LibraryAbiVersion);
+            StringAssert.StartsWith("vrparity ", VrParityContext.LibraryVersion);
+            long a = VrParityContext.ClockUs;
+            long b = VrParityContext.ClockUs;
+            Assert.GreaterOrEqual(a, 0L);
+            Assert.GreaterOrEqual(b, a);
+        }
+
+        [Test]
+        public void CalibrationOfAConsistentRigRecoversTheTrueRigAndRaisesEvents()
+        {
+            var config = ctx.Config;
+            config.sample_count = 12;
+            var rig = new SimulatedRig(config);
+            ctx.Config = rig.Config;
+            var progress = new System.Collections.Generic.List<uint>();
+            VrpResult? succeeded = null;
+            string failed = null;
+            ctx.CalibrationProgress += s => progress.Add(s.samples_collected);
+            ctx.CalibrationSucceeded += r => succeeded = r;
+            ctx.CalibrationFailed += m => failed = m;
+
+            VrpPose pose;
+            ulong generation;
+            Assert.IsFalse(ctx.TryGetTransform(out pose, out generation), "no transform before calibrating");
+            ctx.BeginCalibration();
+            Assert.IsTrue(ctx.IsCalibrating);
+            for (int i = 0; i < 12; i++)
+            {
+                rig.Feed(ctx, 1, 1000000 + i * 30000);
+                ctx.Poll();
+            }
+            Assert.IsNull(failed, "failure reported");
+            Assert.IsTrue(succeeded.HasValue, "CalibrationSucceeded was not raised");
+            Assert.IsFalse(ctx.IsCalibrating);
+            Assert.GreaterOrEqual(progress.Count, 6, "progress events");
+            CollectionAssert.IsOrdered(progress);
+
+            Assert.IsTrue(ctx.TryGetTransform(out pose, out generation));
+            Assert.AreEqual(1UL, generation);
+            Assert.AreEqual(succeeded.Value.generation, generation);
+            Assert.Less(TestPoses.Distance(pose.position, rig.TrueWorldFromRig.position), 1e-3, "position " + pose);
+            Assert.Less(TestPoses.AngleBetweenDegrees(pose.rotation, rig.TrueWorldFromRig.rotation), 0.01, "rotation " + pose);
+            var status = ctx.Status;
+            Assert.AreEqual(VrpSessionState.Converged, status.state);
+            Assert.AreEqual(12u, status.samples_collected);
+            Assert.AreEqual(12u, status.samples_required);
+            Assert.AreEqual(1f, status.progress, 1e-6);
+            Assert.AreEqual(12UL, status.observations_received);
+            Assert.AreEqual("", ctx.FailureReason);
+        }
+
+        [Test]
+        public void CancelledCalibrationKeepsNoResultAndRaisesNothing()
+        {
+            bool raised = false;
+            ctx.CalibrationSucceeded += r => raised = true;
+            ctx.CalibrationFailed += m => raised = true;
+            ctx.BeginCalibration();
+            ctx.CancelCalibration();
+            Assert.AreEqual(VrpSessionState.Cancelled, ctx.Poll().state);
+            Assert.IsFalse(raised);
+            VrpResult r2;
+            Assert.IsFalse(ctx.TryGetResult(out r2));
+        }
+
+        [Test]
+        public void DoubleDisposeIsSafeAndUseAfterDisposeThrows()
+        {
+            var c = new VrParityContext();
+            var handle = c.Handle;
+            c.Dispose();
+            Assert.IsTrue(c.IsDisposed);
+            Assert.IsTrue(handle.IsClosed, "the native handle was released");
+            c.Dispose();
+            handle.Dispose();
+            VrpPose pose;
+            ulong generation;
+            Assert.Throws<ObjectDisposedException>(() => c.TryGetTransform(out pose, out generation));
+            Assert.Throws<ObjectDisposedException>(() => c.FeedVrPose(0, VrpPose.Identity, VrpPose.Identity));
+            Assert.Throws<ObjectDisposedException>(() => { var unused = c.Config; });
+            Assert.Throws<ObjectDisposedException>(() => c.BeginCalibration());
+            Assert.Throws<ObjectDisposedException>(() => c.Poll());
+            Assert.Throws<ObjectDisposedException>(() => { var unused = c.Handle; });
+        }
+
+        [Test]
+        public void ManyContextsCanBeCreatedAndFinalisedWithoutLeakingHandles()
+        {
+            // Contexts dropped without Dispose are released by the SafeHandle finaliser.
+            for (int i = 0; i < 200; i++)
+            {
+                new VrParityContext().FeedVrPose(i, VrpPose.Identity, VrpPose.Identity);
+            }
+            GC.Collect();
+            GC.WaitForPendingFinalizers();
+            Assert.AreEqual(VrpSessionState.Idle, ctx.Status.state);
+        }
+    }
+}

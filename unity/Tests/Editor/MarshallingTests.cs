@@ -1,0 +1,202 @@
+using System;
+using System.Runtime.InteropServices;
+using NUnit.Framework;
+using VrParity.Interop;
+
+namespace VrParity.Tests
+{
+    /// <summary>
+    /// Every struct crosses the boundary intact: written by C# and read back by
+    /// the plugin (VrpConfig and its VrpPose/VrpVec3/VrpQuat), or written by the
+    /// plugin with values the test can predict (VrpStatusInfo, VrpResult,
+    /// VrpCvPose through the OpenCV conversion).
+    /// </summary>
+    [TestFixture]
+    public class MarshallingTests
+    {
+        [Test]
+        public void ConfigWithDistinctValuesInEveryFieldRoundTrips()
+        {
+            using (var ctx = new VrParityContext())
+            {
+                var c = new VrpConfig();
+                c.table_marker_id = 7;
+                c.table_marker_size_m = 0.123f;
+                c.head_marker_id = 11;
+                c.head_marker_size_m = 0.0456f;
+                c.world_from_table_marker = TestPoses.Pose(1.5f, -2.25f, 3.125f, new VrpQuat(0.5f, -0.5f, 0.5f, 0.5f));
+                var q = new VrpQuat(0.1f, 0.2f, 0.3f, 0f);
+                q.w = (float)Math.Sqrt(1 - 0.01 - 0.04 - 0.09);
+                c.center_eye_from_head_marker = TestPoses.Pose(-0.01f, 0.02f, 0.07f, q);
+                c.method = VrpConstants.VRP_METHOD_PAPER;
+                c.sample_count = 321;
+                ctx.Config = c;
+                var back = ctx.Config;
+                Assert.AreEqual(7, back.table_marker_id);
+                Assert.AreEqual(0.123f, back.table_marker_size_m);
+                Assert.AreEqual(11, back.head_marker_id);
+                Assert.AreEqual(0.0456f, back.head_marker_size_m);
+                AssertPose(c.world_from_table_marker, back.world_from_table_marker);
+                AssertPose(c.center_eye_from_head_marker, back.center_eye_from_head_marker);
+                Assert.AreEqual(VrpConstants.VRP_METHOD_PAPER, back.method);
+                Assert.AreEqual(321u, back.sample_count);
+                Assert.AreEqual(321u, ctx.Status.samples_required);
+            }
+        }
+
+        private static void AssertPose(VrpPose expected, VrpPose actual)
+        {
+            Assert.AreEqual(expected.position.x, actual.position.x, 1e-6);
+            Assert.AreEqual(expected.position.y, actual.position.y, 1e-6);
+            Assert.AreEqual(expected.position.z, actual.position.z, 1e-6);
+            // Renormalised by the plugin: equal within float rounding.
+            Assert.AreEqual(expected.rotation.x, actual.rotation.x, 1e-6);
+            Assert.AreEqual(expected.rotation.y, actual.rotation.y, 1e-6);
+            Assert.AreEqual(expected.rotation.z, actual.rotation.z, 1e-6);
+            Assert.AreEqual(expected.rotation.w, actual.rotation.w, 1e-6);
+        }
+
+        [Test]
+        public void DefaultConfigIsTheDocumentedOne()
+        {
+            var c = VrParityContext.DefaultConfig;
+            Assert.AreEqual(0, c.table_marker_id);
+            Assert.AreEqual(1, c.head_marker_id);
+            Assert.AreEqual(0.15f, c.table_marker_size_m);
+            Assert.AreEqual(0.08f, c.head_marker_size_m);
+            Assert.AreEqual(0.03f, c.center_eye_from_head_marker.position.y);
+            Assert.AreEqual(0.07f, c.center_eye_from_head_marker.position.z);
+            Assert.AreEqual(1.0, Math.Abs(c.center_eye_from_head_marker.rotation.y), 1e-6);
+            Assert.AreEqual(VrpConstants.VRP_METHOD_WORLD_YAW, c.method);
+            Assert.AreEqual(30u, c.sample_count);
+        }
+
+        [Test]
+        public void StatusInfoAndResultCarryPredictableValuesInEveryField()
+        {
+            using (var ctx = new VrParityContext())
+            {
+                var config = ctx.Config;
+                config.sample_count = 8;
+                config.method = VrpConstants.VRP_METHOD_WORLD_YAW;
+                var rig = new SimulatedRig(config);
+                ctx.Config = rig.Config;
+                ctx.FeedObservation(0, VrpPose.Identity, VrpPose.Identity); // counted, not collected
+                ctx.BeginCalibration();
+                // Two observations before any VR pose: they cannot be paired.
+                ctx.FeedObservation(1, VrpPose.Identity, VrpPose.Identity);
+                ctx.FeedObservation(2, VrpPose.Identity, VrpPose.Identity);
+                rig.Feed(ctx, 3, 1000000);
+                var s = ctx.Status;
+                Assert.AreEqual(6UL, s.observations_received);
+                Assert.AreEqual(2UL, s.samples_without_vr_pose);
+                Assert.AreEqual(3u, s.samples_collected);
+                Assert.AreEqual(8u, s.samples_required);
+                Assert.AreEqual(VrpSessionState.Collecting, s.state);
+                Assert.AreEqual(3f / 8f, s.progress, 1e-6);
+
+                rig.Feed(ctx, 5, 2000000);
+                var r = ctx.Result;
+                VrpPose pose;
+                ulong generation;
+                Assert.IsTrue(ctx.TryGetTransform(out pose, out generation));
+                Assert.AreEqual(1UL, r.generation);
+                Assert.AreEqual(generation, r.generation);
+                Assert.AreEqual(pose.position.x, r.world_from_rig.position.x);
+                Assert.AreEqual(pose.position.z, r.world_from_rig.position.z);
+                Assert.AreEqual(pose.rotation.y, r.world_from_rig.rotation.y);
+                Assert.AreEqual(pose.rotation.w, r.world_from_rig.rotation.w);
+                Assert.AreEqual(VrpConstants.VRP_METHOD_WORLD_YAW, r.method);
+                Assert.AreEqual(8u, r.samples_used + r.samples_rejected);
+                Assert.AreEqual(8u, r.samples_used, "consistent samples are not rejected");
+                Assert.Less(r.position_residual_rms_mm, 0.5f);
+                Assert.Less(r.position_std_error_mm, 0.5f);
+                Assert.Less(r.yaw_spread_deg, 0.01f);
+                Assert.Less(r.yaw_std_error_deg, 0.01f);
+                Assert.Less(r.discarded_tilt_deg, 0.01f);
+                Assert.AreEqual(0f, r.floor_tilt_deg);
+                double expectedYaw = TestPoses.YawDegrees(TestPoses.Multiply(rig.TrueWorldFromRig.rotation, TestPoses.Conjugate(rig.CurrentWorldFromRig.rotation)));
+                Assert.AreEqual(expectedYaw, r.yaw_from_rotation_deg, 0.01);
+                // The eye moves by centimetres: whether the trajectory gives a yaw is the plugin's call,
+                // but the flag and the value agree.
+                Assert.That(r.has_yaw_from_positions == 0u || r.has_yaw_from_positions == 1u);
+                if (r.has_yaw_from_positions == 1u)
+                {
+                    Assert.AreEqual(expectedYaw, r.yaw_from_positions_deg, 1.0);
+                }
+                Assert.Greater(r.head_motion_m, 0f);
+                Assert.Less(r.head_motion_m, 0.1f);
+            }
+        }
+
+        [Test]
+        public void OpenCvPoseIsConvertedLikeTheUnityOne()
+        {
+            // A marker straight ahead, facing the camera: R_cv = diag(1,-1,-1) (rvec = pi about X),
+            // which is the identity rotation in Unity convention; t_unity = (x, -y, z).
+            double pi = Math.PI;
+            var cvTable = VrpCvPose.Create(pi, 0, 0, 0.1, 0.2, 2.0);
+            var cvHead = VrpCvPose.Create(pi, 0, 0, -0.3, 0.05, 1.5);
+            var unityTable = TestPoses.Pose(0.1f, -0.2f, 2.0f, VrpQuat.Identity);
+            var unityHead = TestPoses.Pose(-0.3f, -0.05f, 1.5f, VrpQuat.Identity);
+            VrpResult viaCv, viaUnity;
+            using (var a = new VrParityContext())
+            using (var b = new VrParityContext())
+            {
+                foreach (var ctx in new[] { a, b })
+                {
+                    var c = ctx.Config;
+                    c.sample_count = 3;
+                    ctx.Config = c;
+                    ctx.BeginCalibration();
+                }
+                for (int i = 0; i < 3; i++)
+                {
+                    long t = 100000 * (i + 1);
+                    a.FeedVrPose(t - 1, VrpPose.Identity, VrpPose.Identity);
+                    b.FeedVrPose(t - 1, VrpPose.Identity, VrpPose.Identity);
+                    a.FeedObservationOpenCv(t, cvTable, cvHead);
+                    b.FeedObservation(t, unityTable, unityHead);
+                    a.FeedVrPose(t + 1, VrpPose.Identity, VrpPose.Identity);
+                    b.FeedVrPose(t + 1, VrpPose.Identity, VrpPose.Identity);
+                }
+                viaCv = a.Result;
+                viaUnity = b.Result;
+            }
+            AssertPose(viaUnity.world_from_rig, viaCv.world_from_rig);
+        }
+
+        [Test]
+        public unsafe void ManagedLayoutRoundTripsThroughUnmanagedMemory()
+        {
+            // Every struct survives StructureToPtr/PtrToStructure bit for bit (blittable, no padding surprises).
+            var cv = VrpCvPose.Create(1, 2, 3, 4, 5, 6);
+            IntPtr p = Marshal.AllocHGlobal(Marshal.SizeOf(typeof(VrpCvPose)));
+            try
+            {
+                Marshal.StructureToPtr(cv, p, false);
+                double* d = (double*)p;
+                for (int i = 0; i < 6; i++)
+                {
+                    Assert.AreEqual(i + 1.0, d[i]);
+                }
+                var back = (VrpCvPose)Marshal.PtrToStructure(p, typeof(VrpCvPose));
+                Assert.AreEqual(6.0, back.tvec[2]);
+            }
+            finally
+            {
+                Marshal.FreeHGlobal(p);
+            }
+            var result = new VrpResult { generation = 0x0102030405060708UL, head_motion_m = 9.5f, has_yaw_from_positions = 1 };
+            result.world_from_rig.rotation.w = 0.25f;
+            byte* raw = (byte*)&result;
+            Assert.AreEqual(0x08, raw[0]);
+            Assert.AreEqual(0.25f, *(float*)(raw + 8 + 24));
+            Assert.AreEqual(9.5f, *(float*)(raw + 84));
+            var status = new VrpStatusInfo { state = VrpSessionState.Failed, progress = 0.5f };
+            byte* rs = (byte*)&status;
+            Assert.AreEqual(3u, *(uint*)(rs + 24));
+            Assert.AreEqual(0.5f, *(float*)(rs + 28));
+        }
+    }
+}
