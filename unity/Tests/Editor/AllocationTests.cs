@@ -94,10 +94,20 @@ namespace VrParity.Tests
                 ctx.Config = rig.Config;
                 ctx.BeginCalibration();
                 int i = 0;
-                long bytes = Measure(() => { rig.FeedPrecomputed(ctx, i++); ctx.Poll(); }, 300);
-                Assert.AreEqual(0L, bytes, "bytes allocated by 300 observations with their VR poses");
-                Assert.AreEqual(VrpSessionState.Collecting, ctx.Status.state);
-                Assert.Greater(ctx.Status.samples_collected, 250u);
+                int converged = 0;
+                ctx.CalibrationSucceeded += r => converged++;
+                long bytes = Measure(() =>
+                {
+                    if (!ctx.IsCalibrating)
+                    {
+                        ctx.BeginCalibration();
+                    }
+                    rig.FeedPrecomputed(ctx, i++);
+                    ctx.Poll();
+                }, 300);
+                Assert.AreEqual(0L, bytes, "bytes allocated by 300 observations with their VR poses, calibrating again after each success");
+                // Consistent samples converge after the plugin's minimum of 10: the success path ran many times.
+                Assert.Greater(converged, 20);
             }
         }
     }

@@ -69,10 +69,12 @@ namespace VrParity.Tests
             Assert.Less(TestPoses.AngleBetweenDegrees(pose.rotation, rig.TrueWorldFromRig.rotation), 0.01, "rotation " + pose);
             var status = ctx.Status;
             Assert.AreEqual(VrpSessionState.Converged, status.state);
-            Assert.AreEqual(12u, status.samples_collected);
+            // Converges on its standard errors after at least 10 samples (the plugin's minimum), at most 12.
+            Assert.That(status.samples_collected, Is.InRange(10u, 12u));
+            Assert.AreEqual(status.samples_collected, succeeded.Value.samples_used + succeeded.Value.samples_rejected);
             Assert.AreEqual(12u, status.samples_required);
             Assert.AreEqual(1f, status.progress, 1e-6);
-            Assert.AreEqual(12UL, status.observations_received);
+            Assert.AreEqual(12UL, status.observations_received, "observations fed after convergence are counted too");
             Assert.AreEqual("", ctx.FailureReason);
         }
 
