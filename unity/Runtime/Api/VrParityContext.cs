@@ -1,4 +1,5 @@
 using System;
+using System.Runtime.InteropServices;
 using VrParity.Interop;
 
 namespace VrParity
@@ -153,6 +154,129 @@ namespace VrParity
             var h = Handle;
             VrParityException.Check(
                 NativeMethods.vrp_feed_observation_opencv(h, timestampUs, ref cameraFromTableMarker, ref cameraFromHeadMarker), h);
+        }
+
+        /// <summary>
+        /// Sets the camera whose frames <see cref="FeedFrame(IntPtr,long,int,int,int,PixelFormat,long)"/>
+        /// receives: size, OpenCV intrinsics and distortion, marker dictionary.
+        /// </summary>
+        public unsafe void SetCamera(CameraModel camera)
+        {
+            if (camera == null)
+            {
+                throw new ArgumentNullException("camera");
+            }
+            var c = new VrpCameraConfig();
+            c.width = (uint)Math.Max(0, camera.width);
+            c.height = (uint)Math.Max(0, camera.height);
+            c.fx = camera.fx;
+            c.fy = camera.fy;
+            c.cx = camera.cx;
+            c.cy = camera.cy;
+            var d = camera.distortion ?? new double[5];
+            if (d.Length != 5)
+            {
+                throw new ArgumentException("camera.distortion must have 5 values (k1, k2, p1, p2, k3), has " + d.Length, "camera");
+            }
+            for (int i = 0; i < 5; i++)
+            {
+                c.distortion[i] = d[i];
+            }
+            c.dictionary = Dictionaries.FromName(camera.dictionary);
+            var h = Handle;
+            VrParityException.Check(NativeMethods.vrp_set_camera(h, ref c), h);
+        }
+
+        /// <summary>
+        /// Hands one camera frame to the plugin's detection worker (returns at once;
+        /// the pixels are copied). <paramref name="pixels"/> is the LOWEST address of
+        /// <paramref name="lengthBytes"/> readable bytes; rows start
+        /// |<paramref name="strideBytes"/>| apart; a negative stride means the first
+        /// row in memory is the image's bottom row (Unity textures, Color32[],
+        /// NativeArray from GetRawTextureData). Allocates nothing.
+        /// </summary>
+        public unsafe void FeedFrame(IntPtr pixels, long lengthBytes, int width, int height, int strideBytes, PixelFormat format, long timestampUs)
+        {
+            var h = Handle;
+            if (width > 0 && height > 0)
+            {
+                long need = (long)(height - 1) * Math.Abs((long)strideBytes) + (long)width * PixelFormats.BytesPerPixel(format);
+                if (lengthBytes < need)
+                {
+                    throw new ArgumentException("the pixel buffer is smaller than the frame it describes", "lengthBytes");
+                }
+            }
+            VrParityException.Check(NativeMethods.vrp_feed_frame(
+                h, (byte*)pixels, (uint)Math.Max(0, width), (uint)Math.Max(0, height), strideBytes, (uint)format, timestampUs), h);
+        }
+
+        /// <summary>
+        /// <see cref="FeedFrame(IntPtr,long,int,int,int,PixelFormat,long)"/> for a managed array of
+        /// bytes or of 4-byte pixels (Color32[]); pinned for the call, nothing allocated.
+        /// </summary>
+        public void FeedFrame(Array pixels, int width, int height, int strideBytes, PixelFormat format, long timestampUs)
+        {
+            FrameBuffer.CheckSize(pixels, width, height, strideBytes, format);
+            var pin = GCHandle.Alloc(pixels, GCHandleType.Pinned);
+            try
+            {
+                FeedFrame(pin.AddrOfPinnedObject(), FrameBuffer.ByteLength(pixels), width, height, strideBytes, format, timestampUs);
+            }
+            finally
+            {
+                pin.Free();
+            }
+        }
+
+        /// <summary>A Unity texture's pixels as Color32[] or RGBA bytes: RGBA32 rows, bottom row first.</summary>
+        public void FeedFrameBottomUpRgba32(Array pixels, int width, int height, long timestampUs)
+        {
+            FeedFrame(pixels, width, height, -4 * width, PixelFormat.Rgba32, timestampUs);
+        }
+
+        /// <summary>
+        /// Copies the markers of the most recently processed frame into <paramref name="buffer"/>;
+        /// returns how many were found (more than the buffer holds: the first ones are copied).
+        /// 0 before the first processed frame. Allocates nothing.
+        /// </summary>
+        public int GetDetections(VrpDetection[] buffer, out long frameTimestampUs)
+        {
+            if (buffer == null)
+            {
+                throw new ArgumentNullException("buffer");
+            }
+            var h = Handle;
+            UIntPtr count;
+            var s = NativeMethods.vrp_get_detections(h, buffer, new UIntPtr((uint)buffer.Length), out count, out frameTimestampUs);
+            if (s == VrpStatus.NoResult)
+            {
+                frameTimestampUs = 0;
+                return 0;
+            }
+            if (s != VrpStatus.BufferTooSmall)
+            {
+                VrParityException.Check(s, h);
+            }
+            return (int)count.ToUInt32();
+        }
+
+        /// <summary>Counters of the frame pipeline.</summary>
+        public VrpFrameStats FrameStats
+        {
+            get
+            {
+                var h = Handle;
+                VrpFrameStats s;
+                VrParityException.Check(NativeMethods.vrp_frame_stats(h, out s), h);
+                return s;
+            }
+        }
+
+        /// <summary>Blocks until every frame fed so far was processed (tests, tools, shutdown; never per frame).</summary>
+        public void Flush(uint timeoutMs)
+        {
+            var h = Handle;
+            VrParityException.Check(NativeMethods.vrp_flush(h, timeoutMs), h);
         }
 
         /// <summary>Starts collecting samples; <see cref="Poll"/> then reports progress, success or failure.</summary>

@@ -72,5 +72,22 @@ namespace VrParity.Interop
         [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
         public static extern VrpStatus vrp_last_error(
             ContextHandle ctx, [Out] byte[] buf, UIntPtr len, out UIntPtr out_needed);
+    
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_set_camera(ContextHandle ctx, ref VrpCameraConfig camera);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern unsafe VrpStatus vrp_feed_frame(
+            ContextHandle ctx, byte* pixels, uint width, uint height, int stride_bytes, uint format, long timestamp_us);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_get_detections(
+            ContextHandle ctx, [Out] VrpDetection[] @out, UIntPtr capacity, out UIntPtr out_count, out long out_timestamp_us);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_frame_stats(ContextHandle ctx, out VrpFrameStats @out);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_flush(ContextHandle ctx, uint timeout_ms);
     }
 }

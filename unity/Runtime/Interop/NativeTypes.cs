@@ -10,10 +10,39 @@ namespace VrParity.Interop
     public static class VrpConstants
     {
         public const uint VRP_ABI_VERSION = 1;
+        public const uint VRP_MAX_FRAME_SIDE = 16384;
 
         public const uint VRP_METHOD_WORLD_YAW = 0;
         public const uint VRP_METHOD_PAPER = 1;
         public const uint VRP_METHOD_FULL = 2;
+
+        public const uint VRP_PIXEL_FORMAT_GRAY8 = 1;
+        public const uint VRP_PIXEL_FORMAT_RGB24 = 2;
+        public const uint VRP_PIXEL_FORMAT_RGBA32 = 3;
+        public const uint VRP_PIXEL_FORMAT_BGRA32 = 4;
+
+        // OpenCV's cv::aruco::PREDEFINED_DICTIONARY_NAME values.
+        public const uint VRP_DICTIONARY_4X4_50 = 0;
+        public const uint VRP_DICTIONARY_4X4_100 = 1;
+        public const uint VRP_DICTIONARY_4X4_250 = 2;
+        public const uint VRP_DICTIONARY_4X4_1000 = 3;
+        public const uint VRP_DICTIONARY_5X5_50 = 4;
+        public const uint VRP_DICTIONARY_5X5_100 = 5;
+        public const uint VRP_DICTIONARY_5X5_250 = 6;
+        public const uint VRP_DICTIONARY_5X5_1000 = 7;
+        public const uint VRP_DICTIONARY_6X6_50 = 8;
+        public const uint VRP_DICTIONARY_6X6_100 = 9;
+        public const uint VRP_DICTIONARY_6X6_250 = 10;
+        public const uint VRP_DICTIONARY_6X6_1000 = 11;
+        public const uint VRP_DICTIONARY_7X7_50 = 12;
+        public const uint VRP_DICTIONARY_7X7_100 = 13;
+        public const uint VRP_DICTIONARY_7X7_250 = 14;
+        public const uint VRP_DICTIONARY_7X7_1000 = 15;
+        public const uint VRP_DICTIONARY_ARUCO_ORIGINAL = 16;
+        public const uint VRP_DICTIONARY_APRILTAG_16H5 = 17;
+        public const uint VRP_DICTIONARY_APRILTAG_25H9 = 18;
+        public const uint VRP_DICTIONARY_APRILTAG_36H10 = 19;
+        public const uint VRP_DICTIONARY_APRILTAG_36H11 = 20;
     }
 
     /// <summary>Result code of every fallible native call (<c>VrpStatus</c>).</summary>
@@ -30,6 +59,8 @@ namespace VrParity.Interop
         CalibrationFailed = 8,
         BufferTooSmall = 9,
         InvalidConfig = 10,
+        CameraNotSet = 11,
+        Timeout = 12,
         Panic = 100,
         Internal = 101,
     }
@@ -187,5 +218,75 @@ namespace VrParity.Interop
         public float yaw_from_positions_deg;
         public uint has_yaw_from_positions;
         public float head_motion_m;
+    }
+
+    /// <summary>The camera behind <c>vrp_feed_frame</c> (<c>VrpCameraConfig</c>): OpenCV intrinsics, top-down pixel convention.</summary>
+    [StructLayout(LayoutKind.Sequential)]
+    public unsafe struct VrpCameraConfig
+    {
+        public uint width;
+        public uint height;
+        public double fx;
+        public double fy;
+        public double cx;
+        public double cy;
+        /// <summary>k1, k2, p1, p2, k3.</summary>
+        public fixed double distortion[5];
+        /// <summary>One of <c>VrpConstants.VRP_DICTIONARY_*</c>.</summary>
+        public uint dictionary;
+    }
+
+    /// <summary>A point in pixels, OpenCV convention (top-down, centre of the top-left pixel at 0, 0).</summary>
+    [StructLayout(LayoutKind.Sequential)]
+    public struct VrpPoint2
+    {
+        public double x;
+        public double y;
+    }
+
+    /// <summary>
+    /// One marker found in a frame (<c>VrpDetection</c>). The C array
+    /// <c>corners_px[4]</c> is spelt as four fields (a fixed buffer cannot hold structs):
+    /// top-left, top-right, bottom-right, bottom-left as printed.
+    /// </summary>
+    [StructLayout(LayoutKind.Sequential)]
+    public struct VrpDetection
+    {
+        public int id;
+        public uint has_pose;
+        public VrpPoint2 corners_px_0;
+        public VrpPoint2 corners_px_1;
+        public VrpPoint2 corners_px_2;
+        public VrpPoint2 corners_px_3;
+        public VrpPose camera_from_marker;
+        public float reprojection_error_px;
+        public float alternative_reprojection_error_px;
+        public uint ambiguous;
+
+        /// <summary>Corner 0 to 3.</summary>
+        public VrpPoint2 Corner(int i)
+        {
+            switch (i)
+            {
+                case 0: return corners_px_0;
+                case 1: return corners_px_1;
+                case 2: return corners_px_2;
+                case 3: return corners_px_3;
+            }
+            throw new ArgumentOutOfRangeException("i", "a marker has corners 0 to 3");
+        }
+    }
+
+    /// <summary>Counters of the frame pipeline (<c>VrpFrameStats</c>).</summary>
+    [StructLayout(LayoutKind.Sequential)]
+    public struct VrpFrameStats
+    {
+        public ulong frames_received;
+        public ulong frames_processed;
+        public ulong frames_dropped;
+        public ulong detection_errors;
+        public ulong frames_usable;
+        public uint frames_pending;
+        public VrpStatus last_worker_status;
     }
 }

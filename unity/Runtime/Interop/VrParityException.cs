@@ -34,6 +34,8 @@ namespace VrParity
                 case VrpStatus.CalibrationFailed: return new VrParityCalibrationFailedException(status, message);
                 case VrpStatus.BufferTooSmall: return new VrParityBufferTooSmallException(message);
                 case VrpStatus.InvalidConfig: return new VrParityConfigException(message);
+                case VrpStatus.CameraNotSet: return new VrParityCameraNotSetException(message);
+                case VrpStatus.Timeout: return new VrParityTimeoutException(message);
                 case VrpStatus.Panic: return new VrParityPanicException(message);
                 case VrpStatus.Internal: return new VrParityInternalException(message);
                 default: return new VrParityException(status, message);
@@ -138,6 +140,18 @@ namespace VrParity
     public sealed class VrParityConfigException : VrParityException
     {
         public VrParityConfigException(string message) : base(VrpStatus.InvalidConfig, message) { }
+    }
+
+    /// <summary>CAMERA_NOT_SET: a frame was fed before the camera was set.</summary>
+    public sealed class VrParityCameraNotSetException : VrParityException
+    {
+        public VrParityCameraNotSetException(string message) : base(VrpStatus.CameraNotSet, message) { }
+    }
+
+    /// <summary>TIMEOUT: a waiting call gave up.</summary>
+    public sealed class VrParityTimeoutException : VrParityException
+    {
+        public VrParityTimeoutException(string message) : base(VrpStatus.Timeout, message) { }
     }
 
     /// <summary>PANIC: a bug in the plugin was caught at the boundary; the context stays usable.</summary>

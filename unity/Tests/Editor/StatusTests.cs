@@ -36,6 +36,8 @@ namespace VrParity.Tests
                 case VrpStatus.CalibrationFailed: return typeof(VrParityCalibrationFailedException);
                 case VrpStatus.BufferTooSmall: return typeof(VrParityBufferTooSmallException);
                 case VrpStatus.InvalidConfig: return typeof(VrParityConfigException);
+                case VrpStatus.CameraNotSet: return typeof(VrParityCameraNotSetException);
+                case VrpStatus.Timeout: return typeof(VrParityTimeoutException);
                 case VrpStatus.Panic: return typeof(VrParityPanicException);
                 case VrpStatus.Internal: return typeof(VrParityInternalException);
             }
