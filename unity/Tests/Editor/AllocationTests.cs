@@ -29,7 +29,7 @@ namespace VrParity.Tests
             return allocatedBytes();
         }
 
-        private static long Measure(Action body, int iterations)
+        internal static long Measure(Action body, int iterations)
         {
             body(); // JIT, first-call caches
             body();
@@ -109,6 +109,14 @@ namespace VrParity.Tests
                 // Consistent samples converge after the plugin's minimum of 10: the success path ran many times.
                 Assert.Greater(converged, 20);
             }
+        }
+    }
+
+    internal static class AllocationTestsAccess
+    {
+        public static long Measure(Action body, int iterations)
+        {
+            return AllocationTests.Measure(body, iterations);
         }
     }
 }
