@@ -38,7 +38,13 @@ namespace VrParity.Tests
 
         private static string FindUp(string relative)
         {
-            var dir = new DirectoryInfo(AppDomain.CurrentDomain.BaseDirectory);
+            // From the test assembly (mono) and from the working directory (a Unity project inside the repository).
+            return FindUpFrom(AppDomain.CurrentDomain.BaseDirectory, relative) ?? FindUpFrom(Directory.GetCurrentDirectory(), relative);
+        }
+
+        private static string FindUpFrom(string start, string relative)
+        {
+            var dir = new DirectoryInfo(start);
             while (dir != null)
             {
                 string candidate = Path.Combine(dir.FullName, relative);

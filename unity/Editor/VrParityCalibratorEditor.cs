@@ -1,0 +1,94 @@
+using System.Globalization;
+using UnityEditor;
+using UnityEngine;
+using VrParity.Unity;
+
+namespace VrParity.Editor
+{
+    /// <summary>Calibrate and record buttons, progress bar and quality readout for <see cref="VrParityCalibrator"/>.</summary>
+    [CustomEditor(typeof(VrParityCalibrator))]
+    public sealed class VrParityCalibratorEditor : UnityEditor.Editor
+    {
+        private string recordFolder = "vrparity-session";
+
+        public override bool RequiresConstantRepaint()
+        {
+            return Application.isPlaying;
+        }
+
+        public override void OnInspectorGUI()
+        {
+            DrawDefaultInspector();
+            var calibrator = (VrParityCalibrator)target;
+            EditorGUILayout.Space();
+            EditorGUILayout.LabelField("Calibration", EditorStyles.boldLabel);
+            if (!Application.isPlaying)
+            {
+                EditorGUILayout.HelpBox("Enter play mode to calibrate or record.", MessageType.Info);
+                return;
+            }
+
+            EditorGUILayout.BeginHorizontal();
+            GUI.enabled = !calibrator.IsCalibrating;
+            if (GUILayout.Button("Calibrate"))
+            {
+                calibrator.Calibrate();
+            }
+            GUI.enabled = calibrator.IsCalibrating;
+            if (GUILayout.Button("Cancel"))
+            {
+                calibrator.Cancel();
+            }
+            GUI.enabled = true;
+            EditorGUILayout.EndHorizontal();
+
+            Rect bar = GUILayoutUtility.GetRect(18f, 18f);
+            string label = calibrator.IsCalibrating
+                ? string.Format(CultureInfo.InvariantCulture, "Collecting samples {0:P0}", calibrator.Progress)
+                : calibrator.HasResult ? "Calibrated" : "Not calibrated";
+            EditorGUI.ProgressBar(bar, calibrator.Progress, label);
+
+            if (calibrator.LastFailure.Length > 0)
+            {
+                EditorGUILayout.HelpBox(calibrator.LastFailure, MessageType.Error);
+            }
+            if (calibrator.HasResult)
+            {
+                var r = calibrator.LastResult;
+                EditorGUILayout.LabelField("Residual (RMS)", string.Format(CultureInfo.InvariantCulture, "{0:F2} mm", r.position_residual_rms_mm));
+                EditorGUILayout.LabelField("Position std. error", string.Format(CultureInfo.InvariantCulture, "±{0:F2} mm", r.position_std_error_mm));
+                EditorGUILayout.LabelField("Yaw std. error", string.Format(CultureInfo.InvariantCulture, "±{0:F3}° (spread {1:F3}°)", r.yaw_std_error_deg, r.yaw_spread_deg));
+                EditorGUILayout.LabelField("Discarded tilt", string.Format(CultureInfo.InvariantCulture, "{0:F2}°", r.discarded_tilt_deg));
+                EditorGUILayout.LabelField("Floor tilt", string.Format(CultureInfo.InvariantCulture, "{0:F2}°", r.floor_tilt_deg));
+                EditorGUILayout.LabelField("Samples", string.Format(CultureInfo.InvariantCulture, "{0} used, {1} rejected", r.samples_used, r.samples_rejected));
+                foreach (var w in calibrator.Warnings)
+                {
+                    EditorGUILayout.HelpBox(w, MessageType.Warning);
+                }
+            }
+
+            EditorGUILayout.Space();
+            EditorGUILayout.LabelField("Session recording", EditorStyles.boldLabel);
+            recordFolder = EditorGUILayout.TextField("Folder", recordFolder);
+            if (calibrator.IsRecording)
+            {
+                if (GUILayout.Button("Stop recording"))
+                {
+                    calibrator.StopRecording();
+                }
+            }
+            else if (GUILayout.Button("Record a session"))
+            {
+                calibrator.StartRecording(recordFolder);
+            }
+
+            if (calibrator.PreviewTexture != null)
+            {
+                EditorGUILayout.Space();
+                EditorGUILayout.LabelField("Camera preview (detections outlined)", EditorStyles.boldLabel);
+                Rect r = GUILayoutUtility.GetAspectRect((float)calibrator.PreviewTexture.width / calibrator.PreviewTexture.height);
+                EditorGUI.DrawPreviewTexture(r, calibrator.PreviewTexture);
+            }
+        }
+    }
+}

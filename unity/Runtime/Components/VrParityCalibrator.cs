@@ -1,0 +1,581 @@
+using System;
+using System.Collections.Generic;
+using System.IO;
+using Unity.Collections;
+using Unity.Collections.LowLevel.Unsafe;
+using UnityEngine;
+using UnityEngine.Events;
+using VrParity.Interop;
+
+namespace VrParity.Unity
+{
+    /// <summary>Where the camera frames come from.</summary>
+    public enum FrameSource
+    {
+        /// <summary>Unity's WebCamTexture (a UVC camera such as the D435i's colour stream).</summary>
+        WebCamTexture,
+        /// <summary>A recorded session folder (session.json, frames.csv, vr_poses.csv), with its own VR poses.</summary>
+        RecordedSession,
+        /// <summary>Your code calls FeedTexture / FeedPixels (for example from a RealSense SDK texture).</summary>
+        Manual,
+        /// <summary>A camera opened by the plugin itself: not in ABI v1 yet, reported as a failure.</summary>
+        PluginCamera,
+    }
+
+    [Serializable] public class CalibrationProgressEvent : UnityEvent<float> { }
+    [Serializable] public class CalibrationSucceededEvent : UnityEvent<string> { }
+    [Serializable] public class CalibrationFailedEvent : UnityEvent<string> { }
+
+    /// <summary>
+    /// Aligns the VR rig with the real world: feeds the centre-eye pose and the
+    /// camera frames to the plugin, and moves the rig when a calibration converges.
+    /// A thin layer over <see cref="VrParityContext"/>; the native context is made on
+    /// first use and released in OnDisable / OnDestroy, on leaving play mode and
+    /// before a domain reload, which also stops the plugin's worker thread.
+    /// </summary>
+    [DisallowMultipleComponent]
+    [AddComponentMenu("vrparity/VrParity Calibrator")]
+    public sealed class VrParityCalibrator : MonoBehaviour
+    {
+        [Header("Rig")]
+        [Tooltip("The tracking space the calibration moves: XR Origin, or OVRCameraRig's TrackingSpace.")]
+        public Transform rig;
+        [Tooltip("The centre-eye camera (Main Camera under the XR Origin, CenterEyeAnchor).")]
+        public Transform centerEye;
+        [Tooltip("The virtual head marker: a Quad child of the centre eye where the printed marker sits on the headset, +Z into the printed face.")]
+        public Transform headMarker;
+        [Tooltip("The virtual table marker: a Quad on the virtual table, +Z into the printed face.")]
+        public Transform tableMarker;
+
+        [Header("Markers")]
+        public int tableMarkerId = 0;
+        [Tooltip("Edge of the printed table marker's outer black square, metres.")]
+        public float tableMarkerSizeM = 0.15f;
+        public int headMarkerId = 1;
+        [Tooltip("Edge of the printed head marker's outer black square, metres.")]
+        public float headMarkerSizeM = 0.08f;
+
+        [Header("Calibration")]
+        [Tooltip("0 world-yaw (the floor never tilts), 1 paper, 2 full (diagnostics).")]
+        public uint method = VrpConstants.VRP_METHOD_WORLD_YAW;
+        [Tooltip("Samples to collect at most (the plugin stops earlier once precise enough).")]
+        public uint sampleCount = 30;
+
+        [Header("Camera")]
+        public FrameSource frameSource = FrameSource.WebCamTexture;
+        [Tooltip("OpenCV intrinsics of the camera at the frame size it delivers.")]
+        public CameraModel cameraModel = new CameraModel();
+        [Tooltip("WebCamTexture device name (empty: the first camera).")]
+        public string webCamDevice = "";
+        [Tooltip("Time from exposure to the frame reaching Unity, milliseconds (D435i colour: 60-140).")]
+        public float cameraLatencyMs = 80f;
+        [Tooltip("Folder of a recorded session, for FrameSource.RecordedSession.")]
+        public string recordedSessionFolder = "";
+
+        [Header("Persistence")]
+        [Tooltip("Load the saved calibration on start and move the rig there.")]
+        public bool autoLoad = true;
+        [Tooltip("Save every successful calibration.")]
+        public bool autoSave = true;
+        [Tooltip("Relative paths are under Application.persistentDataPath.")]
+        public string calibrationFile = "vrparity-calibration.json";
+
+        [Header("Preview")]
+        public bool showPreview = true;
+
+        [Header("Events")]
+        public CalibrationProgressEvent onProgress = new CalibrationProgressEvent();
+        public CalibrationSucceededEvent onSucceeded = new CalibrationSucceededEvent();
+        public CalibrationFailedEvent onFailed = new CalibrationFailedEvent();
+
+        private VrParityContext context;
+        private WebCamTexture webCam;
+        private Color32[] webCamPixels;
+        private SessionPlayer player;
+        private SessionRecorder recorder;
+        private Texture2D preview;
+        private Color32[] previewPixels;
+        private readonly VrpDetection[] detections = new VrpDetection[16];
+        private ulong appliedGeneration;
+        private float progress;
+        private bool hasResult;
+        private VrpResult lastResult;
+        private List<string> warnings = new List<string>();
+        private string lastFailure = "";
+
+        private static readonly HashSet<VrParityCalibrator> live = new HashSet<VrParityCalibrator>();
+
+        public bool IsCalibrating { get { return context != null && !context.IsDisposed && context.IsCalibrating; } }
+        public float Progress { get { return progress; } }
+        public bool HasResult { get { return hasResult; } }
+        public VrpResult LastResult { get { return lastResult; } }
+        public List<string> Warnings { get { return warnings; } }
+        public string LastFailure { get { return lastFailure; } }
+        public bool IsRecording { get { return recorder != null; } }
+        public Texture2D PreviewTexture { get { return preview; } }
+
+        /// <summary>The plugin context, created on first use.</summary>
+        public VrParityContext Context
+        {
+            get
+            {
+                if (context == null || context.IsDisposed)
+                {
+                    context = new VrParityContext();
+                    context.CalibrationProgress += OnNativeProgress;
+                    context.CalibrationSucceeded += OnNativeSucceeded;
+                    context.CalibrationFailed += OnNativeFailed;
+                    live.Add(this);
+                }
+                return context;
+            }
+        }
+
+        private string CalibrationPath
+        {
+            get { return Path.IsPathRooted(calibrationFile) ? calibrationFile : Path.Combine(Application.persistentDataPath, calibrationFile); }
+        }
+
+        private void Start()
+        {
+            if (autoLoad && File.Exists(CalibrationPath))
+            {
+                try
+                {
+                    var saved = CalibrationStore.Load(CalibrationPath);
+                    ApplyPose(saved.world_from_rig);
+                    lastResult = saved;
+                    hasResult = true;
+                    warnings = Quality.Warnings(saved);
+                    Debug.Log("vrparity: rig placed from " + CalibrationPath + " (" + Quality.Summary(saved) + ")");
+                }
+                catch (Exception e)
+                {
+                    Debug.LogWarning("vrparity: could not load " + CalibrationPath + ": " + e.Message);
+                }
+            }
+        }
+
+        /// <summary>The plugin configuration from the scene: marker poses from their transforms.</summary>
+        public VrpConfig BuildConfig()
+        {
+            if (rig == null || centerEye == null || headMarker == null || tableMarker == null)
+            {
+                throw new InvalidOperationException("VrParityCalibrator needs the rig, centre eye, head marker and table marker references");
+            }
+            var c = VrParityContext.DefaultConfig;
+            c.table_marker_id = tableMarkerId;
+            c.table_marker_size_m = tableMarkerSizeM;
+            c.head_marker_id = headMarkerId;
+            c.head_marker_size_m = headMarkerSizeM;
+            c.world_from_table_marker = UnityConversions.WorldPose(tableMarker);
+            c.center_eye_from_head_marker = UnityConversions.Relative(centerEye, headMarker);
+            c.method = method;
+            c.sample_count = sampleCount;
+            return c;
+        }
+
+        /// <summary>Starts a calibration; progress, success and failure arrive as events.</summary>
+        public void Calibrate()
+        {
+            try
+            {
+                var ctx = Context;
+                if (ctx.IsCalibrating)
+                {
+                    ctx.CancelCalibration();
+                }
+                lastFailure = "";
+                progress = 0f;
+                if (frameSource == FrameSource.PluginCamera)
+                {
+                    throw new NotSupportedException("this plugin build cannot open a camera itself (no such function in C ABI v1): choose WebCamTexture, RecordedSession or Manual");
+                }
+                if (frameSource == FrameSource.RecordedSession)
+                {
+                    player = new SessionPlayer(RecordedSession.Load(recordedSessionFolder));
+                    player.Configure(ctx);
+                    var config = player.Session.ApplyTo(BuildConfig());
+                    ctx.Config = config;
+                }
+                else
+                {
+                    ctx.Config = BuildConfig();
+                    ctx.SetCamera(cameraModel);
+                    if (frameSource == FrameSource.WebCamTexture)
+                    {
+                        StartWebCam();
+                    }
+                }
+                ctx.BeginCalibration();
+            }
+            catch (Exception e)
+            {
+                Fail(e.Message);
+            }
+        }
+
+        public void Cancel()
+        {
+            if (context != null && !context.IsDisposed && context.IsCalibrating)
+            {
+                context.CancelCalibration();
+            }
+        }
+
+        /// <summary>Records frames and VR poses to <paramref name="folder"/> (relative: under persistentDataPath) until StopRecording.</summary>
+        public void StartRecording(string folder)
+        {
+            StopRecording();
+            string path = Path.IsPathRooted(folder) ? folder : Path.Combine(Application.persistentDataPath, folder);
+            recorder = new SessionRecorder(path, cameraModel, BuildConfig());
+            Debug.Log("vrparity: recording to " + path);
+        }
+
+        public void StopRecording()
+        {
+            if (recorder != null)
+            {
+                recorder.Dispose();
+                Debug.Log("vrparity: recorded " + recorder.FrameCount + " frames to " + recorder.Folder);
+                recorder = null;
+            }
+        }
+
+        private void StartWebCam()
+        {
+            if (webCam == null)
+            {
+                webCam = new WebCamTexture(webCamDevice, cameraModel.width, cameraModel.height, 30);
+            }
+            if (!webCam.isPlaying)
+            {
+                webCam.Play();
+            }
+        }
+
+        private void Update()
+        {
+            if (context == null || context.IsDisposed)
+            {
+                return;
+            }
+            try
+            {
+                long now = VrParityContext.ClockUs;
+                if (frameSource == FrameSource.RecordedSession)
+                {
+                    // One frame at a time, when the worker is free: a recording drops no frame.
+                    if (player != null && context.IsCalibrating && context.FrameStats.frames_pending == 0 && !player.Step(context))
+                    {
+                        player = null;
+                    }
+                }
+                else
+                {
+                    FeedVrPose(now);
+                    if (frameSource == FrameSource.WebCamTexture && webCam != null && webCam.isPlaying && webCam.didUpdateThisFrame)
+                    {
+                        FeedWebCam(now - (long)(cameraLatencyMs * 1000f));
+                    }
+                }
+                context.Poll();
+                VrpPose pose;
+                ulong generation;
+                if (context.TryGetTransform(out pose, out generation) && generation != appliedGeneration)
+                {
+                    appliedGeneration = generation;
+                    ApplyPose(pose);
+                }
+                if (showPreview)
+                {
+                    UpdatePreview();
+                }
+            }
+            catch (VrParityCalibrationFailedException)
+            {
+                // Reported by the next Poll through CalibrationFailed.
+            }
+            catch (Exception e)
+            {
+                Fail(e.Message);
+            }
+        }
+
+        private void FeedVrPose(long now)
+        {
+            if (rig == null || centerEye == null)
+            {
+                return;
+            }
+            var worldFromRig = UnityConversions.WorldPose(rig);
+            var rigFromCenterEye = UnityConversions.Relative(rig, centerEye);
+            context.FeedVrPose(now, worldFromRig, rigFromCenterEye);
+            if (recorder != null)
+            {
+                recorder.AddVrPose(now, worldFromRig, rigFromCenterEye);
+            }
+        }
+
+        private void FeedWebCam(long exposureUs)
+        {
+            int w = webCam.width, h = webCam.height;
+            if (webCamPixels == null || webCamPixels.Length != w * h)
+            {
+                webCamPixels = new Color32[w * h];
+            }
+            webCam.GetPixels32(webCamPixels);
+            // Color32[] rows are bottom-up: negative stride.
+            context.FeedFrameBottomUpRgba32(webCamPixels, w, h, exposureUs);
+            if (recorder != null)
+            {
+                recorder.AddFrame(webCamPixels, w, h, -4 * w, PixelFormat.Rgba32, exposureUs);
+            }
+        }
+
+        /// <summary>FrameSource.Manual: feeds a readable RGBA32/BGRA32/RGB24/R8 texture taken at <paramref name="exposureUs"/>.</summary>
+        public unsafe void FeedTexture(Texture2D texture, long exposureUs)
+        {
+            PixelFormat format;
+            switch (texture.format)
+            {
+                case TextureFormat.RGBA32: format = PixelFormat.Rgba32; break;
+                case TextureFormat.BGRA32: format = PixelFormat.Bgra32; break;
+                case TextureFormat.RGB24: format = PixelFormat.Rgb24; break;
+                case TextureFormat.R8: format = PixelFormat.Gray8; break;
+                case TextureFormat.Alpha8: format = PixelFormat.Gray8; break;
+                default: throw new ArgumentException("texture format " + texture.format + " is not supported: use RGBA32, BGRA32, RGB24 or R8");
+            }
+            FeedPixels(texture.GetRawTextureData<byte>(), texture.width, texture.height, format, exposureUs);
+        }
+
+        /// <summary>FrameSource.Manual: feeds bottom-up pixel rows (Unity's texture layout) from a NativeArray.</summary>
+        public unsafe void FeedPixels(NativeArray<byte> pixels, int width, int height, PixelFormat format, long exposureUs)
+        {
+            var ptr = (IntPtr)NativeArrayUnsafeUtility.GetUnsafeReadOnlyPtr(pixels);
+            int stride = -width * PixelFormats.BytesPerPixel(format);
+            Context.FeedFrame(ptr, pixels.Length, width, height, stride, format, exposureUs);
+            if (recorder != null)
+            {
+                recorder.AddFrame(ptr, width, height, stride, format, exposureUs);
+            }
+        }
+
+        private void ApplyPose(VrpPose worldFromRig)
+        {
+            if (rig != null)
+            {
+                rig.SetPositionAndRotation(UnityConversions.ToUnity(worldFromRig.position), UnityConversions.ToUnity(worldFromRig.rotation));
+            }
+        }
+
+        private void OnNativeProgress(VrpStatusInfo status)
+        {
+            progress = status.progress;
+            onProgress.Invoke(progress);
+        }
+
+        private void OnNativeSucceeded(VrpResult result)
+        {
+            progress = 1f;
+            hasResult = true;
+            lastResult = result;
+            warnings = Quality.Warnings(result);
+            string summary = Quality.Summary(result);
+            Debug.Log("vrparity: calibrated, " + summary);
+            foreach (var w in warnings)
+            {
+                Debug.LogWarning("vrparity: " + w);
+            }
+            if (autoSave)
+            {
+                try
+                {
+                    CalibrationStore.Save(CalibrationPath, result);
+                }
+                catch (Exception e)
+                {
+                    Debug.LogWarning("vrparity: could not save " + CalibrationPath + ": " + e.Message);
+                }
+            }
+            onSucceeded.Invoke(summary);
+        }
+
+        private void OnNativeFailed(string reason)
+        {
+            Fail(reason);
+        }
+
+        private void Fail(string reason)
+        {
+            lastFailure = reason;
+            Debug.LogError("vrparity: calibration failed: " + reason);
+            onFailed.Invoke(reason);
+        }
+
+        private void UpdatePreview()
+        {
+            int w, h;
+            if (frameSource == FrameSource.WebCamTexture && webCamPixels != null && webCam != null)
+            {
+                w = webCam.width;
+                h = webCam.height;
+                EnsurePreview(w, h);
+                Array.Copy(webCamPixels, previewPixels, previewPixels.Length);
+            }
+            else if (frameSource == FrameSource.RecordedSession && player != null && player.LastFrame != null)
+            {
+                var f = player.LastFrame;
+                w = f.Width;
+                h = f.Height;
+                EnsurePreview(w, h);
+                for (int y = 0; y < h; y++)
+                {
+                    for (int x = 0; x < w; x++)
+                    {
+                        int s = (y * w + x) * f.Channels;
+                        byte g = f.Pixels[s];
+                        // Top-down image into a bottom-up texture.
+                        previewPixels[(h - 1 - y) * w + x] = f.Channels == 1 ? new Color32(g, g, g, 255) : new Color32(g, f.Pixels[s + 1], f.Pixels[s + 2], 255);
+                    }
+                }
+            }
+            else
+            {
+                return;
+            }
+            long ts;
+            int n = Math.Min(context.GetDetections(detections, out ts), detections.Length);
+            for (int i = 0; i < n; i++)
+            {
+                var d = detections[i];
+                var color = d.id == tableMarkerId ? new Color32(0, 255, 0, 255) : d.id == headMarkerId ? new Color32(0, 160, 255, 255) : new Color32(255, 64, 64, 255);
+                for (int c = 0; c < 4; c++)
+                {
+                    var a = d.Corner(c);
+                    var b = d.Corner((c + 1) % 4);
+                    var line = new LinePixels((int)Math.Round(a.x), h - 1 - (int)Math.Round(a.y), (int)Math.Round(b.x), h - 1 - (int)Math.Round(b.y));
+                    while (line.MoveNext())
+                    {
+                        if (line.X >= 0 && line.X < w && line.Y >= 0 && line.Y < h)
+                        {
+                            previewPixels[line.Y * w + line.X] = color;
+                        }
+                    }
+                }
+            }
+            preview.SetPixels32(previewPixels);
+            preview.Apply(false);
+        }
+
+        private void EnsurePreview(int w, int h)
+        {
+            if (preview == null || preview.width != w || preview.height != h)
+            {
+                if (preview != null)
+                {
+                    Destroy(preview);
+                }
+                preview = new Texture2D(w, h, TextureFormat.RGBA32, false);
+                previewPixels = new Color32[w * h];
+            }
+        }
+
+        private void OnDisable()
+        {
+            Release();
+        }
+
+        private void OnDestroy()
+        {
+            Release();
+            if (preview != null)
+            {
+                Destroy(preview);
+                preview = null;
+            }
+        }
+
+        /// <summary>Stops the camera and the recording and destroys the native context (joining its worker thread).</summary>
+        public void Release()
+        {
+            StopRecording();
+            if (webCam != null)
+            {
+                webCam.Stop();
+                webCam = null;
+            }
+            player = null;
+            if (context != null)
+            {
+                context.Dispose();
+                context = null;
+            }
+            live.Remove(this);
+        }
+
+        /// <summary>Releases every live context (application quit, leaving play mode, domain reload).</summary>
+        public static void ReleaseAll()
+        {
+            foreach (var c in new List<VrParityCalibrator>(live))
+            {
+                if (c != null)
+                {
+                    c.Release();
+                }
+            }
+            live.Clear();
+        }
+
+        [RuntimeInitializeOnLoadMethod]
+        private static void HookQuit()
+        {
+            Application.quitting += ReleaseAll;
+        }
+
+#if UNITY_EDITOR
+        [UnityEditor.InitializeOnLoadMethod]
+        private static void HookEditor()
+        {
+            UnityEditor.AssemblyReloadEvents.beforeAssemblyReload += ReleaseAll;
+            UnityEditor.EditorApplication.playModeStateChanged += state =>
+            {
+                if (state == UnityEditor.PlayModeStateChange.ExitingPlayMode)
+                {
+                    ReleaseAll();
+                }
+            };
+        }
+#endif
+
+        private void OnDrawGizmos()
+        {
+            DrawMarker(tableMarker, tableMarkerSizeM);
+            DrawMarker(headMarker, headMarkerSizeM);
+        }
+
+        /// <summary>The marker's outer square at its true size, and its axes (+Z into the printed face).</summary>
+        private static void DrawMarker(Transform marker, float size)
+        {
+            if (marker == null)
+            {
+                return;
+            }
+            Vector3 o = marker.position;
+            Vector3 x = marker.rotation * Vector3.right * (size * 0.5f);
+            Vector3 y = marker.rotation * Vector3.up * (size * 0.5f);
+            Vector3 z = marker.rotation * Vector3.forward * (size * 0.5f);
+            Gizmos.color = Color.yellow;
+            Gizmos.DrawLine(o - x - y, o + x - y);
+            Gizmos.DrawLine(o + x - y, o + x + y);
+            Gizmos.DrawLine(o + x + y, o - x + y);
+            Gizmos.DrawLine(o - x + y, o - x - y);
+            Gizmos.color = Color.red;
+            Gizmos.DrawLine(o, o + x);
+            Gizmos.color = Color.green;
+            Gizmos.DrawLine(o, o + y);
+            Gizmos.color = Color.blue;
+            Gizmos.DrawLine(o, o + z);
+        }
+    }
+}
