@@ -178,7 +178,7 @@ namespace VrParity.Tests
                 var e3 = Assert.Throws<ArgumentException>(() => ctx.FeedFrame(frame, 64, 48, 256, PixelFormat.Rgba32, 0));
                 StringAssert.Contains("needs 12288", e3.Message);
                 var e4 = Assert.Throws<VrParityArgumentException>(() => ctx.SetCamera(new CameraModel { width = 64, height = 48, fx = -1, fy = 60, cx = 31.5, cy = 23.5 }));
-                StringAssert.Contains("camera.fx", e4.Message);
+                StringAssert.Contains("fx = -1", e4.Message);
                 ctx.FeedFrame(frame, 64, 48, -64, PixelFormat.Gray8, 0);
                 ctx.Flush(5000);
                 var stats = ctx.FrameStats;
