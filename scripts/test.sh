@@ -12,4 +12,6 @@ cargo clippy --all-targets -- -D warnings
 echo "== cargo test"
 cargo test --all-targets
 cargo test --doc
+echo "== C# (Unity package)"
+scripts/test-csharp.sh
 echo "== all checks passed"
