@@ -6,6 +6,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$(pwd)
+scripts/setup.sh
 out="$root/target/csharp"
 rm -rf "$out"
 mkdir -p "$out"

@@ -112,6 +112,43 @@ namespace VrParity.Tests
             Assert.Throws<ObjectDisposedException>(() => { var unused = c.Handle; });
         }
 
+        private static int DetectionThreads()
+        {
+            int n = 0;
+            foreach (var task in System.IO.Directory.GetDirectories("/proc/self/task"))
+            {
+                try
+                {
+                    if (System.IO.File.ReadAllText(System.IO.Path.Combine(task, "comm")).Trim() == "vrparity-detect")
+                    {
+                        n++;
+                    }
+                }
+                catch (System.IO.IOException)
+                {
+                    // The thread ended while listing.
+                }
+            }
+            return n;
+        }
+
+        [Test]
+        public void DisposeStopsThePluginsWorkerThread()
+        {
+            if (!System.IO.Directory.Exists("/proc/self/task"))
+            {
+                Assert.Ignore("needs Linux /proc to count threads");
+            }
+            int before = DetectionThreads();
+            var c = new VrParityContext();
+            c.SetCamera(new CameraModel { width = 32, height = 24, fx = 30, fy = 30, cx = 15.5, cy = 11.5 });
+            c.FeedFrame(new byte[32 * 24], 32, 24, 32, PixelFormat.Gray8, 0);
+            c.Flush(5000);
+            Assert.AreEqual(before + 1, DetectionThreads(), "the first frame starts one worker");
+            c.Dispose();
+            Assert.AreEqual(before, DetectionThreads(), "Dispose joined the worker");
+        }
+
         [Test]
         public void ManyContextsCanBeCreatedAndFinalisedWithoutLeakingHandles()
         {
