@@ -1,4 +1,5 @@
 using System;
+using System.Collections.Generic;
 using System.Runtime.InteropServices;
 using NUnit.Framework;
 using VrParity.Interop;
@@ -164,6 +165,57 @@ namespace VrParity.Tests
                 viaUnity = b.Result;
             }
             AssertPose(viaUnity.world_from_rig, viaCv.world_from_rig);
+        }
+
+        private static unsafe VrpCameraConfig GoodCamera()
+        {
+            var c = new VrpCameraConfig { width = 640, height = 480, fx = 600, fy = 600, cx = 319.5, cy = 239.5, dictionary = VrpConstants.VRP_DICTIONARY_APRILTAG_36H11 };
+            for (int i = 0; i < 5; i++)
+            {
+                c.distortion[i] = 0;
+            }
+            return c;
+        }
+
+        [Test]
+        public unsafe void EveryCameraConfigFieldReachesThePluginInItsPlace()
+        {
+            // One bad field at a time: the plugin's message must name exactly that field,
+            // which it can only do if every field sits at the offset C expects.
+            using (var ctx = new VrParityContext())
+            {
+                var good = GoodCamera();
+                VrParityException.Check(NativeMethods.vrp_set_camera(ctx.Handle, ref good), ctx.Handle);
+                var cases = new List<KeyValuePair<string, VrpCameraConfig>>();
+                var c = GoodCamera(); c.width = 0; cases.Add(new KeyValuePair<string, VrpCameraConfig>("camera.width 0", c));
+                c = GoodCamera(); c.height = 20000; cases.Add(new KeyValuePair<string, VrpCameraConfig>("camera.height 20000", c));
+                c = GoodCamera(); c.fx = double.NaN; cases.Add(new KeyValuePair<string, VrpCameraConfig>("camera.fx", c));
+                c = GoodCamera(); c.fy = double.NaN; cases.Add(new KeyValuePair<string, VrpCameraConfig>("camera.fy", c));
+                c = GoodCamera(); c.cx = double.NaN; cases.Add(new KeyValuePair<string, VrpCameraConfig>("camera.cx", c));
+                c = GoodCamera(); c.cy = double.NaN; cases.Add(new KeyValuePair<string, VrpCameraConfig>("camera.cy", c));
+                c = GoodCamera(); c.distortion[4] = double.PositiveInfinity; cases.Add(new KeyValuePair<string, VrpCameraConfig>("camera.distortion", c));
+                c = GoodCamera(); c.dictionary = 99; cases.Add(new KeyValuePair<string, VrpCameraConfig>("99", c));
+                foreach (var kv in cases)
+                {
+                    var bad = kv.Value;
+                    var s = NativeMethods.vrp_set_camera(ctx.Handle, ref bad);
+                    Assert.AreNotEqual(VrpStatus.Ok, s, kv.Key);
+                    var e = VrParityException.Create(s, VrParityException.LastErrorForTests(ctx.Handle));
+                    StringAssert.StartsWith("vrp_set_camera: ", e.Message);
+                    StringAssert.Contains(kv.Key, e.Message);
+                    foreach (var other in new[] { "camera.fx", "camera.fy", "camera.cx", "camera.cy", "camera.distortion" })
+                    {
+                        if (other != kv.Key)
+                        {
+                            StringAssert.DoesNotContain(other + " ", e.Message + " ");
+                        }
+                    }
+                }
+                var stats = ctx.FrameStats;
+                Assert.AreEqual(0UL, stats.frames_received);
+                Assert.AreEqual(0u, stats.frames_pending);
+                Assert.AreEqual(VrpStatus.Ok, stats.last_worker_status);
+            }
         }
 
         [Test]
