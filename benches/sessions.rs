@@ -9,6 +9,7 @@
 use std::time::{Duration, Instant};
 use vrparity::camera::replay::Pipeline;
 use vrparity::camera::GrayImage;
+use vrparity::geometry::median_of;
 use vrparity::synth::session::{Scenario, SimSession, LATENCY_SCENARIO_US, VR_INTERVAL_US};
 
 struct Run {
@@ -71,16 +72,6 @@ fn run(scenario: Scenario, seed: u64) -> Result<Run, String> {
     })
 }
 
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(|a, b| a.total_cmp(b));
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
-
 fn main() {
     let full = std::env::args().any(|a| a == "--bench");
     let (scenarios, seeds): (Vec<Scenario>, Vec<u64>) = if full {
@@ -96,10 +87,10 @@ fn main() {
             .map(|&s| run(scenario, s).unwrap_or_else(|e| panic!("{e}")))
             .collect();
         let col = |f: &dyn Fn(&Run) -> f64| runs.iter().map(f).collect::<Vec<f64>>();
-        let mut frames = col(&|r| r.frames_to_result as f64);
-        let mut ms = col(&|r| r.processing.as_secs_f64() * 1e3);
-        let mut head = col(&|r| r.head_error_mm);
-        let mut yaw = col(&|r| r.yaw_error_deg);
+        let frames = col(&|r| r.frames_to_result as f64);
+        let ms = col(&|r| r.processing.as_secs_f64() * 1e3);
+        let head = col(&|r| r.head_error_mm);
+        let yaw = col(&|r| r.yaw_error_deg);
         let tilt = col(&|r| r.tilt_deg).into_iter().fold(0.0, f64::max);
         assert!(head.iter().chain(&yaw).all(|v| v.is_finite()));
         let max = |v: &[f64]| v.iter().copied().fold(f64::MIN, f64::max);
@@ -108,12 +99,12 @@ fn main() {
             scenario.name(),
             runs.iter().filter(|r| r.converged).count(),
             runs.len(),
-            median(&mut frames),
+            median_of(&frames),
             max(&frames),
-            median(&mut ms),
-            median(&mut head),
+            median_of(&ms),
+            median_of(&head),
             max(&head),
-            median(&mut yaw),
+            median_of(&yaw),
             max(&yaw),
             tilt,
             runs.iter().map(|r| r.rejected_moving).sum::<u64>(),

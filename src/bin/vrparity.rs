@@ -4,7 +4,7 @@ use clap::{Parser, Subcommand};
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use vrparity::calibration::{CalibrationSession, MarkerSpec, Method};
+use vrparity::calibration::{CalibrationResult, CalibrationSession, MarkerSpec, Method};
 use vrparity::camera::replay::{replay, ReplayOptions, ReplayReport};
 use vrparity::camera::RecordedSession;
 use vrparity::geometry::{yaw_of, CameraIntrinsics, Pose};
@@ -236,6 +236,22 @@ struct Row {
     rejected: usize,
 }
 
+impl Row {
+    /// `errors`: head-position error (m), yaw error (rad), floor tilt (deg) against the truth.
+    fn new(method: Method, r: &CalibrationResult, errors: (f64, f64, f64)) -> Row {
+        let (head, yaw, tilt) = errors;
+        Row {
+            method,
+            estimate: r.world_from_rig,
+            head_error_mm: head * 1e3,
+            yaw_error_deg: yaw.to_degrees(),
+            tilt_deg: tilt,
+            used: r.quality.samples_used,
+            rejected: r.quality.samples_rejected,
+        }
+    }
+}
+
 /// Runs one calibration through the same session the plugin uses, feeding VR
 /// poses and marker observations frame by frame.
 fn run(rig: &SimRig, method: Method, samples: usize, label: &str) -> Result<Row, String> {
@@ -266,16 +282,7 @@ fn run(rig: &SimRig, method: Method, samples: usize, label: &str) -> Result<Row,
     }
     let r = result.expect("loop ends with a result");
     let t = (i - 1) as f64 * rig.frame_interval_us as f64 * 1e-6;
-    let (head, yaw, tilt) = rig.errors(&r.world_from_rig, t);
-    Ok(Row {
-        method,
-        estimate: r.world_from_rig,
-        head_error_mm: head * 1e3,
-        yaw_error_deg: yaw.to_degrees(),
-        tilt_deg: tilt,
-        used: r.quality.samples_used,
-        rejected: r.quality.samples_rejected,
-    })
+    Ok(Row::new(method, &r, rig.errors(&r.world_from_rig, t)))
 }
 
 fn parse_resolution(s: &str) -> Result<(u32, u32), String> {
@@ -382,17 +389,8 @@ fn demo_rendered(seed: u64, samples: usize, width: u32, height: u32) -> Result<(
                     report.failure.as_deref().unwrap_or("no result")
                 )
             })?;
-            let (head, yaw, tilt) = sim.errors(&r.world_from_rig);
             println!("  {:<10}    {}", method.name(), describe(&r.world_from_rig));
-            rows.push(Row {
-                method,
-                estimate: r.world_from_rig,
-                head_error_mm: head * 1e3,
-                yaw_error_deg: yaw.to_degrees(),
-                tilt_deg: tilt,
-                used: r.quality.samples_used,
-                rejected: r.quality.samples_rejected,
-            });
+            rows.push(Row::new(method, &r, sim.errors(&r.world_from_rig)));
         }
         println!();
         all.push((name, rows));
