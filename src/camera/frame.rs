@@ -54,6 +54,113 @@ pub fn luma_bt601(r: u8, g: u8, b: u8) -> u8 {
     ((299 * r as u32 + 587 * g as u32 + 114 * b as u32 + 500) / 1000) as u8
 }
 
+/// [`luma_bt601`] without the division, for the per-frame conversion: the
+/// same value for every input (checked exhaustively by the tests).
+///
+/// `s / 1000 == (s / 8) / 125`, and `s / 8 <= 31_937` for every rounded sum
+/// `s <= 255_500`; over that range `t / 125 == (t * 33_555) >> 22` (33_555 is
+/// `2^22 / 125` rounded up, and its excess `33_555 * 125 - 2^22 = 71` times
+/// 31_937 stays below `2^22`). A multiply and two shifts vectorise; a division
+/// does not.
+#[inline(always)]
+fn luma_bt601_fast(r: u8, g: u8, b: u8) -> u8 {
+    luma_of_rounded_sum(299 * r as u32 + 587 * g as u32 + 114 * b as u32 + 500)
+}
+
+/// `s / 1000` for `s <= 255_500` (see [`luma_bt601_fast`]).
+#[inline(always)]
+fn luma_of_rounded_sum(s: u32) -> u8 {
+    (((s >> 3) * 33_555) >> 22) as u8
+}
+
+/// Grey of one row of 4-byte pixels with red at byte `RED` (0 for RGBA,
+/// 2 for BGRA), green at 1 and blue at `2 - RED`; alpha ignored.
+#[inline(always)]
+fn luma_row_4<const RED: usize>(out: &mut [u8], src: &[u8]) {
+    for (o, p) in out.iter_mut().zip(src.chunks_exact(4)) {
+        *o = luma_bt601_fast(p[RED], p[1], p[2 - RED]);
+    }
+}
+
+#[inline(always)]
+fn luma_row_rgb24(out: &mut [u8], src: &[u8]) {
+    for (o, p) in out.iter_mut().zip(src.chunks_exact(3)) {
+        *o = luma_bt601_fast(p[0], p[1], p[2]);
+    }
+}
+
+/// Applies `row(out, src)` to every image row, top-down, taking the source
+/// rows in memory order or reversed (negative stride). `data` holds at least
+/// `layout.byte_len()` bytes and `pixels` `width * height`.
+#[inline(always)]
+fn for_each_row(
+    layout: &FrameLayout,
+    data: &[u8],
+    pixels: &mut [u8],
+    row: impl Fn(&mut [u8], &[u8]),
+) {
+    let (w, h) = (layout.width as usize, layout.height as usize);
+    let stride = layout.stride_bytes.unsigned_abs() as usize;
+    let row_len = w * layout.format.bytes_per_pixel();
+    for (y, out) in pixels.chunks_exact_mut(w).enumerate() {
+        let memory_row = if layout.stride_bytes < 0 {
+            h - 1 - y
+        } else {
+            y
+        };
+        let start = memory_row * stride;
+        row(out, &data[start..start + row_len]);
+    }
+}
+
+/// The conversion loops, written so that LLVM vectorises them; inlined into
+/// each of the instruction-set variants below.
+#[inline(always)]
+fn convert_rows(layout: &FrameLayout, data: &[u8], pixels: &mut [u8]) {
+    match layout.format {
+        PixelFormat::Gray8 => for_each_row(layout, data, pixels, |o, s| o.copy_from_slice(s)),
+        PixelFormat::Rgb24 => for_each_row(layout, data, pixels, luma_row_rgb24),
+        PixelFormat::Rgba32 => for_each_row(layout, data, pixels, luma_row_4::<0>),
+        PixelFormat::Bgra32 => for_each_row(layout, data, pixels, luma_row_4::<2>),
+    }
+}
+
+/// The baseline build (SSE2 on x86-64, NEON on aarch64).
+#[inline(never)]
+fn convert_rows_portable(layout: &FrameLayout, data: &[u8], pixels: &mut [u8]) {
+    convert_rows(layout, data, pixels)
+}
+
+/// The same loops compiled for AVX2: without it x86-64 has no cheap byte
+/// shuffle, and LLVM gathers the channels one byte at a time (about 3x
+/// slower for RGBA).
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+#[target_feature(enable = "avx2")]
+unsafe fn convert_rows_avx2(layout: &FrameLayout, data: &[u8], pixels: &mut [u8]) {
+    convert_rows(layout, data, pixels)
+}
+
+/// A whole-frame conversion loop (one instruction-set variant).
+#[cfg(test)]
+type ConvertRows = fn(&FrameLayout, &[u8], &mut [u8]);
+
+/// The variants the tests compare; the first one is what `convert_from` uses
+/// on this CPU.
+#[cfg(test)]
+fn available_variants() -> Vec<(&'static str, ConvertRows)> {
+    let mut v: Vec<(&'static str, ConvertRows)> = Vec::new();
+    #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 was detected just above.
+        v.push(("avx2", |l, d, p| unsafe { convert_rows_avx2(l, d, p) }));
+    }
+    v.push(("portable", convert_rows_portable));
+    v
+}
+
 /// Where the pixels of a frame are in memory, as a caller describes them.
 ///
 /// The frame's bytes start at the lowest address. `stride_bytes` is the
@@ -153,39 +260,18 @@ impl GrayImage {
                 data.len()
             ));
         }
-        let (w, h) = (layout.width as usize, layout.height as usize);
-        let stride = layout.stride_bytes.unsigned_abs() as usize;
-        let row_len = w * layout.format.bytes_per_pixel();
         self.width = layout.width;
         self.height = layout.height;
-        self.pixels.resize(w * h, 0);
-        for (y, out) in self.pixels.chunks_exact_mut(w).enumerate() {
-            let memory_row = if layout.stride_bytes < 0 {
-                h - 1 - y
-            } else {
-                y
-            };
-            let start = memory_row * stride;
-            let src = &data[start..start + row_len];
-            match layout.format {
-                PixelFormat::Gray8 => out.copy_from_slice(src),
-                PixelFormat::Rgb24 => {
-                    for (o, p) in out.iter_mut().zip(src.chunks_exact(3)) {
-                        *o = luma_bt601(p[0], p[1], p[2]);
-                    }
-                }
-                PixelFormat::Rgba32 => {
-                    for (o, p) in out.iter_mut().zip(src.chunks_exact(4)) {
-                        *o = luma_bt601(p[0], p[1], p[2]);
-                    }
-                }
-                PixelFormat::Bgra32 => {
-                    for (o, p) in out.iter_mut().zip(src.chunks_exact(4)) {
-                        *o = luma_bt601(p[2], p[1], p[0]);
-                    }
-                }
-            }
+        // A no-op for a pooled buffer of the right size.
+        self.pixels
+            .resize(layout.width as usize * layout.height as usize, 0);
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 was detected just above (a cached atomic load).
+            unsafe { convert_rows_avx2(layout, data, &mut self.pixels) };
+            return Ok(());
         }
+        convert_rows_portable(layout, data, &mut self.pixels);
         Ok(())
     }
 }
@@ -222,6 +308,108 @@ mod tests {
             ],
             [76, 150, 29]
         );
+    }
+
+    #[test]
+    fn luma_without_division_is_exact_for_every_rounded_sum() {
+        // Every value 299 R + 587 G + 114 B + 500 can take, and the rest of
+        // the range up to the maximum.
+        for s in 0..=255_000 + 500u32 {
+            assert_eq!(luma_of_rounded_sum(s) as u32, s / 1000, "sum {s}");
+        }
+    }
+
+    /// (layout, data) encoding `colours` (r, g, b, a) in `format`, one row per
+    /// `width` colours, rows bottom-up if asked, `pad` bytes after each row.
+    fn encode(
+        colours: &[[u8; 4]],
+        width: usize,
+        format: PixelFormat,
+        pad: usize,
+        bottom_up: bool,
+    ) -> (FrameLayout, Vec<u8>) {
+        let height = colours.len() / width;
+        let bpp = format.bytes_per_pixel();
+        let stride = width * bpp + pad;
+        let mut data = vec![0x5Au8; stride * height];
+        for (i, &[r, g, b, a]) in colours.iter().enumerate() {
+            let (x, y) = (i % width, i / width);
+            let row = if bottom_up { height - 1 - y } else { y };
+            let px = &mut data[row * stride + x * bpp..][..bpp];
+            match format {
+                PixelFormat::Gray8 => px[0] = r,
+                PixelFormat::Rgb24 => px.copy_from_slice(&[r, g, b]),
+                PixelFormat::Rgba32 => px.copy_from_slice(&[r, g, b, a]),
+                PixelFormat::Bgra32 => px.copy_from_slice(&[b, g, r, a]),
+            }
+        }
+        let layout = FrameLayout {
+            width: width as u32,
+            height: height as u32,
+            stride_bytes: stride as i64 * if bottom_up { -1 } else { 1 },
+            format,
+        };
+        (layout, data)
+    }
+
+    fn expected_grey(colours: &[[u8; 4]], format: PixelFormat) -> Vec<u8> {
+        colours
+            .iter()
+            .map(|&[r, g, b, _]| match format {
+                PixelFormat::Gray8 => r,
+                _ => luma_bt601(r, g, b),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn every_variant_gives_the_exact_luma_of_every_colour() {
+        let variants = available_variants();
+        // All 2^24 colours: one 256x256 frame of (g, b) per red level.
+        let mut grey = vec![0u8; 256 * 256];
+        for format in [PixelFormat::Rgba32, PixelFormat::Bgra32, PixelFormat::Rgb24] {
+            for r in 0..=255u8 {
+                let colours: Vec<[u8; 4]> = (0..256 * 256)
+                    .map(|i| [r, (i >> 8) as u8, i as u8, r ^ 0xA5])
+                    .collect();
+                let (layout, data) = encode(&colours, 256, format, 0, false);
+                let expected = expected_grey(&colours, format);
+                for (name, convert) in &variants {
+                    grey.fill(0);
+                    convert(&layout, &data, &mut grey);
+                    assert!(grey == expected, "{name} {format:?} red {r}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn every_variant_handles_odd_widths_strides_and_row_orders() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        let variants = available_variants();
+        for (width, height) in [(1, 1), (7, 3), (33, 5), (101, 9), (640, 4)] {
+            let colours: Vec<[u8; 4]> = (0..width * height).map(|_| rng.gen()).collect();
+            for format in PixelFormat::ALL {
+                let expected = expected_grey(&colours, format);
+                for pad in [0, 3] {
+                    for bottom_up in [false, true] {
+                        let (layout, data) = encode(&colours, width, format, pad, bottom_up);
+                        for (name, convert) in &variants {
+                            let mut grey = vec![0u8; width * height];
+                            convert(&layout, &data, &mut grey);
+                            assert_eq!(
+                                grey, expected,
+                                "{name} {format:?} {width}x{height} pad {pad} bottom-up {bottom_up}"
+                            );
+                        }
+                        let mut img = GrayImage::new(0, 0);
+                        img.convert_from(&layout, &data).unwrap();
+                        assert_eq!(img.pixels, expected, "convert_from {format:?}");
+                    }
+                }
+            }
+        }
     }
 
     /// A 3x2 frame whose pixel (x, y) has grey level 10 * (y * 3 + x) + 1,

@@ -1,0 +1,193 @@
+//! Heap allocations on the hot path after warm-up (issue 7, benchmark 6),
+//! counted by a global allocator that only this test binary installs:
+//!
+//! * the caller's thread: `vrp_feed_frame` (1280x720 bottom-up, each format)
+//!   and `vrp_get_transform` must allocate nothing (asserted);
+//! * the detection worker: its Rust-heap allocations per frame are reported,
+//!   with the code they come from (not asserted: not fixed yet). OpenCV's own
+//!   C++ allocations (`cv::Mat` buffers) bypass Rust's allocator and are not
+//!   counted here.
+//!
+//!     cargo test --test hot_path_allocations -- --nocapture
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Mutex;
+use vrparity::ffi::*;
+
+#[path = "../benches/common/mod.rs"]
+mod common;
+
+struct Counting;
+
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+static BYTES: AtomicU64 = AtomicU64::new(0);
+/// While set, allocations on threads other than the main one record where
+/// they come from (in `ORIGINS`).
+static TRACE: AtomicBool = AtomicBool::new(false);
+static ORIGINS: Mutex<Option<HashMap<String, u64>>> = Mutex::new(None);
+
+thread_local! {
+    // Const-initialised and without destructors: using them never allocates.
+    static THREAD_ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+    static IS_MAIN: Cell<bool> = const { Cell::new(false) };
+    static TRACING: Cell<bool> = const { Cell::new(false) };
+}
+
+fn count(size: usize) {
+    ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+    BYTES.fetch_add(size as u64, Ordering::Relaxed);
+    let _ = THREAD_ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+    if TRACE.load(Ordering::Relaxed) && !IS_MAIN.try_with(|m| m.get()).unwrap_or(true) {
+        trace();
+    }
+}
+
+/// Records the innermost project (and OpenCV binding) frames of this
+/// allocation. Re-entrant allocations (the backtrace's own) are not traced.
+fn trace() {
+    if TRACING.try_with(|t| t.replace(true)).unwrap_or(true) {
+        return;
+    }
+    let bt = std::backtrace::Backtrace::force_capture().to_string();
+    let frames: Vec<&str> = bt
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.starts_with("at "))
+        .filter_map(|l| l.split_once(": ").map(|(_, f)| f))
+        .collect();
+    let project = frames.iter().find(|f| f.starts_with("vrparity::"));
+    let binding = frames.iter().find(|f| f.starts_with("opencv::"));
+    let key = format!(
+        "{} <- {}",
+        binding.map_or("(Rust code)", |f| f),
+        project.map_or("(outside vrparity)", |f| f)
+    );
+    if let Ok(mut origins) = ORIGINS.lock() {
+        *origins
+            .get_or_insert_with(HashMap::new)
+            .entry(key)
+            .or_default() += 1;
+    }
+    let _ = TRACING.try_with(|t| t.set(false));
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        count(layout.size());
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        count(layout.size());
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        count(new_size);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn this_thread() -> u64 {
+    THREAD_ALLOCATIONS.with(|c| c.get())
+}
+
+fn flush(ctx: *mut VrpContext) {
+    assert_eq!(unsafe { vrp_flush(ctx, 60_000) }, VrpStatus::Ok);
+}
+
+fn main() {
+    IS_MAIN.with(|m| m.set(true));
+    let rig = common::calibrated_context();
+    let ctx = rig.ctx;
+    let mut ts = rig.next_timestamp_us;
+    let mut pose = common::identity_pose();
+    let mut generation = 0u64;
+    let frames_per_format = 20u64;
+    let vr_frames_per_camera_frame = 3;
+    let mut worker_total = (0u64, 0u64);
+    let mut worker_frames = 0u64;
+
+    for (name, format) in [
+        ("RGBA32", VRP_PIXEL_FORMAT_RGBA32),
+        ("BGRA32", VRP_PIXEL_FORMAT_BGRA32),
+        ("GRAY8", VRP_PIXEL_FORMAT_GRAY8),
+    ] {
+        let frame = common::encode_bottom_up(&rig.grey, format);
+        // Warm-up: the pool fills, the worker's buffers grow to their size.
+        for _ in 0..3 {
+            ts += 33_333;
+            assert_eq!(
+                common::feed_bottom_up(ctx, &frame, format, ts),
+                VrpStatus::Ok
+            );
+            flush(ctx);
+        }
+        let mut caller = 0u64;
+        let (all_before, bytes_before) = (
+            ALLOCATIONS.load(Ordering::Relaxed),
+            BYTES.load(Ordering::Relaxed),
+        );
+        let main_before = this_thread();
+        for _ in 0..frames_per_format {
+            ts += 33_333;
+            let before = this_thread();
+            let fed = common::feed_bottom_up(ctx, &frame, format, ts);
+            for _ in 0..vr_frames_per_camera_frame {
+                let s = unsafe { vrp_get_transform(ctx, &mut pose, &mut generation) };
+                assert_eq!(s, VrpStatus::Ok);
+            }
+            caller += this_thread() - before;
+            assert_eq!(fed, VrpStatus::Ok);
+            // Outside the counted window: waits for the worker.
+            flush(ctx);
+        }
+        let main = this_thread() - main_before;
+        let all = ALLOCATIONS.load(Ordering::Relaxed) - all_before;
+        let bytes = BYTES.load(Ordering::Relaxed) - bytes_before;
+        let worker = all - main;
+        println!(
+            "{name}: caller's thread {caller} allocations in {frames_per_format} frames \
+             (vrp_feed_frame + {vr_frames_per_camera_frame} vrp_get_transform each); \
+             worker {:.1} allocations per frame (other threads, all bytes {:.1} KiB per frame)",
+            worker as f64 / frames_per_format as f64,
+            bytes as f64 / 1024.0 / frames_per_format as f64
+        );
+        assert_eq!(
+            caller, 0,
+            "{name}: vrp_feed_frame/vrp_get_transform allocated on the caller's thread after warm-up"
+        );
+        worker_total.0 += worker;
+        worker_total.1 += bytes;
+        worker_frames += frames_per_format;
+    }
+    println!(
+        "worker: {:.1} Rust-heap allocations per frame on average",
+        worker_total.0 as f64 / worker_frames as f64
+    );
+
+    // Where the worker's allocations come from, over one frame.
+    let frame = common::encode_bottom_up(&rig.grey, VRP_PIXEL_FORMAT_RGBA32);
+    ts += 33_333;
+    TRACE.store(true, Ordering::Relaxed);
+    assert_eq!(
+        common::feed_bottom_up(ctx, &frame, VRP_PIXEL_FORMAT_RGBA32, ts),
+        VrpStatus::Ok
+    );
+    flush(ctx);
+    TRACE.store(false, Ordering::Relaxed);
+    let origins = ORIGINS.lock().unwrap().take().unwrap_or_default();
+    let mut origins: Vec<(String, u64)> = origins.into_iter().collect();
+    origins.sort_by(|a, b| b.1.cmp(&a.1).then_with(|| a.0.cmp(&b.0)));
+    println!("worker allocations of one frame by origin (binding <- innermost vrparity function):");
+    for (origin, n) in origins {
+        println!("  {n:5}  {origin}");
+    }
+}
