@@ -1,5 +1,5 @@
 /*
- * vrparity: C ABI v1 of the vrparity Unity native plugin.
+ * vrparity: C ABI v2 of the vrparity Unity native plugin.
  *
  * Conventions: poses are Unity's (left-handed, +X right, +Y up, +Z forward,
  * metres, quaternions x, y, z, w); `a_from_b` is the pose of frame b in frame a.
@@ -23,7 +23,7 @@
  * signature, a struct layout or a constant's meaning. Compare it with
  * `vrp_abi_version()` at load time.
  */
-#define VRP_ABI_VERSION 1
+#define VRP_ABI_VERSION 2
 
 /**
  * The largest accepted camera width and height, pixels.
@@ -97,6 +97,17 @@ enum VrpStatus
    */
   VRP_STATUS_TIMEOUT = 12,
   /**
+   * A file or folder could not be read or written (missing, no permission,
+   * disk full, ...); the message names it and the system's reason.
+   */
+  VRP_STATUS_IO_ERROR = 13,
+  /**
+   * A file was read but is not a valid vrparity file (corrupt, truncated,
+   * another format, a newer version, an invalid configuration); the message
+   * names the file and what is wrong. Nothing was changed.
+   */
+  VRP_STATUS_BAD_FILE = 14,
+  /**
    * A Rust panic was caught at the boundary. The context stays usable.
    */
   VRP_STATUS_PANIC = 100,
@@ -147,6 +158,48 @@ enum VrpSessionState
 typedef enum VrpSessionState VrpSessionState;
 #else
 typedef uint32_t VrpSessionState;
+#endif // __STDC_VERSION__ >= 202311L
+#endif // __cplusplus
+
+/**
+ * Why the last calibration failed, in `VrpStatusDetails.failure_reason`.
+ */
+enum VrpFailureReason
+#if defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+  : uint32_t
+#endif // defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+ {
+  /**
+   * The last calibration did not fail (or none ran).
+   */
+  VRP_FAILURE_REASON_NONE = 0,
+  /**
+   * Most frames did not show both markers.
+   */
+  VRP_FAILURE_REASON_MARKERS_NOT_SEEN = 1,
+  /**
+   * Most frames with both markers were taken while the head moved too fast.
+   */
+  VRP_FAILURE_REASON_HEAD_MOVING = 2,
+  /**
+   * The samples disagree too much for the targets (wrong marker size or
+   * offset, a moving table).
+   */
+  VRP_FAILURE_REASON_SPREAD_TOO_LARGE = 3,
+  /**
+   * Not enough samples before the timeout, for no single dominant reason.
+   */
+  VRP_FAILURE_REASON_TIMEOUT = 4,
+  /**
+   * The samples do not determine a correction (degenerate geometry).
+   */
+  VRP_FAILURE_REASON_DEGENERATE = 5,
+};
+#ifndef __cplusplus
+#if __STDC_VERSION__ >= 202311L
+typedef enum VrpFailureReason VrpFailureReason;
+#else
+typedef uint32_t VrpFailureReason;
 #endif // __STDC_VERSION__ >= 202311L
 #endif // __cplusplus
 
@@ -234,6 +287,60 @@ typedef struct VrpConfig {
 } VrpConfig;
 
 /**
+ * Sample gating, convergence and camera latency of the calibration (the parts
+ * of the configuration that are not in `VrpConfig`). Get a valid starting
+ * point from `vrp_session_settings_default`, change fields, apply with
+ * `vrp_set_session_settings`. f64 so that values round-trip exactly.
+ */
+typedef struct VrpSessionSettings {
+  /**
+   * Largest RMS reprojection error of a marker pose, px (default 1).
+   */
+  double max_reprojection_error_px;
+  /**
+   * Smallest marker side in the image, px (default 16): below it the pose is too noisy.
+   */
+  double min_marker_width_px;
+  /**
+   * Fastest head motion at which a sample is used, m/s (default 0.6).
+   */
+  double max_head_speed_m_s;
+  /**
+   * Fastest head rotation at which a sample is used, deg/s (default 45).
+   */
+  double max_head_angular_speed_deg_s;
+  /**
+   * Converged once the position standard error is at most this, mm (default 0.5) ...
+   */
+  double target_position_std_error_mm;
+  /**
+   * ... and the yaw standard error at most this, degrees (default 0.05).
+   */
+  double target_yaw_std_error_deg;
+  /**
+   * A calibration fails if it has not converged this long after its first
+   * frame or VR pose, µs on the feeding clock (default 10 s).
+   */
+  int64_t timeout_us;
+  /**
+   * Camera latency, µs (0 to 2 s, default 0): a frame stamped `t` was
+   * captured at `t - camera_latency_us` and is paired with the VR pose of
+   * that moment. 0 when frames are stamped with their capture time.
+   */
+  int64_t camera_latency_us;
+  /**
+   * Fewest samples before convergence is checked (at least 1, default 10;
+   * capped at `VrpConfig.sample_count`, where the calibration always stops).
+   */
+  uint32_t min_samples;
+  /**
+   * 1: reject marker poses whose two planar solutions are about equally
+   * good; 0 (default): keep them and resolve them against the other samples.
+   */
+  uint32_t reject_ambiguous;
+} VrpSessionSettings;
+
+/**
  * A marker pose exactly as OpenCV gives it (`solvePnP`,
  * `aruco::estimatePoseSingleMarkers`): camera +X right, +Y down, +Z forward;
  * marker +Z out of the printed face. `rvec` is a Rodrigues rotation vector
@@ -273,6 +380,74 @@ typedef struct VrpStatusInfo {
    */
   float progress;
 } VrpStatusInfo;
+
+/**
+ * Frames of the current (or last) calibration that gave no sample, by
+ * reason. Reset by `vrp_calibration_begin`.
+ */
+typedef struct VrpRejectionCounts {
+  /**
+   * The table marker was not detected (frames through `vrp_feed_frame` only).
+   */
+  uint64_t table_marker_not_seen;
+  /**
+   * The head marker was not detected (frames through `vrp_feed_frame` only).
+   */
+  uint64_t head_marker_not_seen;
+  /**
+   * A marker id was decoded twice (frames through `vrp_feed_frame` only).
+   */
+  uint64_t duplicate_id;
+  /**
+   * No VR pose at the frame's capture time (the same as
+   * `VrpStatusInfo.samples_without_vr_pose`).
+   */
+  uint64_t no_vr_pose;
+  /**
+   * A marker pose reprojected worse than `max_reprojection_error_px`.
+   */
+  uint64_t reprojection_error;
+  /**
+   * A marker was smaller than `min_marker_width_px`.
+   */
+  uint64_t marker_too_small;
+  /**
+   * An ambiguous pose while `reject_ambiguous` is 1.
+   */
+  uint64_t ambiguous;
+  /**
+   * The head moved or turned faster than the settings allow.
+   */
+  uint64_t head_moving;
+} VrpRejectionCounts;
+
+/**
+ * What `VrpStatusInfo` does not say, from `vrp_calibration_status_details`.
+ */
+typedef struct VrpStatusDetails {
+  struct VrpRejectionCounts rejected;
+  /**
+   * Latest standard errors of the calibration (collecting: the estimate so
+   * far; afterwards: the last estimate), mm and degrees. NaN while
+   * `has_std_errors` is 0 (fewer than `min_samples` samples yet).
+   */
+  float position_std_error_mm;
+  float yaw_std_error_deg;
+  /**
+   * 1 if the standard errors are valid, else 0.
+   */
+  uint32_t has_std_errors;
+  /**
+   * Why the last calibration failed (`VRP_FAILURE_REASON_NONE` unless the
+   * state is `VRP_SESSION_STATE_FAILED`); the sentence is in `vrp_calibration_failure`.
+   */
+  VrpFailureReason failure_reason;
+} VrpStatusDetails;
+
+/**
+ * Bit flags of `VrpResult.warnings`.
+ */
+typedef uint32_t VrpWarnings;
 
 /**
  * A converged calibration, from `vrp_calibration_result`.
@@ -334,6 +509,14 @@ typedef struct VrpResult {
    * RMS horizontal spread of the head-marker positions, metres.
    */
   float head_motion_m;
+  /**
+   * `VRP_WARNING_*` flags (0: no warning). Unknown bits may be added later: ignore them.
+   */
+  VrpWarnings warnings;
+  /**
+   * Always 0 (padding made explicit, so C# and C agree on the size).
+   */
+  uint32_t reserved;
 } VrpResult;
 
 /**
@@ -472,6 +655,53 @@ typedef struct VrpFrameStats {
 } VrpFrameStats;
 
 /**
+ * Counters of the recording, from `vrp_record_stats` (the running one, or
+ * the last one after `vrp_record_stop`; reset by `vrp_record_start`). At any
+ * moment `frames_received == frames_recorded + frames_dropped +
+ * frames_out_of_order + frames_failed + frames_pending`.
+ */
+typedef struct VrpRecordStats {
+  /**
+   * Frames accepted by `vrp_feed_frame` while recording.
+   */
+  uint64_t frames_received;
+  /**
+   * Frames written to the session folder.
+   */
+  uint64_t frames_recorded;
+  /**
+   * Frames not recorded because the writer's queue was full (the disk was
+   * too slow); the caller was never blocked.
+   */
+  uint64_t frames_dropped;
+  /**
+   * Frames not recorded because their timestamp was older than the
+   * previous recorded frame's (a replay needs them in time order).
+   */
+  uint64_t frames_out_of_order;
+  /**
+   * Frames whose file could not be written (`vrp_record_stop` then reports IO_ERROR).
+   */
+  uint64_t frames_failed;
+  /**
+   * VR poses (accepted by `vrp_feed_vr_pose`) written.
+   */
+  uint64_t vr_poses_recorded;
+  /**
+   * VR poses not recorded because the writer's queue was full.
+   */
+  uint64_t vr_poses_dropped;
+  /**
+   * Frames queued for, or being written by, the writer.
+   */
+  uint32_t frames_pending;
+  /**
+   * 1 while recording, else 0.
+   */
+  uint32_t recording;
+} VrpRecordStats;
+
+/**
  * Yaw about world +Y plus a translation: the floor never tilts (default).
  */
 #define VRP_METHOD_WORLD_YAW 0
@@ -486,6 +716,23 @@ typedef struct VrpFrameStats {
  * No restriction (full rotation). Diagnostics only.
  */
 #define VRP_METHOD_FULL 2
+
+/**
+ * The restriction to a yaw threw away more than 2 degrees of pitch/roll: the
+ * physical table marker is not level, or the head-marker offset is wrong.
+ */
+#define VRP_WARNING_LARGE_TILT_DISCARDED 1
+
+/**
+ * The calibration stopped at `sample_count` before the standard errors
+ * reached the targets of `VrpSessionSettings` (within 4 times them).
+ */
+#define VRP_WARNING_PRECISION_NOT_REACHED 2
+
+/**
+ * More than a quarter of the samples were rejected as outliers.
+ */
+#define VRP_WARNING_MANY_OUTLIERS 4
 
 /**
  * One byte per pixel, grey.
@@ -618,17 +865,49 @@ VrpStatus vrp_config_default(struct VrpConfig *out);
 VrpStatus vrp_get_config(struct VrpContext *ctx, struct VrpConfig *out);
 
 /**
- * Replaces the configuration. Poses are checked (NOT_FINITE,
- * NOT_UNIT_QUATERNION), then the whole configuration (INVALID_CONFIG, e.g.
- * equal marker ids, a non-positive size, a zero sample count or, once
- * `vrp_set_camera` was called, a marker id outside its dictionary; INVALID_ARGUMENT
- * for an unknown method). BUSY while a calibration is collecting. On any
- * error the old configuration stays.
+ * Replaces the configuration; the session settings (`vrp_set_session_settings`)
+ * are kept. Poses are checked (NOT_FINITE, NOT_UNIT_QUATERNION), then the
+ * whole configuration (INVALID_CONFIG, e.g. equal marker ids, a non-positive
+ * size, a zero sample count or, once `vrp_set_camera` was called, a marker id
+ * outside its dictionary; INVALID_ARGUMENT for an unknown method). BUSY while
+ * a calibration is collecting, and while recording (`vrp_record_start`) if
+ * the markers or their poses change. On any error the old configuration stays.
  *
  * # Safety
  * `ctx` must be NULL or a live context; `config` NULL or a readable `VrpConfig`.
  */
 VrpStatus vrp_set_config(struct VrpContext *ctx, const struct VrpConfig *config);
+
+/**
+ * Fills `*out` with the default session settings (the values documented in
+ * `VrpSessionSettings`).
+ *
+ * # Safety
+ * `out` must be NULL or point to a writable `VrpSessionSettings`.
+ */
+VrpStatus vrp_session_settings_default(struct VrpSessionSettings *out);
+
+/**
+ * Copies the context's current session settings into `*out`.
+ *
+ * # Safety
+ * `ctx` must be NULL or a live context; `out` NULL or a writable `VrpSessionSettings`.
+ */
+VrpStatus vrp_get_session_settings(struct VrpContext *ctx, struct VrpSessionSettings *out);
+
+/**
+ * Replaces the session settings (gating, convergence, camera latency); the
+ * configuration (`vrp_set_config`) is kept. NOT_FINITE for NaN/Inf,
+ * INVALID_ARGUMENT for `reject_ambiguous` other than 0 or 1, INVALID_CONFIG
+ * naming the field for a value out of range (a negative threshold,
+ * `min_samples` 0, `timeout_us` not positive, `camera_latency_us` outside 0 to
+ * 2 s). BUSY while a calibration is collecting. On any error the old settings stay.
+ *
+ * # Safety
+ * `ctx` must be NULL or a live context; `settings` NULL or a readable `VrpSessionSettings`.
+ */
+VrpStatus vrp_set_session_settings(struct VrpContext *ctx,
+                                   const struct VrpSessionSettings *settings);
 
 /**
  * Feeds the VR tracking state at `timestamp_us` (on the `vrp_clock_us` clock):
@@ -706,7 +985,17 @@ VrpStatus vrp_calibration_cancel(struct VrpContext *ctx);
 VrpStatus vrp_calibration_status(struct VrpContext *ctx, struct VrpStatusInfo *out);
 
 /**
- * The last converged calibration: the new `world_from_rig` and its quality
+ * Rejection counts by reason, the current standard errors and the failure
+ * reason of the current (or last) calibration: what `vrp_calibration_status`
+ * does not hold.
+ *
+ * # Safety
+ * `ctx` must be NULL or a live context; `out` NULL or a writable `VrpStatusDetails`.
+ */
+VrpStatus vrp_calibration_status_details(struct VrpContext *ctx, struct VrpStatusDetails *out);
+
+/**
+ * The last converged (or loaded) calibration: the new `world_from_rig` and its quality
  * figures. NO_RESULT before the first calibration converged.
  *
  * # Safety
@@ -745,6 +1034,36 @@ VrpStatus vrp_get_transform(struct VrpContext *ctx,
                             uint64_t *out_generation);
 
 /**
+ * Saves the configuration, the session settings and the last converged (or
+ * loaded) result with the current time to the file `path_utf8` (versioned
+ * JSON; the folder must exist). The file is replaced atomically: it is either
+ * the old file or the whole new one, even after a crash. A result need not
+ * exist (the file then holds the configuration only). IO_ERROR naming the
+ * file if it cannot be written. The camera (`vrp_set_camera`) is not saved.
+ *
+ * # Safety
+ * `ctx` must be NULL or a live context; `path_utf8` NULL or a NUL-terminated string.
+ */
+VrpStatus vrp_save(struct VrpContext *ctx, const char *path_utf8);
+
+/**
+ * Loads a file written by `vrp_save`, all or nothing: its configuration and
+ * settings replace the current ones and its result (if it has one) becomes
+ * the calibration result and is published under a new generation, so the
+ * next `vrp_get_transform` returns it (state `VRP_SESSION_STATE_CONVERGED`).
+ * On any error nothing changes: IO_ERROR if the file cannot be read,
+ * BAD_FILE if it is not a valid calibration file (corrupt, truncated, another
+ * format or a newer version; the message names the file and what is wrong),
+ * INVALID_CONFIG if its marker ids are not in the camera's dictionary, BUSY
+ * while a calibration is collecting (or while recording, if it changes the
+ * markers or their poses).
+ *
+ * # Safety
+ * `ctx` must be NULL or a live context; `path_utf8` NULL or a NUL-terminated string.
+ */
+VrpStatus vrp_load(struct VrpContext *ctx, const char *path_utf8);
+
+/**
  * Copies the message of the most recent failed call on this context (from
  * any thread; not cleared by successful calls; empty if none) into `buf`,
  * NUL-terminated. `*out_needed` (if `out_needed` is not NULL) receives the
@@ -767,7 +1086,8 @@ VrpStatus vrp_last_error(struct VrpContext *ctx, char *buf, size_t len, size_t *
  * ids are not in the dictionary. Frames already queued are still processed
  * with the camera they were fed with; later frames must have the new size.
  * The camera may be changed at any time, but changing it while a calibration
- * is collecting mixes observations of two cameras.
+ * is collecting mixes observations of two cameras. While recording
+ * (`vrp_record_start`) a different camera is refused with BUSY.
  *
  * # Safety
  * `ctx` must be NULL or a live context; `camera` NULL or a readable `VrpCameraConfig`.
@@ -853,6 +1173,57 @@ VrpStatus vrp_frame_stats(struct VrpContext *ctx, struct VrpFrameStats *out);
  * `ctx` must be NULL or a live context.
  */
 VrpStatus vrp_flush(struct VrpContext *ctx, uint32_t timeout_ms);
+
+/**
+ * Starts recording everything fed to the context into the folder
+ * `folder_utf8` (created if missing; it must not already hold a session), in
+ * the recorded-session format of DESIGN.md section 7 that `vrparity replay`
+ * reads: `session.json` (the camera and the configuration's markers and
+ * their poses, as they are now), `frames/NNNNNN.png` (each frame given to
+ * `vrp_feed_frame`, as the grey image detection sees, after conversion and
+ * row-order correction; also frames the detection queue later dropped),
+ * `frames.csv` and `vr_poses.csv` (each VR pose `vrp_feed_vr_pose` accepted).
+ * Observations fed directly (`vrp_feed_observation*`) are NOT recorded: a
+ * session holds frames, not marker poses.
+ *
+ * A writer thread encodes and writes in the background; the feeding calls
+ * only copy the frame into a bounded queue and never wait for the disk. When
+ * the queue is full the frame (or pose) is dropped and counted
+ * (`vrp_record_stats`). While recording, `vrp_set_camera` with another camera
+ * and configuration changes of the markers or their poses are refused (BUSY),
+ * so that `session.json` stays true. The CSV files are only written by
+ * `vrp_record_stop` (or `vrp_context_destroy`, which finishes a running
+ * recording).
+ *
+ * Errors: CAMERA_NOT_SET before `vrp_set_camera`; BUSY if already
+ * recording; INVALID_ARGUMENT for a path that is not UTF-8, empty, or a
+ * folder holding a session already; IO_ERROR naming the folder if it cannot
+ * be created or written.
+ *
+ * # Safety
+ * `ctx` must be NULL or a live context; `folder_utf8` NULL or a NUL-terminated string.
+ */
+VrpStatus vrp_record_start(struct VrpContext *ctx, const char *folder_utf8);
+
+/**
+ * Stops the recording: BLOCKS until the writer has written every queued
+ * frame and pose and the CSV files (written atomically), then joins it. OK
+ * if no recording runs. IO_ERROR (message naming the file) if anything could
+ * not be written; the session folder then holds what was written. The
+ * counters stay readable with `vrp_record_stats`.
+ *
+ * # Safety
+ * `ctx` must be NULL or a live context.
+ */
+VrpStatus vrp_record_stop(struct VrpContext *ctx);
+
+/**
+ * The recording's counters (see `VrpRecordStats`).
+ *
+ * # Safety
+ * `ctx` must be NULL or a live context; `out` NULL or a writable `VrpRecordStats`.
+ */
+VrpStatus vrp_record_stats(struct VrpContext *ctx, struct VrpRecordStats *out);
 
 #ifdef __cplusplus
 }  // extern "C"

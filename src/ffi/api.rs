@@ -3,11 +3,16 @@
 
 use super::context::{Published, VrpContext};
 use super::status::{FfiError, VrpStatus};
-use super::types::{VrpConfig, VrpCvPose, VrpPose, VrpResult, VrpStatusInfo};
+use super::types::{
+    VrpConfig, VrpCvPose, VrpPose, VrpResult, VrpSessionSettings, VrpStatusDetails, VrpStatusInfo,
+};
 use super::VRP_ABI_VERSION;
-use crate::calibration::{CalibrationConfig, CalibrationResult, CalibrationSession, SessionState};
+use crate::calibration::{
+    CalibrationConfig, CalibrationResult, CalibrationSession, SavedCalibration, SessionState,
+};
 use crate::geometry::Pose;
 use std::ffi::{c_char, CStr};
+use std::path::PathBuf;
 use std::sync::{MutexGuard, OnceLock};
 use std::time::Instant;
 
@@ -179,12 +184,13 @@ pub unsafe extern "C" fn vrp_get_config(ctx: *mut VrpContext, out: *mut VrpConfi
     })
 }
 
-/// Replaces the configuration. Poses are checked (NOT_FINITE,
-/// NOT_UNIT_QUATERNION), then the whole configuration (INVALID_CONFIG, e.g.
-/// equal marker ids, a non-positive size, a zero sample count or, once
-/// `vrp_set_camera` was called, a marker id outside its dictionary; INVALID_ARGUMENT
-/// for an unknown method). BUSY while a calibration is collecting. On any
-/// error the old configuration stays.
+/// Replaces the configuration; the session settings (`vrp_set_session_settings`)
+/// are kept. Poses are checked (NOT_FINITE, NOT_UNIT_QUATERNION), then the
+/// whole configuration (INVALID_CONFIG, e.g. equal marker ids, a non-positive
+/// size, a zero sample count or, once `vrp_set_camera` was called, a marker id
+/// outside its dictionary; INVALID_ARGUMENT for an unknown method). BUSY while
+/// a calibration is collecting, and while recording (`vrp_record_start`) if
+/// the markers or their poses change. On any error the old configuration stays.
 ///
 /// # Safety
 /// `ctx` must be NULL or a live context; `config` NULL or a readable `VrpConfig`.
@@ -194,10 +200,73 @@ pub unsafe extern "C" fn vrp_set_config(
     config: *const VrpConfig,
 ) -> VrpStatus {
     ffi_boundary!(ctx, "vrp_set_config", |c| {
-        let config = unsafe { read_in(config, "config") }?.to_core()?;
-        config.validate()?;
-        super::frames::check_markers_in_camera_dictionary(c, &config)?;
-        c.session().set_config(config)?;
+        let config = unsafe { read_in(config, "config") }?;
+        // Checked first against the defaults for a clear message; the camera's
+        // dictionary only concerns the marker ids, which do not depend on the base.
+        let checked = config.to_core(&CalibrationConfig::default())?;
+        checked.validate()?;
+        super::frames::check_markers_in_camera_dictionary(c, &checked)?;
+        let mut session = c.session();
+        let merged = config.to_core(session.config())?;
+        super::recorder::check_config_change(c, session.config(), &merged)?;
+        session.set_config(merged)?;
+        Ok(())
+    })
+}
+
+/// Fills `*out` with the default session settings (the values documented in
+/// `VrpSessionSettings`).
+///
+/// # Safety
+/// `out` must be NULL or point to a writable `VrpSessionSettings`.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_session_settings_default(out: *mut VrpSessionSettings) -> VrpStatus {
+    ffi_boundary_no_context!("vrp_session_settings_default", {
+        if check_out(out, "out").is_err() {
+            return VrpStatus::NullPointer;
+        }
+        let settings = VrpSessionSettings::from_core(&CalibrationConfig::default());
+        unsafe { out.write(settings) };
+        VrpStatus::Ok
+    })
+}
+
+/// Copies the context's current session settings into `*out`.
+///
+/// # Safety
+/// `ctx` must be NULL or a live context; `out` NULL or a writable `VrpSessionSettings`.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_get_session_settings(
+    ctx: *mut VrpContext,
+    out: *mut VrpSessionSettings,
+) -> VrpStatus {
+    ffi_boundary!(ctx, "vrp_get_session_settings", |c| {
+        check_out(out, "out")?;
+        let settings = VrpSessionSettings::from_core(c.session().config());
+        unsafe { out.write(settings) };
+        Ok(())
+    })
+}
+
+/// Replaces the session settings (gating, convergence, camera latency); the
+/// configuration (`vrp_set_config`) is kept. NOT_FINITE for NaN/Inf,
+/// INVALID_ARGUMENT for `reject_ambiguous` other than 0 or 1, INVALID_CONFIG
+/// naming the field for a value out of range (a negative threshold,
+/// `min_samples` 0, `timeout_us` not positive, `camera_latency_us` outside 0 to
+/// 2 s). BUSY while a calibration is collecting. On any error the old settings stay.
+///
+/// # Safety
+/// `ctx` must be NULL or a live context; `settings` NULL or a readable `VrpSessionSettings`.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_set_session_settings(
+    ctx: *mut VrpContext,
+    settings: *const VrpSessionSettings,
+) -> VrpStatus {
+    ffi_boundary!(ctx, "vrp_set_session_settings", |c| {
+        let settings = unsafe { read_in(settings, "settings") }?;
+        let mut session = c.session();
+        let merged = settings.to_core(session.config())?;
+        session.set_config(merged)?;
         Ok(())
     })
 }
@@ -227,6 +296,11 @@ pub unsafe extern "C" fn vrp_feed_vr_pose(
         let mut session = c.session();
         let before = session.status().state;
         let completed = session.feed_vr_pose(timestamp_us, world_from_rig, rig_from_center_eye)?;
+        c.shared.recorder.offer_vr_pose(crate::calibration::VrPose {
+            timestamp_us,
+            world_from_rig,
+            rig_from_center_eye,
+        });
         finish_feed(c, &session, before, completed)
     })
 }
@@ -354,7 +428,26 @@ pub unsafe extern "C" fn vrp_calibration_status(
     })
 }
 
-/// The last converged calibration: the new `world_from_rig` and its quality
+/// Rejection counts by reason, the current standard errors and the failure
+/// reason of the current (or last) calibration: what `vrp_calibration_status`
+/// does not hold.
+///
+/// # Safety
+/// `ctx` must be NULL or a live context; `out` NULL or a writable `VrpStatusDetails`.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_calibration_status_details(
+    ctx: *mut VrpContext,
+    out: *mut VrpStatusDetails,
+) -> VrpStatus {
+    ffi_boundary!(ctx, "vrp_calibration_status_details", |c| {
+        check_out(out, "out")?;
+        let details = VrpStatusDetails::from_core(&c.session().status());
+        unsafe { out.write(details) };
+        Ok(())
+    })
+}
+
+/// The last converged (or loaded) calibration: the new `world_from_rig` and its quality
 /// figures. NO_RESULT before the first calibration converged.
 ///
 /// # Safety
@@ -442,6 +535,90 @@ pub unsafe extern "C" fn vrp_get_transform(
             }
         })
     }
+}
+
+/// A path argument: NUL-terminated UTF-8, not empty.
+pub(crate) unsafe fn read_path(p: *const c_char, name: &str) -> Result<PathBuf, FfiError> {
+    if p.is_null() {
+        return Err(null_pointer(name));
+    }
+    let text = unsafe { CStr::from_ptr(p) }.to_str().map_err(|_| {
+        FfiError::new(
+            VrpStatus::InvalidArgument,
+            format!("{name} is not valid UTF-8"),
+        )
+    })?;
+    if text.is_empty() {
+        return Err(FfiError::new(
+            VrpStatus::InvalidArgument,
+            format!("{name} is empty"),
+        ));
+    }
+    Ok(PathBuf::from(text))
+}
+
+/// Saves the configuration, the session settings and the last converged (or
+/// loaded) result with the current time to the file `path_utf8` (versioned
+/// JSON; the folder must exist). The file is replaced atomically: it is either
+/// the old file or the whole new one, even after a crash. A result need not
+/// exist (the file then holds the configuration only). IO_ERROR naming the
+/// file if it cannot be written. The camera (`vrp_set_camera`) is not saved.
+///
+/// # Safety
+/// `ctx` must be NULL or a live context; `path_utf8` NULL or a NUL-terminated string.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_save(ctx: *mut VrpContext, path_utf8: *const c_char) -> VrpStatus {
+    ffi_boundary!(ctx, "vrp_save", |c| {
+        let path = unsafe { read_path(path_utf8, "path_utf8") }?;
+        let saved = c.session().to_saved();
+        // The file is written without holding the session lock.
+        saved
+            .save(&path)
+            .map_err(|m| FfiError::new(VrpStatus::IoError, m))
+    })
+}
+
+/// Loads a file written by `vrp_save`, all or nothing: its configuration and
+/// settings replace the current ones and its result (if it has one) becomes
+/// the calibration result and is published under a new generation, so the
+/// next `vrp_get_transform` returns it (state `VRP_SESSION_STATE_CONVERGED`).
+/// On any error nothing changes: IO_ERROR if the file cannot be read,
+/// BAD_FILE if it is not a valid calibration file (corrupt, truncated, another
+/// format or a newer version; the message names the file and what is wrong),
+/// INVALID_CONFIG if its marker ids are not in the camera's dictionary, BUSY
+/// while a calibration is collecting (or while recording, if it changes the
+/// markers or their poses).
+///
+/// # Safety
+/// `ctx` must be NULL or a live context; `path_utf8` NULL or a NUL-terminated string.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_load(ctx: *mut VrpContext, path_utf8: *const c_char) -> VrpStatus {
+    ffi_boundary!(ctx, "vrp_load", |c| {
+        let path = unsafe { read_path(path_utf8, "path_utf8") }?;
+        let shown = path.display();
+        let bytes = std::fs::read(&path)
+            .map_err(|e| FfiError::new(VrpStatus::IoError, format!("{shown}: cannot read: {e}")))?;
+        let text = String::from_utf8(bytes).map_err(|_| {
+            FfiError::new(
+                VrpStatus::BadFile,
+                format!("{shown}: not a vrparity calibration file (not UTF-8 text)"),
+            )
+        })?;
+        let saved = SavedCalibration::from_json(&text)
+            .map_err(|m| FfiError::new(VrpStatus::BadFile, format!("{shown}: {m}")))?;
+        super::frames::check_markers_in_camera_dictionary(c, &saved.config)
+            .map_err(|e| FfiError::new(e.status, format!("{shown}: {}", e.message)))?;
+        let mut session = c.session();
+        super::recorder::check_config_change(c, session.config(), &saved.config)
+            .map_err(|e| FfiError::new(e.status, format!("{shown}: {}", e.message)))?;
+        session.apply_saved(&saved)?;
+        if let Some(result) = &saved.result {
+            c.shared
+                .published
+                .publish(&session, &VrpPose::from_core(&result.world_from_rig));
+        }
+        Ok(())
+    })
 }
 
 /// Copies the message of the most recent failed call on this context (from

@@ -13,7 +13,11 @@
 //! `Drop`, so `vrp_context_destroy` stops it) detects, estimates the marker
 //! poses and feeds them through the same session path as
 //! `vrp_feed_observation`, publishing like it does. See `worker.rs`.
+//!
+//! Recording (`vrp_record_start`): the fed frames and VR poses are also
+//! queued for a writer thread, also owned by `VrpContext`. See `recorder.rs`.
 
+use super::recorder::{RecordOutcome, Recorder};
 use super::types::VrpPose;
 use super::worker::{CameraSetup, DetectionSnapshot, FrameQueue};
 use crate::calibration::{CalibrationConfig, CalibrationSession};
@@ -30,6 +34,9 @@ pub struct VrpContext {
     /// The detection worker, started by the first accepted frame; stopped and
     /// joined when the context is dropped, so it never outlives it.
     pub(crate) worker: Mutex<Option<JoinHandle<()>>>,
+    /// The recording writer while recording (`vrp_record_start`); joined by
+    /// `vrp_record_stop` or, finishing the recording, when the context is dropped.
+    pub(crate) recording: Mutex<Option<JoinHandle<RecordOutcome>>>,
 }
 
 pub(crate) struct Shared {
@@ -40,6 +47,7 @@ pub(crate) struct Shared {
     pub(crate) camera: Mutex<Option<Arc<CameraSetup>>>,
     pub(crate) frames: FrameQueue,
     pub(crate) detections: Mutex<DetectionSnapshot>,
+    pub(crate) recorder: Recorder,
     #[cfg(test)]
     pub(crate) hooks: test_hooks::WorkerHooks,
 }
@@ -54,10 +62,12 @@ impl VrpContext {
                 camera: Mutex::new(None),
                 frames: FrameQueue::new(),
                 detections: Mutex::new(DetectionSnapshot::default()),
+                recorder: Recorder::default(),
                 #[cfg(test)]
                 hooks: test_hooks::WorkerHooks::default(),
             }),
             worker: Mutex::new(None),
+            recording: Mutex::new(None),
         })
     }
 
@@ -96,6 +106,13 @@ impl Drop for VrpContext {
             // The worker catches its own panics; an Err here has nothing left to report to.
             let _ = handle.join();
         }
+        // After the worker: every frame fed is in the recorder's queue by now.
+        let recording = self
+            .recording
+            .get_mut()
+            .unwrap_or_else(|p| p.into_inner())
+            .take();
+        super::recorder::stop_on_drop(&self.shared, recording);
     }
 }
 

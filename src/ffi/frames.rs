@@ -6,6 +6,7 @@ use super::context::VrpContext;
 use super::status::{FfiError, VrpStatus};
 use super::types::{
     pixel_format_from_raw, VrpCameraConfig, VrpDetection, VrpFrameStats, VrpPixelFormat,
+    VrpRecordStats,
 };
 use super::worker::{self, CameraSetup, QueuedFrame};
 use crate::calibration::CalibrationConfig;
@@ -77,7 +78,8 @@ fn ensure_worker(c: &VrpContext) -> Result<(), FfiError> {
 /// ids are not in the dictionary. Frames already queued are still processed
 /// with the camera they were fed with; later frames must have the new size.
 /// The camera may be changed at any time, but changing it while a calibration
-/// is collecting mixes observations of two cameras.
+/// is collecting mixes observations of two cameras. While recording
+/// (`vrp_record_start`) a different camera is refused with BUSY.
 ///
 /// # Safety
 /// `ctx` must be NULL or a live context; `camera` NULL or a readable `VrpCameraConfig`.
@@ -93,8 +95,7 @@ pub unsafe extern "C" fn vrp_set_camera(
             dictionary,
             intrinsics,
         });
-        *c.shared.camera.lock().unwrap_or_else(|p| p.into_inner()) = Some(setup);
-        Ok(())
+        super::recorder::set_camera(c, setup)
     })
 }
 
@@ -180,6 +181,7 @@ pub unsafe extern "C" fn vrp_feed_frame(
             c.shared.frames.give_back(image);
             return Err(FfiError::new(VrpStatus::Internal, m));
         }
+        c.shared.recorder.offer_frame(timestamp_us, &image);
         c.shared.frames.push(QueuedFrame {
             image,
             timestamp_us,
@@ -291,6 +293,74 @@ pub unsafe extern "C" fn vrp_flush(ctx: *mut VrpContext, timeout_ms: u32) -> Vrp
                 format!("frames were still pending after {timeout_ms} ms"),
             ))
         }
+    })
+}
+
+/// Starts recording everything fed to the context into the folder
+/// `folder_utf8` (created if missing; it must not already hold a session), in
+/// the recorded-session format of DESIGN.md section 7 that `vrparity replay`
+/// reads: `session.json` (the camera and the configuration's markers and
+/// their poses, as they are now), `frames/NNNNNN.png` (each frame given to
+/// `vrp_feed_frame`, as the grey image detection sees, after conversion and
+/// row-order correction; also frames the detection queue later dropped),
+/// `frames.csv` and `vr_poses.csv` (each VR pose `vrp_feed_vr_pose` accepted).
+/// Observations fed directly (`vrp_feed_observation*`) are NOT recorded: a
+/// session holds frames, not marker poses.
+///
+/// A writer thread encodes and writes in the background; the feeding calls
+/// only copy the frame into a bounded queue and never wait for the disk. When
+/// the queue is full the frame (or pose) is dropped and counted
+/// (`vrp_record_stats`). While recording, `vrp_set_camera` with another camera
+/// and configuration changes of the markers or their poses are refused (BUSY),
+/// so that `session.json` stays true. The CSV files are only written by
+/// `vrp_record_stop` (or `vrp_context_destroy`, which finishes a running
+/// recording).
+///
+/// Errors: CAMERA_NOT_SET before `vrp_set_camera`; BUSY if already
+/// recording; INVALID_ARGUMENT for a path that is not UTF-8, empty, or a
+/// folder holding a session already; IO_ERROR naming the folder if it cannot
+/// be created or written.
+///
+/// # Safety
+/// `ctx` must be NULL or a live context; `folder_utf8` NULL or a NUL-terminated string.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_record_start(
+    ctx: *mut VrpContext,
+    folder_utf8: *const std::ffi::c_char,
+) -> VrpStatus {
+    ffi_boundary!(ctx, "vrp_record_start", |c| {
+        let folder = unsafe { super::api::read_path(folder_utf8, "folder_utf8") }?;
+        super::recorder::start(c, &folder)
+    })
+}
+
+/// Stops the recording: BLOCKS until the writer has written every queued
+/// frame and pose and the CSV files (written atomically), then joins it. OK
+/// if no recording runs. IO_ERROR (message naming the file) if anything could
+/// not be written; the session folder then holds what was written. The
+/// counters stay readable with `vrp_record_stats`.
+///
+/// # Safety
+/// `ctx` must be NULL or a live context.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_record_stop(ctx: *mut VrpContext) -> VrpStatus {
+    ffi_boundary!(ctx, "vrp_record_stop", |c| super::recorder::stop(c))
+}
+
+/// The recording's counters (see `VrpRecordStats`).
+///
+/// # Safety
+/// `ctx` must be NULL or a live context; `out` NULL or a writable `VrpRecordStats`.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_record_stats(
+    ctx: *mut VrpContext,
+    out: *mut VrpRecordStats,
+) -> VrpStatus {
+    ffi_boundary!(ctx, "vrp_record_stats", |c| {
+        check_out(out, "out")?;
+        let stats = c.shared.recorder.stats();
+        unsafe { out.write(stats) };
+        Ok(())
     })
 }
 

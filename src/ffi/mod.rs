@@ -1,4 +1,4 @@
-//! The C ABI (v1) of the vrparity Unity plugin. Thin by design: it checks and
+//! The C ABI (v2) of the vrparity Unity plugin. Thin by design: it checks and
 //! converts at the boundary (f32 Unity poses, OpenCV rvec/tvec, raw pointers)
 //! and calls the calibration core, which never sees a raw pointer.
 //!
@@ -23,6 +23,7 @@ mod boundary;
 mod api;
 mod context;
 mod frames;
+mod recorder;
 mod status;
 mod types;
 mod worker;
@@ -36,4 +37,4 @@ pub use types::*;
 /// Version of this C ABI. Bumped on any incompatible change to a function
 /// signature, a struct layout or a constant's meaning. Compare it with
 /// `vrp_abi_version()` at load time.
-pub const VRP_ABI_VERSION: u32 = 1;
+pub const VRP_ABI_VERSION: u32 = 2;

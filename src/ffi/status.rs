@@ -39,6 +39,13 @@ pub enum VrpStatus {
     CameraNotSet = 11,
     /// A waiting call (`vrp_flush`) gave up after its timeout.
     Timeout = 12,
+    /// A file or folder could not be read or written (missing, no permission,
+    /// disk full, ...); the message names it and the system's reason.
+    IoError = 13,
+    /// A file was read but is not a valid vrparity file (corrupt, truncated,
+    /// another format, a newer version, an invalid configuration); the message
+    /// names the file and what is wrong. Nothing was changed.
+    BadFile = 14,
     /// A Rust panic was caught at the boundary. The context stays usable.
     Panic = 100,
     /// An internal error that should not happen; please report it.
@@ -61,13 +68,15 @@ impl VrpStatus {
             VrpStatus::InvalidConfig => c"VRP_STATUS_INVALID_CONFIG",
             VrpStatus::CameraNotSet => c"VRP_STATUS_CAMERA_NOT_SET",
             VrpStatus::Timeout => c"VRP_STATUS_TIMEOUT",
+            VrpStatus::IoError => c"VRP_STATUS_IO_ERROR",
+            VrpStatus::BadFile => c"VRP_STATUS_BAD_FILE",
             VrpStatus::Panic => c"VRP_STATUS_PANIC",
             VrpStatus::Internal => c"VRP_STATUS_INTERNAL",
         }
     }
 
     /// All codes, for the name lookup of a raw value coming from C.
-    pub(crate) const ALL: [VrpStatus; 15] = [
+    pub(crate) const ALL: [VrpStatus; 17] = [
         VrpStatus::Ok,
         VrpStatus::NullPointer,
         VrpStatus::InvalidArgument,
@@ -81,6 +90,8 @@ impl VrpStatus {
         VrpStatus::InvalidConfig,
         VrpStatus::CameraNotSet,
         VrpStatus::Timeout,
+        VrpStatus::IoError,
+        VrpStatus::BadFile,
         VrpStatus::Panic,
         VrpStatus::Internal,
     ];

@@ -5,7 +5,8 @@
 
 use super::status::{FfiError, VrpStatus};
 use crate::calibration::{
-    CalibrationConfig, CalibrationResult, MarkerSpec, Method, SessionState, SessionStatus,
+    CalibrationConfig, CalibrationResult, Convergence, FailureReason, Gates, MarkerSpec, Method,
+    QualityWarnings, RejectionCounts, SessionState, SessionStatus,
 };
 use crate::camera::PixelFormat;
 use crate::geometry::{opencv_to_unity, CameraIntrinsics, Pose};
@@ -159,6 +160,115 @@ pub struct VrpResult {
     pub has_yaw_from_positions: u32,
     /// RMS horizontal spread of the head-marker positions, metres.
     pub head_motion_m: f32,
+    /// `VRP_WARNING_*` flags (0: no warning). Unknown bits may be added later: ignore them.
+    pub warnings: VrpWarnings,
+    /// Always 0 (padding made explicit, so C# and C agree on the size).
+    pub reserved: u32,
+}
+
+/// Bit flags of `VrpResult.warnings`.
+pub type VrpWarnings = u32;
+/// The restriction to a yaw threw away more than 2 degrees of pitch/roll: the
+/// physical table marker is not level, or the head-marker offset is wrong.
+pub const VRP_WARNING_LARGE_TILT_DISCARDED: VrpWarnings = 1;
+/// The calibration stopped at `sample_count` before the standard errors
+/// reached the targets of `VrpSessionSettings` (within 4 times them).
+pub const VRP_WARNING_PRECISION_NOT_REACHED: VrpWarnings = 2;
+/// More than a quarter of the samples were rejected as outliers.
+pub const VRP_WARNING_MANY_OUTLIERS: VrpWarnings = 4;
+
+/// Sample gating, convergence and camera latency of the calibration (the parts
+/// of the configuration that are not in `VrpConfig`). Get a valid starting
+/// point from `vrp_session_settings_default`, change fields, apply with
+/// `vrp_set_session_settings`. f64 so that values round-trip exactly.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VrpSessionSettings {
+    /// Largest RMS reprojection error of a marker pose, px (default 1).
+    pub max_reprojection_error_px: f64,
+    /// Smallest marker side in the image, px (default 16): below it the pose is too noisy.
+    pub min_marker_width_px: f64,
+    /// Fastest head motion at which a sample is used, m/s (default 0.6).
+    pub max_head_speed_m_s: f64,
+    /// Fastest head rotation at which a sample is used, deg/s (default 45).
+    pub max_head_angular_speed_deg_s: f64,
+    /// Converged once the position standard error is at most this, mm (default 0.5) ...
+    pub target_position_std_error_mm: f64,
+    /// ... and the yaw standard error at most this, degrees (default 0.05).
+    pub target_yaw_std_error_deg: f64,
+    /// A calibration fails if it has not converged this long after its first
+    /// frame or VR pose, µs on the feeding clock (default 10 s).
+    pub timeout_us: i64,
+    /// Camera latency, µs (0 to 2 s, default 0): a frame stamped `t` was
+    /// captured at `t - camera_latency_us` and is paired with the VR pose of
+    /// that moment. 0 when frames are stamped with their capture time.
+    pub camera_latency_us: i64,
+    /// Fewest samples before convergence is checked (at least 1, default 10;
+    /// capped at `VrpConfig.sample_count`, where the calibration always stops).
+    pub min_samples: u32,
+    /// 1: reject marker poses whose two planar solutions are about equally
+    /// good; 0 (default): keep them and resolve them against the other samples.
+    pub reject_ambiguous: u32,
+}
+
+/// Why the last calibration failed, in `VrpStatusDetails.failure_reason`.
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VrpFailureReason {
+    /// The last calibration did not fail (or none ran).
+    None = 0,
+    /// Most frames did not show both markers.
+    MarkersNotSeen = 1,
+    /// Most frames with both markers were taken while the head moved too fast.
+    HeadMoving = 2,
+    /// The samples disagree too much for the targets (wrong marker size or
+    /// offset, a moving table).
+    SpreadTooLarge = 3,
+    /// Not enough samples before the timeout, for no single dominant reason.
+    Timeout = 4,
+    /// The samples do not determine a correction (degenerate geometry).
+    Degenerate = 5,
+}
+
+/// Frames of the current (or last) calibration that gave no sample, by
+/// reason. Reset by `vrp_calibration_begin`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct VrpRejectionCounts {
+    /// The table marker was not detected (frames through `vrp_feed_frame` only).
+    pub table_marker_not_seen: u64,
+    /// The head marker was not detected (frames through `vrp_feed_frame` only).
+    pub head_marker_not_seen: u64,
+    /// A marker id was decoded twice (frames through `vrp_feed_frame` only).
+    pub duplicate_id: u64,
+    /// No VR pose at the frame's capture time (the same as
+    /// `VrpStatusInfo.samples_without_vr_pose`).
+    pub no_vr_pose: u64,
+    /// A marker pose reprojected worse than `max_reprojection_error_px`.
+    pub reprojection_error: u64,
+    /// A marker was smaller than `min_marker_width_px`.
+    pub marker_too_small: u64,
+    /// An ambiguous pose while `reject_ambiguous` is 1.
+    pub ambiguous: u64,
+    /// The head moved or turned faster than the settings allow.
+    pub head_moving: u64,
+}
+
+/// What `VrpStatusInfo` does not say, from `vrp_calibration_status_details`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VrpStatusDetails {
+    pub rejected: VrpRejectionCounts,
+    /// Latest standard errors of the calibration (collecting: the estimate so
+    /// far; afterwards: the last estimate), mm and degrees. NaN while
+    /// `has_std_errors` is 0 (fewer than `min_samples` samples yet).
+    pub position_std_error_mm: f32,
+    pub yaw_std_error_deg: f32,
+    /// 1 if the standard errors are valid, else 0.
+    pub has_std_errors: u32,
+    /// Why the last calibration failed (`VRP_FAILURE_REASON_NONE` unless the
+    /// state is `VRP_SESSION_STATE_FAILED`); the sentence is in `vrp_calibration_failure`.
+    pub failure_reason: VrpFailureReason,
 }
 
 /// Layout of the pixels given to `vrp_feed_frame`; one of the
@@ -287,6 +397,35 @@ pub struct VrpFrameStats {
     pub last_worker_status: super::VrpStatus,
 }
 
+/// Counters of the recording, from `vrp_record_stats` (the running one, or
+/// the last one after `vrp_record_stop`; reset by `vrp_record_start`). At any
+/// moment `frames_received == frames_recorded + frames_dropped +
+/// frames_out_of_order + frames_failed + frames_pending`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VrpRecordStats {
+    /// Frames accepted by `vrp_feed_frame` while recording.
+    pub frames_received: u64,
+    /// Frames written to the session folder.
+    pub frames_recorded: u64,
+    /// Frames not recorded because the writer's queue was full (the disk was
+    /// too slow); the caller was never blocked.
+    pub frames_dropped: u64,
+    /// Frames not recorded because their timestamp was older than the
+    /// previous recorded frame's (a replay needs them in time order).
+    pub frames_out_of_order: u64,
+    /// Frames whose file could not be written (`vrp_record_stop` then reports IO_ERROR).
+    pub frames_failed: u64,
+    /// VR poses (accepted by `vrp_feed_vr_pose`) written.
+    pub vr_poses_recorded: u64,
+    /// VR poses not recorded because the writer's queue was full.
+    pub vr_poses_dropped: u64,
+    /// Frames queued for, or being written by, the writer.
+    pub frames_pending: u32,
+    /// 1 while recording, else 0.
+    pub recording: u32,
+}
+
 // The layout is the ABI: C and C# rely on these exact sizes and offsets.
 const _: () = {
     assert!(size_of::<VrpVec3>() == 12 && align_of::<VrpVec3>() == 4);
@@ -304,7 +443,8 @@ const _: () = {
     assert!(size_of::<VrpStatusInfo>() == 32);
     assert!(offset_of!(VrpStatusInfo, state) == 24);
     assert!(offset_of!(VrpStatusInfo, progress) == 28);
-    assert!(size_of::<VrpResult>() == 88);
+    assert!(size_of::<VrpResult>() == 96);
+    assert!(offset_of!(VrpResult, warnings) == 88);
     assert!(offset_of!(VrpResult, world_from_rig) == 8);
     assert!(offset_of!(VrpResult, method) == 36);
     assert!(offset_of!(VrpResult, floor_tilt_deg) == 68);
@@ -323,6 +463,16 @@ const _: () = {
     assert!(size_of::<VrpFrameStats>() == 48);
     assert!(offset_of!(VrpFrameStats, frames_pending) == 40);
     assert!(offset_of!(VrpFrameStats, last_worker_status) == 44);
+    assert!(size_of::<VrpSessionSettings>() == 72 && align_of::<VrpSessionSettings>() == 8);
+    assert!(offset_of!(VrpSessionSettings, timeout_us) == 48);
+    assert!(offset_of!(VrpSessionSettings, min_samples) == 64);
+    assert!(size_of::<VrpFailureReason>() == 4);
+    assert!(size_of::<VrpRecordStats>() == 64);
+    assert!(offset_of!(VrpRecordStats, frames_pending) == 56);
+    assert!(size_of::<VrpRejectionCounts>() == 64);
+    assert!(size_of::<VrpStatusDetails>() == 80);
+    assert!(offset_of!(VrpStatusDetails, position_std_error_mm) == 64);
+    assert!(offset_of!(VrpStatusDetails, failure_reason) == 76);
 };
 
 /// Largest accepted `| |q| - 1 |`; the same tolerance as `Pose::from_unity`.
@@ -429,8 +579,10 @@ impl VrpConfig {
         }
     }
 
-    /// Checks and converts; the core's `validate` runs afterwards on the result.
-    pub(crate) fn to_core(self) -> Result<CalibrationConfig, FfiError> {
+    /// Checks and converts onto `base`, whose fields that are not in
+    /// `VrpConfig` (gates, convergence, latency) are kept; the core's
+    /// `validate` runs afterwards on the result.
+    pub(crate) fn to_core(self, base: &CalibrationConfig) -> Result<CalibrationConfig, FfiError> {
         Ok(CalibrationConfig {
             table_marker: MarkerSpec {
                 id: self.table_marker_id,
@@ -448,8 +600,8 @@ impl VrpConfig {
                 .to_core("config.center_eye_from_head_marker")?,
             method: method_from_raw(self.method)?,
             sample_count: self.sample_count as usize,
-            // Gating, convergence and latency are not in ABI v1's struct: defaults.
-            ..CalibrationConfig::default()
+            // Gating, convergence and latency are VrpSessionSettings.
+            ..base.clone()
         })
     }
 }
@@ -502,6 +654,128 @@ impl VrpResult {
             yaw_from_positions_deg: q.yaw_from_positions_deg.unwrap_or(0.0) as f32,
             has_yaw_from_positions: u32::from(q.yaw_from_positions_deg.is_some()),
             head_motion_m: q.head_motion_m as f32,
+            warnings: warnings_to_raw(&q.warnings),
+            reserved: 0,
+        }
+    }
+}
+
+pub(crate) fn warnings_to_raw(w: &QualityWarnings) -> VrpWarnings {
+    let mut flags = 0;
+    if w.large_tilt_discarded {
+        flags |= VRP_WARNING_LARGE_TILT_DISCARDED;
+    }
+    if w.precision_not_reached {
+        flags |= VRP_WARNING_PRECISION_NOT_REACHED;
+    }
+    if w.many_outliers {
+        flags |= VRP_WARNING_MANY_OUTLIERS;
+    }
+    flags
+}
+
+impl VrpSessionSettings {
+    pub(crate) fn from_core(c: &CalibrationConfig) -> VrpSessionSettings {
+        let (g, v) = (&c.gates, &c.convergence);
+        VrpSessionSettings {
+            max_reprojection_error_px: g.max_reprojection_error_px,
+            min_marker_width_px: g.min_marker_width_px,
+            max_head_speed_m_s: g.max_head_speed_m_s,
+            max_head_angular_speed_deg_s: g.max_head_angular_speed_deg_s,
+            target_position_std_error_mm: v.target_position_std_error_mm,
+            target_yaw_std_error_deg: v.target_yaw_std_error_deg,
+            timeout_us: v.timeout_us,
+            camera_latency_us: c.camera_latency_us,
+            min_samples: saturate_u32(v.min_samples),
+            reject_ambiguous: u32::from(g.reject_ambiguous),
+        }
+    }
+
+    /// Checks and converts onto `base` (whose markers, poses, method and
+    /// sample count are kept); the core's `validate` runs afterwards.
+    pub(crate) fn to_core(self, base: &CalibrationConfig) -> Result<CalibrationConfig, FfiError> {
+        for (name, v) in [
+            ("max_reprojection_error_px", self.max_reprojection_error_px),
+            ("min_marker_width_px", self.min_marker_width_px),
+            ("max_head_speed_m_s", self.max_head_speed_m_s),
+            (
+                "max_head_angular_speed_deg_s",
+                self.max_head_angular_speed_deg_s,
+            ),
+            (
+                "target_position_std_error_mm",
+                self.target_position_std_error_mm,
+            ),
+            ("target_yaw_std_error_deg", self.target_yaw_std_error_deg),
+        ] {
+            check_finite(&format!("settings.{name}"), &[v])?;
+        }
+        let reject_ambiguous = match self.reject_ambiguous {
+            0 => false,
+            1 => true,
+            other => {
+                return Err(FfiError::new(
+                    VrpStatus::InvalidArgument,
+                    format!("settings.reject_ambiguous {other} is not 0 or 1"),
+                ))
+            }
+        };
+        Ok(CalibrationConfig {
+            gates: Gates {
+                max_reprojection_error_px: self.max_reprojection_error_px,
+                min_marker_width_px: self.min_marker_width_px,
+                reject_ambiguous,
+                max_head_speed_m_s: self.max_head_speed_m_s,
+                max_head_angular_speed_deg_s: self.max_head_angular_speed_deg_s,
+            },
+            convergence: Convergence {
+                target_position_std_error_mm: self.target_position_std_error_mm,
+                target_yaw_std_error_deg: self.target_yaw_std_error_deg,
+                min_samples: self.min_samples as usize,
+                timeout_us: self.timeout_us,
+            },
+            camera_latency_us: self.camera_latency_us,
+            ..base.clone()
+        })
+    }
+}
+
+impl VrpFailureReason {
+    pub(crate) fn from_core(r: Option<FailureReason>) -> VrpFailureReason {
+        match r {
+            None => VrpFailureReason::None,
+            Some(FailureReason::MarkersNotSeen) => VrpFailureReason::MarkersNotSeen,
+            Some(FailureReason::HeadMoving) => VrpFailureReason::HeadMoving,
+            Some(FailureReason::SpreadTooLarge) => VrpFailureReason::SpreadTooLarge,
+            Some(FailureReason::Timeout) => VrpFailureReason::Timeout,
+            Some(FailureReason::Degenerate) => VrpFailureReason::Degenerate,
+        }
+    }
+}
+
+impl VrpStatusDetails {
+    pub(crate) fn from_core(s: &SessionStatus) -> VrpStatusDetails {
+        let r: &RejectionCounts = &s.rejected;
+        let (has, position, yaw) = match (s.position_std_error_mm, s.yaw_std_error_deg) {
+            (Some(p), Some(y)) => (1, p as f32, y as f32),
+            _ => (0, f32::NAN, f32::NAN),
+        };
+        VrpStatusDetails {
+            rejected: VrpRejectionCounts {
+                table_marker_not_seen: r.table_marker_not_seen,
+                head_marker_not_seen: r.head_marker_not_seen,
+                duplicate_id: r.duplicate_id,
+                // The core counts this case apart from the gates.
+                no_vr_pose: s.samples_without_vr_pose,
+                reprojection_error: r.reprojection_error,
+                marker_too_small: r.marker_too_small,
+                ambiguous: r.ambiguous,
+                head_moving: r.head_moving,
+            },
+            position_std_error_mm: position,
+            yaw_std_error_deg: yaw,
+            has_std_errors: has,
+            failure_reason: VrpFailureReason::from_core(s.failure_reason),
         }
     }
 }
@@ -679,7 +953,7 @@ mod tests {
     fn config_roundtrips_and_rejects_unknown_method() {
         let core = CalibrationConfig::default();
         let c = VrpConfig::from_core(&core);
-        let back = c.to_core().unwrap();
+        let back = c.to_core(&core).unwrap();
         assert_eq!(back.table_marker.id, core.table_marker.id);
         assert!((back.head_marker.size_m - core.head_marker.size_m).abs() < 1e-7);
         assert_eq!(back.sample_count, core.sample_count);
@@ -689,7 +963,7 @@ mod tests {
                 .angle_to(&core.center_eye_from_head_marker)
                 < 1e-6
         );
-        let e = VrpConfig { method: 7, ..c }.to_core().unwrap_err();
+        let e = VrpConfig { method: 7, ..c }.to_core(&core).unwrap_err();
         assert_eq!(e.status, VrpStatus::InvalidArgument);
     }
 }

@@ -300,21 +300,22 @@ fn process(shared: &Shared, state: &mut WorkerState, frame: &QueuedFrame) -> Out
         snapshot.timestamp_us = Some(frame.timestamp_us);
     }
 
-    // As replay's Pipeline: ambiguous poses go on with both solutions.
-    let Ok((table, head)) = observation.sample_poses() else {
-        return Outcome {
-            status: VrpStatus::Ok,
-            usable: false,
-        };
-    };
+    // As replay's Pipeline: ambiguous poses go on with both solutions; a frame
+    // without a usable pair is counted by reason (and advances the timeout).
     let mut session = shared.session();
     let before = session.status().state;
-    let completed = match session.feed_marker_poses(frame.timestamp_us, table, head) {
-        Ok(c) => c,
-        Err(e) => {
-            drop(session);
-            let e = super::status::FfiError::from(e);
-            return fail(e.status, e.message);
+    let (completed, usable) = match observation.sample_poses() {
+        Ok((table, head)) => match session.feed_marker_poses(frame.timestamp_us, table, head) {
+            Ok(c) => (c, true),
+            Err(e) => {
+                drop(session);
+                let e = super::status::FfiError::from(e);
+                return fail(e.status, e.message);
+            }
+        },
+        Err(reason) => {
+            session.reject_frame(frame.timestamp_us, reason);
+            (None, false)
         }
     };
     let status = publish_completed(shared, &session, before, completed);
@@ -322,9 +323,12 @@ fn process(shared: &Shared, state: &mut WorkerState, frame: &QueuedFrame) -> Out
     match status {
         Ok(()) => Outcome {
             status: VrpStatus::Ok,
-            usable: true,
+            usable,
         },
-        Err(e) => fail(e.status, e.message),
+        Err(e) => Outcome {
+            usable,
+            ..fail(e.status, e.message)
+        },
     }
 }
 

@@ -31,8 +31,18 @@ _Static_assert(sizeof(VrpCvPose) == 48 && offsetof(VrpCvPose, tvec) == 24, "VrpC
 _Static_assert(sizeof(VrpConfig) == 80 && offsetof(VrpConfig, method) == 72, "VrpConfig layout");
 _Static_assert(sizeof(VrpStatusInfo) == 32 && offsetof(VrpStatusInfo, state) == 24,
                "VrpStatusInfo layout");
-_Static_assert(sizeof(VrpResult) == 88 && offsetof(VrpResult, world_from_rig) == 8,
+_Static_assert(sizeof(VrpResult) == 96 && offsetof(VrpResult, world_from_rig) == 8 &&
+                   offsetof(VrpResult, warnings) == 88,
                "VrpResult layout");
+_Static_assert(sizeof(VrpSessionSettings) == 72 && offsetof(VrpSessionSettings, timeout_us) == 48 &&
+                   offsetof(VrpSessionSettings, min_samples) == 64,
+               "VrpSessionSettings layout");
+_Static_assert(sizeof(VrpRejectionCounts) == 64, "VrpRejectionCounts layout");
+_Static_assert(sizeof(VrpStatusDetails) == 80 && offsetof(VrpStatusDetails, failure_reason) == 76,
+               "VrpStatusDetails layout");
+_Static_assert(sizeof(VrpFailureReason) == 4, "VrpFailureReason is 32-bit");
+_Static_assert(sizeof(VrpRecordStats) == 64 && offsetof(VrpRecordStats, frames_pending) == 56,
+               "VrpRecordStats layout");
 _Static_assert(sizeof(VrpStatus) == 4, "VrpStatus is 32-bit");
 _Static_assert(sizeof(VrpCameraConfig) == 88 && offsetof(VrpCameraConfig, dictionary) == 80,
                "VrpCameraConfig layout");
@@ -490,11 +500,21 @@ static void test_null_pointers(void) {
     VrpConfig c;
     VrpStatusInfo st;
     VrpResult r;
+    VrpSessionSettings ss;
+    VrpStatusDetails sd;
+    VrpRecordStats rs;
+    VrpCameraConfig cam;
+    VrpFrameStats fs;
+    VrpDetection det;
+    uint8_t pixel[4] = {0, 0, 0, 0};
+    int64_t ts;
     uint64_t g;
     char buf[16];
     size_t n;
     const VrpStatus NP = VRP_STATUS_NULL_POINTER;
     OK(ctx, vrp_config_default(&c));
+    OK(ctx, vrp_session_settings_default(&ss));
+    memset(&cam, 0, sizeof cam);
 
     EXPECT(NULL, vrp_context_create(NULL), NP);
     vrp_context_destroy(NULL);
@@ -525,6 +545,36 @@ static void test_null_pointers(void) {
     EXPECT(ctx, vrp_get_transform(ctx, &p, NULL), NP);
     EXPECT(NULL, vrp_last_error(NULL, buf, sizeof buf, &n), NP);
     EXPECT(ctx, vrp_last_error(ctx, NULL, sizeof buf, &n), NP);
+    EXPECT(NULL, vrp_session_settings_default(NULL), NP);
+    EXPECT(NULL, vrp_get_session_settings(NULL, &ss), NP);
+    EXPECT(ctx, vrp_get_session_settings(ctx, NULL), NP);
+    EXPECT(NULL, vrp_set_session_settings(NULL, &ss), NP);
+    EXPECT(ctx, vrp_set_session_settings(ctx, NULL), NP);
+    EXPECT(NULL, vrp_calibration_status_details(NULL, &sd), NP);
+    EXPECT(ctx, vrp_calibration_status_details(ctx, NULL), NP);
+    EXPECT(NULL, vrp_save(NULL, "x.json"), NP);
+    EXPECT(ctx, vrp_save(ctx, NULL), NP);
+    EXPECT(NULL, vrp_load(NULL, "x.json"), NP);
+    EXPECT(ctx, vrp_load(ctx, NULL), NP);
+    EXPECT(NULL, vrp_record_start(NULL, "folder"), NP);
+    EXPECT(ctx, vrp_record_start(ctx, NULL), NP);
+    EXPECT(NULL, vrp_record_stop(NULL), NP);
+    EXPECT(NULL, vrp_record_stats(NULL, &rs), NP);
+    EXPECT(ctx, vrp_record_stats(ctx, NULL), NP);
+    EXPECT(NULL, vrp_set_camera(NULL, &cam), NP);
+    EXPECT(ctx, vrp_set_camera(ctx, NULL), NP);
+    EXPECT(NULL, vrp_feed_frame(NULL, pixel, 1, 1, 4, VRP_PIXEL_FORMAT_RGBA32, 0), NP);
+    EXPECT(ctx, vrp_feed_frame(ctx, NULL, 1, 1, 4, VRP_PIXEL_FORMAT_RGBA32, 0), NP);
+    EXPECT(NULL, vrp_get_detections(NULL, &det, 1, &n, &ts), NP);
+    EXPECT(ctx, vrp_get_detections(ctx, &det, 1, NULL, &ts), NP);
+    EXPECT(ctx, vrp_get_detections(ctx, NULL, 1, &n, &ts), NP);
+    EXPECT(NULL, vrp_frame_stats(NULL, &fs), NP);
+    EXPECT(ctx, vrp_frame_stats(ctx, NULL), NP);
+    EXPECT(NULL, vrp_flush(NULL, 0), NP);
+    /* Not recording: stopping is a no-op. */
+    OK(ctx, vrp_record_stop(ctx));
+    OK(ctx, vrp_record_stats(ctx, &rs));
+    assert(rs.recording == 0 && rs.frames_received == 0);
 
     /* Functions without failure modes. */
     assert(vrp_abi_version() == VRP_ABI_VERSION);
