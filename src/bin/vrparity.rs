@@ -1,11 +1,11 @@
 //! The vrparity command line: `demo` runs the simulated rig end to end.
 
 use clap::{Parser, Subcommand};
-use std::io::Write;
+use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use vrparity::calibration::{CalibrationSession, MarkerSpec, Method};
-use vrparity::camera::replay::{replay, ReplayReport};
+use vrparity::camera::replay::{replay, ReplayOptions, ReplayReport};
 use vrparity::camera::RecordedSession;
 use vrparity::geometry::{yaw_of, CameraIntrinsics, Pose};
 use vrparity::synth::rig::{PoseNoise, SimRig};
@@ -21,6 +21,36 @@ use vrparity::vision::{Dictionary, FrameProcessor};
 struct Cli {
     #[command(subcommand)]
     command: Command,
+}
+
+/// How a recorded session is calibrated (`replay`, `report`).
+#[derive(clap::Args)]
+struct ReplayArgs {
+    #[arg(long, default_value = "world-yaw")]
+    method: Method,
+    /// Most samples per calibration (default: every frame of the session); it
+    /// stops earlier once the standard errors meet the targets.
+    #[arg(long)]
+    samples: Option<usize>,
+    /// Camera latency to compensate, milliseconds: a frame stamped t was captured at t − latency.
+    #[arg(long, default_value_t = 0.0)]
+    latency_ms: f64,
+}
+
+impl ReplayArgs {
+    fn options(&self) -> Result<ReplayOptions, String> {
+        if !(self.latency_ms.is_finite() && (0.0..=2000.0).contains(&self.latency_ms)) {
+            return Err(format!(
+                "--latency-ms {} must be between 0 and 2000",
+                self.latency_ms
+            ));
+        }
+        Ok(ReplayOptions {
+            method: self.method,
+            sample_count: self.samples,
+            camera_latency_us: (self.latency_ms * 1e3).round() as i64,
+        })
+    }
 }
 
 #[derive(Subcommand)]
@@ -43,32 +73,41 @@ enum Command {
     /// Calibrate from a recorded session folder (session.json, frames.csv, vr_poses.csv).
     Replay {
         folder: PathBuf,
-        #[arg(long, default_value = "world-yaw")]
-        method: Method,
-        /// Samples per calibration (default: every frame of the session).
-        #[arg(long)]
-        samples: Option<usize>,
+        #[command(flatten)]
+        options: ReplayArgs,
         /// Print one JSON object instead of the readable summary.
         #[arg(long)]
         json: bool,
     },
     /// Write a simulated session (rendered frames and VR poses) to a folder.
     Synth {
+        /// still, sway, pitched, step, fast, occluded, distractors or latency.
         #[arg(long, default_value = "still")]
         scenario: Scenario,
         #[arg(long)]
         out: PathBuf,
-        #[arg(long, default_value_t = 30)]
-        frames: usize,
+        /// Frames at 30 fps (default: enough for the scenario, 30–90).
+        #[arg(long)]
+        frames: Option<usize>,
         #[arg(long, default_value_t = 1280)]
         width: u32,
         #[arg(long, default_value_t = 720)]
         height: u32,
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Camera latency put into the frame timestamps, milliseconds.
-        #[arg(long, default_value_t = 0.0)]
-        latency_ms: f64,
+        /// Camera latency put into the frame timestamps, milliseconds
+        /// (default: the scenario's, 80 for latency, else 0).
+        #[arg(long)]
+        latency_ms: Option<f64>,
+    },
+    /// Draw a PNG of a recorded session's calibration: real and virtual head-marker
+    /// positions before and after (top-down and side views) and per-sample residuals.
+    Report {
+        folder: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        options: ReplayArgs,
     },
     /// Detect markers in an image and print them (and their poses) as JSON.
     Detect {
@@ -118,10 +157,11 @@ fn main() -> ExitCode {
         }
         Command::Replay {
             folder,
-            method,
-            samples,
+            options,
             json,
-        } => replay_command(&folder, method, samples, json),
+        } => options
+            .options()
+            .and_then(|o| replay_command(&folder, o, json)),
         Command::Synth {
             scenario,
             out,
@@ -131,6 +171,13 @@ fn main() -> ExitCode {
             seed,
             latency_ms,
         } => synth_command(scenario, &out, frames, width, height, seed, latency_ms),
+        Command::Report {
+            folder,
+            out,
+            options,
+        } => options
+            .options()
+            .and_then(|o| report_command(&folder, &out, o)),
         Command::Detect {
             image,
             camera,
@@ -389,13 +436,12 @@ fn demo(seed: u64, samples: usize) -> Result<(), String> {
 
 fn replay_command(
     folder: &std::path::Path,
-    method: Method,
-    samples: Option<usize>,
+    options: ReplayOptions,
     json: bool,
 ) -> Result<(), String> {
     let session = RecordedSession::load(folder)?;
-    let long = session.frames.len() > 30 && !json;
-    let report = replay(&session, method, samples, |f| {
+    let long = session.frames.len() > 30 && !json && std::io::stderr().is_terminal();
+    let report = replay(&session, options, |f| {
         if long {
             progress_bar("replaying", f)
         }
@@ -489,14 +535,23 @@ fn print_replay(folder: &std::path::Path, report: &ReplayReport) {
 fn synth_command(
     scenario: Scenario,
     out: &std::path::Path,
-    frames: usize,
+    frames: Option<usize>,
     width: u32,
     height: u32,
     seed: u64,
-    latency_ms: f64,
+    latency_ms: Option<f64>,
 ) -> Result<(), String> {
     let mut sim = SimSession::new(scenario, width, height, seed)?;
-    sim.latency_us = (latency_ms * 1e3).round() as i64;
+    if let Some(ms) = latency_ms {
+        if !(ms.is_finite() && (0.0..=10_000.0).contains(&ms)) {
+            return Err(format!("--latency-ms {ms} must be between 0 and 10000"));
+        }
+        sim.latency_us = (ms * 1e3).round() as i64;
+    }
+    let frames = frames.unwrap_or(scenario.default_frames());
+    if frames == 0 {
+        return Err("--frames must be at least 1".into());
+    }
     sim.write(out, frames)?;
     println!(
         "wrote {} frames of scenario '{}' to {}",
@@ -509,6 +564,28 @@ fn synth_command(
         "  current rig   {}",
         describe(&sim.rig.world_from_rig_current)
     );
+    Ok(())
+}
+
+fn report_command(
+    folder: &std::path::Path,
+    out: &std::path::Path,
+    options: ReplayOptions,
+) -> Result<(), String> {
+    let trace = vrparity::report::write_report(folder, out, options)?;
+    match trace.result {
+        Some(r) => println!(
+            "wrote {}: {} samples, residual {:.2} mm RMS",
+            out.display(),
+            trace.samples.len(),
+            r.quality.position_residual_rms_mm
+        ),
+        None => println!(
+            "wrote {}: no calibration ({})",
+            out.display(),
+            trace.failure.as_deref().unwrap_or("no usable frames")
+        ),
+    }
     Ok(())
 }
 
