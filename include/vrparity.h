@@ -204,6 +204,41 @@ typedef uint32_t VrpFailureReason;
 #endif // __cplusplus
 
 /**
+ * What the user could do to help a collecting calibration along, in
+ * `VrpStatusDetails.hint`, for the host to show.
+ */
+enum VrpHint
+#if defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+  : uint32_t
+#endif // defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+ {
+  /**
+   * Nothing to suggest (or not collecting).
+   */
+  VRP_HINT_NONE = 0,
+  /**
+   * Most recent frames miss a marker: face the camera, clear the line of sight.
+   */
+  VRP_HINT_SHOW_MARKERS = 1,
+  /**
+   * The head moves too fast to be used: hold still for a moment.
+   */
+  VRP_HINT_HOLD_STILL = 2,
+  /**
+   * The yaw is still imprecise and the head has hardly moved: a slow step
+   * towards (or away from) the camera makes it observable.
+   */
+  VRP_HINT_STEP_TOWARDS_CAMERA = 3,
+};
+#ifndef __cplusplus
+#if __STDC_VERSION__ >= 202311L
+typedef enum VrpHint VrpHint;
+#else
+typedef uint32_t VrpHint;
+#endif // __STDC_VERSION__ >= 202311L
+#endif // __cplusplus
+
+/**
  * An opaque vrparity plugin instance: one calibration session, its
  * configuration, the last published transform and the last error message.
  * Create with `vrp_context_create`, release with `vrp_context_destroy`.
@@ -442,6 +477,14 @@ typedef struct VrpStatusDetails {
    * state is `VRP_SESSION_STATE_FAILED`); the sentence is in `vrp_calibration_failure`.
    */
   VrpFailureReason failure_reason;
+  /**
+   * While collecting: the most useful thing the user could do now.
+   */
+  VrpHint hint;
+  /**
+   * Always 0 (padding made explicit, so C# and C agree on the size).
+   */
+  uint32_t reserved;
 } VrpStatusDetails;
 
 /**

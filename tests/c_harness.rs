@@ -16,7 +16,10 @@
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use vrparity::camera::GrayImage;
+use vrparity::calibration::{MarkerSpec, Method, VrPose};
+use vrparity::camera::replay::{replay, ReplayOptions};
+use vrparity::camera::{GrayImage, RecordedSession, SessionInfo, SessionWriter};
+use vrparity::geometry::Pose;
 use vrparity::synth::session::{Scenario, SimSession};
 use vrparity::vision::FrameProcessor;
 
@@ -80,20 +83,19 @@ fn header_compiles_alone_as_cpp() {
     run(cmd);
 }
 
-#[test]
-fn c_harness_passes() {
+/// Compiles `tests/c/<source>` against the header and the cdylib.
+fn compile(source: &str, name: &str) -> PathBuf {
     let lib = cdylib();
     let lib_dir = lib.parent().expect("library directory");
     let out_dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("c_harness");
     std::fs::create_dir_all(&out_dir).expect("create the harness output directory");
-    let exe = out_dir.join("harness");
-
+    let exe = out_dir.join(name);
     let mut cc = Command::new(tool("CC", "cc"));
     cc.args(C_FLAGS)
         .arg("-g")
         .arg("-I")
         .arg(root().join("include"))
-        .arg(root().join("tests/c/harness.c"))
+        .arg(root().join("tests/c").join(source))
         .arg(&lib)
         .arg(format!("-Wl,-rpath,{}", lib_dir.display()))
         .arg("-lm")
@@ -101,6 +103,13 @@ fn c_harness_passes() {
         .arg("-o")
         .arg(&exe);
     run(cc);
+    exe
+}
+
+#[test]
+fn c_harness_passes() {
+    let exe = compile("harness.c", "harness");
+    let out_dir = exe.parent().expect("harness directory").to_path_buf();
 
     // A rendered frame for the harness's vrp_feed_frame check: RGBA32 rows
     // bottom-up, as Unity's GetPixels32 returns them.
@@ -160,4 +169,150 @@ fn c_harness_passes() {
             );
         }
     }
+}
+
+/// A pose as the ABI carries it (f32, Unity order).
+fn as_f32(p: &Pose) -> [f32; 7] {
+    let [x, y, z] = p.position_array().map(|v| v as f32);
+    let [qx, qy, qz, qw] = p.rotation_xyzw().map(|v| v as f32);
+    [x, y, z, qx, qy, qz, qw]
+}
+
+/// The pose the core sees after the ABI's f32 boundary (`VrpPose` → `Pose`).
+fn through_abi(p: &Pose) -> Pose {
+    let v = as_f32(p).map(f64::from);
+    Pose::from_unity([v[0], v[1], v[2]], [v[3], v[4], v[5], v[6]]).expect("unit quaternion")
+}
+
+fn fields(v: &[f32]) -> String {
+    // `{:?}` prints the shortest text that parses back (strtof) to the same float.
+    v.iter().map(|x| format!(" {x:?}")).collect()
+}
+
+/// Two replays of a session give bit-identical results: `replay` in Rust, and
+/// the C harness feeding the same frames (RGBA32 bottom-up, as Unity's
+/// textures) and VR poses (f32) through the C ABI. Then the C run's own
+/// recording, replayed, gives the same bits a third time.
+#[test]
+fn c_replay_of_a_recorded_session_matches_replay_bit_for_bit() {
+    let exe = compile("replay.c", "replay");
+    let work = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("c_replay");
+    let _ = std::fs::remove_dir_all(&work);
+    std::fs::create_dir_all(&work).unwrap();
+    let mut sim = SimSession::new(Scenario::Pitched, 1280, 720, 17).expect("simulated session");
+    sim.write(&work.join("sim"), 30).expect("write the session");
+    let input = RecordedSession::load(work.join("sim")).expect("load the session");
+    let sample_count = input.frames.len();
+
+    // What the core behind the ABI sees: the same session with every pose and
+    // marker size through the f32 boundary. Replaying it gives the expected result.
+    let info = &input.info;
+    let f32_marker = |m: MarkerSpec| MarkerSpec {
+        id: m.id,
+        size_m: m.size_m as f32 as f64,
+    };
+    let abi_info = SessionInfo {
+        table_marker: f32_marker(info.table_marker),
+        head_marker: f32_marker(info.head_marker),
+        world_from_table_marker: through_abi(&info.world_from_table_marker),
+        center_eye_from_head_marker: through_abi(&info.center_eye_from_head_marker),
+        ..info.clone()
+    };
+    let mut writer = SessionWriter::create(work.join("abi"), &abi_info).unwrap();
+    let mut text = String::new();
+    let k = info.camera;
+    text += &format!(
+        "camera {} {} {:?} {:?} {:?} {:?}",
+        k.width, k.height, k.fx, k.fy, k.cx, k.cy
+    );
+    for d in k.distortion {
+        text += &format!(" {d:?}");
+    }
+    text += "\n";
+    for (name, m) in [("table", info.table_marker), ("head", info.head_marker)] {
+        text += &format!("{name} {} {:?}\n", m.id, m.size_m as f32);
+    }
+    text += &format!(
+        "world_from_table_marker{}\n",
+        fields(&as_f32(&info.world_from_table_marker))
+    );
+    text += &format!(
+        "center_eye_from_head_marker{}\n",
+        fields(&as_f32(&info.center_eye_from_head_marker))
+    );
+    text += &format!("sample_count {sample_count}\n");
+    for p in &input.vr_poses {
+        text += &format!(
+            "pose {}{}{}\n",
+            p.timestamp_us,
+            fields(&as_f32(&p.world_from_rig)),
+            fields(&as_f32(&p.rig_from_center_eye))
+        );
+        writer.add_vr_pose(&VrPose {
+            timestamp_us: p.timestamp_us,
+            world_from_rig: through_abi(&p.world_from_rig),
+            rig_from_center_eye: through_abi(&p.rig_from_center_eye),
+        });
+    }
+    for (i, f) in input.frames.iter().enumerate() {
+        let image = input.load_frame(i).unwrap();
+        let raw = work.join(format!("frame_{i:03}.grey"));
+        std::fs::write(&raw, &image.pixels).unwrap();
+        text += &format!("frame {} {}\n", f.timestamp_us, raw.display());
+        writer.add_frame(f.timestamp_us, &image).unwrap();
+    }
+    writer.finish().unwrap();
+    let options = ReplayOptions {
+        method: Method::WorldYaw,
+        sample_count: Some(sample_count),
+        camera_latency_us: 0,
+    };
+    let abi = RecordedSession::load(work.join("abi")).unwrap();
+    let expected = replay(&abi, options, |_| {})
+        .unwrap()
+        .result
+        .expect("replay calibrates the session");
+    let want = as_f32(&expected.world_from_rig);
+    text += &format!("expected{}\n", fields(&want));
+    let script = work.join("replay.txt");
+    std::fs::write(&script, text).unwrap();
+
+    let recorded = work.join("recorded");
+    let mut cmd = Command::new(&exe);
+    cmd.arg(&script).arg(&recorded);
+    let out = run(cmd);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    print!("{stdout}");
+    assert!(
+        stdout.contains("C replay matches replay bit for bit"),
+        "{stdout}"
+    );
+    let got: Vec<f32> = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("got "))
+        .expect("the harness prints its result")
+        .split(' ')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert_eq!(
+        got.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+        want.map(f32::to_bits)
+    );
+
+    // The C run recorded what it fed: replaying that gives the same bits again.
+    let again = replay(&RecordedSession::load(&recorded).unwrap(), options, |_| {})
+        .unwrap()
+        .result
+        .expect("the C recording calibrates");
+    assert_eq!(
+        as_f32(&again.world_from_rig).map(f32::to_bits),
+        want.map(f32::to_bits)
+    );
+    // And the calibration is right, not only repeatable.
+    let (position_m, yaw_rad, _) = sim.errors(&expected.world_from_rig);
+    assert!(
+        position_m < 0.02 && yaw_rad.abs() < 1f64.to_radians(),
+        "{position_m} m, {yaw_rad} rad"
+    );
+    let _ = std::fs::remove_dir_all(&work);
 }

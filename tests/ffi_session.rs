@@ -8,6 +8,8 @@ use std::ptr::{null, null_mut};
 use vrparity::calibration::{
     CalibrationConfig, CalibrationResult, Method, Quality, QualityWarnings, SavedCalibration,
 };
+use vrparity::camera::replay::{replay, ReplayOptions};
+use vrparity::camera::RecordedSession;
 use vrparity::ffi::*;
 use vrparity::geometry::Pose;
 use vrparity::synth::session::{Scenario, SimSession};
@@ -401,7 +403,7 @@ fn frames_without_markers_are_counted_by_reason_and_time_out_keeping_the_result(
         VrpStatus::Ok
     );
     let s = VrpSessionSettings {
-        timeout_us: 100_000,
+        timeout_us: 300_000,
         ..settings(ctx)
     };
     assert_eq!(unsafe { vrp_set_session_settings(ctx, &s) }, VrpStatus::Ok);
@@ -411,6 +413,7 @@ fn frames_without_markers_are_counted_by_reason_and_time_out_keeping_the_result(
     assert_eq!(d.has_std_errors, 0);
     assert!(d.position_std_error_mm.is_nan() && d.yaw_std_error_deg.is_nan());
     assert_eq!(d.failure_reason, VrpFailureReason::None);
+    assert_eq!(d.hint, VrpHint::None);
 
     let blank = vec![200u8; 64 * 48];
     let feed = |t: i64| {
@@ -419,14 +422,17 @@ fn frames_without_markers_are_counted_by_reason_and_time_out_keeping_the_result(
         assert_eq!(s, VrpStatus::Ok);
         assert_eq!(unsafe { vrp_flush(ctx, FLUSH_MS) }, VrpStatus::Ok);
     };
-    for t in [0, 50_000, 100_000] {
-        feed(t);
+    for i in 0..=6 {
+        feed(i * 50_000);
     }
-    assert_eq!(details(ctx).rejected.table_marker_not_seen, 3);
-    assert_eq!(status(ctx).state, VrpSessionState::Collecting);
-    feed(150_000);
     let d = details(ctx);
-    assert_eq!(d.rejected.table_marker_not_seen, 4);
+    assert_eq!(d.rejected.table_marker_not_seen, 7);
+    assert_eq!(d.hint, VrpHint::ShowMarkers);
+    assert_eq!(status(ctx).state, VrpSessionState::Collecting);
+    feed(350_000);
+    let d = details(ctx);
+    assert_eq!(d.rejected.table_marker_not_seen, 8);
+    assert_eq!(d.hint, VrpHint::None);
     assert_eq!(d.failure_reason, VrpFailureReason::MarkersNotSeen);
     assert_eq!(status(ctx).state, VrpSessionState::Failed);
     let stats: VrpFrameStats = get(|p| unsafe { vrp_frame_stats(ctx, p) });
@@ -449,5 +455,298 @@ fn frames_without_markers_are_counted_by_reason_and_time_out_keeping_the_result(
         unsafe { vrp_calibration_status_details(ctx, null_mut()) },
         VrpStatus::NullPointer
     );
+    unsafe { vrp_context_destroy(ctx) };
+}
+
+/// A context configured like a recorded session (sizes and poses as the f32
+/// the ABI stores), its camera set and a calibration begun with `sample_count`.
+fn context_for_session(session: &RecordedSession, sample_count: u32) -> *mut VrpContext {
+    let ctx = new_context();
+    let info = &session.info;
+    let c = VrpConfig {
+        table_marker_id: info.table_marker.id,
+        table_marker_size_m: info.table_marker.size_m as f32,
+        head_marker_id: info.head_marker.id,
+        head_marker_size_m: info.head_marker.size_m as f32,
+        world_from_table_marker: vrp_pose(&info.world_from_table_marker),
+        center_eye_from_head_marker: vrp_pose(&info.center_eye_from_head_marker),
+        sample_count,
+        ..config(ctx)
+    };
+    assert_eq!(unsafe { vrp_set_config(ctx, &c) }, VrpStatus::Ok);
+    let k = info.camera;
+    let camera = VrpCameraConfig {
+        width: k.width,
+        height: k.height,
+        fx: k.fx,
+        fy: k.fy,
+        cx: k.cx,
+        cy: k.cy,
+        distortion: k.distortion,
+        dictionary: VRP_DICTIONARY_APRILTAG_36H11,
+    };
+    assert_eq!(unsafe { vrp_set_camera(ctx, &camera) }, VrpStatus::Ok);
+    ctx
+}
+
+/// Feeds a recorded session as Unity would, in replay's order: the VR poses
+/// up to each frame's timestamp (and the first one at or after it), then the
+/// frame, then `vrp_flush`, so the worker has processed the frame before the
+/// next VR pose arrives. Without the flush, how far the VR poses had got when
+/// the worker took the frame would depend on thread timing (the head-speed
+/// gate looks at the poses around the frame): the flush makes the run
+/// deterministic. Stops after the frame that converged, like replay.
+fn feed_like_unity(ctx: *mut VrpContext, session: &RecordedSession) {
+    let poses = &session.vr_poses;
+    let mut next = 0;
+    let feed_pose = |i: usize| {
+        let p = &poses[i];
+        let s = unsafe {
+            vrp_feed_vr_pose(
+                ctx,
+                p.timestamp_us,
+                &vrp_pose(&p.world_from_rig),
+                &vrp_pose(&p.rig_from_center_eye),
+            )
+        };
+        assert!(
+            s == VrpStatus::Ok || s == VrpStatus::CalibrationFailed,
+            "{s:?}: {}",
+            last_error(ctx)
+        );
+    };
+    for (i, frame) in session.frames.iter().enumerate() {
+        while next < poses.len() && (next == 0 || poses[next - 1].timestamp_us < frame.timestamp_us)
+        {
+            feed_pose(next);
+            next += 1;
+        }
+        let image = session.load_frame(i).unwrap();
+        let s = unsafe {
+            vrp_feed_frame(
+                ctx,
+                image.pixels.as_ptr(),
+                image.width,
+                image.height,
+                image.width as i32,
+                VRP_PIXEL_FORMAT_GRAY8,
+                frame.timestamp_us,
+            )
+        };
+        assert_eq!(s, VrpStatus::Ok, "{}", last_error(ctx));
+        assert_eq!(unsafe { vrp_flush(ctx, FLUSH_MS) }, VrpStatus::Ok);
+        if status(ctx).state != VrpSessionState::Collecting {
+            return;
+        }
+    }
+    while next < poses.len() && status(ctx).state == VrpSessionState::Collecting {
+        feed_pose(next);
+        next += 1;
+    }
+}
+
+fn replay_options(sample_count: u32) -> ReplayOptions {
+    ReplayOptions {
+        method: Method::WorldYaw,
+        sample_count: Some(sample_count as usize),
+        camera_latency_us: 0,
+    }
+}
+
+#[test]
+fn a_live_run_recorded_through_the_abi_replays_to_the_same_bits() {
+    let dir = temp_dir("record_replay");
+    let mut sim = SimSession::new(Scenario::Pitched, 1280, 720, 8).unwrap();
+    sim.write(&dir.join("sim"), 30).unwrap();
+    let input = RecordedSession::load(dir.join("sim")).unwrap();
+    let samples = input.frames.len() as u32;
+
+    let ctx = context_for_session(&input, samples);
+    let recorded = dir.join("recorded");
+    assert_eq!(
+        unsafe { vrp_record_start(ctx, c_path(&recorded).as_ptr()) },
+        VrpStatus::Ok,
+        "{}",
+        last_error(ctx)
+    );
+    assert_eq!(
+        unsafe { vrp_record_start(ctx, c_path(&dir.join("other")).as_ptr()) },
+        VrpStatus::Busy
+    );
+    assert_eq!(unsafe { vrp_calibration_begin(ctx) }, VrpStatus::Ok);
+    feed_like_unity(ctx, &input);
+    let live = transform(ctx);
+    let live_result: Option<VrpResult> =
+        live.map(|_| get(|p| unsafe { vrp_calibration_result(ctx, p) }));
+    let frames: VrpFrameStats = get(|p| unsafe { vrp_frame_stats(ctx, p) });
+    assert_eq!(frames.frames_dropped, 0);
+    assert_eq!(
+        unsafe { vrp_record_stop(ctx) },
+        VrpStatus::Ok,
+        "{}",
+        last_error(ctx)
+    );
+    let stats: VrpRecordStats = get(|p| unsafe { vrp_record_stats(ctx, p) });
+    assert_eq!(stats.recording, 0);
+    assert_eq!(stats.frames_received, frames.frames_received);
+    assert_eq!(stats.frames_recorded, frames.frames_received);
+    assert_eq!(
+        (
+            stats.frames_dropped,
+            stats.frames_out_of_order,
+            stats.frames_failed,
+            stats.frames_pending
+        ),
+        (0, 0, 0, 0)
+    );
+    assert_eq!(stats.vr_poses_dropped, 0);
+
+    let back = RecordedSession::load(&recorded).unwrap();
+    assert_eq!(back.frames.len() as u64, stats.frames_recorded);
+    assert_eq!(back.vr_poses.len() as u64, stats.vr_poses_recorded);
+    // The recorded frames are the fed grey images, bit for bit.
+    for i in 0..back.frames.len() {
+        assert_eq!(back.frames[i].timestamp_us, input.frames[i].timestamp_us);
+        assert_eq!(
+            back.load_frame(i).unwrap().pixels,
+            input.load_frame(i).unwrap().pixels
+        );
+    }
+    let report = replay(&back, replay_options(samples), |_| {}).unwrap();
+    let replayed = report.result.expect("the recording calibrates");
+    let (pose, generation) = live.expect("the live run calibrated");
+    assert_eq!(generation, 1);
+    assert_eq!(bits(&pose), bits(&vrp_pose(&replayed.world_from_rig)));
+    let r = live_result.unwrap();
+    assert_eq!(r.samples_used as usize, replayed.quality.samples_used);
+    assert_eq!(
+        r.position_std_error_mm.to_bits(),
+        (replayed.quality.position_std_error_mm as f32).to_bits()
+    );
+    // And it is a calibration, not just a repeatable number.
+    let estimate = Pose::from_unity(
+        [pose.position.x, pose.position.y, pose.position.z].map(f64::from),
+        [
+            pose.rotation.x,
+            pose.rotation.y,
+            pose.rotation.z,
+            pose.rotation.w,
+        ]
+        .map(f64::from),
+    )
+    .unwrap();
+    let (position_m, yaw_rad, _) = sim.errors(&estimate);
+    assert!(
+        position_m < 0.02 && yaw_rad.abs() < 1f64.to_radians(),
+        "{position_m} m, {yaw_rad} rad"
+    );
+    eprintln!(
+        "live = replay after {} of {} frames, {} samples",
+        back.frames.len(),
+        input.frames.len(),
+        r.samples_used
+    );
+    unsafe { vrp_context_destroy(ctx) };
+}
+
+#[test]
+fn recording_is_refused_or_guarded_where_it_would_lie_and_destroy_finishes_it() {
+    let dir = temp_dir("record_rules");
+    let sim = SimSession::new(Scenario::Still, 64, 48, 1).unwrap();
+    let ctx = new_context();
+    let folder = dir.join("session");
+    assert_eq!(
+        unsafe { vrp_record_start(ctx, c_path(&folder).as_ptr()) },
+        VrpStatus::CameraNotSet
+    );
+    assert!(!folder.exists(), "nothing is created without a camera");
+    let camera = camera_of(&sim);
+    assert_eq!(unsafe { vrp_set_camera(ctx, &camera) }, VrpStatus::Ok);
+    // A folder below a file cannot be created.
+    let file = dir.join("a_file");
+    std::fs::write(&file, "x").unwrap();
+    assert_eq!(
+        unsafe { vrp_record_start(ctx, c_path(&file.join("sub")).as_ptr()) },
+        VrpStatus::IoError
+    );
+    assert!(last_error(ctx).contains("a_file"), "{}", last_error(ctx));
+
+    assert_eq!(
+        unsafe { vrp_record_start(ctx, c_path(&folder).as_ptr()) },
+        VrpStatus::Ok
+    );
+    // The camera and the markers session.json describes are frozen; the rest is not.
+    assert_eq!(unsafe { vrp_set_camera(ctx, &camera) }, VrpStatus::Ok);
+    let other = VrpCameraConfig {
+        fx: camera.fx + 1.0,
+        ..camera
+    };
+    assert_eq!(unsafe { vrp_set_camera(ctx, &other) }, VrpStatus::Busy);
+    assert!(last_error(ctx).contains("recording"), "{}", last_error(ctx));
+    let c = config(ctx);
+    let moved = VrpConfig {
+        table_marker_size_m: 0.2,
+        ..c
+    };
+    assert_eq!(unsafe { vrp_set_config(ctx, &moved) }, VrpStatus::Busy);
+    let more = VrpConfig {
+        sample_count: 12,
+        ..c
+    };
+    assert_eq!(unsafe { vrp_set_config(ctx, &more) }, VrpStatus::Ok);
+    let mut saved = saved_with_result(some_pose());
+    saved.config.table_marker.size_m = 0.2;
+    let file = dir.join("other_markers.json");
+    saved.save(&file).unwrap();
+    assert_eq!(
+        unsafe { vrp_load(ctx, c_path(&file).as_ptr()) },
+        VrpStatus::Busy
+    );
+    assert!(transform(ctx).is_none());
+
+    let frame = vec![90u8; 64 * 48];
+    for t in [10, 20, 15, 30] {
+        let s =
+            unsafe { vrp_feed_frame(ctx, frame.as_ptr(), 64, 48, 64, VRP_PIXEL_FORMAT_GRAY8, t) };
+        assert_eq!(s, VrpStatus::Ok);
+    }
+    let identity = vrp_pose(&Pose::IDENTITY);
+    for t in [0, 11_111] {
+        assert_eq!(
+            unsafe { vrp_feed_vr_pose(ctx, t, &identity, &identity) },
+            VrpStatus::Ok
+        );
+    }
+    // Refused by the session: not recorded either.
+    assert_eq!(
+        unsafe { vrp_feed_vr_pose(ctx, 5, &identity, &identity) },
+        VrpStatus::InvalidArgument
+    );
+    assert_eq!(unsafe { vrp_flush(ctx, FLUSH_MS) }, VrpStatus::Ok);
+    let shown = folder.clone();
+    unsafe { vrp_context_destroy(ctx) };
+
+    // Destroying the context finished the recording.
+    let back = RecordedSession::load(&shown).unwrap();
+    let stamps: Vec<i64> = back.frames.iter().map(|f| f.timestamp_us).collect();
+    assert_eq!(stamps, [10, 20, 30], "the out-of-order frame is skipped");
+    assert_eq!(back.vr_poses.len(), 2);
+    assert_eq!(back.load_frame(0).unwrap().pixels, frame);
+    assert_eq!(back.info.camera.fx, camera.fx);
+
+    // A folder holding a session is never overwritten.
+    let ctx = new_context();
+    assert_eq!(unsafe { vrp_set_camera(ctx, &camera) }, VrpStatus::Ok);
+    assert_eq!(
+        unsafe { vrp_record_start(ctx, c_path(&shown).as_ptr()) },
+        VrpStatus::InvalidArgument
+    );
+    assert!(
+        last_error(ctx).contains("already holds"),
+        "{}",
+        last_error(ctx)
+    );
+    let s: VrpRecordStats = get(|p| unsafe { vrp_record_stats(ctx, p) });
+    assert_eq!(s.recording, 0);
     unsafe { vrp_context_destroy(ctx) };
 }

@@ -208,7 +208,7 @@ pub unsafe extern "C" fn vrp_set_config(
         super::frames::check_markers_in_camera_dictionary(c, &checked)?;
         let mut session = c.session();
         let merged = config.to_core(session.config())?;
-        super::recorder::check_config_change(c, session.config(), &merged)?;
+        let merged = super::recorder::check_config_change(c, merged)?;
         session.set_config(merged)?;
         Ok(())
     })
@@ -609,8 +609,11 @@ pub unsafe extern "C" fn vrp_load(ctx: *mut VrpContext, path_utf8: *const c_char
         super::frames::check_markers_in_camera_dictionary(c, &saved.config)
             .map_err(|e| FfiError::new(e.status, format!("{shown}: {}", e.message)))?;
         let mut session = c.session();
-        super::recorder::check_config_change(c, session.config(), &saved.config)
-            .map_err(|e| FfiError::new(e.status, format!("{shown}: {}", e.message)))?;
+        let saved = SavedCalibration {
+            config: super::recorder::check_config_change(c, saved.config)
+                .map_err(|e| FfiError::new(e.status, format!("{shown}: {}", e.message)))?,
+            ..saved
+        };
         session.apply_saved(&saved)?;
         if let Some(result) = &saved.result {
             c.shared

@@ -14,7 +14,7 @@
 
 use super::context::{Shared, VrpContext};
 use super::status::{FfiError, VrpStatus};
-use super::types::VrpRecordStats;
+use super::types::{VrpConfig, VrpRecordStats};
 use super::worker::CameraSetup;
 use crate::calibration::{CalibrationConfig, VrPose};
 use crate::camera::{GrayImage, SessionInfo, SessionWriter};
@@ -222,21 +222,32 @@ impl Recorder {
     }
 }
 
-/// For `vrp_set_config` and `vrp_load` (session locked): BUSY if a recording
-/// runs and `new` changes what its `session.json` says.
+/// For `vrp_set_config` and `vrp_load` (session locked): while recording,
+/// the configuration to apply instead of `new`, or BUSY if `new` changes what
+/// the recording's `session.json` says. Values equal at the ABI's f32
+/// precision are no change: the recorded ones are kept exactly, so that the
+/// session keeps using what `session.json` holds (and a replay gives the
+/// same bits).
 pub(crate) fn check_config_change(
     c: &VrpContext,
-    _old: &CalibrationConfig,
-    new: &CalibrationConfig,
-) -> Result<(), FfiError> {
+    new: CalibrationConfig,
+) -> Result<CalibrationConfig, FfiError> {
     let s = c.shared.recorder.lock();
     let Some(r) = &s.recorded else {
-        return Ok(());
+        return Ok(new);
     };
-    let info = |config: &CalibrationConfig| {
-        SessionInfo::new(r.camera.intrinsics, r.camera.dictionary, config)
+    let abi = |config: &CalibrationConfig| {
+        let v = VrpConfig::from_core(config);
+        (
+            v.table_marker_id,
+            v.table_marker_size_m,
+            v.head_marker_id,
+            v.head_marker_size_m,
+            v.world_from_table_marker,
+            v.center_eye_from_head_marker,
+        )
     };
-    if info(&r.config) != info(new) {
+    if abi(&r.config) != abi(&new) {
         return Err(FfiError::new(
             VrpStatus::Busy,
             format!(
@@ -245,7 +256,13 @@ pub(crate) fn check_config_change(
             ),
         ));
     }
-    Ok(())
+    Ok(CalibrationConfig {
+        table_marker: r.config.table_marker,
+        head_marker: r.config.head_marker,
+        world_from_table_marker: r.config.world_from_table_marker,
+        center_eye_from_head_marker: r.config.center_eye_from_head_marker,
+        ..new
+    })
 }
 
 /// For `vrp_set_camera`: stores the camera, unless a recording runs with another one.
@@ -417,3 +434,80 @@ pub(crate) fn stop_on_drop(
 }
 
 pub(crate) type RecordOutcome = Result<(), String>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::Pose;
+
+    #[test]
+    fn a_full_queue_drops_and_counts_without_blocking() {
+        // No writer thread: nothing leaves the queue, so the bounds are what is seen.
+        let recorder = Recorder::default();
+        let image = GrayImage::new(64, 48);
+        recorder.offer_frame(0, &image);
+        assert_eq!(
+            recorder.stats().frames_received,
+            0,
+            "not recording: ignored"
+        );
+        recorder.lock().active = true;
+        for t in 0..20 {
+            recorder.offer_frame(t, &image);
+        }
+        recorder.offer_frame(5, &image);
+        let pose = VrPose {
+            timestamp_us: 0,
+            world_from_rig: Pose::IDENTITY,
+            rig_from_center_eye: Pose::IDENTITY,
+        };
+        for _ in 0..RECORD_QUEUE_POSES + 3 {
+            recorder.offer_vr_pose(pose);
+        }
+        let s = recorder.stats();
+        assert_eq!(s.frames_received, 21);
+        assert_eq!(s.frames_pending as usize, RECORD_QUEUE_FRAMES);
+        assert_eq!(s.frames_dropped, 20 - RECORD_QUEUE_FRAMES as u64);
+        assert_eq!(s.frames_out_of_order, 1);
+        assert_eq!(
+            s.frames_received,
+            s.frames_recorded
+                + s.frames_dropped
+                + s.frames_out_of_order
+                + s.frames_failed
+                + s.frames_pending as u64
+        );
+        assert_eq!(s.vr_poses_dropped, 3);
+        // The queued frames are copies of the offered ones, in order.
+        let mut stamps = Vec::new();
+        recorder.stop();
+        while let Some(item) = recorder.next() {
+            if let Item::Frame {
+                timestamp_us,
+                image: copy,
+            } = item
+            {
+                assert_eq!((copy.width, copy.height), (64, 48));
+                stamps.push(timestamp_us);
+                recorder.frame_written(copy, Ok(()));
+            }
+        }
+        assert_eq!(stamps, (0..RECORD_QUEUE_FRAMES as i64).collect::<Vec<_>>());
+        let s = recorder.stats();
+        assert_eq!(s.frames_recorded as usize, RECORD_QUEUE_FRAMES);
+        assert_eq!((s.frames_pending, s.recording), (0, 0));
+    }
+
+    #[test]
+    fn the_byte_bound_keeps_one_large_frame_and_drops_the_next() {
+        let recorder = Recorder::default();
+        recorder.lock().active = true;
+        // Larger than the byte bound on its own: one is still accepted.
+        let big = GrayImage::new(8192, 8193);
+        assert!(big.pixels.len() > RECORD_QUEUE_BYTES);
+        recorder.offer_frame(0, &big);
+        recorder.offer_frame(1, &big);
+        let s = recorder.stats();
+        assert_eq!((s.frames_pending, s.frames_dropped), (1, 1));
+    }
+}

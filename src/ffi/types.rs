@@ -5,8 +5,8 @@
 
 use super::status::{FfiError, VrpStatus};
 use crate::calibration::{
-    CalibrationConfig, CalibrationResult, Convergence, FailureReason, Gates, MarkerSpec, Method,
-    QualityWarnings, RejectionCounts, SessionState, SessionStatus,
+    CalibrationConfig, CalibrationResult, Convergence, FailureReason, Gates, Hint, MarkerSpec,
+    Method, QualityWarnings, RejectionCounts, SessionState, SessionStatus,
 };
 use crate::camera::PixelFormat;
 use crate::geometry::{opencv_to_unity, CameraIntrinsics, Pose};
@@ -269,6 +269,26 @@ pub struct VrpStatusDetails {
     /// Why the last calibration failed (`VRP_FAILURE_REASON_NONE` unless the
     /// state is `VRP_SESSION_STATE_FAILED`); the sentence is in `vrp_calibration_failure`.
     pub failure_reason: VrpFailureReason,
+    /// While collecting: the most useful thing the user could do now.
+    pub hint: VrpHint,
+    /// Always 0 (padding made explicit, so C# and C agree on the size).
+    pub reserved: u32,
+}
+
+/// What the user could do to help a collecting calibration along, in
+/// `VrpStatusDetails.hint`, for the host to show.
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VrpHint {
+    /// Nothing to suggest (or not collecting).
+    None = 0,
+    /// Most recent frames miss a marker: face the camera, clear the line of sight.
+    ShowMarkers = 1,
+    /// The head moves too fast to be used: hold still for a moment.
+    HoldStill = 2,
+    /// The yaw is still imprecise and the head has hardly moved: a slow step
+    /// towards (or away from) the camera makes it observable.
+    StepTowardsCamera = 3,
 }
 
 /// Layout of the pixels given to `vrp_feed_frame`; one of the
@@ -470,7 +490,8 @@ const _: () = {
     assert!(size_of::<VrpRecordStats>() == 64);
     assert!(offset_of!(VrpRecordStats, frames_pending) == 56);
     assert!(size_of::<VrpRejectionCounts>() == 64);
-    assert!(size_of::<VrpStatusDetails>() == 80);
+    assert!(size_of::<VrpStatusDetails>() == 88);
+    assert!(offset_of!(VrpStatusDetails, hint) == 80);
     assert!(offset_of!(VrpStatusDetails, position_std_error_mm) == 64);
     assert!(offset_of!(VrpStatusDetails, failure_reason) == 76);
 };
@@ -776,6 +797,13 @@ impl VrpStatusDetails {
             yaw_std_error_deg: yaw,
             has_std_errors: has,
             failure_reason: VrpFailureReason::from_core(s.failure_reason),
+            hint: match s.hint {
+                None => VrpHint::None,
+                Some(Hint::ShowMarkers) => VrpHint::ShowMarkers,
+                Some(Hint::HoldStill) => VrpHint::HoldStill,
+                Some(Hint::StepTowardsCamera) => VrpHint::StepTowardsCamera,
+            },
+            reserved: 0,
         }
     }
 }

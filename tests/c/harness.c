@@ -38,7 +38,8 @@ _Static_assert(sizeof(VrpSessionSettings) == 72 && offsetof(VrpSessionSettings, 
                    offsetof(VrpSessionSettings, min_samples) == 64,
                "VrpSessionSettings layout");
 _Static_assert(sizeof(VrpRejectionCounts) == 64, "VrpRejectionCounts layout");
-_Static_assert(sizeof(VrpStatusDetails) == 80 && offsetof(VrpStatusDetails, failure_reason) == 76,
+_Static_assert(sizeof(VrpStatusDetails) == 88 && offsetof(VrpStatusDetails, failure_reason) == 76 &&
+                   offsetof(VrpStatusDetails, hint) == 80,
                "VrpStatusDetails layout");
 _Static_assert(sizeof(VrpFailureReason) == 4, "VrpFailureReason is 32-bit");
 _Static_assert(sizeof(VrpRecordStats) == 64 && offsetof(VrpRecordStats, frames_pending) == 56,
