@@ -2,10 +2,11 @@
 //! buffers, filled by the callers' threads, drained by one detection worker
 //! thread per context.
 //!
-//! Locks: the queue, the camera, the detections and the session each have
-//! their own mutex and none is ever taken while holding another, so there is
-//! no lock order to get wrong. The queue lock is only held for a few pointer
-//! moves; detection runs with no lock held.
+//! Locks: the queue, the camera, the detections, the session and the
+//! recorder each have their own mutex. The queue and detections locks are
+//! never held while taking another; the only nesting is session → recorder →
+//! camera (recording, see `recorder.rs`), so there is no cycle. The queue lock
+//! is only held for a few pointer moves; detection runs with no lock held.
 
 use super::context::Shared;
 use super::status::VrpStatus;
