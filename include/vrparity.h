@@ -31,7 +31,7 @@
 #define VRP_MAX_FRAME_SIDE 16384
 
 /**
- * Result of a vrparity call. Values are stable across versions of ABI v1;
+ * Result of a vrparity call. Values are stable across ABI versions;
  * new codes may be added, existing ones never change meaning.
  * On any status but `VRP_STATUS_OK` from a call taking a context,
  * `vrp_last_error` gives a message naming the function and the argument;
@@ -761,7 +761,7 @@ typedef struct VrpRecordStats {
 #define VRP_METHOD_FULL 2
 
 /**
- * The restriction to a yaw threw away more than 2 degrees of pitch/roll: the
+ * The restriction to a yaw threw away more than 1 degree of pitch/roll: the
  * physical table marker is not level, or the head-marker offset is wrong.
  */
 #define VRP_WARNING_LARGE_TILT_DISCARDED 1

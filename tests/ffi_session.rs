@@ -750,3 +750,51 @@ fn recording_is_refused_or_guarded_where_it_would_lie_and_destroy_finishes_it() 
     assert_eq!(s.recording, 0);
     unsafe { vrp_context_destroy(ctx) };
 }
+
+#[test]
+fn a_frame_that_cannot_be_written_is_counted_and_reported_by_record_stop() {
+    let dir = temp_dir("record_io_error");
+    let sim = SimSession::new(Scenario::Still, 64, 48, 1).unwrap();
+    let ctx = new_context();
+    assert_eq!(
+        unsafe { vrp_set_camera(ctx, &camera_of(&sim)) },
+        VrpStatus::Ok
+    );
+    let folder = dir.join("session");
+    assert_eq!(
+        unsafe { vrp_record_start(ctx, c_path(&folder).as_ptr()) },
+        VrpStatus::Ok
+    );
+    // The frames folder disappears under the recording (a removed drive, ...).
+    std::fs::remove_dir_all(folder.join("frames")).unwrap();
+    let frame = vec![0u8; 64 * 48];
+    let s = unsafe { vrp_feed_frame(ctx, frame.as_ptr(), 64, 48, 64, VRP_PIXEL_FORMAT_GRAY8, 1) };
+    assert_eq!(s, VrpStatus::Ok, "the caller never sees the disk");
+    assert_eq!(unsafe { vrp_record_stop(ctx) }, VrpStatus::IoError);
+    let e = last_error(ctx);
+    assert!(
+        e.starts_with("vrp_record_stop: ") && e.contains("000000.png"),
+        "{e}"
+    );
+    let stats: VrpRecordStats = get(|p| unsafe { vrp_record_stats(ctx, p) });
+    assert_eq!(
+        (
+            stats.frames_received,
+            stats.frames_failed,
+            stats.frames_recorded
+        ),
+        (1, 1, 0)
+    );
+    // What could be written is a valid (empty) session.
+    let back = RecordedSession::load(&folder).unwrap();
+    assert!(back.frames.is_empty());
+    // A new recording can start afterwards.
+    let again = dir.join("again");
+    assert_eq!(
+        unsafe { vrp_record_start(ctx, c_path(&again).as_ptr()) },
+        VrpStatus::Ok
+    );
+    assert_eq!(unsafe { vrp_record_stop(ctx) }, VrpStatus::Ok);
+    assert_eq!(RecordedSession::load(&again).unwrap().frames.len(), 0);
+    unsafe { vrp_context_destroy(ctx) };
+}

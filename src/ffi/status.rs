@@ -3,7 +3,7 @@
 use crate::calibration::CalibrationError;
 use std::ffi::CStr;
 
-/// Result of a vrparity call. Values are stable across versions of ABI v1;
+/// Result of a vrparity call. Values are stable across ABI versions;
 /// new codes may be added, existing ones never change meaning.
 /// On any status but `VRP_STATUS_OK` from a call taking a context,
 /// `vrp_last_error` gives a message naming the function and the argument;

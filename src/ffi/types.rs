@@ -168,7 +168,7 @@ pub struct VrpResult {
 
 /// Bit flags of `VrpResult.warnings`.
 pub type VrpWarnings = u32;
-/// The restriction to a yaw threw away more than 2 degrees of pitch/roll: the
+/// The restriction to a yaw threw away more than 1 degree of pitch/roll: the
 /// physical table marker is not level, or the head-marker offset is wrong.
 pub const VRP_WARNING_LARGE_TILT_DISCARDED: VrpWarnings = 1;
 /// The calibration stopped at `sample_count` before the standard errors
