@@ -1,6 +1,7 @@
 using System.Globalization;
 using UnityEditor;
 using UnityEngine;
+using VrParity.Interop;
 using VrParity.Unity;
 
 namespace VrParity.Editor
@@ -47,11 +48,27 @@ namespace VrParity.Editor
                 ? string.Format(CultureInfo.InvariantCulture, "Collecting samples {0:P0}", calibrator.Progress)
                 : calibrator.HasResult ? "Calibrated" : "Not calibrated";
             EditorGUI.ProgressBar(bar, calibrator.Progress, label);
+            if (calibrator.IsCalibrating && calibrator.HintText.Length > 0)
+            {
+                EditorGUILayout.HelpBox(calibrator.HintText, MessageType.Info);
+            }
 
             if (calibrator.LastFailure.Length > 0)
             {
-                EditorGUILayout.HelpBox(calibrator.LastFailure, MessageType.Error);
+                string reason = calibrator.FailureReason == VrpFailureReason.None ? "" : " (" + calibrator.FailureReason + ")";
+                EditorGUILayout.HelpBox(calibrator.LastFailure + reason, MessageType.Error);
             }
+
+            EditorGUILayout.BeginHorizontal();
+            if (GUILayout.Button("Save calibration"))
+            {
+                calibrator.SaveCalibration();
+            }
+            if (GUILayout.Button("Load calibration"))
+            {
+                calibrator.LoadCalibration();
+            }
+            EditorGUILayout.EndHorizontal();
             if (calibrator.HasResult)
             {
                 var r = calibrator.LastResult;

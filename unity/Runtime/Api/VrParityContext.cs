@@ -68,6 +68,17 @@ namespace VrParity
             }
         }
 
+        /// <summary>The library's default session settings (gates, convergence targets, latency).</summary>
+        public static VrpSessionSettings DefaultSessionSettings
+        {
+            get
+            {
+                VrpSessionSettings s;
+                VrParityException.CheckNoContext(NativeMethods.vrp_session_settings_default(out s), "vrp_session_settings_default");
+                return s;
+            }
+        }
+
         /// <summary>Throws <see cref="InvalidOperationException"/> if the native library is of another ABI version.</summary>
         public static void CheckAbi()
         {
@@ -126,6 +137,91 @@ namespace VrParity
                 var h = Handle;
                 VrParityException.Check(NativeMethods.vrp_set_config(h, ref value), h);
             }
+        }
+
+        /// <summary>
+        /// Sample gates, convergence targets, timeout and camera latency. Setting them is
+        /// refused (BUSY) while a calibration collects; out-of-range values are named
+        /// in the <see cref="VrParityConfigException"/>.
+        /// </summary>
+        public VrpSessionSettings SessionSettings
+        {
+            get
+            {
+                var h = Handle;
+                VrpSessionSettings s;
+                VrParityException.Check(NativeMethods.vrp_get_session_settings(h, out s), h);
+                return s;
+            }
+            set
+            {
+                var h = Handle;
+                VrParityException.Check(NativeMethods.vrp_set_session_settings(h, ref value), h);
+            }
+        }
+
+        /// <summary>
+        /// Saves the configuration, the session settings and the last result (if any)
+        /// to <paramref name="path"/> (the folder must exist), replacing it atomically.
+        /// Throws <see cref="VrParityIoException"/> if it cannot be written.
+        /// </summary>
+        public void Save(string path)
+        {
+            var bytes = Utf8.ToNulTerminated(path, "path");
+            var h = Handle;
+            VrParityException.Check(NativeMethods.vrp_save(h, bytes), h);
+        }
+
+        /// <summary>
+        /// Loads a file written by <see cref="Save"/>, all or nothing: its configuration
+        /// and settings replace the current ones and its result is published under a
+        /// new generation (the next <see cref="TryGetTransform"/> returns it).
+        /// <see cref="VrParityIoException"/> if unreadable, <see cref="VrParityBadFileException"/>
+        /// if not a valid calibration file.
+        /// </summary>
+        public void Load(string path)
+        {
+            var bytes = Utf8.ToNulTerminated(path, "path");
+            var h = Handle;
+            VrParityException.Check(NativeMethods.vrp_load(h, bytes), h);
+        }
+
+        /// <summary>
+        /// Records every frame and VR pose fed from now on into <paramref name="folder"/>
+        /// (created if missing, must not hold a session), in the format
+        /// <c>vrparity replay</c> reads. A background thread writes; feeding never waits
+        /// for the disk (frames are dropped and counted instead). Needs the camera set.
+        /// </summary>
+        public void StartRecording(string folder)
+        {
+            var bytes = Utf8.ToNulTerminated(folder, "folder");
+            var h = Handle;
+            VrParityException.Check(NativeMethods.vrp_record_start(h, bytes), h);
+        }
+
+        /// <summary>Stops the recording, blocking until everything queued is written; <see cref="VrParityIoException"/> if something could not be.</summary>
+        public void StopRecording()
+        {
+            var h = Handle;
+            VrParityException.Check(NativeMethods.vrp_record_stop(h), h);
+        }
+
+        /// <summary>Counters of the running (or last) recording.</summary>
+        public VrpRecordStats RecordStats
+        {
+            get
+            {
+                var h = Handle;
+                VrpRecordStats s;
+                VrParityException.Check(NativeMethods.vrp_record_stats(h, out s), h);
+                return s;
+            }
+        }
+
+        /// <summary>True while a recording runs.</summary>
+        public bool IsRecording
+        {
+            get { return RecordStats.recording != 0; }
         }
 
         /// <summary>
@@ -305,6 +401,18 @@ namespace VrParity
                 VrpStatusInfo s;
                 VrParityException.Check(NativeMethods.vrp_calibration_status(h, out s), h);
                 return s;
+            }
+        }
+
+        /// <summary>Rejection counts by reason, standard errors so far, failure reason and the hint for the user. Allocates nothing.</summary>
+        public VrpStatusDetails StatusDetails
+        {
+            get
+            {
+                var h = Handle;
+                VrpStatusDetails d;
+                VrParityException.Check(NativeMethods.vrp_calibration_status_details(h, out d), h);
+                return d;
             }
         }
 

@@ -18,7 +18,7 @@ namespace VrParity.Unity
         RecordedSession,
         /// <summary>Your code calls FeedTexture / FeedPixels (for example from a RealSense SDK texture).</summary>
         Manual,
-        /// <summary>A camera opened by the plugin itself: not in ABI v1 yet, reported as a failure.</summary>
+        /// <summary>A camera opened by the plugin itself: not in ABI v2, reported as a failure.</summary>
         PluginCamera,
     }
 
@@ -92,7 +92,6 @@ namespace VrParity.Unity
         private WebCamTexture webCam;
         private Color32[] webCamPixels;
         private SessionPlayer player;
-        private SessionRecorder recorder;
         private Texture2D preview;
         private Color32[] previewPixels;
         private readonly VrpDetection[] detections = new VrpDetection[16];
@@ -102,6 +101,10 @@ namespace VrParity.Unity
         private VrpResult lastResult;
         private List<string> warnings = new List<string>();
         private string lastFailure = "";
+        private VrpHint hint;
+        private VrpFailureReason failureReason;
+        private bool recording;
+        private string recordingFolder = "";
 
         private static readonly HashSet<VrParityCalibrator> live = new HashSet<VrParityCalibrator>();
 
@@ -111,7 +114,13 @@ namespace VrParity.Unity
         public VrpResult LastResult { get { return lastResult; } }
         public List<string> Warnings { get { return warnings; } }
         public string LastFailure { get { return lastFailure; } }
-        public bool IsRecording { get { return recorder != null; } }
+        public bool IsRecording { get { return recording; } }
+        /// <summary>While collecting: what the user could do to help (the plugin's hint).</summary>
+        public VrpHint Hint { get { return hint; } }
+        /// <summary>The hint as a sentence for the user; empty for none.</summary>
+        public string HintText { get { return Quality.HintText(hint); } }
+        /// <summary>Why the last calibration failed (<see cref="VrpFailureReason.None"/> unless it did).</summary>
+        public VrpFailureReason FailureReason { get { return failureReason; } }
         public Texture2D PreviewTexture { get { return preview; } }
 
         /// <summary>The plugin context, created on first use.</summary>
@@ -140,19 +149,52 @@ namespace VrParity.Unity
         {
             if (autoLoad && File.Exists(CalibrationPath))
             {
-                try
+                LoadCalibration();
+            }
+        }
+
+        /// <summary>
+        /// Loads the saved calibration through the plugin (configuration, settings and
+        /// result); the rig moves on the next Update, when the plugin publishes it.
+        /// False (and a warning logged) if the file could not be loaded.
+        /// </summary>
+        public bool LoadCalibration()
+        {
+            try
+            {
+                Context.Load(CalibrationPath);
+                VrpResult saved;
+                if (Context.TryGetResult(out saved))
                 {
-                    var saved = CalibrationStore.Load(CalibrationPath);
-                    ApplyPose(saved.world_from_rig);
                     lastResult = saved;
                     hasResult = true;
                     warnings = Quality.Warnings(saved);
                     Debug.Log("vrparity: rig placed from " + CalibrationPath + " (" + Quality.Summary(saved) + ")");
                 }
-                catch (Exception e)
-                {
-                    Debug.LogWarning("vrparity: could not load " + CalibrationPath + ": " + e.Message);
-                }
+                return true;
+            }
+            catch (Exception e)
+            {
+                Debug.LogWarning("vrparity: could not load " + CalibrationPath + ": " + e.Message);
+                return false;
+            }
+        }
+
+        /// <summary>Saves the configuration, settings and last result through the plugin (atomic replace).</summary>
+        public bool SaveCalibration()
+        {
+            try
+            {
+                string dir = Path.GetDirectoryName(Path.GetFullPath(CalibrationPath));
+                // The plugin writes into an existing folder only.
+                Directory.CreateDirectory(dir);
+                Context.Save(CalibrationPath);
+                return true;
+            }
+            catch (Exception e)
+            {
+                Debug.LogWarning("vrparity: could not save " + CalibrationPath + ": " + e.Message);
+                return false;
             }
         }
 
@@ -186,10 +228,11 @@ namespace VrParity.Unity
                     ctx.CancelCalibration();
                 }
                 lastFailure = "";
+                failureReason = VrpFailureReason.None;
                 progress = 0f;
                 if (frameSource == FrameSource.PluginCamera)
                 {
-                    throw new NotSupportedException("this plugin build cannot open a camera itself (no such function in C ABI v1): choose WebCamTexture, RecordedSession or Manual");
+                    throw new NotSupportedException("this plugin build cannot open a camera itself (no such function in C ABI v2): choose WebCamTexture, RecordedSession or Manual");
                 }
                 if (frameSource == FrameSource.RecordedSession)
                 {
@@ -223,22 +266,55 @@ namespace VrParity.Unity
             }
         }
 
-        /// <summary>Records frames and VR poses to <paramref name="folder"/> (relative: under persistentDataPath) until StopRecording.</summary>
+        /// <summary>
+        /// Records the frames and VR poses fed from now on to <paramref name="folder"/>
+        /// (relative: under persistentDataPath) until StopRecording, with the plugin's
+        /// background writer (the session <c>vrparity replay</c> reads).
+        /// </summary>
         public void StartRecording(string folder)
         {
             StopRecording();
             string path = Path.IsPathRooted(folder) ? folder : Path.Combine(Application.persistentDataPath, folder);
-            recorder = new SessionRecorder(path, cameraModel, BuildConfig());
-            Debug.Log("vrparity: recording to " + path);
+            try
+            {
+                var ctx = Context;
+                if (frameSource != FrameSource.RecordedSession)
+                {
+                    // session.json holds the camera and markers as they are when recording starts.
+                    ctx.Config = BuildConfig();
+                    ctx.SetCamera(cameraModel);
+                }
+                ctx.StartRecording(path);
+                recording = true;
+                recordingFolder = path;
+                Debug.Log("vrparity: recording to " + path);
+            }
+            catch (Exception e)
+            {
+                Debug.LogError("vrparity: could not start recording to " + path + ": " + e.Message);
+            }
         }
 
         public void StopRecording()
         {
-            if (recorder != null)
+            if (!recording)
             {
-                recorder.Dispose();
-                Debug.Log("vrparity: recorded " + recorder.FrameCount + " frames to " + recorder.Folder);
-                recorder = null;
+                return;
+            }
+            recording = false;
+            if (context == null || context.IsDisposed)
+            {
+                return;
+            }
+            try
+            {
+                context.StopRecording();
+                var stats = context.RecordStats;
+                Debug.Log("vrparity: recorded " + stats.frames_recorded + " frames (" + stats.frames_dropped + " dropped) to " + recordingFolder);
+            }
+            catch (Exception e)
+            {
+                Debug.LogError("vrparity: recording to " + recordingFolder + " incomplete: " + e.Message);
             }
         }
 
@@ -280,6 +356,7 @@ namespace VrParity.Unity
                     }
                 }
                 context.Poll();
+                hint = context.IsCalibrating ? context.StatusDetails.hint : VrpHint.None;
                 VrpPose pose;
                 ulong generation;
                 if (context.TryGetTransform(out pose, out generation) && generation != appliedGeneration)
@@ -311,10 +388,6 @@ namespace VrParity.Unity
             var worldFromRig = UnityConversions.WorldPose(rig);
             var rigFromCenterEye = UnityConversions.Relative(rig, centerEye);
             context.FeedVrPose(now, worldFromRig, rigFromCenterEye);
-            if (recorder != null)
-            {
-                recorder.AddVrPose(now, worldFromRig, rigFromCenterEye);
-            }
         }
 
         private void FeedWebCam(long exposureUs)
@@ -327,10 +400,6 @@ namespace VrParity.Unity
             webCam.GetPixels32(webCamPixels);
             // Color32[] rows are bottom-up: negative stride.
             context.FeedFrameBottomUpRgba32(webCamPixels, w, h, exposureUs);
-            if (recorder != null)
-            {
-                recorder.AddFrame(webCamPixels, w, h, -4 * w, PixelFormat.Rgba32, exposureUs);
-            }
         }
 
         /// <summary>FrameSource.Manual: feeds a readable RGBA32/BGRA32/RGB24/R8 texture taken at <paramref name="exposureUs"/>.</summary>
@@ -355,10 +424,6 @@ namespace VrParity.Unity
             var ptr = (IntPtr)NativeArrayUnsafeUtility.GetUnsafeReadOnlyPtr(pixels);
             int stride = -width * PixelFormats.BytesPerPixel(format);
             Context.FeedFrame(ptr, pixels.Length, width, height, stride, format, exposureUs);
-            if (recorder != null)
-            {
-                recorder.AddFrame(ptr, width, height, stride, format, exposureUs);
-            }
         }
 
         private void ApplyPose(VrpPose worldFromRig)
@@ -389,20 +454,14 @@ namespace VrParity.Unity
             }
             if (autoSave)
             {
-                try
-                {
-                    CalibrationStore.Save(CalibrationPath, result);
-                }
-                catch (Exception e)
-                {
-                    Debug.LogWarning("vrparity: could not save " + CalibrationPath + ": " + e.Message);
-                }
+                SaveCalibration();
             }
             onSucceeded.Invoke(summary);
         }
 
         private void OnNativeFailed(string reason)
         {
+            failureReason = context.StatusDetails.failure_reason;
             Fail(reason);
         }
 

@@ -1,7 +1,8 @@
 // P/Invoke declarations of every function of include/vrparity.h, with the
 // header's parameter names. HeaderTests compares them with the header.
 // Conventions: `const T *` is `ref T`, an output `T *` is `out T`, `size_t` is
-// UIntPtr, strings are read from IntPtr or a caller-owned byte[].
+// UIntPtr, strings are read from IntPtr or a caller-owned byte[]; an input
+// `const char *` path is a NUL-terminated UTF-8 byte[] (Utf8.ToNulTerminated).
 using System;
 using System.Runtime.InteropServices;
 
@@ -38,6 +39,15 @@ namespace VrParity.Interop
         public static extern VrpStatus vrp_set_config(ContextHandle ctx, ref VrpConfig config);
 
         [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_session_settings_default(out VrpSessionSettings @out);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_get_session_settings(ContextHandle ctx, out VrpSessionSettings @out);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_set_session_settings(ContextHandle ctx, ref VrpSessionSettings settings);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
         public static extern VrpStatus vrp_feed_vr_pose(
             ContextHandle ctx, long timestamp_us, ref VrpPose world_from_rig, ref VrpPose rig_from_center_eye);
 
@@ -59,6 +69,9 @@ namespace VrParity.Interop
         public static extern VrpStatus vrp_calibration_status(ContextHandle ctx, out VrpStatusInfo @out);
 
         [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_calibration_status_details(ContextHandle ctx, out VrpStatusDetails @out);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
         public static extern VrpStatus vrp_calibration_result(ContextHandle ctx, out VrpResult @out);
 
         [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
@@ -70,9 +83,15 @@ namespace VrParity.Interop
             ContextHandle ctx, out VrpPose out_world_from_rig, out ulong out_generation);
 
         [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_save(ContextHandle ctx, byte[] path_utf8);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_load(ContextHandle ctx, byte[] path_utf8);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
         public static extern VrpStatus vrp_last_error(
             ContextHandle ctx, [Out] byte[] buf, UIntPtr len, out UIntPtr out_needed);
-    
+
         [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
         public static extern VrpStatus vrp_set_camera(ContextHandle ctx, ref VrpCameraConfig camera);
 
@@ -89,5 +108,14 @@ namespace VrParity.Interop
 
         [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
         public static extern VrpStatus vrp_flush(ContextHandle ctx, uint timeout_ms);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_record_start(ContextHandle ctx, byte[] folder_utf8);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_record_stop(ContextHandle ctx);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_record_stats(ContextHandle ctx, out VrpRecordStats @out);
     }
 }

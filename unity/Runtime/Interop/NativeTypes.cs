@@ -9,12 +9,17 @@ namespace VrParity.Interop
     /// <summary>The <c>#define</c>d constants of the C ABI, under their C names.</summary>
     public static class VrpConstants
     {
-        public const uint VRP_ABI_VERSION = 1;
+        public const uint VRP_ABI_VERSION = 2;
         public const uint VRP_MAX_FRAME_SIDE = 16384;
 
         public const uint VRP_METHOD_WORLD_YAW = 0;
         public const uint VRP_METHOD_PAPER = 1;
         public const uint VRP_METHOD_FULL = 2;
+
+        // Bit flags of VrpResult.warnings.
+        public const uint VRP_WARNING_LARGE_TILT_DISCARDED = 1;
+        public const uint VRP_WARNING_PRECISION_NOT_REACHED = 2;
+        public const uint VRP_WARNING_MANY_OUTLIERS = 4;
 
         public const uint VRP_PIXEL_FORMAT_GRAY8 = 1;
         public const uint VRP_PIXEL_FORMAT_RGB24 = 2;
@@ -61,6 +66,8 @@ namespace VrParity.Interop
         InvalidConfig = 10,
         CameraNotSet = 11,
         Timeout = 12,
+        IoError = 13,
+        BadFile = 14,
         Panic = 100,
         Internal = 101,
     }
@@ -73,6 +80,26 @@ namespace VrParity.Interop
         Converged = 2,
         Failed = 3,
         Cancelled = 4,
+    }
+
+    /// <summary>Why the last calibration failed (<c>VrpFailureReason</c>).</summary>
+    public enum VrpFailureReason : uint
+    {
+        None = 0,
+        MarkersNotSeen = 1,
+        HeadMoving = 2,
+        SpreadTooLarge = 3,
+        Timeout = 4,
+        Degenerate = 5,
+    }
+
+    /// <summary>What the user could do to help a collecting calibration along (<c>VrpHint</c>).</summary>
+    public enum VrpHint : uint
+    {
+        None = 0,
+        ShowMarkers = 1,
+        HoldStill = 2,
+        StepTowardsCamera = 3,
     }
 
     /// <summary>A position in metres, Unity convention; the layout of <c>UnityEngine.Vector3</c>.</summary>
@@ -167,6 +194,27 @@ namespace VrParity.Interop
         public uint sample_count;
     }
 
+    /// <summary>
+    /// Sample gating, convergence and camera latency (<c>VrpSessionSettings</c>); start
+    /// from <c>vrp_session_settings_default</c>.
+    /// </summary>
+    [Serializable]
+    [StructLayout(LayoutKind.Sequential)]
+    public struct VrpSessionSettings
+    {
+        public double max_reprojection_error_px;
+        public double min_marker_width_px;
+        public double max_head_speed_m_s;
+        public double max_head_angular_speed_deg_s;
+        public double target_position_std_error_mm;
+        public double target_yaw_std_error_deg;
+        public long timeout_us;
+        public long camera_latency_us;
+        public uint min_samples;
+        /// <summary>1: reject ambiguous marker poses; 0: resolve them against the other samples.</summary>
+        public uint reject_ambiguous;
+    }
+
     /// <summary>A marker pose as OpenCV gives it: Rodrigues <c>rvec</c>, <c>tvec</c> in metres.</summary>
     [StructLayout(LayoutKind.Sequential)]
     public unsafe struct VrpCvPose
@@ -199,6 +247,34 @@ namespace VrParity.Interop
         public float progress;
     }
 
+    /// <summary>Frames of the current (or last) calibration that gave no sample, by reason (<c>VrpRejectionCounts</c>).</summary>
+    [StructLayout(LayoutKind.Sequential)]
+    public struct VrpRejectionCounts
+    {
+        public ulong table_marker_not_seen;
+        public ulong head_marker_not_seen;
+        public ulong duplicate_id;
+        public ulong no_vr_pose;
+        public ulong reprojection_error;
+        public ulong marker_too_small;
+        public ulong ambiguous;
+        public ulong head_moving;
+    }
+
+    /// <summary>Rejections, standard errors, failure reason and hint (<c>VrpStatusDetails</c>).</summary>
+    [StructLayout(LayoutKind.Sequential)]
+    public struct VrpStatusDetails
+    {
+        public VrpRejectionCounts rejected;
+        /// <summary>NaN while <c>has_std_errors</c> is 0.</summary>
+        public float position_std_error_mm;
+        public float yaw_std_error_deg;
+        public uint has_std_errors;
+        public VrpFailureReason failure_reason;
+        public VrpHint hint;
+        public uint reserved;
+    }
+
     /// <summary>A converged calibration and its quality figures (<c>VrpResult</c>).</summary>
     [StructLayout(LayoutKind.Sequential)]
     public struct VrpResult
@@ -218,6 +294,9 @@ namespace VrParity.Interop
         public float yaw_from_positions_deg;
         public uint has_yaw_from_positions;
         public float head_motion_m;
+        /// <summary><c>VRP_WARNING_*</c> flags; unknown bits may be added later.</summary>
+        public uint warnings;
+        public uint reserved;
     }
 
     /// <summary>The camera behind <c>vrp_feed_frame</c> (<c>VrpCameraConfig</c>): OpenCV intrinsics, top-down pixel convention.</summary>
@@ -288,5 +367,20 @@ namespace VrParity.Interop
         public ulong frames_usable;
         public uint frames_pending;
         public VrpStatus last_worker_status;
+    }
+
+    /// <summary>Counters of the recording (<c>VrpRecordStats</c>).</summary>
+    [StructLayout(LayoutKind.Sequential)]
+    public struct VrpRecordStats
+    {
+        public ulong frames_received;
+        public ulong frames_recorded;
+        public ulong frames_dropped;
+        public ulong frames_out_of_order;
+        public ulong frames_failed;
+        public ulong vr_poses_recorded;
+        public ulong vr_poses_dropped;
+        public uint frames_pending;
+        public uint recording;
     }
 }

@@ -36,6 +36,8 @@ namespace VrParity
                 case VrpStatus.InvalidConfig: return new VrParityConfigException(message);
                 case VrpStatus.CameraNotSet: return new VrParityCameraNotSetException(message);
                 case VrpStatus.Timeout: return new VrParityTimeoutException(message);
+                case VrpStatus.IoError: return new VrParityIoException(message);
+                case VrpStatus.BadFile: return new VrParityBadFileException(message);
                 case VrpStatus.Panic: return new VrParityPanicException(message);
                 case VrpStatus.Internal: return new VrParityInternalException(message);
                 default: return new VrParityException(status, message);
@@ -154,6 +156,18 @@ namespace VrParity
         public VrParityTimeoutException(string message) : base(VrpStatus.Timeout, message) { }
     }
 
+    /// <summary>IO_ERROR: a file or folder could not be read or written; the message names it and the system's reason.</summary>
+    public sealed class VrParityIoException : VrParityException
+    {
+        public VrParityIoException(string message) : base(VrpStatus.IoError, message) { }
+    }
+
+    /// <summary>BAD_FILE: a file is not a valid vrparity file (corrupt, truncated, newer); nothing was changed.</summary>
+    public sealed class VrParityBadFileException : VrParityException
+    {
+        public VrParityBadFileException(string message) : base(VrpStatus.BadFile, message) { }
+    }
+
     /// <summary>PANIC: a bug in the plugin was caught at the boundary; the context stays usable.</summary>
     public sealed class VrParityPanicException : VrParityException
     {
@@ -167,6 +181,23 @@ namespace VrParity
 
     internal static class Utf8
     {
+        /// <summary>A string as the NUL-terminated UTF-8 bytes a <c>const char *</c> parameter takes.</summary>
+        public static byte[] ToNulTerminated(string s, string parameter)
+        {
+            if (s == null)
+            {
+                throw new ArgumentNullException(parameter);
+            }
+            if (s.IndexOf('\0') >= 0)
+            {
+                throw new ArgumentException(parameter + " contains a NUL character", parameter);
+            }
+            int n = Encoding.UTF8.GetByteCount(s);
+            var bytes = new byte[n + 1];
+            Encoding.UTF8.GetBytes(s, 0, s.Length, bytes, 0);
+            return bytes;
+        }
+
         public static string FromNulTerminated(byte[] buf)
         {
             int n = Array.IndexOf(buf, (byte)0);

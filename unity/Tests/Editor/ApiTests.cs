@@ -6,7 +6,7 @@ using VrParity.Interop;
 
 namespace VrParity.Tests
 {
-    /// <summary>The plain API's helpers: PNG, JSON, save/load, warnings, overlay lines, frame checks.</summary>
+    /// <summary>The plain API's helpers: PNG, JSON, warning texts, overlay lines, frame checks.</summary>
     [TestFixture]
     public class ApiTests
     {
@@ -70,55 +70,31 @@ namespace VrParity.Tests
         }
 
         [Test]
-        public void SavedCalibrationLoadsBackExactly()
+        public void QualityWordsThePluginsWarningFlagsOnly()
         {
-            var r = new VrpResult();
-            r.generation = 3;
-            r.world_from_rig = TestPoses.Pose(0.765f, -0.00025f, -0.289f, TestPoses.Yaw(170.7));
-            r.method = VrpConstants.VRP_METHOD_PAPER;
-            r.samples_used = 26;
-            r.samples_rejected = 2;
-            r.position_residual_rms_mm = 1.72f;
-            r.position_std_error_mm = 0.337f;
-            r.yaw_spread_deg = 0.2936f;
-            r.yaw_std_error_deg = 0.0576f;
-            r.discarded_tilt_deg = 0.24f;
-            r.floor_tilt_deg = 0.01f;
-            r.yaw_from_rotation_deg = 116.77f;
-            r.yaw_from_positions_deg = 116.5f;
-            r.has_yaw_from_positions = 1;
-            r.head_motion_m = 0.031f;
-            string path = Path.Combine(dir, "sub", "calibration.json");
-            CalibrationStore.Save(path, r);
-            CalibrationStore.Save(path, r); // overwrites
-            var back = CalibrationStore.Load(path);
-            Assert.AreEqual(r, back, "every field, bit for bit");
-            Assert.IsFalse(File.Exists(path + ".tmp"));
-
-            File.WriteAllText(path, File.ReadAllText(path).Replace("\"samples_used\"", "\"samples_usd\""));
-            var e = Assert.Throws<FormatException>(() => CalibrationStore.Load(path));
-            StringAssert.StartsWith(path + ": ", e.Message);
-            StringAssert.Contains("samples_used", e.Message);
-        }
-
-        [Test]
-        public void QualityWarningsFireOnTheirThresholdsOnly()
-        {
-            var good = new VrpResult { samples_used = 30, position_std_error_mm = 0.3f, yaw_std_error_deg = 0.03f, discarded_tilt_deg = 0.5f };
-            Assert.IsEmpty(Quality.Warnings(good));
+            // The thresholds are the plugin's: figures beyond them without a flag give no warning.
+            var good = new VrpResult { samples_used = 30, samples_rejected = 20, position_std_error_mm = 3f, discarded_tilt_deg = 2.5f };
+            Assert.IsEmpty(Quality.Warnings(good), "no flag, no warning");
             var tilted = good;
-            tilted.discarded_tilt_deg = 2.5f;
+            tilted.warnings = VrpConstants.VRP_WARNING_LARGE_TILT_DISCARDED;
+            Assert.AreEqual(1, Quality.Warnings(tilted).Count);
             StringAssert.Contains("2.5° of tilt", Quality.Warnings(tilted)[0]);
             var imprecise = good;
-            imprecise.yaw_std_error_deg = 0.2f;
+            imprecise.warnings = VrpConstants.VRP_WARNING_PRECISION_NOT_REACHED;
             StringAssert.Contains("precision", Quality.Warnings(imprecise)[0]);
             var outliers = good;
-            outliers.samples_rejected = 11;
-            StringAssert.Contains("11 of 41", Quality.Warnings(outliers)[0]);
-            var floor = good;
-            floor.floor_tilt_deg = 3f;
-            StringAssert.Contains("floor tilts", Quality.Warnings(floor)[0]);
+            outliers.warnings = VrpConstants.VRP_WARNING_MANY_OUTLIERS;
+            StringAssert.Contains("20 of 50", Quality.Warnings(outliers)[0]);
+            var all = good;
+            all.warnings = 7u | 0x100u; // an unknown future bit is ignored
+            Assert.AreEqual(3, Quality.Warnings(all).Count);
+            Assert.IsTrue(Quality.Has(all, VrpConstants.VRP_WARNING_MANY_OUTLIERS));
             StringAssert.Contains("30 samples", Quality.Summary(good));
+            Assert.AreEqual("", Quality.HintText(VrpHint.None));
+            foreach (VrpHint h in Enum.GetValues(typeof(VrpHint)))
+            {
+                Assert.AreEqual(h != VrpHint.None, Quality.HintText(h).Length > 0, h.ToString());
+            }
         }
 
         [Test]
@@ -193,19 +169,25 @@ namespace VrParity.Tests
         [Test]
         public void RecordedSessionErrorsNameTheFileAndLine()
         {
-            var camera = new CameraModel();
-            using (var rec = new SessionRecorder(dir, camera, VrParityContext.DefaultConfig))
+            string folder = Path.Combine(dir, "session");
+            using (var ctx = new VrParityContext())
             {
-                rec.AddVrPose(0, VrpPose.Identity, VrpPose.Identity);
-                Assert.Throws<ArgumentException>(() => rec.AddVrPose(-1, VrpPose.Identity, VrpPose.Identity));
+                ctx.SetCamera(new CameraModel());
+                ctx.StartRecording(folder);
+                ctx.FeedVrPose(0, VrpPose.Identity, VrpPose.Identity);
+                ctx.FeedVrPose(5, VrpPose.Identity, VrpPose.Identity);
+                ctx.StopRecording();
+                Assert.AreEqual(2UL, ctx.RecordStats.vr_poses_recorded);
+                // A folder holding a session is not overwritten.
+                var exists = Assert.Throws<VrParityArgumentException>(() => ctx.StartRecording(folder));
+                StringAssert.StartsWith("vrp_record_start: ", exists.Message);
             }
-            Assert.Throws<IOException>(() => new SessionRecorder(dir, camera, VrParityContext.DefaultConfig));
-            string poses = Path.Combine(dir, "vr_poses.csv");
+            string poses = Path.Combine(folder, "vr_poses.csv");
             File.AppendAllText(poses, "10,0,0,0,0,0,0,1,0,0,nan,0,0,0,1\n");
-            var e = Assert.Throws<FormatException>(() => RecordedSession.Load(dir));
-            StringAssert.StartsWith(poses + " line 3: column 11", e.Message);
+            var e = Assert.Throws<FormatException>(() => RecordedSession.Load(folder));
+            StringAssert.StartsWith(poses + " line 4: column 11", e.Message);
             File.WriteAllText(poses, "timestamp_us,wrong\n");
-            e = Assert.Throws<FormatException>(() => RecordedSession.Load(dir));
+            e = Assert.Throws<FormatException>(() => RecordedSession.Load(folder));
             StringAssert.Contains("line 1: the header must be", e.Message);
         }
     }

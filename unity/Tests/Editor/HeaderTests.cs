@@ -158,10 +158,14 @@ namespace VrParity.Tests
             Assert.IsTrue(h.Structs.ContainsKey("VrpConfig") && h.Structs["VrpConfig"].Count == 8, "VrpConfig");
             Assert.AreEqual(3, h.Structs["VrpCvPose"][0].ArrayLength, "VrpCvPose.rvec[3]");
             Assert.AreEqual(0L, h.Enums["VrpStatus"]["VRP_STATUS_OK"]);
-            Assert.AreEqual(1L, h.Defines["VRP_ABI_VERSION"]);
+            Assert.AreEqual(2L, h.Defines["VRP_ABI_VERSION"]);
+            Assert.AreEqual(10, h.Structs["VrpSessionSettings"].Count, "VrpSessionSettings");
+            Assert.AreEqual(14L, h.Enums["VrpStatus"]["VRP_STATUS_BAD_FILE"]);
+            Assert.AreEqual(3L, h.Enums["VrpHint"]["VRP_HINT_STEP_TOWARDS_CAMERA"]);
+            Assert.IsTrue(h.Functions.Any(f => f.Name == "vrp_save" && f.Params.Count == 2 && f.Params[1].Type == "const char *"), "vrp_save");
             Assert.AreEqual("uint32_t", h.Aliases["VrpMethod"]);
             CollectionAssert.Contains(h.Opaque, "VrpContext");
-            Assert.GreaterOrEqual(h.Functions.Count, 19);
+            Assert.GreaterOrEqual(h.Functions.Count, 33);
         }
 
         private static string Primitive(Type t)
@@ -232,7 +236,10 @@ namespace VrParity.Tests
             }
             if (t == typeof(byte[]))
             {
-                return "char *";
+                // [Out] byte[]: a caller's buffer the plugin writes (`char *`); plain
+                // byte[]: a NUL-terminated UTF-8 string it only reads (`const char *`).
+                bool written = p != null && p.GetCustomAttributes(typeof(OutAttribute), false).Length > 0;
+                return written ? "char *" : "const char *";
             }
             if (t.IsPointer)
             {

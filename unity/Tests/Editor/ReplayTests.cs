@@ -195,37 +195,47 @@ namespace VrParity.Tests
         }
 
         [Test]
-        public void RecorderWritesASessionThatReadsBackIdentically()
+        public void PluginRecordingReadsBackAsTheFedPosesAndGreyFrames()
         {
             var session = Session();
             string dir = Path.Combine(Path.GetTempPath(), "vrparity-recorder-" + Guid.NewGuid().ToString("N"));
             try
             {
-                var config = session.ApplyTo(VrParityContext.DefaultConfig);
                 var image = session.LoadFrame(0);
-                using (var rec = new SessionRecorder(dir, session.Camera, config))
+                int w = image.Width, h = image.Height;
+                // The same frame bottom-up BGRA with distinct channels: recorded as the grey the detection sees.
+                var bgra = new byte[w * h * 4];
+                for (int y = 0; y < h; y++)
                 {
+                    for (int x = 0; x < w; x++)
+                    {
+                        int o = ((h - 1 - y) * w + x) * 4;
+                        byte g = image.Pixels[y * w + x];
+                        bgra[o] = (byte)(g / 2);
+                        bgra[o + 1] = g;
+                        bgra[o + 2] = (byte)(255 - g);
+                        bgra[o + 3] = 255;
+                    }
+                }
+                using (var ctx = new VrParityContext())
+                {
+                    new SessionPlayer(session).Configure(ctx);
+                    ctx.StartRecording(dir);
+                    Assert.IsTrue(ctx.IsRecording);
                     foreach (var p in session.VrPoses)
                     {
-                        rec.AddVrPose(p.timestamp_us, p.world_from_rig, p.rig_from_center_eye);
+                        ctx.FeedVrPose(p.timestamp_us, p.world_from_rig, p.rig_from_center_eye);
                     }
-                    // Grey top-down, then the same frame bottom-up BGRA: both must read back as the original.
-                    rec.AddFrame(image.Pixels, image.Width, image.Height, image.Width, PixelFormat.Gray8, 10);
-                    var bgra = new byte[image.Width * image.Height * 4];
-                    for (int y = 0; y < image.Height; y++)
-                    {
-                        for (int x = 0; x < image.Width; x++)
-                        {
-                            int o = ((image.Height - 1 - y) * image.Width + x) * 4;
-                            byte g = image.Pixels[y * image.Width + x];
-                            bgra[o] = (byte)(g / 2);
-                            bgra[o + 1] = g;
-                            bgra[o + 2] = (byte)(255 - g);
-                            bgra[o + 3] = 255;
-                        }
-                    }
-                    rec.AddFrame(bgra, image.Width, image.Height, -4 * image.Width, PixelFormat.Bgra32, 20);
-                    Assert.AreEqual(2, rec.FrameCount);
+                    ctx.FeedFrame(image.Pixels, w, h, w, PixelFormat.Gray8, 10);
+                    ctx.FeedFrame(bgra, w, h, -4 * w, PixelFormat.Bgra32, 20);
+                    ctx.StopRecording();
+                    Assert.IsFalse(ctx.IsRecording);
+                    var stats = ctx.RecordStats;
+                    Assert.AreEqual(2UL, stats.frames_received);
+                    Assert.AreEqual(2UL, stats.frames_recorded);
+                    Assert.AreEqual(0UL, stats.frames_dropped + stats.frames_failed + stats.frames_out_of_order);
+                    Assert.AreEqual((ulong)session.VrPoses.Count, stats.vr_poses_recorded);
+                    Assert.AreEqual(0u, stats.frames_pending);
                 }
                 var back = RecordedSession.Load(dir);
                 Assert.AreEqual(session.VrPoses.Count, back.VrPoses.Count);
@@ -238,18 +248,22 @@ namespace VrParity.Tests
                 Assert.AreEqual(session.Camera.fx, back.Camera.fx);
                 Assert.AreEqual(session.Camera.dictionary, back.Camera.dictionary);
                 Assert.AreEqual(session.HeadMarkerSizeM, back.HeadMarkerSizeM);
-                Assert.AreEqual(session.CenterEyeFromHeadMarker.rotation.y, back.CenterEyeFromHeadMarker.rotation.y);
-                var grey = back.LoadFrame(0);
-                CollectionAssert.AreEqual(image.Pixels, grey.Pixels);
-                var rgba = back.LoadFrame(1);
-                Assert.AreEqual(4, rgba.Channels);
-                int probe = (image.Height / 2) * image.Width + image.Width / 3;
-                byte g0 = image.Pixels[probe];
-                Assert.AreEqual((byte)(255 - g0), rgba.Pixels[probe * 4], "R (top-down after the flip)");
-                Assert.AreEqual(g0, rgba.Pixels[probe * 4 + 1], "G");
-                Assert.AreEqual((byte)(g0 / 2), rgba.Pixels[probe * 4 + 2], "B");
+                Assert.AreEqual(session.CenterEyeFromHeadMarker.rotation.y, back.CenterEyeFromHeadMarker.rotation.y, 1e-6);
+                Assert.AreEqual(2, back.Frames.Count);
                 Assert.AreEqual(10L, back.Frames[0].timestamp_us);
                 Assert.AreEqual(20L, back.Frames[1].timestamp_us);
+                var grey = back.LoadFrame(0);
+                Assert.AreEqual(1, grey.Channels);
+                CollectionAssert.AreEqual(image.Pixels, grey.Pixels);
+                var converted = back.LoadFrame(1);
+                Assert.AreEqual(1, converted.Channels);
+                var expected = new byte[w * h];
+                for (int i = 0; i < expected.Length; i++)
+                {
+                    int g = image.Pixels[i], r = 255 - g, b = g / 2;
+                    expected[i] = (byte)((299 * r + 587 * g + 114 * b + 500) / 1000); // BT.601, top-down after the flip
+                }
+                CollectionAssert.AreEqual(expected, converted.Pixels);
             }
             finally
             {

@@ -38,6 +38,8 @@ namespace VrParity.Tests
                 case VrpStatus.InvalidConfig: return typeof(VrParityConfigException);
                 case VrpStatus.CameraNotSet: return typeof(VrParityCameraNotSetException);
                 case VrpStatus.Timeout: return typeof(VrParityTimeoutException);
+                case VrpStatus.IoError: return typeof(VrParityIoException);
+                case VrpStatus.BadFile: return typeof(VrParityBadFileException);
                 case VrpStatus.Panic: return typeof(VrParityPanicException);
                 case VrpStatus.Internal: return typeof(VrParityInternalException);
             }

@@ -1,0 +1,121 @@
+using System;
+using System.Collections.Generic;
+using System.Globalization;
+using VrParity.Interop;
+
+namespace VrParity
+{
+    /// <summary>
+    /// Readable text for a calibration result. The warnings are the plugin's own
+    /// (<c>VrpResult.warnings</c>, thresholds in the plugin's session settings): this
+    /// class only words them, it decides nothing.
+    /// </summary>
+    public static class Quality
+    {
+        /// <summary>True if the plugin set <paramref name="flag"/> (a <c>VRP_WARNING_*</c>) on <paramref name="r"/>.</summary>
+        public static bool Has(VrpResult r, uint flag)
+        {
+            return (r.warnings & flag) != 0;
+        }
+
+        /// <summary>One sentence per warning flag the plugin set; unknown flags are ignored.</summary>
+        public static List<string> Warnings(VrpResult r)
+        {
+            var w = new List<string>();
+            if (Has(r, VrpConstants.VRP_WARNING_LARGE_TILT_DISCARDED))
+            {
+                w.Add(string.Format(CultureInfo.InvariantCulture,
+                    "{0:F1}° of tilt was discarded: is the table marker level with its virtual twin, and the head-marker offset right?", r.discarded_tilt_deg));
+            }
+            if (Has(r, VrpConstants.VRP_WARNING_PRECISION_NOT_REACHED))
+            {
+                w.Add(string.Format(CultureInfo.InvariantCulture,
+                    "precision target not reached (±{0:F2} mm, ±{1:F3}°): collect more samples or hold the head still", r.position_std_error_mm, r.yaw_std_error_deg));
+            }
+            if (Has(r, VrpConstants.VRP_WARNING_MANY_OUTLIERS))
+            {
+                w.Add(string.Format(CultureInfo.InvariantCulture,
+                    "{0} of {1} samples were rejected as outliers: check the lighting and the marker mounts", r.samples_rejected, r.samples_used + r.samples_rejected));
+            }
+            return w;
+        }
+
+        /// <summary>One line for a log or an inspector: residual, standard errors, samples.</summary>
+        public static string Summary(VrpResult r)
+        {
+            return string.Format(CultureInfo.InvariantCulture,
+                "residual {0:F2} mm RMS, ±{1:F2} mm, yaw ±{2:F3}° (spread {3:F3}°), {4} samples ({5} rejected)",
+                r.position_residual_rms_mm, r.position_std_error_mm, r.yaw_std_error_deg, r.yaw_spread_deg, r.samples_used, r.samples_rejected);
+        }
+
+        /// <summary>What to tell the user while collecting, for a <c>VrpHint</c>; empty for none.</summary>
+        public static string HintText(VrpHint hint)
+        {
+            switch (hint)
+            {
+                case VrpHint.ShowMarkers: return "Face the camera: a marker is not seen (clear the line of sight).";
+                case VrpHint.HoldStill: return "Hold still for a moment: the head moves too fast.";
+                case VrpHint.StepTowardsCamera: return "Take a slow step towards (or away from) the camera: the yaw is still imprecise.";
+                default: return "";
+            }
+        }
+    }
+
+    /// <summary>
+    /// Pixels of a line segment (Bresenham), as a struct iterator: drawing the
+    /// detection overlay allocates nothing.
+    /// </summary>
+    public struct LinePixels
+    {
+        private int x, y, x1, y1, dx, dy, sx, sy, err;
+        private bool started, done;
+
+        public LinePixels(int x0, int y0, int x1, int y1)
+        {
+            x = x0;
+            y = y0;
+            this.x1 = x1;
+            this.y1 = y1;
+            dx = Math.Abs(x1 - x0);
+            dy = -Math.Abs(y1 - y0);
+            sx = x0 < x1 ? 1 : -1;
+            sy = y0 < y1 ? 1 : -1;
+            err = dx + dy;
+            started = false;
+            done = false;
+        }
+
+        public int X { get { return x; } }
+        public int Y { get { return y; } }
+
+        public bool MoveNext()
+        {
+            if (done)
+            {
+                return false;
+            }
+            if (!started)
+            {
+                started = true;
+                return true;
+            }
+            if (x == x1 && y == y1)
+            {
+                done = true;
+                return false;
+            }
+            int e2 = 2 * err;
+            if (e2 >= dy)
+            {
+                err += dy;
+                x += sx;
+            }
+            if (e2 <= dx)
+            {
+                err += dx;
+                y += sy;
+            }
+            return true;
+        }
+    }
+}
