@@ -54,6 +54,7 @@ export VRPARITY_HEADER="$root/include/vrparity.h"
 export VRPARITY_TEST_SESSION="$session"
 export VRPARITY_REPLAY_JSON="$out/replay-still.json"
 export VRPARITY_UNITY_PACKAGE="$root/unity"
+export VRPARITY_CLI="$root/target/release/vrparity"
 set +e
 nunit-console -nologo -labels -xml="$out/TestResult.xml" "$out/VrParity.Tests.dll" >"$out/nunit.log" 2>&1
 rc=$?

@@ -42,6 +42,8 @@ namespace VrParity.Tests
         }
 
         private static object sink;
+        private static VrpHint hintSink;
+        public static VrpHint HintSink { get { return hintSink; } }
 
         public static object Sink { get { return sink; } }
 
@@ -78,8 +80,10 @@ namespace VrParity.Tests
                     ulong g;
                     ctx.TryGetTransform(out p, out g);
                     ctx.Poll();
+                    var details = ctx.StatusDetails; // the component reads the hint every frame
+                    hintSink = details.hint;
                 }, 2000);
-                Assert.AreEqual(0L, bytes, "bytes allocated by 2000 frames of FeedVrPose + TryGetTransform + Poll");
+                Assert.AreEqual(0L, bytes, "bytes allocated by 2000 frames of FeedVrPose + TryGetTransform + Poll + StatusDetails");
             }
         }
 
@@ -104,6 +108,7 @@ namespace VrParity.Tests
                     }
                     rig.FeedPrecomputed(ctx, i++);
                     ctx.Poll();
+                    hintSink = ctx.StatusDetails.hint;
                 }, 300);
                 Assert.AreEqual(0L, bytes, "bytes allocated by 300 observations with their VR poses, calibrating again after each success");
                 // Consistent samples converge after the plugin's minimum of 10: the success path ran many times.

@@ -58,6 +58,187 @@ namespace VrParity.Tests
         }
 
         [Test]
+        public void SessionSettingsWithDistinctValuesInEveryFieldRoundTrip()
+        {
+            using (var ctx = new VrParityContext())
+            {
+                var s = new VrpSessionSettings
+                {
+                    max_reprojection_error_px = 1.25,
+                    min_marker_width_px = 17.5,
+                    max_head_speed_m_s = 0.375,
+                    max_head_angular_speed_deg_s = 33.3,
+                    target_position_std_error_mm = 0.123456789,
+                    target_yaw_std_error_deg = 0.0456,
+                    timeout_us = 12345678,
+                    camera_latency_us = 87654,
+                    min_samples = 7,
+                    reject_ambiguous = 1,
+                };
+                ctx.SessionSettings = s;
+                Assert.AreEqual(s, ctx.SessionSettings, "f64 fields round-trip exactly");
+                // The configuration is a separate struct: setting it keeps the settings.
+                ctx.Config = ctx.Config;
+                Assert.AreEqual(s, ctx.SessionSettings);
+            }
+        }
+
+        [Test]
+        public void DefaultSessionSettingsAreTheDocumentedOnes()
+        {
+            var s = VrParityContext.DefaultSessionSettings;
+            Assert.AreEqual(1.0, s.max_reprojection_error_px);
+            Assert.AreEqual(16.0, s.min_marker_width_px);
+            Assert.AreEqual(0.6, s.max_head_speed_m_s);
+            Assert.AreEqual(45.0, s.max_head_angular_speed_deg_s);
+            Assert.AreEqual(0.5, s.target_position_std_error_mm);
+            Assert.AreEqual(0.05, s.target_yaw_std_error_deg);
+            Assert.AreEqual(10000000L, s.timeout_us);
+            Assert.AreEqual(0L, s.camera_latency_us);
+            Assert.AreEqual(10u, s.min_samples);
+            Assert.AreEqual(0u, s.reject_ambiguous);
+            using (var ctx = new VrParityContext())
+            {
+                Assert.AreEqual(s, ctx.SessionSettings, "a new context starts with the defaults");
+            }
+        }
+
+        [Test]
+        public void InvalidSessionSettingsAreNamedAndKeepTheOldOnes()
+        {
+            using (var ctx = new VrParityContext())
+            {
+                var before = ctx.SessionSettings;
+                var s = before;
+                s.min_samples = 0;
+                var e = Assert.Throws<VrParityConfigException>(() => ctx.SessionSettings = s);
+                StringAssert.StartsWith("vrp_set_session_settings: ", e.Message);
+                StringAssert.Contains("min_samples", e.Message);
+                s = before;
+                s.camera_latency_us = 3000000;
+                e = Assert.Throws<VrParityConfigException>(() => ctx.SessionSettings = s);
+                StringAssert.Contains("camera_latency_us", e.Message);
+                s = before;
+                s.max_head_speed_m_s = double.NaN;
+                Assert.Throws<VrParityNotFiniteException>(() => ctx.SessionSettings = s);
+                s = before;
+                s.reject_ambiguous = 2;
+                Assert.Throws<VrParityArgumentException>(() => ctx.SessionSettings = s);
+                Assert.AreEqual(before, ctx.SessionSettings);
+                ctx.BeginCalibration();
+                Assert.Throws<VrParityBusyException>(() => ctx.SessionSettings = before);
+            }
+        }
+
+        [Test]
+        public void StatusDetailsCountRejectionsAndCarryTheStandardErrors()
+        {
+            using (var ctx = new VrParityContext())
+            {
+                var d = ctx.StatusDetails;
+                Assert.AreEqual(0u, d.has_std_errors);
+                Assert.IsNaN(d.position_std_error_mm);
+                Assert.IsNaN(d.yaw_std_error_deg);
+                Assert.AreEqual(VrpFailureReason.None, d.failure_reason);
+                Assert.AreEqual(VrpHint.None, d.hint);
+                Assert.AreEqual(0u, d.reserved);
+
+                var config = ctx.Config;
+                config.sample_count = 30;
+                var rig = new SimulatedRig(config);
+                ctx.Config = rig.Config;
+                var settings = ctx.SessionSettings;
+                settings.min_samples = 4;
+                settings.target_position_std_error_mm = 0; // never converges early: collects all 30
+                ctx.SessionSettings = settings;
+                ctx.BeginCalibration();
+                // Two observations before any VR pose: no VR pose for them.
+                ctx.FeedObservation(1, VrpPose.Identity, VrpPose.Identity);
+                ctx.FeedObservation(2, VrpPose.Identity, VrpPose.Identity);
+                rig.Feed(ctx, 3, 1000000);
+                d = ctx.StatusDetails;
+                Assert.AreEqual(2UL, d.rejected.no_vr_pose);
+                Assert.AreEqual(ctx.Status.samples_without_vr_pose, d.rejected.no_vr_pose);
+                Assert.AreEqual(0UL, d.rejected.table_marker_not_seen + d.rejected.head_marker_not_seen + d.rejected.duplicate_id
+                    + d.rejected.reprojection_error + d.rejected.marker_too_small + d.rejected.ambiguous + d.rejected.head_moving);
+                Assert.AreEqual(0u, d.has_std_errors, "3 samples, fewer than min_samples");
+
+                rig.Feed(ctx, 5, 2000000);
+                d = ctx.StatusDetails;
+                Assert.AreEqual(VrpSessionState.Collecting, ctx.Status.state);
+                Assert.AreEqual(1u, d.has_std_errors, "8 samples, more than min_samples");
+                Assert.That(d.position_std_error_mm, Is.GreaterThanOrEqualTo(0f).And.LessThan(0.5f));
+                Assert.That(d.yaw_std_error_deg, Is.GreaterThanOrEqualTo(0f).And.LessThan(0.05f));
+                Assert.AreEqual(VrpFailureReason.None, d.failure_reason);
+            }
+        }
+
+        [Test]
+        public void BlankFramesAreCountedAndHintToShowTheMarkers()
+        {
+            using (var ctx = new VrParityContext())
+            {
+                ctx.SetCamera(new CameraModel { width = 64, height = 48, fx = 60, fy = 60, cx = 31.5, cy = 23.5 });
+                ctx.BeginCalibration();
+                var frame = new byte[64 * 48];
+                for (int i = 0; i < 8; i++)
+                {
+                    ctx.FeedFrame(frame, 64, 48, 64, PixelFormat.Gray8, 1000 * i);
+                    ctx.Flush(5000);
+                }
+                var d = ctx.StatusDetails;
+                Assert.AreEqual(8UL, d.rejected.table_marker_not_seen, "a blank frame misses the table marker first");
+                Assert.AreEqual(0UL, d.rejected.head_marker_not_seen);
+                Assert.AreEqual(VrpHint.ShowMarkers, d.hint);
+                ctx.CancelCalibration();
+                Assert.AreEqual(VrpHint.None, ctx.StatusDetails.hint, "no hint unless collecting");
+                Assert.AreEqual(8UL, ctx.StatusDetails.rejected.table_marker_not_seen, "counts stay until the next begin");
+                ctx.BeginCalibration();
+                Assert.AreEqual(0UL, ctx.StatusDetails.rejected.table_marker_not_seen, "reset by begin");
+            }
+        }
+
+        [Test]
+        public void ResultWarningsAreThePluginsFlags()
+        {
+            using (var ctx = new VrParityContext())
+            {
+                var config = ctx.Config;
+                config.sample_count = 12;
+                var rig = new SimulatedRig(config);
+                ctx.Config = rig.Config;
+                ctx.BeginCalibration();
+                rig.Feed(ctx, 12, 0);
+                var first = ctx.Result;
+                Assert.AreEqual(0u, first.warnings, "consistent samples, default targets");
+                Assert.AreEqual(0u, first.reserved);
+                Assert.Greater(first.position_std_error_mm, 0f);
+
+                // Targets just below what these samples give (within 4 times): a warning, not a failure.
+                var settings = ctx.SessionSettings;
+                settings.target_position_std_error_mm = first.position_std_error_mm * 0.5;
+                ctx.SessionSettings = settings;
+                ctx.BeginCalibration();
+                rig.Feed(ctx, 12, 1000000);
+                var r = ctx.Result;
+                Assert.AreEqual(2UL, r.generation);
+                Assert.AreEqual(VrpConstants.VRP_WARNING_PRECISION_NOT_REACHED, r.warnings,
+                    "stopped at sample_count short of unreachable targets (±" + r.position_std_error_mm + " mm)");
+                CollectionAssert.AreEqual(new[] { Quality.Warnings(r)[0] }, Quality.Warnings(r));
+                StringAssert.Contains("precision", Quality.Warnings(r)[0]);
+
+                // Far beyond the targets: the calibration fails, and says why.
+                settings.target_position_std_error_mm = first.position_std_error_mm * 0.01;
+                ctx.SessionSettings = settings;
+                ctx.BeginCalibration();
+                Assert.Throws<VrParityCalibrationFailedException>(() => rig.Feed(ctx, 12, 2000000));
+                Assert.AreEqual(VrpSessionState.Failed, ctx.Status.state);
+                Assert.AreEqual(VrpFailureReason.SpreadTooLarge, ctx.StatusDetails.failure_reason);
+                StringAssert.Contains("disagree", ctx.FailureReason);
+            }
+        }
+
+        [Test]
         public void DefaultConfigIsTheDocumentedOne()
         {
             var c = VrParityContext.DefaultConfig;

@@ -22,6 +22,17 @@ namespace VrParity.Tests
             return Json.Object(Json.Parse(File.ReadAllText(path)), path);
         }
 
+        /// <summary>The <c>VRP_WARNING_*</c> flags of the "warnings" object of a `vrparity replay --json` quality.</summary>
+        internal static uint WarningFlags(Dictionary<string, object> quality)
+        {
+            var w = Json.Object(Json.Get(quality, "warnings", "quality"), "quality.warnings");
+            uint flags = 0;
+            if ((bool)Json.Get(w, "large_tilt_discarded", "quality.warnings")) flags |= VrpConstants.VRP_WARNING_LARGE_TILT_DISCARDED;
+            if ((bool)Json.Get(w, "precision_not_reached", "quality.warnings")) flags |= VrpConstants.VRP_WARNING_PRECISION_NOT_REACHED;
+            if ((bool)Json.Get(w, "many_outliers", "quality.warnings")) flags |= VrpConstants.VRP_WARNING_MANY_OUTLIERS;
+            return flags;
+        }
+
         private static RecordedSession Session()
         {
             return RecordedSession.Load(Fixtures.File("VRPARITY_TEST_SESSION", "target/csharp/session-still"));
@@ -82,6 +93,7 @@ namespace VrParity.Tests
                 Assert.AreEqual(Json.GetNumber(expectedQuality, "position_residual_rms_mm", "quality"), result.position_residual_rms_mm, 0.05);
                 Assert.AreEqual(Json.GetNumber(expectedQuality, "yaw_from_rotation_deg", "quality"), result.yaw_from_rotation_deg, 0.005);
                 Assert.AreEqual(0f, result.floor_tilt_deg);
+                Assert.AreEqual(WarningFlags(expectedQuality), result.warnings, "the plugin's warning flags are the replay's");
 
                 // The transform the game reads every frame is that result.
                 VrpPose pose;
