@@ -1,0 +1,636 @@
+//! Accuracy benchmark (issue 3): rendered frames → corners → marker poses →
+//! calibration, for our edge refinement, stock OpenCV refinements and the
+//! AprilTag 3 C library, all through the same `estimate_pose`.
+//!
+//! `cargo bench --bench accuracy` runs the full experiment and prints markdown
+//! tables (docs/accuracy.md is written from them). Without `--bench` (as
+//! `cargo test --all-targets` runs it) it does a one-frame smoke run.
+//! Environment: `ACCURACY_TRIALS` (default 5) independent 30-frame calibrations
+//! per case, `ACCURACY_FRAMES` (default 30).
+
+use nalgebra::{Vector2, Vector3};
+use vrparity::calibration::{calibrate, CalibrationConfig, Method, Sample};
+use vrparity::camera::GrayImage;
+use vrparity::geometry::{yaw_of, CameraIntrinsics, Pose};
+use vrparity::synth::rig::HeadMotion;
+use vrparity::synth::session::{Scenario, SimSession};
+use vrparity::vision::{estimate_pose, CornerRefinement, Detector, Dictionary, MarkerPose};
+
+/// The AprilTag 3 C library (libapriltag-dev), declared here because it is
+/// reference code for this benchmark only.
+mod apriltag3 {
+    use std::os::raw::{c_int, c_uint, c_void};
+
+    /// The leading fields of `apriltag_detector_t` (apriltag.h); only ever
+    /// used behind the library's own pointer, never by value.
+    #[repr(C)]
+    pub struct DetectorPrefix {
+        pub nthreads: c_int,
+        pub quad_decimate: f32,
+        pub quad_sigma: f32,
+        pub refine_edges: bool,
+    }
+
+    /// `image_u8_t` (common/image_types.h).
+    #[repr(C)]
+    pub struct ImageU8 {
+        pub width: i32,
+        pub height: i32,
+        pub stride: i32,
+        pub buf: *mut u8,
+    }
+
+    /// `zarray_t` (common/zarray.h).
+    #[repr(C)]
+    pub struct ZArray {
+        pub el_sz: usize,
+        pub size: c_int,
+        pub alloc: c_int,
+        pub data: *mut u8,
+    }
+
+    /// `apriltag_detection_t` (apriltag.h).
+    #[repr(C)]
+    pub struct Detection {
+        pub family: *mut c_void,
+        pub id: c_int,
+        pub hamming: c_int,
+        pub decision_margin: f32,
+        pub h: *mut c_void,
+        pub c: [f64; 2],
+        pub p: [[f64; 2]; 4],
+    }
+
+    #[link(name = "apriltag")]
+    extern "C" {
+        pub fn apriltag_detector_create() -> *mut DetectorPrefix;
+        pub fn apriltag_detector_destroy(td: *mut DetectorPrefix);
+        pub fn apriltag_detector_add_family_bits(
+            td: *mut DetectorPrefix,
+            fam: *mut c_void,
+            bits_corrected: c_int,
+        );
+        pub fn apriltag_detector_detect(td: *mut DetectorPrefix, im: *mut ImageU8) -> *mut ZArray;
+        pub fn apriltag_detections_destroy(detections: *mut ZArray);
+        pub fn tag36h11_create() -> *mut c_void;
+        pub fn tag36h11_destroy(tf: *mut c_void);
+    }
+
+    // The image helpers live in the same package's utility library.
+    #[link(name = "apriltag-utils")]
+    extern "C" {
+        pub fn image_u8_create(width: c_uint, height: c_uint) -> *mut ImageU8;
+        pub fn image_u8_destroy(im: *mut ImageU8);
+    }
+}
+
+/// An AprilTag 3 detector for tag36h11: one thread, refine_edges on.
+struct AprilTag3 {
+    td: *mut apriltag3::DetectorPrefix,
+    family: *mut std::os::raw::c_void,
+    image: *mut apriltag3::ImageU8,
+    image_size: (u32, u32),
+}
+
+impl AprilTag3 {
+    fn new(quad_decimate: f32) -> Self {
+        // SAFETY: plain constructor calls; the pointers are checked and owned by `self`.
+        unsafe {
+            let td = apriltag3::apriltag_detector_create();
+            let family = apriltag3::tag36h11_create();
+            assert!(
+                !td.is_null() && !family.is_null(),
+                "AprilTag 3 detector/family creation failed"
+            );
+            (*td).nthreads = 1;
+            (*td).quad_decimate = quad_decimate;
+            (*td).refine_edges = true;
+            apriltag3::apriltag_detector_add_family_bits(td, family, 2);
+            AprilTag3 {
+                td,
+                family,
+                image: std::ptr::null_mut(),
+                image_size: (0, 0),
+            }
+        }
+    }
+
+    /// `(id, corners)` in AprilTag's own order and pixel convention (centre of
+    /// the top-left pixel at (0.5, 0.5)).
+    fn detect_raw(&mut self, image: &GrayImage) -> Vec<(i32, [[f64; 2]; 4])> {
+        let (w, h) = (image.width, image.height);
+        // SAFETY: the image buffer is (re)allocated by the library with its own
+        // stride; rows are copied within bounds; detections are read while the
+        // zarray is alive and destroyed afterwards.
+        unsafe {
+            if self.image.is_null() || self.image_size != (w, h) {
+                if !self.image.is_null() {
+                    apriltag3::image_u8_destroy(self.image);
+                }
+                self.image = apriltag3::image_u8_create(w, h);
+                assert!(!self.image.is_null(), "image_u8_create failed");
+                self.image_size = (w, h);
+            }
+            let im = &mut *self.image;
+            let stride = im.stride as usize;
+            for y in 0..h as usize {
+                let src = &image.pixels[y * w as usize..(y + 1) * w as usize];
+                std::ptr::copy_nonoverlapping(src.as_ptr(), im.buf.add(y * stride), w as usize);
+            }
+            let z = apriltag3::apriltag_detector_detect(self.td, self.image);
+            let mut out = Vec::new();
+            if z.is_null() {
+                return out;
+            }
+            let za = &*z;
+            for i in 0..za.size.max(0) as usize {
+                let det =
+                    *(za.data.add(i * za.el_sz) as *const *const apriltag3::Detection) as *const _;
+                let det: &apriltag3::Detection = &*det;
+                out.push((det.id, det.p));
+            }
+            apriltag3::apriltag_detections_destroy(z);
+            out
+        }
+    }
+}
+
+impl Drop for AprilTag3 {
+    fn drop(&mut self) {
+        // SAFETY: each pointer was created by the library and is destroyed once.
+        unsafe {
+            if !self.image.is_null() {
+                apriltag3::image_u8_destroy(self.image);
+            }
+            apriltag3::apriltag_detector_destroy(self.td);
+            apriltag3::tag36h11_destroy(self.family);
+        }
+    }
+}
+
+type Corners = [Vector2<f64>; 4];
+
+/// How AprilTag's corner list maps to OpenCV's (TL, TR, BR, BL as printed):
+/// `opencv[k] = apriltag[(reversed ? shift − k : shift + k) mod 4]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct CornerMap {
+    shift: usize,
+    reversed: bool,
+}
+
+impl CornerMap {
+    fn index(self, k: usize) -> usize {
+        if self.reversed {
+            (self.shift + 4 - k) % 4
+        } else {
+            (self.shift + k) % 4
+        }
+    }
+
+    fn apply(self, p: &[[f64; 2]; 4]) -> Corners {
+        // AprilTag's pixel centres are at (0.5, 0.5), OpenCV's at (0, 0).
+        std::array::from_fn(|k| {
+            let q = p[self.index(k)];
+            Vector2::new(q[0] - 0.5, q[1] - 0.5)
+        })
+    }
+
+    /// The mapping that best matches the analytic corners.
+    fn fit(p: &[[f64; 2]; 4], truth: &Corners) -> (CornerMap, f64) {
+        let mut best = (
+            CornerMap {
+                shift: 0,
+                reversed: false,
+            },
+            f64::INFINITY,
+        );
+        for reversed in [false, true] {
+            for shift in 0..4 {
+                let m = CornerMap { shift, reversed };
+                let c = m.apply(p);
+                let err = (0..4).map(|k| (c[k] - truth[k]).norm()).fold(0.0, f64::max);
+                if err < best.1 {
+                    best = (m, err);
+                }
+            }
+        }
+        best
+    }
+}
+
+enum Kind {
+    OpenCv(Detector),
+    AprilTag3 {
+        detector: AprilTag3,
+        map: Option<CornerMap>,
+    },
+}
+
+struct Method_ {
+    name: String,
+    kind: Kind,
+}
+
+impl Method_ {
+    fn opencv(r: CornerRefinement, intrinsics: &CameraIntrinsics) -> Self {
+        let mut d = Detector::with_refinement(Dictionary::default(), r).expect("OpenCV detector");
+        d.set_intrinsics(Some(*intrinsics));
+        let name = match r {
+            CornerRefinement::Edge => "ours (edge)".to_string(),
+            _ => format!("OpenCV {}", &r.name()["opencv-".len()..].to_uppercase()),
+        };
+        Method_ {
+            name,
+            kind: Kind::OpenCv(d),
+        }
+    }
+
+    fn apriltag3(decimate: f32) -> Self {
+        Method_ {
+            name: format!("AprilTag 3 (decimate {decimate})"),
+            kind: Kind::AprilTag3 {
+                detector: AprilTag3::new(decimate),
+                map: None,
+            },
+        }
+    }
+
+    /// Corners of markers `ids` (None when not seen or seen twice).
+    fn detect(
+        &mut self,
+        image: &GrayImage,
+        ids: [i32; 2],
+        truth: [&Corners; 2],
+    ) -> [Option<Corners>; 2] {
+        let found: Vec<(i32, Corners)> = match &mut self.kind {
+            Kind::OpenCv(d) => d
+                .detect(image)
+                .expect("OpenCV detection")
+                .into_iter()
+                .map(|m| (m.id, m.corners_px))
+                .collect(),
+            Kind::AprilTag3 { detector, map } => {
+                let raw = detector.detect_raw(image);
+                if map.is_none() {
+                    // The first sighting fixes the order, checked against the truth.
+                    if let Some((_, p)) = raw.iter().find(|(id, _)| *id == ids[0]) {
+                        let (m, err) = CornerMap::fit(p, truth[0]);
+                        assert!(
+                            err < 2.0,
+                            "AprilTag 3 corners do not match the analytic ones ({err:.2} px)"
+                        );
+                        eprintln!(
+                            "AprilTag 3 corner order: OpenCV [TL, TR, BR, BL] = AprilTag p[{}, {}, {}, {}] (max error {err:.3} px)",
+                            m.index(0), m.index(1), m.index(2), m.index(3)
+                        );
+                        *map = Some(m);
+                    }
+                }
+                match map {
+                    Some(m) => raw.iter().map(|(id, p)| (*id, m.apply(p))).collect(),
+                    None => Vec::new(),
+                }
+            }
+        };
+        ids.map(|id| {
+            let mut it = found.iter().filter(|(i, _)| *i == id);
+            match (it.next(), it.next()) {
+                (Some((_, c)), None) => Some(*c),
+                _ => None,
+            }
+        })
+    }
+}
+
+/// Signed error along the outward normals of the two sides meeting at each
+/// corner (positive = outwards), and the squared corner distances.
+fn corner_errors(found: &Corners, truth: &Corners) -> ([f64; 4], [f64; 4]) {
+    let centre = truth.iter().sum::<Vector2<f64>>() / 4.0;
+    let mut bias = [0.0; 4];
+    let mut sq = [0.0; 4];
+    for k in 0..4 {
+        let e = found[k] - truth[k];
+        let mut b = 0.0;
+        for j in [(k + 3) % 4, (k + 1) % 4] {
+            let side = truth[j] - truth[k];
+            let mut n = Vector2::new(side.y, -side.x).normalize();
+            if n.dot(&(truth[k] - centre)) < 0.0 {
+                n = -n;
+            }
+            b += n.dot(&e) / 2.0;
+        }
+        bias[k] = b;
+        sq[k] = e.norm_squared();
+    }
+    (bias, sq)
+}
+
+#[derive(Default)]
+struct CornerStats {
+    bias_sum: f64,
+    sq_sum: f64,
+    n: usize,
+}
+
+impl CornerStats {
+    fn add(&mut self, found: &Corners, truth: &Corners) {
+        let (b, s) = corner_errors(found, truth);
+        self.bias_sum += b.iter().sum::<f64>();
+        self.sq_sum += s.iter().sum::<f64>();
+        self.n += 4;
+    }
+    fn bias(&self) -> f64 {
+        self.bias_sum / self.n.max(1) as f64
+    }
+    fn rms(&self) -> f64 {
+        (self.sq_sum / self.n.max(1) as f64).sqrt()
+    }
+}
+
+/// Errors of one calibration: head-marker position (m), yaw (rad), floor tilt (deg).
+#[derive(Debug, Clone, Copy)]
+struct CalError {
+    position_m: f64,
+    yaw_rad: f64,
+    tilt_deg: f64,
+}
+
+#[derive(Default)]
+struct MethodResult {
+    frames: usize,
+    seen: usize,
+    ambiguous: usize,
+    table_corners: CornerStats,
+    head_corners: CornerStats,
+    per_frame: Vec<CalError>,
+    per_run: Vec<CalError>,
+    failures: usize,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Case {
+    /// Seed paper, Figure 7: two 15 cm markers at 2 m, offset (0.2, 0.2, 0.105) m.
+    Figure7,
+    Lab(Scenario),
+}
+
+impl Case {
+    fn name(self) -> String {
+        match self {
+            Case::Figure7 => "Figure 7 replica (two 15 cm markers, 2 m)".into(),
+            Case::Lab(Scenario::Pitched) => {
+                "lab: 8 cm head marker, head pitched 20° and rolled 5°".into()
+            }
+            Case::Lab(s) => format!("lab: 8 cm head marker, head {}", s.name()),
+        }
+    }
+}
+
+/// The simulated session of a case; `seed` varies the rig offsets and the noise.
+fn make_session(case: Case, width: u32, height: u32, seed: u64) -> SimSession {
+    match case {
+        Case::Lab(s) => SimSession::new(s, width, height, seed).expect("lab session"),
+        Case::Figure7 => {
+            let mut s = SimSession::new(Scenario::Still, width, height, seed).expect("session");
+            // Camera level, looking along world +Z from 2 m in front of marker A.
+            let world_from_camera = Pose::from_translation(Vector3::new(0.0, 1.2, -2.0));
+            let camera_from_a = Pose::from_translation(Vector3::new(-0.1, -0.1, 2.0));
+            let camera_from_b =
+                Pose::from_translation(camera_from_a.translation + Vector3::new(0.2, 0.2, 0.105));
+            let world_from_a = world_from_camera * camera_from_a;
+            let world_from_b = world_from_camera * camera_from_b;
+            let rig = &mut s.rig;
+            rig.world_from_camera = world_from_camera;
+            rig.config.world_from_table_marker = world_from_a;
+            rig.config.head_marker.size_m = 0.15;
+            // The true head puts the head marker exactly at B.
+            let rig_from_center_eye = rig.world_from_rig_true.inverse()
+                * world_from_b
+                * rig.config.center_eye_from_head_marker.inverse();
+            rig.head = HeadMotion::level(
+                rig_from_center_eye.translation,
+                yaw_of(&rig_from_center_eye.rotation).expect("level head"),
+            );
+            s.scene.world_from_camera = world_from_camera;
+            s.scene.markers[0].world_from_marker = world_from_a;
+            s.scene.markers[1].size_m = 0.15;
+            s
+        }
+    }
+}
+
+fn make_sample(timestamp_us: i64, table: &MarkerPose, head: &MarkerPose, s: &SimSession) -> Sample {
+    let vr = s.vr_pose(timestamp_us);
+    Sample {
+        timestamp_us,
+        camera_from_table_marker: table.camera_from_marker,
+        camera_from_head_marker: head.camera_from_marker,
+        world_from_rig: vr.world_from_rig,
+        rig_from_center_eye: vr.rig_from_center_eye,
+    }
+}
+
+fn cal_error(config: &CalibrationConfig, samples: &[Sample], s: &SimSession) -> Option<CalError> {
+    let result = calibrate(config, samples).ok()?;
+    let (p, y, t) = s.errors(&result.world_from_rig);
+    Some(CalError {
+        position_m: p,
+        yaw_rad: y,
+        tilt_deg: t,
+    })
+}
+
+fn methods(intrinsics: &CameraIntrinsics) -> Vec<Method_> {
+    vec![
+        Method_::opencv(CornerRefinement::Edge, intrinsics),
+        Method_::opencv(CornerRefinement::OpenCvNone, intrinsics),
+        Method_::opencv(CornerRefinement::OpenCvSubpix, intrinsics),
+        Method_::opencv(CornerRefinement::OpenCvContour, intrinsics),
+        Method_::opencv(CornerRefinement::OpenCvAprilTag, intrinsics),
+        Method_::apriltag3(2.0),
+        Method_::apriltag3(1.0),
+    ]
+}
+
+/// Runs `trials` independent sessions of `frames` frames each.
+fn run_case(
+    case: Case,
+    width: u32,
+    height: u32,
+    trials: usize,
+    frames: usize,
+) -> Vec<(String, MethodResult)> {
+    let intrinsics = CameraIntrinsics::d435i_like(width, height);
+    let mut ms = methods(&intrinsics);
+    let mut results: Vec<MethodResult> = ms.iter().map(|_| MethodResult::default()).collect();
+    let mut image = GrayImage::new(width, height);
+    for trial in 0..trials {
+        let seed = 1000 + 7919 * trial as u64 + width as u64;
+        let mut s = make_session(case, width, height, seed);
+        let mut config = s.rig.config.clone();
+        config.method = Method::WorldYaw;
+        let ids = [config.table_marker.id, config.head_marker.id];
+        let sizes = [config.table_marker.size_m, config.head_marker.size_m];
+        let mut samples: Vec<Vec<Sample>> = ms.iter().map(|_| Vec::new()).collect();
+        for i in 0..frames {
+            let ts = s.render_frame(i, &mut image);
+            let truth = [
+                s.scene.marker_corners_px(0).expect("table marker in view"),
+                s.scene.marker_corners_px(1).expect("head marker in view"),
+            ];
+            for ((m, r), smp) in ms.iter_mut().zip(&mut results).zip(&mut samples) {
+                r.frames += 1;
+                let found = m.detect(&image, ids, [&truth[0], &truth[1]]);
+                if let Some(c) = &found[0] {
+                    r.table_corners.add(c, &truth[0]);
+                }
+                if let Some(c) = &found[1] {
+                    r.head_corners.add(c, &truth[1]);
+                }
+                let poses: Vec<Option<MarkerPose>> = (0..2)
+                    .map(|k| found[k].and_then(|c| estimate_pose(&c, sizes[k], &intrinsics).ok()))
+                    .collect();
+                if let (Some(t), Some(h)) = (&poses[0], &poses[1]) {
+                    r.seen += 1;
+                    if t.ambiguous || h.ambiguous {
+                        r.ambiguous += 1;
+                    }
+                    let sample = make_sample(ts, t, h, &s);
+                    match cal_error(&config, std::slice::from_ref(&sample), &s) {
+                        Some(e) => r.per_frame.push(e),
+                        None => r.failures += 1,
+                    }
+                    smp.push(sample);
+                }
+            }
+        }
+        for (r, smp) in results.iter_mut().zip(&samples) {
+            if smp.is_empty() {
+                continue;
+            }
+            match cal_error(&config, smp, &s) {
+                Some(e) => r.per_run.push(e),
+                None => r.failures += 1,
+            }
+        }
+    }
+    ms.into_iter().map(|m| m.name).zip(results).collect()
+}
+
+/// Nearest-rank percentile of `v` (p in [0, 1]); NaN for an empty list.
+fn percentile(v: &[f64], p: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(|a, b| a.total_cmp(b));
+    let rank = ((p * s.len() as f64).ceil() as usize).clamp(1, s.len());
+    s[rank - 1]
+}
+
+fn median_p95(v: &[f64]) -> (f64, f64) {
+    (percentile(v, 0.5), percentile(v, 0.95))
+}
+
+fn print_tables(
+    title: &str,
+    width: u32,
+    height: u32,
+    trials: usize,
+    frames: usize,
+    results: &[(String, MethodResult)],
+) {
+    let f = CameraIntrinsics::d435i_like(width, height).fx;
+    println!("\n### {title}, {width}×{height} (fx = {f})\n");
+    println!(
+        "{trials} sessions × {frames} frames. Per frame: calibration from that frame alone; \
+         30-frame: one calibration per session. Errors: median / 95th percentile.\n"
+    );
+    println!("| detector | frames with both markers | ambiguous | per-frame position (mm) | per-frame yaw (°) | {frames}-frame position (mm) | {frames}-frame yaw (°) | max floor tilt (°) |");
+    println!("|---|---|---|---|---|---|---|---|");
+    for (name, r) in results {
+        let pf_p: Vec<f64> = r.per_frame.iter().map(|e| e.position_m * 1e3).collect();
+        let pf_y: Vec<f64> = r.per_frame.iter().map(|e| e.yaw_rad.to_degrees()).collect();
+        let pr_p: Vec<f64> = r.per_run.iter().map(|e| e.position_m * 1e3).collect();
+        let pr_y: Vec<f64> = r.per_run.iter().map(|e| e.yaw_rad.to_degrees()).collect();
+        let tilt = r
+            .per_frame
+            .iter()
+            .chain(&r.per_run)
+            .map(|e| e.tilt_deg)
+            .fold(f64::NAN, f64::max);
+        let (a, b) = median_p95(&pf_p);
+        let (c, d) = median_p95(&pf_y);
+        let (e, g) = median_p95(&pr_p);
+        let (h, i) = median_p95(&pr_y);
+        println!(
+            "| {name} | {}/{} | {} | {a:.2} / {b:.2} | {c:.3} / {d:.3} | {e:.2} / {g:.2} | {h:.3} / {i:.3} | {tilt:.1e} |",
+            r.seen, r.frames, r.ambiguous
+        );
+        if r.failures > 0 {
+            eprintln!("{name}: {} calibrations failed", r.failures);
+        }
+    }
+    println!("\nCorner error against the analytic corners (bias along the outward normal: negative = inwards; RMS of the corner distance), px:\n");
+    println!(
+        "| detector | table marker bias | table marker RMS | head marker bias | head marker RMS |"
+    );
+    println!("|---|---|---|---|---|");
+    for (name, r) in results {
+        println!(
+            "| {name} | {:+.3} | {:.3} | {:+.3} | {:.3} |",
+            r.table_corners.bias(),
+            r.table_corners.rms(),
+            r.head_corners.bias(),
+            r.head_corners.rms()
+        );
+    }
+}
+
+fn env_usize(name: &str, default: usize) -> usize {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+fn main() {
+    let full = std::env::args().any(|a| a == "--bench");
+    if !full {
+        // Smoke run under `cargo test --all-targets`: one frame, one resolution.
+        let results = run_case(Case::Figure7, 640, 480, 1, 1);
+        for (name, r) in &results {
+            if name.starts_with("ours") {
+                assert_eq!(r.seen, 1, "{name} must see both markers");
+            }
+            for e in r.per_frame.iter().chain(&r.per_run) {
+                assert!(
+                    e.position_m.is_finite() && e.yaw_rad.is_finite() && e.tilt_deg.is_finite(),
+                    "{name}: non-finite error {e:?}"
+                );
+            }
+        }
+        println!("accuracy smoke run ok (run `cargo bench --bench accuracy` for the tables)");
+        return;
+    }
+    let trials = env_usize("ACCURACY_TRIALS", 5);
+    let frames = env_usize("ACCURACY_FRAMES", 30);
+    let cases: Vec<(Case, u32, u32)> = vec![
+        (Case::Figure7, 640, 480),
+        (Case::Figure7, 1280, 720),
+        (Case::Figure7, 1920, 1080),
+        (Case::Lab(Scenario::Still), 1280, 720),
+        (Case::Lab(Scenario::Pitched), 1280, 720),
+    ];
+    println!("## Accuracy (world-yaw method)");
+    for (case, w, h) in cases {
+        let t0 = std::time::Instant::now();
+        let results = run_case(case, w, h, trials, frames);
+        print_tables(&case.name(), w, h, trials, frames, &results);
+        eprintln!(
+            "{} {w}x{h}: {:.1} s",
+            case.name(),
+            t0.elapsed().as_secs_f64()
+        );
+    }
+}
