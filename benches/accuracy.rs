@@ -5,10 +5,13 @@
 //! `cargo bench --bench accuracy` runs the full experiment and prints markdown
 //! tables (docs/accuracy.md is written from them). Without `--bench` (as
 //! `cargo test --all-targets` runs it) it does a one-frame smoke run.
-//! Environment: `ACCURACY_TRIALS` (default 5) independent 30-frame calibrations
+//! Environment: `ACCURACY_TRIALS` (default 10) independent 30-frame calibrations
 //! per case, `ACCURACY_FRAMES` (default 30).
 
 use nalgebra::{Vector2, Vector3};
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
 use vrparity::calibration::{calibrate, CalibrationConfig, Method, Sample};
 use vrparity::camera::GrayImage;
 use vrparity::geometry::{yaw_of, CameraIntrinsics, Pose};
@@ -218,20 +221,113 @@ impl CornerMap {
     }
 }
 
+/// The Cramér–Rao bound of a straight edge's position in the rendered image
+/// model: a step of contrast `contrast` blurred by a Gaussian of σ `blur_px`,
+/// integrated over the pixel, with sensor noise σ `noise` (plus 8-bit
+/// quantisation). Fisher information per unit of edge length for the edge's
+/// normal offset is `contrast² · J / σ²` with `J = ∫ (g ⊗ box)² dx`.
+/// Side k of a marker (corner k to corner k+1) and its random line displacement.
+struct PerturbedSide {
+    normal: Vector2<f64>,
+    mid: Vector2<f64>,
+    dir: Vector2<f64>,
+    /// Normal displacement at the midpoint, px.
+    offset: f64,
+    /// Rotation about the midpoint, rad.
+    angle: f64,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct EdgeBound {
+    /// `contrast² · J / σ²` (per px of edge length, per px²).
+    info_per_px: f64,
+}
+
+impl EdgeBound {
+    fn new(contrast: f64, blur_px: f64, noise: f64) -> Self {
+        // Edge-spread derivative: Gaussian ⊗ unit box, integrated numerically.
+        let step = 0.002;
+        let gauss = |x: f64| {
+            (-0.5 * (x / blur_px).powi(2)).exp() / (blur_px * (2.0 * std::f64::consts::PI).sqrt())
+        };
+        let box_gauss = |x: f64| {
+            let n = 200;
+            (0..n)
+                .map(|i| gauss(x - 0.5 + (i as f64 + 0.5) / n as f64))
+                .sum::<f64>()
+                / n as f64
+        };
+        let mut j = 0.0;
+        let mut x = -6.0 * blur_px - 1.0;
+        while x < 6.0 * blur_px + 1.0 {
+            j += box_gauss(x).powi(2) * step;
+            x += step;
+        }
+        let variance = noise * noise + 1.0 / 12.0;
+        EdgeBound {
+            info_per_px: contrast * contrast * j / variance,
+        }
+    }
+
+    /// σ of the normal offset at the midpoint (px) and of the angle (rad) of a side of `length_px`.
+    fn side_sigmas(&self, length_px: f64) -> (f64, f64) {
+        let offset = 1.0 / (self.info_per_px * length_px).sqrt();
+        let angle = 1.0 / (self.info_per_px * length_px.powi(3) / 12.0).sqrt();
+        (offset, angle)
+    }
+
+    /// The analytic corners with each side's line displaced by noise at the bound,
+    /// then intersected again (as an outer-edge line-fit detector would).
+    fn perturb(&self, truth: &Corners, rng: &mut StdRng) -> Corners {
+        let g = Normal::new(0.0, 1.0).expect("unit normal");
+        let sides: [PerturbedSide; 4] = std::array::from_fn(|k| {
+            let (a, b) = (truth[k], truth[(k + 1) % 4]);
+            let dir = (b - a).normalize();
+            let (so, sa) = self.side_sigmas((b - a).norm());
+            PerturbedSide {
+                normal: Vector2::new(-dir.y, dir.x),
+                mid: (a + b) / 2.0,
+                dir,
+                offset: so * g.sample(rng),
+                angle: sa * g.sample(rng),
+            }
+        });
+        std::array::from_fn(|k| {
+            // Corner k lies on sides k−1 and k; the line displacement at a point
+            // at arc position s from a side's midpoint is offset + s·angle.
+            let mut m = nalgebra::Matrix2::zeros();
+            let mut rhs = Vector2::zeros();
+            for (row, j) in [(k + 3) % 4, k].into_iter().enumerate() {
+                let side = &sides[j];
+                let s_along = (truth[k] - side.mid).dot(&side.dir);
+                m[(row, 0)] = side.normal.x;
+                m[(row, 1)] = side.normal.y;
+                rhs[row] = side.offset + s_along * side.angle;
+            }
+            truth[k] + m.try_inverse().map_or(Vector2::zeros(), |inv| inv * rhs)
+        })
+    }
+}
+
 enum Kind {
     OpenCv(Detector),
+    /// The analytic corners, exact (`bound = None`) or with line noise at the bound.
+    Oracle {
+        bound: Option<EdgeBound>,
+        rng: StdRng,
+    },
     AprilTag3 {
         detector: AprilTag3,
         map: Option<CornerMap>,
     },
 }
 
-struct Method_ {
+struct CornerSource {
     name: String,
     kind: Kind,
 }
 
-impl Method_ {
+impl CornerSource {
     fn opencv(r: CornerRefinement, intrinsics: &CameraIntrinsics) -> Self {
         let mut d = Detector::with_refinement(Dictionary::default(), r).expect("OpenCV detector");
         d.set_intrinsics(Some(*intrinsics));
@@ -239,18 +335,32 @@ impl Method_ {
             CornerRefinement::Edge => "ours (edge)".to_string(),
             _ => format!("OpenCV {}", &r.name()["opencv-".len()..].to_uppercase()),
         };
-        Method_ {
+        CornerSource {
             name,
             kind: Kind::OpenCv(d),
         }
     }
 
     fn apriltag3(decimate: f32) -> Self {
-        Method_ {
+        CornerSource {
             name: format!("AprilTag 3 (decimate {decimate})"),
             kind: Kind::AprilTag3 {
                 detector: AprilTag3::new(decimate),
                 map: None,
+            },
+        }
+    }
+
+    fn oracle(bound: Option<EdgeBound>) -> Self {
+        CornerSource {
+            name: if bound.is_some() {
+                "analytic corners + edge-CRLB noise".into()
+            } else {
+                "analytic corners (exact)".into()
+            },
+            kind: Kind::Oracle {
+                bound,
+                rng: StdRng::seed_from_u64(0x5eed),
             },
         }
     }
@@ -263,6 +373,15 @@ impl Method_ {
         truth: [&Corners; 2],
     ) -> [Option<Corners>; 2] {
         let found: Vec<(i32, Corners)> = match &mut self.kind {
+            Kind::Oracle { bound, rng } => (0..2)
+                .map(|k| {
+                    let c = match bound {
+                        Some(b) => b.perturb(truth[k], rng),
+                        None => *truth[k],
+                    };
+                    (ids[k], c)
+                })
+                .collect(),
             Kind::OpenCv(d) => d
                 .detect(image)
                 .expect("OpenCV detection")
@@ -327,6 +446,8 @@ fn corner_errors(found: &Corners, truth: &Corners) -> ([f64; 4], [f64; 4]) {
 
 #[derive(Default)]
 struct CornerStats {
+    /// Sum of the image-space error vectors (a constant shift shows here).
+    vector_sum: Vector2<f64>,
     bias_sum: f64,
     sq_sum: f64,
     n: usize,
@@ -336,11 +457,17 @@ impl CornerStats {
     fn add(&mut self, found: &Corners, truth: &Corners) {
         let (b, s) = corner_errors(found, truth);
         self.bias_sum += b.iter().sum::<f64>();
+        for k in 0..4 {
+            self.vector_sum += found[k] - truth[k];
+        }
         self.sq_sum += s.iter().sum::<f64>();
         self.n += 4;
     }
     fn bias(&self) -> f64 {
         self.bias_sum / self.n.max(1) as f64
+    }
+    fn mean_vector(&self) -> f64 {
+        self.vector_sum.norm() / self.n.max(1) as f64
     }
     fn rms(&self) -> f64 {
         (self.sq_sum / self.n.max(1) as f64).sqrt()
@@ -419,12 +546,24 @@ fn make_session(case: Case, width: u32, height: u32, seed: u64) -> SimSession {
     }
 }
 
+fn alternative(p: &MarkerPose) -> Option<Pose> {
+    if p.ambiguous {
+        p.alternative_camera_from_marker
+    } else {
+        None
+    }
+}
+
 fn make_sample(timestamp_us: i64, table: &MarkerPose, head: &MarkerPose, s: &SimSession) -> Sample {
     let vr = s.vr_pose(timestamp_us);
     Sample {
         timestamp_us,
         camera_from_table_marker: table.camera_from_marker,
         camera_from_head_marker: head.camera_from_marker,
+        // As `FrameObservation::sample_poses`: ambiguous poses carry their
+        // alternative, which `calibrate` resolves.
+        camera_from_table_marker_alt: alternative(table),
+        camera_from_head_marker_alt: alternative(head),
         world_from_rig: vr.world_from_rig,
         rig_from_center_eye: vr.rig_from_center_eye,
     }
@@ -440,15 +579,17 @@ fn cal_error(config: &CalibrationConfig, samples: &[Sample], s: &SimSession) -> 
     })
 }
 
-fn methods(intrinsics: &CameraIntrinsics) -> Vec<Method_> {
+fn methods(intrinsics: &CameraIntrinsics, bound: EdgeBound) -> Vec<CornerSource> {
     vec![
-        Method_::opencv(CornerRefinement::Edge, intrinsics),
-        Method_::opencv(CornerRefinement::OpenCvNone, intrinsics),
-        Method_::opencv(CornerRefinement::OpenCvSubpix, intrinsics),
-        Method_::opencv(CornerRefinement::OpenCvContour, intrinsics),
-        Method_::opencv(CornerRefinement::OpenCvAprilTag, intrinsics),
-        Method_::apriltag3(2.0),
-        Method_::apriltag3(1.0),
+        CornerSource::oracle(None),
+        CornerSource::oracle(Some(bound)),
+        CornerSource::opencv(CornerRefinement::Edge, intrinsics),
+        CornerSource::opencv(CornerRefinement::OpenCvNone, intrinsics),
+        CornerSource::opencv(CornerRefinement::OpenCvSubpix, intrinsics),
+        CornerSource::opencv(CornerRefinement::OpenCvContour, intrinsics),
+        CornerSource::opencv(CornerRefinement::OpenCvAprilTag, intrinsics),
+        CornerSource::apriltag3(2.0),
+        CornerSource::apriltag3(1.0),
     ]
 }
 
@@ -461,7 +602,14 @@ fn run_case(
     frames: usize,
 ) -> Vec<(String, MethodResult)> {
     let intrinsics = CameraIntrinsics::d435i_like(width, height);
-    let mut ms = methods(&intrinsics);
+    let probe = make_session(case, width, height, 0);
+    let exposure = probe.scene.exposure;
+    let bound = EdgeBound::new(
+        exposure.grey(1.0) - exposure.grey(0.0),
+        probe.scene.blur_sigma_px,
+        probe.scene.noise_sigma,
+    );
+    let mut ms = methods(&intrinsics, bound);
     let mut results: Vec<MethodResult> = ms.iter().map(|_| MethodResult::default()).collect();
     let mut image = GrayImage::new(width, height);
     for trial in 0..trials {
@@ -572,16 +720,16 @@ fn print_tables(
         }
     }
     println!("\nCorner error against the analytic corners (bias along the outward normal: negative = inwards; RMS of the corner distance), px:\n");
-    println!(
-        "| detector | table marker bias | table marker RMS | head marker bias | head marker RMS |"
-    );
-    println!("|---|---|---|---|---|");
+    println!("| detector | table bias | table mean error vector | table RMS | head bias | head mean error vector | head RMS |");
+    println!("|---|---|---|---|---|---|---|");
     for (name, r) in results {
         println!(
-            "| {name} | {:+.3} | {:.3} | {:+.3} | {:.3} |",
+            "| {name} | {:+.3} | {:.3} | {:.3} | {:+.3} | {:.3} | {:.3} |",
             r.table_corners.bias(),
+            r.table_corners.mean_vector(),
             r.table_corners.rms(),
             r.head_corners.bias(),
+            r.head_corners.mean_vector(),
             r.head_corners.rms()
         );
     }
@@ -613,7 +761,7 @@ fn main() {
         println!("accuracy smoke run ok (run `cargo bench --bench accuracy` for the tables)");
         return;
     }
-    let trials = env_usize("ACCURACY_TRIALS", 5);
+    let trials = env_usize("ACCURACY_TRIALS", 10);
     let frames = env_usize("ACCURACY_FRAMES", 30);
     let cases: Vec<(Case, u32, u32)> = vec![
         (Case::Figure7, 640, 480),
