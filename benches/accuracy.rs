@@ -680,7 +680,39 @@ fn median_p95(v: &[f64]) -> (f64, f64) {
     (percentile(v, 0.5), percentile(v, 0.95))
 }
 
+/// Marker distances, side lengths and the edge bound of a case, in words.
+fn geometry_note(case: Case, width: u32, height: u32) -> String {
+    let mut s = make_session(case, width, height, 0);
+    let rig = &s.rig;
+    s.scene.markers[1].world_from_marker = rig.world_from_rig_true
+        * rig.rig_from_center_eye(0.0)
+        * rig.config.center_eye_from_head_marker;
+    let exposure = s.scene.exposure;
+    let contrast = exposure.grey(1.0) - exposure.grey(0.0);
+    let bound = EdgeBound::new(contrast, s.scene.blur_sigma_px, s.scene.noise_sigma);
+    let mut parts = Vec::new();
+    for (i, name) in [(0, "table marker (A)"), (1, "head marker (B)")] {
+        let distance = s.scene.camera_from_marker(i).translation.norm();
+        let side = s.scene.marker_corners_px(i).map_or(f64::NAN, |c| {
+            (0..4).map(|k| (c[(k + 1) % 4] - c[k]).norm()).sum::<f64>() / 4.0
+        });
+        let (offset, angle) = bound.side_sigmas(side);
+        parts.push(format!(
+            "{name} {:.0} cm at {distance:.2} m, sides ≈ {side:.1} px, edge CRLB σ offset {offset:.4} px / angle {:.3} mrad",
+            s.scene.markers[i].size_m * 100.0,
+            angle * 1e3
+        ));
+    }
+    format!(
+        "{} (contrast {contrast:.0} grey levels, blur σ {} px, noise σ {}).",
+        parts.join("; "),
+        s.scene.blur_sigma_px,
+        s.scene.noise_sigma
+    )
+}
+
 fn print_tables(
+    note: &str,
     title: &str,
     width: u32,
     height: u32,
@@ -690,9 +722,10 @@ fn print_tables(
 ) {
     let f = CameraIntrinsics::d435i_like(width, height).fx;
     println!("\n### {title}, {width}×{height} (fx = {f})\n");
+    println!("{note}\n");
     println!(
         "{trials} sessions × {frames} frames. Per frame: calibration from that frame alone; \
-         30-frame: one calibration per session. Errors: median / 95th percentile.\n"
+         {frames}-frame: one calibration per session. Errors: median / 95th percentile.\n"
     );
     println!("| detector | frames with both markers | ambiguous | per-frame position (mm) | per-frame yaw (°) | {frames}-frame position (mm) | {frames}-frame yaw (°) | max floor tilt (°) |");
     println!("|---|---|---|---|---|---|---|---|");
@@ -769,12 +802,23 @@ fn main() {
         (Case::Figure7, 1920, 1080),
         (Case::Lab(Scenario::Still), 1280, 720),
         (Case::Lab(Scenario::Pitched), 1280, 720),
+        // The small head marker at the lowest resolution: how the figures scale.
+        (Case::Lab(Scenario::Still), 640, 480),
+        (Case::Lab(Scenario::Pitched), 640, 480),
     ];
     println!("## Accuracy (world-yaw method)");
     for (case, w, h) in cases {
         let t0 = std::time::Instant::now();
         let results = run_case(case, w, h, trials, frames);
-        print_tables(&case.name(), w, h, trials, frames, &results);
+        print_tables(
+            &geometry_note(case, w, h),
+            &case.name(),
+            w,
+            h,
+            trials,
+            frames,
+            &results,
+        );
         eprintln!(
             "{} {w}x{h}: {:.1} s",
             case.name(),
