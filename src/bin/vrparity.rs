@@ -1,11 +1,11 @@
 //! The vrparity command line: `demo` runs the simulated rig end to end.
 
 use clap::{Parser, Subcommand};
-use std::io::Write;
+use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use vrparity::calibration::{CalibrationSession, MarkerSpec, Method};
-use vrparity::camera::replay::{replay, ReplayReport};
+use vrparity::calibration::{CalibrationResult, CalibrationSession, MarkerSpec, Method};
+use vrparity::camera::replay::{replay, ReplayOptions, ReplayReport};
 use vrparity::camera::RecordedSession;
 use vrparity::geometry::{yaw_of, CameraIntrinsics, Pose};
 use vrparity::synth::rig::{PoseNoise, SimRig};
@@ -21,6 +21,36 @@ use vrparity::vision::{Dictionary, FrameProcessor};
 struct Cli {
     #[command(subcommand)]
     command: Command,
+}
+
+/// How a recorded session is calibrated (`replay`, `report`).
+#[derive(clap::Args)]
+struct ReplayArgs {
+    #[arg(long, default_value = "world-yaw")]
+    method: Method,
+    /// Most samples per calibration (default: every frame of the session); it
+    /// stops earlier once the standard errors meet the targets.
+    #[arg(long)]
+    samples: Option<usize>,
+    /// Camera latency to compensate, milliseconds: a frame stamped t was captured at t − latency.
+    #[arg(long, default_value_t = 0.0)]
+    latency_ms: f64,
+}
+
+impl ReplayArgs {
+    fn options(&self) -> Result<ReplayOptions, String> {
+        if !(self.latency_ms.is_finite() && (0.0..=2000.0).contains(&self.latency_ms)) {
+            return Err(format!(
+                "--latency-ms {} must be between 0 and 2000",
+                self.latency_ms
+            ));
+        }
+        Ok(ReplayOptions {
+            method: self.method,
+            sample_count: self.samples,
+            camera_latency_us: (self.latency_ms * 1e3).round() as i64,
+        })
+    }
 }
 
 #[derive(Subcommand)]
@@ -43,32 +73,41 @@ enum Command {
     /// Calibrate from a recorded session folder (session.json, frames.csv, vr_poses.csv).
     Replay {
         folder: PathBuf,
-        #[arg(long, default_value = "world-yaw")]
-        method: Method,
-        /// Samples per calibration (default: every frame of the session).
-        #[arg(long)]
-        samples: Option<usize>,
+        #[command(flatten)]
+        options: ReplayArgs,
         /// Print one JSON object instead of the readable summary.
         #[arg(long)]
         json: bool,
     },
     /// Write a simulated session (rendered frames and VR poses) to a folder.
     Synth {
+        /// still, sway, pitched, step, fast, occluded, distractors or latency.
         #[arg(long, default_value = "still")]
         scenario: Scenario,
         #[arg(long)]
         out: PathBuf,
-        #[arg(long, default_value_t = 30)]
-        frames: usize,
+        /// Frames at 30 fps (default: enough for the scenario, 30–90).
+        #[arg(long)]
+        frames: Option<usize>,
         #[arg(long, default_value_t = 1280)]
         width: u32,
         #[arg(long, default_value_t = 720)]
         height: u32,
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Camera latency put into the frame timestamps, milliseconds.
-        #[arg(long, default_value_t = 0.0)]
-        latency_ms: f64,
+        /// Camera latency put into the frame timestamps, milliseconds
+        /// (default: the scenario's, 80 for latency, else 0).
+        #[arg(long)]
+        latency_ms: Option<f64>,
+    },
+    /// Draw a PNG of a recorded session's calibration: real and virtual head-marker
+    /// positions before and after (top-down and side views) and per-sample residuals.
+    Report {
+        folder: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        options: ReplayArgs,
     },
     /// Detect markers in an image and print them (and their poses) as JSON.
     Detect {
@@ -118,10 +157,11 @@ fn main() -> ExitCode {
         }
         Command::Replay {
             folder,
-            method,
-            samples,
+            options,
             json,
-        } => replay_command(&folder, method, samples, json),
+        } => options
+            .options()
+            .and_then(|o| replay_command(&folder, o, json)),
         Command::Synth {
             scenario,
             out,
@@ -131,6 +171,13 @@ fn main() -> ExitCode {
             seed,
             latency_ms,
         } => synth_command(scenario, &out, frames, width, height, seed, latency_ms),
+        Command::Report {
+            folder,
+            out,
+            options,
+        } => options
+            .options()
+            .and_then(|o| report_command(&folder, &out, o)),
         Command::Detect {
             image,
             camera,
@@ -189,6 +236,22 @@ struct Row {
     rejected: usize,
 }
 
+impl Row {
+    /// `errors`: head-position error (m), yaw error (rad), floor tilt (deg) against the truth.
+    fn new(method: Method, r: &CalibrationResult, errors: (f64, f64, f64)) -> Row {
+        let (head, yaw, tilt) = errors;
+        Row {
+            method,
+            estimate: r.world_from_rig,
+            head_error_mm: head * 1e3,
+            yaw_error_deg: yaw.to_degrees(),
+            tilt_deg: tilt,
+            used: r.quality.samples_used,
+            rejected: r.quality.samples_rejected,
+        }
+    }
+}
+
 /// Runs one calibration through the same session the plugin uses, feeding VR
 /// poses and marker observations frame by frame.
 fn run(rig: &SimRig, method: Method, samples: usize, label: &str) -> Result<Row, String> {
@@ -219,16 +282,7 @@ fn run(rig: &SimRig, method: Method, samples: usize, label: &str) -> Result<Row,
     }
     let r = result.expect("loop ends with a result");
     let t = (i - 1) as f64 * rig.frame_interval_us as f64 * 1e-6;
-    let (head, yaw, tilt) = rig.errors(&r.world_from_rig, t);
-    Ok(Row {
-        method,
-        estimate: r.world_from_rig,
-        head_error_mm: head * 1e3,
-        yaw_error_deg: yaw.to_degrees(),
-        tilt_deg: tilt,
-        used: r.quality.samples_used,
-        rejected: r.quality.samples_rejected,
-    })
+    Ok(Row::new(method, &r, rig.errors(&r.world_from_rig, t)))
 }
 
 fn parse_resolution(s: &str) -> Result<(u32, u32), String> {
@@ -335,17 +389,8 @@ fn demo_rendered(seed: u64, samples: usize, width: u32, height: u32) -> Result<(
                     report.failure.as_deref().unwrap_or("no result")
                 )
             })?;
-            let (head, yaw, tilt) = sim.errors(&r.world_from_rig);
             println!("  {:<10}    {}", method.name(), describe(&r.world_from_rig));
-            rows.push(Row {
-                method,
-                estimate: r.world_from_rig,
-                head_error_mm: head * 1e3,
-                yaw_error_deg: yaw.to_degrees(),
-                tilt_deg: tilt,
-                used: r.quality.samples_used,
-                rejected: r.quality.samples_rejected,
-            });
+            rows.push(Row::new(method, &r, sim.errors(&r.world_from_rig)));
         }
         println!();
         all.push((name, rows));
@@ -389,13 +434,12 @@ fn demo(seed: u64, samples: usize) -> Result<(), String> {
 
 fn replay_command(
     folder: &std::path::Path,
-    method: Method,
-    samples: Option<usize>,
+    options: ReplayOptions,
     json: bool,
 ) -> Result<(), String> {
     let session = RecordedSession::load(folder)?;
-    let long = session.frames.len() > 30 && !json;
-    let report = replay(&session, method, samples, |f| {
+    let long = session.frames.len() > 30 && !json && std::io::stderr().is_terminal();
+    let report = replay(&session, options, |f| {
         if long {
             progress_bar("replaying", f)
         }
@@ -417,6 +461,9 @@ fn replay_command(
 fn replay_json(report: &ReplayReport) -> String {
     let q = report.result.map(|r| r.quality);
     let value = serde_json::json!({
+        "state": report.status.state,
+        "failure_reason": report.status.failure_reason,
+        "rejected": report.status.rejected,
         "method": report.method,
         "world_from_rig": report.result.map(|r| r.world_from_rig),
         "samples_used": q.map_or(0, |q| q.samples_used),
@@ -430,10 +477,19 @@ fn replay_json(report: &ReplayReport) -> String {
 
 fn print_replay(folder: &std::path::Path, report: &ReplayReport) {
     let f = &report.frames;
+    let r = &report.status.rejected;
     println!("session {}", folder.display());
     println!(
-        "  frames {}: usable {} (ambiguous, resolved: {}), table marker not seen {}, head marker not seen {}, duplicate id {}",
-        f.frames, f.usable, f.ambiguous_pose, f.table_marker_not_seen, f.head_marker_not_seen, f.duplicate_id
+        "  frames        {} read, {} with both markers ({} ambiguous, resolved), {} samples",
+        f.frames, f.usable, f.ambiguous_pose, report.status.samples_collected
+    );
+    println!(
+        "  rejected      {} table marker not seen, {} head marker not seen, {} duplicate id, {} no VR pose,",
+        r.table_marker_not_seen, r.head_marker_not_seen, r.duplicate_id, report.status.samples_without_vr_pose
+    );
+    println!(
+        "                {} reprojection error, {} marker too small, {} ambiguous, {} head moving",
+        r.reprojection_error, r.marker_too_small, r.ambiguous, r.head_moving
     );
     match &report.result {
         Some(r) => {
@@ -456,6 +512,16 @@ fn print_replay(folder: &std::path::Path, report: &ReplayReport) {
                 "  tilt          discarded {:.3}°, floor tilt {:.1e}°",
                 q.discarded_tilt_deg, q.floor_tilt_deg
             );
+            let w = &q.warnings;
+            if w.large_tilt_discarded {
+                println!("  WARNING       the restriction discarded {:.2}° of pitch/roll: is the table marker level with its virtual twin, and the head-marker offset right?", q.discarded_tilt_deg);
+            }
+            if w.precision_not_reached {
+                println!("  WARNING       stopped at the sample limit before reaching the target precision");
+            }
+            if w.many_outliers {
+                println!("  WARNING       more than a quarter of the samples were outliers");
+            }
         }
         None => println!(
             "  no result: {}",
@@ -467,14 +533,23 @@ fn print_replay(folder: &std::path::Path, report: &ReplayReport) {
 fn synth_command(
     scenario: Scenario,
     out: &std::path::Path,
-    frames: usize,
+    frames: Option<usize>,
     width: u32,
     height: u32,
     seed: u64,
-    latency_ms: f64,
+    latency_ms: Option<f64>,
 ) -> Result<(), String> {
     let mut sim = SimSession::new(scenario, width, height, seed)?;
-    sim.latency_us = (latency_ms * 1e3).round() as i64;
+    if let Some(ms) = latency_ms {
+        if !(ms.is_finite() && (0.0..=10_000.0).contains(&ms)) {
+            return Err(format!("--latency-ms {ms} must be between 0 and 10000"));
+        }
+        sim.latency_us = (ms * 1e3).round() as i64;
+    }
+    let frames = frames.unwrap_or(scenario.default_frames());
+    if frames == 0 {
+        return Err("--frames must be at least 1".into());
+    }
     sim.write(out, frames)?;
     println!(
         "wrote {} frames of scenario '{}' to {}",
@@ -487,6 +562,28 @@ fn synth_command(
         "  current rig   {}",
         describe(&sim.rig.world_from_rig_current)
     );
+    Ok(())
+}
+
+fn report_command(
+    folder: &std::path::Path,
+    out: &std::path::Path,
+    options: ReplayOptions,
+) -> Result<(), String> {
+    let trace = vrparity::report::write_report(folder, out, options)?;
+    match trace.result {
+        Some(r) => println!(
+            "wrote {}: {} samples, residual {:.2} mm RMS",
+            out.display(),
+            trace.samples.len(),
+            r.quality.position_residual_rms_mm
+        ),
+        None => println!(
+            "wrote {}: no calibration ({})",
+            out.display(),
+            trace.failure.as_deref().unwrap_or("no usable frames")
+        ),
+    }
     Ok(())
 }
 

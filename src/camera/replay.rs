@@ -4,22 +4,21 @@
 
 use super::{GrayImage, RecordedSession};
 use crate::calibration::{
-    CalibrationConfig, CalibrationResult, CalibrationSession, Method, SessionStatus, VrPose,
-    MAX_SAMPLE_COUNT,
+    CalibrationConfig, CalibrationResult, CalibrationSession, Method, Sample, SessionStatus,
+    VrPose, MAX_SAMPLE_COUNT,
 };
 use crate::geometry::CameraIntrinsics;
-use crate::vision::{Dictionary, FrameProcessor, FrameRejection};
+use crate::vision::{Dictionary, FrameProcessor};
 use serde::Serialize;
 
+/// Frames fed; why the others gave no sample is in the status (`rejected`).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
 pub struct FrameCounts {
     pub frames: usize,
+    /// Frames with both markers seen, handed to the calibration session.
     pub usable: usize,
     /// Usable frames where a marker pose was ambiguous (both solutions passed on).
     pub ambiguous_pose: usize,
-    pub table_marker_not_seen: usize,
-    pub head_marker_not_seen: usize,
-    pub duplicate_id: usize,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -29,6 +28,20 @@ pub struct ReplayReport {
     pub failure: Option<String>,
     pub frames: FrameCounts,
     pub status: SessionStatus,
+    /// The configuration used and the samples collected (for reports and plots).
+    #[serde(skip)]
+    pub config: CalibrationConfig,
+    #[serde(skip)]
+    pub samples: Vec<Sample>,
+}
+
+/// How to replay: the method, the sample limit (default: every frame) and the
+/// camera latency to compensate (µs; see `CalibrationConfig::camera_latency_us`).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ReplayOptions {
+    pub method: Method,
+    pub sample_count: Option<usize>,
+    pub camera_latency_us: i64,
 }
 
 /// Detection + calibration session, fed frame by frame.
@@ -108,9 +121,7 @@ impl Pipeline {
                     self.result = r;
                 }
             }
-            Err(FrameRejection::TableMarkerNotSeen) => self.counts.table_marker_not_seen += 1,
-            Err(FrameRejection::HeadMarkerNotSeen) => self.counts.head_marker_not_seen += 1,
-            Err(FrameRejection::DuplicateId) => self.counts.duplicate_id += 1,
+            Err(reason) => self.session.reject_frame(timestamp_us, reason),
         }
         Ok(())
     }
@@ -127,24 +138,28 @@ impl Pipeline {
             failure: status.failure.clone(),
             frames: self.counts,
             status,
+            config: self.session.config().clone(),
+            samples: self.session.samples().to_vec(),
         }
     }
 }
 
-/// Replays `session`. `sample_count` defaults to every frame of the session; a
-/// calibration still collecting when the frames run out is finished with the
-/// samples it has. `progress` is called with the fraction of frames done.
+/// Replays `session`. A calibration still collecting when the frames run out is
+/// finished with the samples it has. `progress` is called with the fraction of
+/// frames done.
 pub fn replay(
     session: &RecordedSession,
-    method: Method,
-    sample_count: Option<usize>,
+    options: ReplayOptions,
     mut progress: impl FnMut(f64),
 ) -> Result<ReplayReport, String> {
+    let method = options.method;
     let config = session.info.calibration_config(&CalibrationConfig {
         method,
-        sample_count: sample_count
+        sample_count: options
+            .sample_count
             .unwrap_or(session.frames.len())
             .clamp(1, MAX_SAMPLE_COUNT),
+        camera_latency_us: options.camera_latency_us,
         ..CalibrationConfig::default()
     });
     let info_path = session.folder.join("session.json");

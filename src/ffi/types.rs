@@ -5,9 +5,12 @@
 
 use super::status::{FfiError, VrpStatus};
 use crate::calibration::{
-    CalibrationConfig, CalibrationResult, MarkerSpec, Method, SessionState, SessionStatus,
+    CalibrationConfig, CalibrationResult, Convergence, FailureReason, Gates, Hint, MarkerSpec,
+    Method, QualityWarnings, RejectionCounts, SessionState, SessionStatus,
 };
-use crate::geometry::{opencv_to_unity, Pose};
+use crate::camera::PixelFormat;
+use crate::geometry::{opencv_to_unity, CameraIntrinsics, Pose};
+use crate::vision::{Dictionary, SeenMarker};
 use nalgebra::{Rotation3, Vector3};
 use std::mem::{align_of, offset_of, size_of};
 
@@ -157,6 +160,290 @@ pub struct VrpResult {
     pub has_yaw_from_positions: u32,
     /// RMS horizontal spread of the head-marker positions, metres.
     pub head_motion_m: f32,
+    /// `VRP_WARNING_*` flags (0: no warning). Unknown bits may be added later: ignore them.
+    pub warnings: VrpWarnings,
+    /// Always 0 (padding made explicit, so C# and C agree on the size).
+    pub reserved: u32,
+}
+
+/// Bit flags of `VrpResult.warnings`.
+pub type VrpWarnings = u32;
+/// The restriction to a yaw threw away more than 1 degree of pitch/roll: the
+/// physical table marker is not level, or the head-marker offset is wrong.
+pub const VRP_WARNING_LARGE_TILT_DISCARDED: VrpWarnings = 1;
+/// The calibration stopped at `sample_count` before the standard errors
+/// reached the targets of `VrpSessionSettings` (within 4 times them).
+pub const VRP_WARNING_PRECISION_NOT_REACHED: VrpWarnings = 2;
+/// More than a quarter of the samples were rejected as outliers.
+pub const VRP_WARNING_MANY_OUTLIERS: VrpWarnings = 4;
+
+/// Sample gating, convergence and camera latency of the calibration (the parts
+/// of the configuration that are not in `VrpConfig`). Get a valid starting
+/// point from `vrp_session_settings_default`, change fields, apply with
+/// `vrp_set_session_settings`. f64 so that values round-trip exactly.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VrpSessionSettings {
+    /// Largest RMS reprojection error of a marker pose, px (default 1).
+    pub max_reprojection_error_px: f64,
+    /// Smallest marker side in the image, px (default 16): below it the pose is too noisy.
+    pub min_marker_width_px: f64,
+    /// Fastest head motion at which a sample is used, m/s (default 0.6).
+    pub max_head_speed_m_s: f64,
+    /// Fastest head rotation at which a sample is used, deg/s (default 45).
+    pub max_head_angular_speed_deg_s: f64,
+    /// Converged once the position standard error is at most this, mm (default 0.5) ...
+    pub target_position_std_error_mm: f64,
+    /// ... and the yaw standard error at most this, degrees (default 0.05).
+    pub target_yaw_std_error_deg: f64,
+    /// A calibration fails if it has not converged this long after its first
+    /// frame or VR pose, µs on the feeding clock (default 10 s).
+    pub timeout_us: i64,
+    /// Camera latency, µs (0 to 2 s, default 0): a frame stamped `t` was
+    /// captured at `t - camera_latency_us` and is paired with the VR pose of
+    /// that moment. 0 when frames are stamped with their capture time.
+    pub camera_latency_us: i64,
+    /// Fewest samples before convergence is checked (at least 1, default 10;
+    /// capped at `VrpConfig.sample_count`, where the calibration always stops).
+    pub min_samples: u32,
+    /// 1: reject marker poses whose two planar solutions are about equally
+    /// good; 0 (default): keep them and resolve them against the other samples.
+    pub reject_ambiguous: u32,
+}
+
+/// Why the last calibration failed, in `VrpStatusDetails.failure_reason`.
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VrpFailureReason {
+    /// The last calibration did not fail (or none ran).
+    None = 0,
+    /// Most frames did not show both markers.
+    MarkersNotSeen = 1,
+    /// Most frames with both markers were taken while the head moved too fast.
+    HeadMoving = 2,
+    /// The samples disagree too much for the targets (wrong marker size or
+    /// offset, a moving table).
+    SpreadTooLarge = 3,
+    /// Not enough samples before the timeout, for no single dominant reason.
+    Timeout = 4,
+    /// The samples do not determine a correction (degenerate geometry).
+    Degenerate = 5,
+}
+
+/// Frames of the current (or last) calibration that gave no sample, by
+/// reason. Reset by `vrp_calibration_begin`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct VrpRejectionCounts {
+    /// The table marker was not detected (frames through `vrp_feed_frame` only).
+    pub table_marker_not_seen: u64,
+    /// The head marker was not detected (frames through `vrp_feed_frame` only).
+    pub head_marker_not_seen: u64,
+    /// A marker id was decoded twice (frames through `vrp_feed_frame` only).
+    pub duplicate_id: u64,
+    /// No VR pose at the frame's capture time (the same as
+    /// `VrpStatusInfo.samples_without_vr_pose`).
+    pub no_vr_pose: u64,
+    /// A marker pose reprojected worse than `max_reprojection_error_px`.
+    pub reprojection_error: u64,
+    /// A marker was smaller than `min_marker_width_px`.
+    pub marker_too_small: u64,
+    /// An ambiguous pose while `reject_ambiguous` is 1.
+    pub ambiguous: u64,
+    /// The head moved or turned faster than the settings allow.
+    pub head_moving: u64,
+}
+
+/// What `VrpStatusInfo` does not say, from `vrp_calibration_status_details`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VrpStatusDetails {
+    pub rejected: VrpRejectionCounts,
+    /// Latest standard errors of the calibration (collecting: the estimate so
+    /// far; afterwards: the last estimate), mm and degrees. NaN while
+    /// `has_std_errors` is 0 (fewer than `min_samples` samples yet).
+    pub position_std_error_mm: f32,
+    pub yaw_std_error_deg: f32,
+    /// 1 if the standard errors are valid, else 0.
+    pub has_std_errors: u32,
+    /// Why the last calibration failed (`VRP_FAILURE_REASON_NONE` unless the
+    /// state is `VRP_SESSION_STATE_FAILED`); the sentence is in `vrp_calibration_failure`.
+    pub failure_reason: VrpFailureReason,
+    /// While collecting: the most useful thing the user could do now.
+    pub hint: VrpHint,
+    /// Always 0 (padding made explicit, so C# and C agree on the size).
+    pub reserved: u32,
+}
+
+/// What the user could do to help a collecting calibration along, in
+/// `VrpStatusDetails.hint`, for the host to show.
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VrpHint {
+    /// Nothing to suggest (or not collecting).
+    None = 0,
+    /// Most recent frames miss a marker: face the camera, clear the line of sight.
+    ShowMarkers = 1,
+    /// The head moves too fast to be used: hold still for a moment.
+    HoldStill = 2,
+    /// The yaw is still imprecise and the head has hardly moved: a slow step
+    /// towards (or away from) the camera makes it observable.
+    StepTowardsCamera = 3,
+}
+
+/// Layout of the pixels given to `vrp_feed_frame`; one of the
+/// `VRP_PIXEL_FORMAT_*` values (8 bits per channel; 0 is deliberately invalid,
+/// so a zero-initialised value is caught).
+pub type VrpPixelFormat = u32;
+/// One byte per pixel, grey.
+pub const VRP_PIXEL_FORMAT_GRAY8: VrpPixelFormat = 1;
+/// Bytes R, G, B.
+pub const VRP_PIXEL_FORMAT_RGB24: VrpPixelFormat = 2;
+/// Bytes R, G, B, A: Unity's `Color32` / `TextureFormat.RGBA32`.
+pub const VRP_PIXEL_FORMAT_RGBA32: VrpPixelFormat = 3;
+/// Bytes B, G, R, A: `TextureFormat.BGRA32`, most Windows capture APIs.
+pub const VRP_PIXEL_FORMAT_BGRA32: VrpPixelFormat = 4;
+
+/// A marker dictionary: one of the `VRP_DICTIONARY_*` values, which are the
+/// values of OpenCV's `cv::aruco::PREDEFINED_DICTIONARY_NAME` (`DICT_4X4_50`
+/// = 0 ... `DICT_APRILTAG_36h11` = 20), so an OpenCV id can be passed as is.
+pub type VrpDictionary = u32;
+pub const VRP_DICTIONARY_4X4_50: VrpDictionary = 0;
+pub const VRP_DICTIONARY_4X4_100: VrpDictionary = 1;
+pub const VRP_DICTIONARY_4X4_250: VrpDictionary = 2;
+pub const VRP_DICTIONARY_4X4_1000: VrpDictionary = 3;
+pub const VRP_DICTIONARY_5X5_50: VrpDictionary = 4;
+pub const VRP_DICTIONARY_5X5_100: VrpDictionary = 5;
+pub const VRP_DICTIONARY_5X5_250: VrpDictionary = 6;
+pub const VRP_DICTIONARY_5X5_1000: VrpDictionary = 7;
+pub const VRP_DICTIONARY_6X6_50: VrpDictionary = 8;
+pub const VRP_DICTIONARY_6X6_100: VrpDictionary = 9;
+pub const VRP_DICTIONARY_6X6_250: VrpDictionary = 10;
+pub const VRP_DICTIONARY_6X6_1000: VrpDictionary = 11;
+pub const VRP_DICTIONARY_7X7_50: VrpDictionary = 12;
+pub const VRP_DICTIONARY_7X7_100: VrpDictionary = 13;
+pub const VRP_DICTIONARY_7X7_250: VrpDictionary = 14;
+pub const VRP_DICTIONARY_7X7_1000: VrpDictionary = 15;
+pub const VRP_DICTIONARY_ARUCO_ORIGINAL: VrpDictionary = 16;
+pub const VRP_DICTIONARY_APRILTAG_16H5: VrpDictionary = 17;
+pub const VRP_DICTIONARY_APRILTAG_25H9: VrpDictionary = 18;
+pub const VRP_DICTIONARY_APRILTAG_36H10: VrpDictionary = 19;
+/// The default of the project's tools and simulations.
+pub const VRP_DICTIONARY_APRILTAG_36H11: VrpDictionary = 20;
+
+/// The largest accepted camera width and height, pixels.
+pub const VRP_MAX_FRAME_SIDE: u32 = 16384;
+
+/// The camera that produces the frames given to `vrp_feed_frame`, set with
+/// `vrp_set_camera`. Intrinsics and distortion are OpenCV's
+/// (`calibrateCamera`): pixel (0, 0) is the centre of the top-left pixel of
+/// the image as the camera delivers it, top row first — whatever row order
+/// the frames are later passed in.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VrpCameraConfig {
+    /// Frame size in pixels, 1 to `VRP_MAX_FRAME_SIDE`; every frame must have it.
+    pub width: u32,
+    pub height: u32,
+    /// Focal lengths, pixels (positive).
+    pub fx: f64,
+    pub fy: f64,
+    /// Principal point, pixels.
+    pub cx: f64,
+    pub cy: f64,
+    /// OpenCV distortion k1, k2, p1, p2, k3 (all 0 for none).
+    pub distortion: [f64; 5],
+    /// One of `VRP_DICTIONARY_*`.
+    pub dictionary: VrpDictionary,
+}
+
+/// A point in pixels, OpenCV pixel convention: origin at the centre of the
+/// top-left pixel of the (top-down) image, +x right, +y down.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct VrpPoint2 {
+    pub x: f64,
+    pub y: f64,
+}
+
+/// One marker found in a frame, from `vrp_get_detections`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VrpDetection {
+    /// Id in the camera's dictionary.
+    pub id: i32,
+    /// 1 if the pose fields are valid: the marker is the table or head marker
+    /// of the configuration (whose sizes are known) and its pose was solved.
+    pub has_pose: u32,
+    /// Corners of the outer black square in OpenCV order: top-left, top-right,
+    /// bottom-right, bottom-left as printed. For an overlay on a bottom-up
+    /// texture use `height - 1 - y`.
+    pub corners_px: [VrpPoint2; 4],
+    /// The marker's pose in the camera, Unity convention (camera: +X right,
+    /// +Y up, +Z forward; marker: +Y to its top edge, +Z into the printed face).
+    pub camera_from_marker: VrpPose,
+    /// RMS distance between the corners and the pose's reprojected corners, px.
+    pub reprojection_error_px: f32,
+    /// The same for the other planar solution (the "flipped" pose), px.
+    pub alternative_reprojection_error_px: f32,
+    /// 1 if the two planar solutions explain the corners about equally well
+    /// (the pose may flip; the calibration then considers both).
+    pub ambiguous: u32,
+}
+
+/// Counters of the frame pipeline, from `vrp_frame_stats`. At any moment
+/// `frames_received == frames_processed + frames_dropped + frames_pending`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VrpFrameStats {
+    /// Frames accepted by `vrp_feed_frame` (rejected calls are not counted).
+    pub frames_received: u64,
+    /// Frames the worker finished, successfully or not.
+    pub frames_processed: u64,
+    /// Frames dropped unprocessed because the queue was full (oldest first).
+    pub frames_dropped: u64,
+    /// Processed frames whose detection failed or panicked (see `last_worker_status`).
+    pub detection_errors: u64,
+    /// Processed frames that gave a calibration observation (both markers seen
+    /// once each), fed to the session; an ambiguous pose is passed on with both
+    /// planar solutions, which the calibration resolves.
+    pub frames_usable: u64,
+    /// Frames queued or being processed right now.
+    pub frames_pending: u32,
+    /// Outcome of the last processed frame: OK; INVALID_CONFIG, INVALID_ARGUMENT
+    /// or INTERNAL if detection failed; CALIBRATION_FAILED if its observation
+    /// completed a calibration that failed; PANIC if the worker panicked (it
+    /// keeps running). The message is in `vrp_last_error`.
+    pub last_worker_status: super::VrpStatus,
+}
+
+/// Counters of the recording, from `vrp_record_stats` (the running one, or
+/// the last one after `vrp_record_stop`; reset by `vrp_record_start`). At any
+/// moment `frames_received == frames_recorded + frames_dropped +
+/// frames_out_of_order + frames_failed + frames_pending`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VrpRecordStats {
+    /// Frames accepted by `vrp_feed_frame` while recording.
+    pub frames_received: u64,
+    /// Frames written to the session folder.
+    pub frames_recorded: u64,
+    /// Frames not recorded because the writer's queue was full (the disk was
+    /// too slow); the caller was never blocked.
+    pub frames_dropped: u64,
+    /// Frames not recorded because their timestamp was older than the
+    /// previous recorded frame's (a replay needs them in time order).
+    pub frames_out_of_order: u64,
+    /// Frames whose file could not be written (`vrp_record_stop` then reports IO_ERROR).
+    pub frames_failed: u64,
+    /// VR poses (accepted by `vrp_feed_vr_pose`) written.
+    pub vr_poses_recorded: u64,
+    /// VR poses not recorded because the writer's queue was full.
+    pub vr_poses_dropped: u64,
+    /// Frames queued for, or being written by, the writer.
+    pub frames_pending: u32,
+    /// 1 while recording, else 0.
+    pub recording: u32,
 }
 
 // The layout is the ABI: C and C# rely on these exact sizes and offsets.
@@ -176,12 +463,37 @@ const _: () = {
     assert!(size_of::<VrpStatusInfo>() == 32);
     assert!(offset_of!(VrpStatusInfo, state) == 24);
     assert!(offset_of!(VrpStatusInfo, progress) == 28);
-    assert!(size_of::<VrpResult>() == 88);
+    assert!(size_of::<VrpResult>() == 96);
+    assert!(offset_of!(VrpResult, warnings) == 88);
     assert!(offset_of!(VrpResult, world_from_rig) == 8);
     assert!(offset_of!(VrpResult, method) == 36);
     assert!(offset_of!(VrpResult, floor_tilt_deg) == 68);
     assert!(offset_of!(VrpResult, head_motion_m) == 84);
     assert!(size_of::<super::VrpStatus>() == 4);
+    assert!(size_of::<VrpCameraConfig>() == 88);
+    assert!(offset_of!(VrpCameraConfig, fx) == 8);
+    assert!(offset_of!(VrpCameraConfig, distortion) == 40);
+    assert!(offset_of!(VrpCameraConfig, dictionary) == 80);
+    assert!(size_of::<VrpPoint2>() == 16);
+    assert!(size_of::<VrpDetection>() == 112 && align_of::<VrpDetection>() == 8);
+    assert!(offset_of!(VrpDetection, corners_px) == 8);
+    assert!(offset_of!(VrpDetection, camera_from_marker) == 72);
+    assert!(offset_of!(VrpDetection, reprojection_error_px) == 100);
+    assert!(offset_of!(VrpDetection, ambiguous) == 108);
+    assert!(size_of::<VrpFrameStats>() == 48);
+    assert!(offset_of!(VrpFrameStats, frames_pending) == 40);
+    assert!(offset_of!(VrpFrameStats, last_worker_status) == 44);
+    assert!(size_of::<VrpSessionSettings>() == 72 && align_of::<VrpSessionSettings>() == 8);
+    assert!(offset_of!(VrpSessionSettings, timeout_us) == 48);
+    assert!(offset_of!(VrpSessionSettings, min_samples) == 64);
+    assert!(size_of::<VrpFailureReason>() == 4);
+    assert!(size_of::<VrpRecordStats>() == 64);
+    assert!(offset_of!(VrpRecordStats, frames_pending) == 56);
+    assert!(size_of::<VrpRejectionCounts>() == 64);
+    assert!(size_of::<VrpStatusDetails>() == 88);
+    assert!(offset_of!(VrpStatusDetails, hint) == 80);
+    assert!(offset_of!(VrpStatusDetails, position_std_error_mm) == 64);
+    assert!(offset_of!(VrpStatusDetails, failure_reason) == 76);
 };
 
 /// Largest accepted `| |q| - 1 |`; the same tolerance as `Pose::from_unity`.
@@ -288,8 +600,10 @@ impl VrpConfig {
         }
     }
 
-    /// Checks and converts; the core's `validate` runs afterwards on the result.
-    pub(crate) fn to_core(self) -> Result<CalibrationConfig, FfiError> {
+    /// Checks and converts onto `base`, whose fields that are not in
+    /// `VrpConfig` (gates, convergence, latency) are kept; the core's
+    /// `validate` runs afterwards on the result.
+    pub(crate) fn to_core(self, base: &CalibrationConfig) -> Result<CalibrationConfig, FfiError> {
         Ok(CalibrationConfig {
             table_marker: MarkerSpec {
                 id: self.table_marker_id,
@@ -307,6 +621,8 @@ impl VrpConfig {
                 .to_core("config.center_eye_from_head_marker")?,
             method: method_from_raw(self.method)?,
             sample_count: self.sample_count as usize,
+            // Gating, convergence and latency are VrpSessionSettings.
+            ..base.clone()
         })
     }
 }
@@ -359,6 +675,237 @@ impl VrpResult {
             yaw_from_positions_deg: q.yaw_from_positions_deg.unwrap_or(0.0) as f32,
             has_yaw_from_positions: u32::from(q.yaw_from_positions_deg.is_some()),
             head_motion_m: q.head_motion_m as f32,
+            warnings: warnings_to_raw(&q.warnings),
+            reserved: 0,
+        }
+    }
+}
+
+pub(crate) fn warnings_to_raw(w: &QualityWarnings) -> VrpWarnings {
+    let mut flags = 0;
+    if w.large_tilt_discarded {
+        flags |= VRP_WARNING_LARGE_TILT_DISCARDED;
+    }
+    if w.precision_not_reached {
+        flags |= VRP_WARNING_PRECISION_NOT_REACHED;
+    }
+    if w.many_outliers {
+        flags |= VRP_WARNING_MANY_OUTLIERS;
+    }
+    flags
+}
+
+impl VrpSessionSettings {
+    pub(crate) fn from_core(c: &CalibrationConfig) -> VrpSessionSettings {
+        let (g, v) = (&c.gates, &c.convergence);
+        VrpSessionSettings {
+            max_reprojection_error_px: g.max_reprojection_error_px,
+            min_marker_width_px: g.min_marker_width_px,
+            max_head_speed_m_s: g.max_head_speed_m_s,
+            max_head_angular_speed_deg_s: g.max_head_angular_speed_deg_s,
+            target_position_std_error_mm: v.target_position_std_error_mm,
+            target_yaw_std_error_deg: v.target_yaw_std_error_deg,
+            timeout_us: v.timeout_us,
+            camera_latency_us: c.camera_latency_us,
+            min_samples: saturate_u32(v.min_samples),
+            reject_ambiguous: u32::from(g.reject_ambiguous),
+        }
+    }
+
+    /// Checks and converts onto `base` (whose markers, poses, method and
+    /// sample count are kept); the core's `validate` runs afterwards.
+    pub(crate) fn to_core(self, base: &CalibrationConfig) -> Result<CalibrationConfig, FfiError> {
+        for (name, v) in [
+            ("max_reprojection_error_px", self.max_reprojection_error_px),
+            ("min_marker_width_px", self.min_marker_width_px),
+            ("max_head_speed_m_s", self.max_head_speed_m_s),
+            (
+                "max_head_angular_speed_deg_s",
+                self.max_head_angular_speed_deg_s,
+            ),
+            (
+                "target_position_std_error_mm",
+                self.target_position_std_error_mm,
+            ),
+            ("target_yaw_std_error_deg", self.target_yaw_std_error_deg),
+        ] {
+            check_finite(&format!("settings.{name}"), &[v])?;
+        }
+        let reject_ambiguous = match self.reject_ambiguous {
+            0 => false,
+            1 => true,
+            other => {
+                return Err(FfiError::new(
+                    VrpStatus::InvalidArgument,
+                    format!("settings.reject_ambiguous {other} is not 0 or 1"),
+                ))
+            }
+        };
+        Ok(CalibrationConfig {
+            gates: Gates {
+                max_reprojection_error_px: self.max_reprojection_error_px,
+                min_marker_width_px: self.min_marker_width_px,
+                reject_ambiguous,
+                max_head_speed_m_s: self.max_head_speed_m_s,
+                max_head_angular_speed_deg_s: self.max_head_angular_speed_deg_s,
+            },
+            convergence: Convergence {
+                target_position_std_error_mm: self.target_position_std_error_mm,
+                target_yaw_std_error_deg: self.target_yaw_std_error_deg,
+                min_samples: self.min_samples as usize,
+                timeout_us: self.timeout_us,
+            },
+            camera_latency_us: self.camera_latency_us,
+            ..base.clone()
+        })
+    }
+}
+
+impl VrpFailureReason {
+    pub(crate) fn from_core(r: Option<FailureReason>) -> VrpFailureReason {
+        match r {
+            None => VrpFailureReason::None,
+            Some(FailureReason::MarkersNotSeen) => VrpFailureReason::MarkersNotSeen,
+            Some(FailureReason::HeadMoving) => VrpFailureReason::HeadMoving,
+            Some(FailureReason::SpreadTooLarge) => VrpFailureReason::SpreadTooLarge,
+            Some(FailureReason::Timeout) => VrpFailureReason::Timeout,
+            Some(FailureReason::Degenerate) => VrpFailureReason::Degenerate,
+        }
+    }
+}
+
+impl VrpStatusDetails {
+    pub(crate) fn from_core(s: &SessionStatus) -> VrpStatusDetails {
+        let r: &RejectionCounts = &s.rejected;
+        let (has, position, yaw) = match (s.position_std_error_mm, s.yaw_std_error_deg) {
+            (Some(p), Some(y)) => (1, p as f32, y as f32),
+            _ => (0, f32::NAN, f32::NAN),
+        };
+        VrpStatusDetails {
+            rejected: VrpRejectionCounts {
+                table_marker_not_seen: r.table_marker_not_seen,
+                head_marker_not_seen: r.head_marker_not_seen,
+                duplicate_id: r.duplicate_id,
+                // The core counts this case apart from the gates.
+                no_vr_pose: s.samples_without_vr_pose,
+                reprojection_error: r.reprojection_error,
+                marker_too_small: r.marker_too_small,
+                ambiguous: r.ambiguous,
+                head_moving: r.head_moving,
+            },
+            position_std_error_mm: position,
+            yaw_std_error_deg: yaw,
+            has_std_errors: has,
+            failure_reason: VrpFailureReason::from_core(s.failure_reason),
+            hint: match s.hint {
+                None => VrpHint::None,
+                Some(Hint::ShowMarkers) => VrpHint::ShowMarkers,
+                Some(Hint::HoldStill) => VrpHint::HoldStill,
+                Some(Hint::StepTowardsCamera) => VrpHint::StepTowardsCamera,
+            },
+            reserved: 0,
+        }
+    }
+}
+
+pub(crate) fn pixel_format_from_raw(raw: VrpPixelFormat) -> Result<PixelFormat, FfiError> {
+    match raw {
+        VRP_PIXEL_FORMAT_GRAY8 => Ok(PixelFormat::Gray8),
+        VRP_PIXEL_FORMAT_RGB24 => Ok(PixelFormat::Rgb24),
+        VRP_PIXEL_FORMAT_RGBA32 => Ok(PixelFormat::Rgba32),
+        VRP_PIXEL_FORMAT_BGRA32 => Ok(PixelFormat::Bgra32),
+        other => Err(FfiError::new(
+            VrpStatus::InvalidArgument,
+            format!(
+                "format {other} is not one of VRP_PIXEL_FORMAT_GRAY8 (1), RGB24 (2), RGBA32 (3), BGRA32 (4)"
+            ),
+        )),
+    }
+}
+
+pub(crate) fn dictionary_from_raw(raw: VrpDictionary) -> Result<Dictionary, FfiError> {
+    // Dictionary::ALL is in OpenCV's enum order, which is the VRP_DICTIONARY_* order.
+    usize::try_from(raw)
+        .ok()
+        .and_then(|i| Dictionary::ALL.get(i).copied())
+        .ok_or_else(|| {
+            FfiError::new(
+                VrpStatus::InvalidArgument,
+                format!(
+                    "camera.dictionary {raw} is not a VRP_DICTIONARY_* value (0 to {})",
+                    Dictionary::ALL.len() - 1
+                ),
+            )
+        })
+}
+
+impl VrpCameraConfig {
+    /// Checks and converts; the message names the field (`camera.fx`, ...).
+    pub(crate) fn to_core(self) -> Result<(Dictionary, CameraIntrinsics), FfiError> {
+        let dictionary = dictionary_from_raw(self.dictionary)?;
+        for (name, v) in [("width", self.width), ("height", self.height)] {
+            if v == 0 || v > VRP_MAX_FRAME_SIDE {
+                return Err(FfiError::new(
+                    VrpStatus::InvalidArgument,
+                    format!("camera.{name} {v} is not between 1 and {VRP_MAX_FRAME_SIDE}"),
+                ));
+            }
+        }
+        let numbers = [
+            ("fx", self.fx),
+            ("fy", self.fy),
+            ("cx", self.cx),
+            ("cy", self.cy),
+        ];
+        for (name, v) in numbers {
+            check_finite(&format!("camera.{name}"), &[v])?;
+        }
+        check_finite("camera.distortion", &self.distortion)?;
+        let intrinsics = CameraIntrinsics {
+            width: self.width,
+            height: self.height,
+            fx: self.fx,
+            fy: self.fy,
+            cx: self.cx,
+            cy: self.cy,
+            distortion: self.distortion,
+        };
+        intrinsics.validate().map_err(|m| {
+            FfiError::new(VrpStatus::InvalidArgument, format!("{m} (camera config)"))
+        })?;
+        Ok((dictionary, intrinsics))
+    }
+}
+
+impl VrpDetection {
+    pub(crate) fn from_core(m: &SeenMarker) -> VrpDetection {
+        let corners_px = m.detection.corners_px.map(|c| VrpPoint2 { x: c.x, y: c.y });
+        let identity = VrpPose {
+            position: VrpVec3::default(),
+            rotation: VrpQuat {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+                w: 1.0,
+            },
+        };
+        let (pose, error, alternative, ambiguous) = match &m.pose {
+            Some(p) => (
+                VrpPose::from_core(&p.camera_from_marker),
+                p.reprojection_error_px as f32,
+                p.alternative_reprojection_error_px as f32,
+                u32::from(p.ambiguous),
+            ),
+            None => (identity, 0.0, 0.0, 0),
+        };
+        VrpDetection {
+            id: m.detection.id,
+            has_pose: u32::from(m.pose.is_some()),
+            corners_px,
+            camera_from_marker: pose,
+            reprojection_error_px: error,
+            alternative_reprojection_error_px: alternative,
+            ambiguous,
         }
     }
 }
@@ -434,7 +981,7 @@ mod tests {
     fn config_roundtrips_and_rejects_unknown_method() {
         let core = CalibrationConfig::default();
         let c = VrpConfig::from_core(&core);
-        let back = c.to_core().unwrap();
+        let back = c.to_core(&core).unwrap();
         assert_eq!(back.table_marker.id, core.table_marker.id);
         assert!((back.head_marker.size_m - core.head_marker.size_m).abs() < 1e-7);
         assert_eq!(back.sample_count, core.sample_count);
@@ -444,7 +991,7 @@ mod tests {
                 .angle_to(&core.center_eye_from_head_marker)
                 < 1e-6
         );
-        let e = VrpConfig { method: 7, ..c }.to_core().unwrap_err();
+        let e = VrpConfig { method: 7, ..c }.to_core(&core).unwrap_err();
         assert_eq!(e.status, VrpStatus::InvalidArgument);
     }
 }

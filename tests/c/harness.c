@@ -6,7 +6,8 @@
  * a random yaw and translation, computes the exact marker poses a camera would
  * report, calibrates through the ABI and compares with the truth. Then it
  * checks the error paths: NULL pointers, NaN, non-unit quaternions, busy
- * states and last-error truncation.
+ * states and last-error truncation. Given a raw RGBA frame (see
+ * tests/c_harness.rs) it feeds it bottom-up and prints the detections.
  */
 #undef NDEBUG
 #include <assert.h>
@@ -30,9 +31,26 @@ _Static_assert(sizeof(VrpCvPose) == 48 && offsetof(VrpCvPose, tvec) == 24, "VrpC
 _Static_assert(sizeof(VrpConfig) == 80 && offsetof(VrpConfig, method) == 72, "VrpConfig layout");
 _Static_assert(sizeof(VrpStatusInfo) == 32 && offsetof(VrpStatusInfo, state) == 24,
                "VrpStatusInfo layout");
-_Static_assert(sizeof(VrpResult) == 88 && offsetof(VrpResult, world_from_rig) == 8,
+_Static_assert(sizeof(VrpResult) == 96 && offsetof(VrpResult, world_from_rig) == 8 &&
+                   offsetof(VrpResult, warnings) == 88,
                "VrpResult layout");
+_Static_assert(sizeof(VrpSessionSettings) == 72 && offsetof(VrpSessionSettings, timeout_us) == 48 &&
+                   offsetof(VrpSessionSettings, min_samples) == 64,
+               "VrpSessionSettings layout");
+_Static_assert(sizeof(VrpRejectionCounts) == 64, "VrpRejectionCounts layout");
+_Static_assert(sizeof(VrpStatusDetails) == 88 && offsetof(VrpStatusDetails, failure_reason) == 76 &&
+                   offsetof(VrpStatusDetails, hint) == 80,
+               "VrpStatusDetails layout");
+_Static_assert(sizeof(VrpFailureReason) == 4, "VrpFailureReason is 32-bit");
+_Static_assert(sizeof(VrpRecordStats) == 64 && offsetof(VrpRecordStats, frames_pending) == 56,
+               "VrpRecordStats layout");
 _Static_assert(sizeof(VrpStatus) == 4, "VrpStatus is 32-bit");
+_Static_assert(sizeof(VrpCameraConfig) == 88 && offsetof(VrpCameraConfig, dictionary) == 80,
+               "VrpCameraConfig layout");
+_Static_assert(sizeof(VrpDetection) == 112 && offsetof(VrpDetection, camera_from_marker) == 72,
+               "VrpDetection layout");
+_Static_assert(sizeof(VrpFrameStats) == 48 && offsetof(VrpFrameStats, last_worker_status) == 44,
+               "VrpFrameStats layout");
 
 static const double PI = 3.14159265358979323846;
 
@@ -280,7 +298,7 @@ static void check_against_truth(const Scene *s, VrpPose got, const char *what) {
 }
 
 static void test_calibration(void) {
-    const uint32_t samples = 20;
+    const uint32_t samples = 16; /* converges at 10 (exact data, convergence.min_samples) */
     Scene s = make_scene();
     VrpContext *ctx = NULL;
     OK(NULL, vrp_context_create(&ctx));
@@ -483,11 +501,21 @@ static void test_null_pointers(void) {
     VrpConfig c;
     VrpStatusInfo st;
     VrpResult r;
+    VrpSessionSettings ss;
+    VrpStatusDetails sd;
+    VrpRecordStats rs;
+    VrpCameraConfig cam;
+    VrpFrameStats fs;
+    VrpDetection det;
+    uint8_t pixel[4] = {0, 0, 0, 0};
+    int64_t ts;
     uint64_t g;
     char buf[16];
     size_t n;
     const VrpStatus NP = VRP_STATUS_NULL_POINTER;
     OK(ctx, vrp_config_default(&c));
+    OK(ctx, vrp_session_settings_default(&ss));
+    memset(&cam, 0, sizeof cam);
 
     EXPECT(NULL, vrp_context_create(NULL), NP);
     vrp_context_destroy(NULL);
@@ -518,6 +546,36 @@ static void test_null_pointers(void) {
     EXPECT(ctx, vrp_get_transform(ctx, &p, NULL), NP);
     EXPECT(NULL, vrp_last_error(NULL, buf, sizeof buf, &n), NP);
     EXPECT(ctx, vrp_last_error(ctx, NULL, sizeof buf, &n), NP);
+    EXPECT(NULL, vrp_session_settings_default(NULL), NP);
+    EXPECT(NULL, vrp_get_session_settings(NULL, &ss), NP);
+    EXPECT(ctx, vrp_get_session_settings(ctx, NULL), NP);
+    EXPECT(NULL, vrp_set_session_settings(NULL, &ss), NP);
+    EXPECT(ctx, vrp_set_session_settings(ctx, NULL), NP);
+    EXPECT(NULL, vrp_calibration_status_details(NULL, &sd), NP);
+    EXPECT(ctx, vrp_calibration_status_details(ctx, NULL), NP);
+    EXPECT(NULL, vrp_save(NULL, "x.json"), NP);
+    EXPECT(ctx, vrp_save(ctx, NULL), NP);
+    EXPECT(NULL, vrp_load(NULL, "x.json"), NP);
+    EXPECT(ctx, vrp_load(ctx, NULL), NP);
+    EXPECT(NULL, vrp_record_start(NULL, "folder"), NP);
+    EXPECT(ctx, vrp_record_start(ctx, NULL), NP);
+    EXPECT(NULL, vrp_record_stop(NULL), NP);
+    EXPECT(NULL, vrp_record_stats(NULL, &rs), NP);
+    EXPECT(ctx, vrp_record_stats(ctx, NULL), NP);
+    EXPECT(NULL, vrp_set_camera(NULL, &cam), NP);
+    EXPECT(ctx, vrp_set_camera(ctx, NULL), NP);
+    EXPECT(NULL, vrp_feed_frame(NULL, pixel, 1, 1, 4, VRP_PIXEL_FORMAT_RGBA32, 0), NP);
+    EXPECT(ctx, vrp_feed_frame(ctx, NULL, 1, 1, 4, VRP_PIXEL_FORMAT_RGBA32, 0), NP);
+    EXPECT(NULL, vrp_get_detections(NULL, &det, 1, &n, &ts), NP);
+    EXPECT(ctx, vrp_get_detections(ctx, &det, 1, NULL, &ts), NP);
+    EXPECT(ctx, vrp_get_detections(ctx, NULL, 1, &n, &ts), NP);
+    EXPECT(NULL, vrp_frame_stats(NULL, &fs), NP);
+    EXPECT(ctx, vrp_frame_stats(ctx, NULL), NP);
+    EXPECT(NULL, vrp_flush(NULL, 0), NP);
+    /* Not recording: stopping is a no-op. */
+    OK(ctx, vrp_record_stop(ctx));
+    OK(ctx, vrp_record_stats(ctx, &rs));
+    assert(rs.recording == 0 && rs.frames_received == 0);
 
     /* Functions without failure modes. */
     assert(vrp_abi_version() == VRP_ABI_VERSION);
@@ -639,7 +697,91 @@ static void test_last_error(void) {
     printf("ok last error\n");
 }
 
-int main(void) {
+/* ---- frames: RGBA32 bottom-up, as Unity's GetPixels32 gives them ---- */
+
+/* Reads the raw RGBA frame written by tests/c_harness.rs (rows bottom-up),
+ * feeds it, waits for the worker and prints every detection as
+ * "detection id has_pose x0 y0 x1 y1 x2 y2 x3 y3" (%.17g: exact doubles) for
+ * the Rust side to compare with its own FrameProcessor run. */
+static void test_feed_frame(int argc, char **argv) {
+    if (argc != 8) {
+        printf("skipped feed_frame (no frame given: run through cargo test --test c_harness)\n");
+        return;
+    }
+    VrpCameraConfig cam;
+    memset(&cam, 0, sizeof cam);
+    cam.width = (uint32_t)strtoul(argv[2], NULL, 10);
+    cam.height = (uint32_t)strtoul(argv[3], NULL, 10);
+    cam.fx = strtod(argv[4], NULL);
+    cam.fy = strtod(argv[5], NULL);
+    cam.cx = strtod(argv[6], NULL);
+    cam.cy = strtod(argv[7], NULL);
+    cam.dictionary = VRP_DICTIONARY_APRILTAG_36H11;
+    size_t row = (size_t)cam.width * 4, size = row * cam.height;
+    uint8_t *pixels = malloc(size);
+    assert(pixels);
+    FILE *f = fopen(argv[1], "rb");
+    assert(f && fread(pixels, 1, size, f) == size);
+    fclose(f);
+
+    VrpContext *ctx = NULL;
+    OK(NULL, vrp_context_create(&ctx));
+    int32_t stride = -(int32_t)row;
+    EXPECT(ctx, vrp_feed_frame(ctx, pixels, cam.width, cam.height, stride, VRP_PIXEL_FORMAT_RGBA32, 7),
+           VRP_STATUS_CAMERA_NOT_SET);
+    OK(ctx, vrp_set_camera(ctx, &cam));
+    EXPECT(ctx, vrp_feed_frame(ctx, pixels, cam.width, cam.height, stride + 1, VRP_PIXEL_FORMAT_RGBA32, 7),
+           VRP_STATUS_INVALID_ARGUMENT);
+    char msg[512];
+    OK(ctx, vrp_last_error(ctx, msg, sizeof msg, NULL));
+    assert(strstr(msg, "stride_bytes") != NULL);
+    EXPECT(ctx, vrp_feed_frame(ctx, pixels, cam.width, cam.height, stride, 99, 7), VRP_STATUS_INVALID_ARGUMENT);
+    size_t count = 0;
+    EXPECT(ctx, vrp_get_detections(ctx, NULL, 0, &count, NULL), VRP_STATUS_NO_RESULT);
+
+    OK(ctx, vrp_feed_frame(ctx, pixels, cam.width, cam.height, stride, VRP_PIXEL_FORMAT_RGBA32, 7));
+    free(pixels); /* the call copied what it needs */
+    OK(ctx, vrp_flush(ctx, 60000));
+
+    VrpFrameStats stats;
+    OK(ctx, vrp_frame_stats(ctx, &stats));
+    assert(stats.frames_received == 1 && stats.frames_processed == 1 && stats.frames_dropped == 0);
+    assert(stats.frames_pending == 0 && stats.detection_errors == 0);
+    assert(stats.last_worker_status == VRP_STATUS_OK);
+
+    VrpDetection one;
+    int64_t ts = 0;
+    EXPECT(ctx, vrp_get_detections(ctx, &one, 1, &count, &ts), VRP_STATUS_BUFFER_TOO_SMALL);
+    assert(count >= 2 && ts == 7);
+    VrpDetection *all = calloc(count, sizeof *all);
+    assert(all);
+    size_t again = 0;
+    OK(ctx, vrp_get_detections(ctx, all, count, &again, &ts));
+    assert(again == count && all[0].id == one.id);
+    int seen_table = 0, seen_head = 0;
+    for (size_t i = 0; i < count; i++) {
+        const VrpDetection *d = &all[i];
+        printf("detection %d %u", d->id, d->has_pose);
+        for (int k = 0; k < 4; k++) {
+            printf(" %.17g %.17g", d->corners_px[k].x, d->corners_px[k].y);
+        }
+        printf("\n");
+        if (d->id == 0 || d->id == 1) {
+            assert(d->has_pose == 1);
+            /* In front of the camera (Unity camera: +Z forward). */
+            assert(d->camera_from_marker.position.z > 0.1f);
+            assert(d->reprojection_error_px >= 0.0f && d->reprojection_error_px < 1.0f);
+            seen_table |= d->id == 0;
+            seen_head |= d->id == 1;
+        }
+    }
+    assert(seen_table && seen_head);
+    free(all);
+    vrp_context_destroy(ctx);
+    printf("ok feed_frame (%zu detections)\n", count);
+}
+
+int main(int argc, char **argv) {
     printf("vrparity C harness against %s (ABI %u)\n", vrp_version_string(), vrp_abi_version());
     test_calibration();
     test_calibration_failure();
@@ -647,6 +789,7 @@ int main(void) {
     test_null_pointers();
     test_bad_numbers();
     test_last_error();
+    test_feed_frame(argc, argv);
     printf("all C harness checks passed\n");
     return 0;
 }
