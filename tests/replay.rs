@@ -233,3 +233,31 @@ fn cli_detect_and_markers() {
     assert!(!out.status.success());
     fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn cli_demo_runs_both_methods() {
+    for args in [
+        &["demo", "--samples", "10"][..],
+        &["demo", "--poses", "--samples", "20"][..],
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_vrparity"))
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = String::from_utf8_lossy(&out.stdout);
+        let rows: Vec<&str> = text
+            .lines()
+            .filter(|l| l.contains(" mm ") && (l.contains("world-yaw") || l.contains("paper")))
+            .collect();
+        assert!(rows.len() >= 4, "{args:?}: {text}");
+        // world-yaw never tilts the floor.
+        for row in rows.iter().filter(|r| r.contains("world-yaw")) {
+            assert!(row.contains("0.000e0°"), "{row}");
+        }
+    }
+}

@@ -236,6 +236,17 @@ struct Row {
     rejected: usize,
 }
 
+/// The demo compares the methods on the same samples: no early stop, and no
+/// failure for samples that disagree (the paper method's often do).
+fn compare_on_all_samples(samples: usize) -> vrparity::calibration::Convergence {
+    vrparity::calibration::Convergence {
+        target_position_std_error_mm: f64::MAX,
+        target_yaw_std_error_deg: f64::MAX,
+        min_samples: samples,
+        ..Default::default()
+    }
+}
+
 impl Row {
     /// `errors`: head-position error (m), yaw error (rad), floor tilt (deg) against the truth.
     fn new(method: Method, r: &CalibrationResult, errors: (f64, f64, f64)) -> Row {
@@ -258,6 +269,7 @@ fn run(rig: &SimRig, method: Method, samples: usize, label: &str) -> Result<Row,
     let mut rig = rig.clone();
     rig.config.method = method;
     rig.config.sample_count = samples;
+    rig.config.convergence = compare_on_all_samples(samples);
     let mut session = CalibrationSession::new(rig.config.clone());
     session.begin().map_err(|e| e.to_string())?;
     let mut result = None;
@@ -357,6 +369,7 @@ fn demo_rendered(seed: u64, samples: usize, width: u32, height: u32) -> Result<(
                 let mut config = sim.rig.config.clone();
                 config.method = method;
                 config.sample_count = samples;
+                config.convergence = compare_on_all_samples(samples);
                 Pipeline::new(config, sim.dictionary, sim.scene.intrinsics)
             })
             .collect::<Result<Vec<_>, String>>()?;
