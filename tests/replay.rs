@@ -261,3 +261,41 @@ fn cli_demo_runs_both_methods() {
         }
     }
 }
+
+#[test]
+fn replay_with_the_latency_offset_recovers_an_80_ms_session() {
+    let (dir, sim) = write_session("latency", Scenario::Latency, 30);
+    let session = RecordedSession::load(&dir).unwrap();
+    let run = |latency_us: i64| {
+        let options = ReplayOptions {
+            camera_latency_us: latency_us,
+            ..Default::default()
+        };
+        let report = replay(&session, options, |_| {}).unwrap();
+        let r = report.result.expect("calibrated");
+        (
+            sim.errors(&r.world_from_rig),
+            r.quality.position_residual_rms_mm,
+        )
+    };
+    let ((head_on, yaw_on, _), residual_on) = run(vrparity::synth::session::LATENCY_SCENARIO_US);
+    let ((head_off, _, _), residual_off) = run(0);
+    // Pairing each frame with the VR pose of its capture time removes the sway's
+    // timing error: the residual drops and the result meets the targets.
+    assert!(
+        residual_on < 0.7 * residual_off,
+        "{residual_on} vs {residual_off} mm"
+    );
+    assert!(
+        head_on < 0.003 && yaw_on.to_degrees() < 0.5,
+        "{} mm {}°",
+        head_on * 1e3,
+        yaw_on.to_degrees()
+    );
+    println!(
+        "head error with the offset {:.2} mm, without {:.2} mm",
+        head_on * 1e3,
+        head_off * 1e3
+    );
+    fs::remove_dir_all(dir).unwrap();
+}
