@@ -145,31 +145,38 @@ fn get_transform(c: &mut Criterion, rig: &Calibrated) {
     std::thread::sleep(Duration::from_millis(300));
     group.bench_function("worker_busy", |b| b.iter(&mut call));
     let mut not_ok = 0u64;
-    let mut worst = Duration::ZERO;
     let busy_ns = best_mean_ns(5, 2_000_000, || {
         if call() != VrpStatus::Ok {
             not_ok += 1;
         }
     });
     record("get_transform/worker_busy", busy_ns);
-    // The longest single call among batches of 1000 timed calls: a blocking
-    // call would show here as a spike of the order of a detection (ms).
-    for _ in 0..2_000 {
-        let start = Instant::now();
-        for _ in 0..1_000 {
-            call();
-        }
-        worst = worst.max(start.elapsed());
-    }
+    // Batches of 1000 timed calls: a call that blocked on the worker would
+    // show as batches of the order of a detection (milliseconds) in the high
+    // percentiles; a rare single spike is this thread being descheduled.
+    let mut batches: Vec<f64> = (0..5_000)
+        .map(|_| {
+            let start = Instant::now();
+            for _ in 0..1_000 {
+                call();
+            }
+            start.elapsed().as_nanos() as f64 / 1_000.0
+        })
+        .collect();
+    batches.sort_by(f64::total_cmp);
+    let pct = |q: f64| batches[((batches.len() - 1) as f64 * q) as usize];
     let fed = busy.stop();
     assert_eq!(unsafe { vrp_flush(ctx, 60_000) }, VrpStatus::Ok);
     let frames = processed(ctx) - before;
     group.finish();
     println!(
         "get_transform with the worker busy: {frames} frames detected meanwhile ({fed} fed), \
-         {not_ok} calls not OK, slowest batch of 1000 calls {:.1} us ({:.1} ns/call)",
-        worst.as_secs_f64() * 1e6,
-        worst.as_secs_f64() * 1e9 / 1000.0
+         {not_ok} calls not OK; ns per call in batches of 1000: median {:.1}, p99 {:.1}, \
+         p99.9 {:.1}, max {:.1}",
+        pct(0.5),
+        pct(0.99),
+        pct(0.999),
+        pct(1.0)
     );
 }
 
@@ -215,16 +222,54 @@ fn feed_frame(c: &mut Criterion, rig: &Calibrated) {
         };
         group.bench_function(format!("{name}/convert_from"), |b| b.iter(&mut convert));
 
-        // Interleaved rounds for the ratios: both see the same load.
-        let (mut m, mut f, mut k) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
-        for _ in 0..5 {
-            m = m.min(best_mean_ns(1, 50, &mut memcpy));
-            f = f.min(best_mean_ns(1, 50, &mut feed));
-            k = k.min(best_mean_ns(1, 50, &mut convert));
+        // Interleaved single calls for the ratios, so that all three see the
+        // same load; the median and the minimum (the least disturbed call).
+        let mut times = [Vec::new(), Vec::new(), Vec::new()];
+        for _ in 0..300 {
+            for (t, f) in
+                times
+                    .iter_mut()
+                    .zip([&mut memcpy as &mut dyn FnMut(), &mut feed, &mut convert])
+            {
+                let start = Instant::now();
+                f();
+                t.push(start.elapsed().as_nanos() as f64);
+            }
         }
-        record(&format!("feed/{name}/memcpy"), m);
-        record(&format!("feed/{name}/vrp_feed_frame"), f);
-        record(&format!("feed/{name}/convert_from"), k);
+        // Back to back, as criterion calls it: the worker cannot keep up, so
+        // most frames are dropped (their buffers go back to the pool). The
+        // copy alongside shows which part of the tail is descheduling.
+        for (what, f) in [
+            ("memcpy", &mut memcpy as &mut dyn FnMut()),
+            ("vrp_feed_frame", &mut feed),
+        ] {
+            let mut t: Vec<f64> = (0..300)
+                .map(|_| {
+                    let start = Instant::now();
+                    f();
+                    start.elapsed().as_nanos() as f64
+                })
+                .collect();
+            let mean = t.iter().sum::<f64>() / t.len() as f64;
+            t.sort_by(f64::total_cmp);
+            println!(
+                "{name} {what} back to back: median {:.3} ms, mean {:.3} ms, p90 {:.3} ms, \
+                 p99 {:.3} ms, max {:.3} ms",
+                t[150] / 1e6,
+                mean / 1e6,
+                t[270] / 1e6,
+                t[297] / 1e6,
+                t[299] / 1e6
+            );
+        }
+        for (t, what) in times
+            .iter_mut()
+            .zip(["memcpy", "vrp_feed_frame", "convert_from"])
+        {
+            t.sort_by(f64::total_cmp);
+            record(&format!("feed/{name}/{what}/median"), t[t.len() / 2]);
+            record(&format!("feed/{name}/{what}/min"), t[0]);
+        }
     }
     group.finish();
 }
@@ -251,24 +296,26 @@ fn main() {
     if means.is_empty() {
         return;
     }
-    println!("\nSummary (best of interleaved rounds, mean per call):");
+    println!("\nSummary:");
     let idle = get("get_transform/worker_idle");
     let busy = get("get_transform/worker_busy");
     println!(
-        "  vrp_get_transform: idle {idle:.1} ns, worker busy {busy:.1} ns (busy/idle {:.2}, target <= 50 ns)",
+        "  vrp_get_transform (best mean of 5 x 2M calls): idle {idle:.1} ns, worker busy {busy:.1} ns (busy/idle {:.2}, target <= 50 ns)",
         busy / idle
     );
     for name in ["RGBA32", "BGRA32", "GRAY8"] {
-        let m = get(&format!("feed/{name}/memcpy"));
-        let f = get(&format!("feed/{name}/vrp_feed_frame"));
-        let k = get(&format!("feed/{name}/convert_from"));
-        println!(
-            "  {name}: memcpy {:.3} ms, vrp_feed_frame {:.3} ms ({:.2}x memcpy), convert_from {:.3} ms ({:.2}x)",
-            m / 1e6,
-            f / 1e6,
-            f / m,
-            k / 1e6,
-            k / m
-        );
+        for stat in ["median", "min"] {
+            let m = get(&format!("feed/{name}/memcpy/{stat}"));
+            let f = get(&format!("feed/{name}/vrp_feed_frame/{stat}"));
+            let k = get(&format!("feed/{name}/convert_from/{stat}"));
+            println!(
+                "  {name} ({stat} of 300): memcpy {:.3} ms, vrp_feed_frame {:.3} ms ({:.2}x memcpy), convert_from {:.3} ms ({:.2}x)",
+                m / 1e6,
+                f / 1e6,
+                f / m,
+                k / 1e6,
+                k / m
+            );
+        }
     }
 }

@@ -168,6 +168,26 @@ fn main() {
         worker_total.1 += bytes;
         worker_frames += frames_per_format;
     }
+    // Feeding faster than the worker detects: the queue drops the oldest
+    // frames, and their buffers must go back to the pool, not be freed.
+    let frame = common::encode_bottom_up(&rig.grey, VRP_PIXEL_FORMAT_RGBA32);
+    let before = this_thread();
+    let fed = 50;
+    for _ in 0..fed {
+        ts += 33_333;
+        let s = common::feed_bottom_up(ctx, &frame, VRP_PIXEL_FORMAT_RGBA32, ts);
+        assert_eq!(s, VrpStatus::Ok);
+    }
+    let caller = this_thread() - before;
+    flush(ctx);
+    println!(
+        "RGBA32 back to back ({fed} frames, most dropped): caller's thread {caller} allocations"
+    );
+    assert_eq!(
+        caller, 0,
+        "feeding faster than the worker allocated on the caller's thread"
+    );
+
     println!(
         "worker: {:.1} Rust-heap allocations per frame on average",
         worker_total.0 as f64 / worker_frames as f64
