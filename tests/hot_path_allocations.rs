@@ -169,23 +169,34 @@ fn main() {
         worker_frames += frames_per_format;
     }
     // Feeding faster than the worker detects: the queue drops the oldest
-    // frames, and their buffers must go back to the pool, not be freed.
+    // frames, and their buffers must go back to the pool, not be freed. The
+    // first burst grows the pool to the buffers a burst keeps in flight
+    // (queue + worker + the one being converted), so it is warm-up too.
     let frame = common::encode_bottom_up(&rig.grey, VRP_PIXEL_FORMAT_RGBA32);
-    let before = this_thread();
-    let fed = 50;
-    for _ in 0..fed {
-        ts += 33_333;
-        let s = common::feed_bottom_up(ctx, &frame, VRP_PIXEL_FORMAT_RGBA32, ts);
-        assert_eq!(s, VrpStatus::Ok);
-    }
-    let caller = this_thread() - before;
-    flush(ctx);
+    let mut burst = |ts: &mut i64| {
+        let before = this_thread();
+        for _ in 0..50 {
+            *ts += 33_333;
+            let s = common::feed_bottom_up(ctx, &frame, VRP_PIXEL_FORMAT_RGBA32, *ts);
+            assert_eq!(s, VrpStatus::Ok);
+        }
+        let caller = this_thread() - before;
+        flush(ctx);
+        caller
+    };
+    let first = burst(&mut ts);
+    let second = burst(&mut ts);
     println!(
-        "RGBA32 back to back ({fed} frames, most dropped): caller's thread {caller} allocations"
+        "RGBA32 back to back (50 frames, most dropped): caller's thread {first} allocations \
+         in the first burst (the pool growing), {second} in the second"
+    );
+    assert!(
+        first <= 3,
+        "a burst allocated more buffers than it keeps in flight"
     );
     assert_eq!(
-        caller, 0,
-        "feeding faster than the worker allocated on the caller's thread"
+        second, 0,
+        "feeding faster than the worker allocated after warm-up"
     );
 
     println!(
