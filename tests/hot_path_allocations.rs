@@ -173,7 +173,7 @@ fn main() {
     // first burst grows the pool to the buffers a burst keeps in flight
     // (queue + worker + the one being converted), so it is warm-up too.
     let frame = common::encode_bottom_up(&rig.grey, VRP_PIXEL_FORMAT_RGBA32);
-    let mut burst = |ts: &mut i64| {
+    let burst = |ts: &mut i64| {
         let before = this_thread();
         for _ in 0..50 {
             *ts += 33_333;
