@@ -131,16 +131,75 @@ fn convert_rows_portable(layout: &FrameLayout, data: &[u8], pixels: &mut [u8]) {
     convert_rows(layout, data, pixels)
 }
 
-/// The same loops compiled for AVX2: without it x86-64 has no cheap byte
-/// shuffle, and LLVM gathers the channels one byte at a time (about 3x
-/// slower for RGBA).
+/// The AVX2 variant: RGBA32/BGRA32 rows with explicit intrinsics
+/// ([`luma_row_4_avx2`]), the other formats with the portable loops compiled
+/// for AVX2. Without AVX2, x86-64 has no cheap byte shuffle and LLVM gathers
+/// the channels one byte at a time; even with it, the autovectorised loop
+/// (32-bit multiplies) took 1.7x a memcpy.
 ///
 /// # Safety
 /// The CPU must support AVX2.
-#[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+#[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn convert_rows_avx2(layout: &FrameLayout, data: &[u8], pixels: &mut [u8]) {
-    convert_rows(layout, data, pixels)
+    match layout.format {
+        // SAFETY (both): the caller guarantees AVX2.
+        PixelFormat::Rgba32 => for_each_row(layout, data, pixels, |o, s| unsafe {
+            luma_row_4_avx2::<0>(o, s)
+        }),
+        PixelFormat::Bgra32 => for_each_row(layout, data, pixels, |o, s| unsafe {
+            luma_row_4_avx2::<2>(o, s)
+        }),
+        _ => convert_rows(layout, data, pixels),
+    }
+}
+
+/// [`luma_row_4`] with AVX2 intrinsics, 16 pixels per step: the pixel words
+/// are masked into 16-bit (red, blue) and (green, alpha) pairs, so two
+/// `vpmaddwd` give the weighted sum; `>> 3` packs it into 16 bits, where one
+/// `vpmulhuw` and a shift do the division (as [`luma_of_rounded_sum`]).
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn luma_row_4_avx2<const RED: usize>(out: &mut [u8], src: &[u8]) {
+    use std::arch::x86_64::*;
+    let n = out.len().min(src.len() / 4);
+    // Low 16 bits of a masked word hold byte 0, high 16 bits byte 2.
+    let (weight_byte0, weight_byte2) = if RED == 0 { (299, 114) } else { (114, 299) };
+    let weights_rb = _mm256_set1_epi32((weight_byte2 << 16) | weight_byte0);
+    let weights_ga = _mm256_set1_epi32(587);
+    let mask = _mm256_set1_epi32(0x00FF_00FF);
+    let round = _mm256_set1_epi32(500);
+    let magic = _mm256_set1_epi16(33_555u16 as i16);
+    // After the two in-lane packs, 4-pixel groups sit in dwords 0, 4, 1, 5.
+    let order = _mm256_setr_epi32(0, 4, 1, 5, 2, 6, 3, 7);
+    let sum = |p: __m256i| {
+        let rb = _mm256_madd_epi16(_mm256_and_si256(p, mask), weights_rb);
+        let ga = _mm256_madd_epi16(_mm256_and_si256(_mm256_srli_epi32(p, 8), mask), weights_ga);
+        _mm256_srli_epi32(_mm256_add_epi32(_mm256_add_epi32(rb, ga), round), 3)
+    };
+    let mut i = 0;
+    while i + 16 <= n {
+        // SAFETY: pixels i..i + 16 are in `src` (4 bytes each) and `out`.
+        unsafe {
+            let p0 = _mm256_loadu_si256(src.as_ptr().add(4 * i) as *const __m256i);
+            let p1 = _mm256_loadu_si256(src.as_ptr().add(4 * i + 32) as *const __m256i);
+            // <= 31_937: fits u16 without saturating.
+            let t = _mm256_packus_epi32(sum(p0), sum(p1));
+            let y = _mm256_srli_epi16(_mm256_mulhi_epu16(t, magic), 6);
+            let bytes = _mm256_permutevar8x32_epi32(_mm256_packus_epi16(y, y), order);
+            _mm_storeu_si128(
+                out.as_mut_ptr().add(i) as *mut __m128i,
+                _mm256_castsi256_si128(bytes),
+            );
+        }
+        i += 16;
+    }
+    for (o, p) in out[i..n].iter_mut().zip(src[4 * i..].chunks_exact(4)) {
+        *o = luma_bt601_fast(p[RED], p[1], p[2 - RED]);
+    }
 }
 
 /// A whole-frame conversion loop (one instruction-set variant).
@@ -152,7 +211,7 @@ type ConvertRows = fn(&FrameLayout, &[u8], &mut [u8]);
 #[cfg(test)]
 fn available_variants() -> Vec<(&'static str, ConvertRows)> {
     let mut v: Vec<(&'static str, ConvertRows)> = Vec::new();
-    #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+    #[cfg(target_arch = "x86_64")]
     if std::is_x86_feature_detected!("avx2") {
         // SAFETY: AVX2 was detected just above.
         v.push(("avx2", |l, d, p| unsafe { convert_rows_avx2(l, d, p) }));
@@ -265,7 +324,7 @@ impl GrayImage {
         // A no-op for a pooled buffer of the right size.
         self.pixels
             .resize(layout.width as usize * layout.height as usize, 0);
-        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx2") {
             // SAFETY: AVX2 was detected just above (a cached atomic load).
             unsafe { convert_rows_avx2(layout, data, &mut self.pixels) };
