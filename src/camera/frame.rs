@@ -13,6 +13,8 @@ pub enum PixelFormat {
     Gray8,
     /// Bytes R, G, B.
     Rgb24,
+    /// Bytes B, G, R (OpenCV's `CV_8UC3`).
+    Bgr24,
     /// Bytes R, G, B, A (Unity `Color32`, `TextureFormat.RGBA32`).
     Rgba32,
     /// Bytes B, G, R, A (Windows/DirectShow, `TextureFormat.BGRA32`).
@@ -20,9 +22,10 @@ pub enum PixelFormat {
 }
 
 impl PixelFormat {
-    pub const ALL: [PixelFormat; 4] = [
+    pub const ALL: [PixelFormat; 5] = [
         PixelFormat::Gray8,
         PixelFormat::Rgb24,
+        PixelFormat::Bgr24,
         PixelFormat::Rgba32,
         PixelFormat::Bgra32,
     ];
@@ -30,7 +33,7 @@ impl PixelFormat {
     pub fn bytes_per_pixel(self) -> usize {
         match self {
             PixelFormat::Gray8 => 1,
-            PixelFormat::Rgb24 => 3,
+            PixelFormat::Rgb24 | PixelFormat::Bgr24 => 3,
             PixelFormat::Rgba32 | PixelFormat::Bgra32 => 4,
         }
     }
@@ -39,6 +42,7 @@ impl PixelFormat {
         match self {
             PixelFormat::Gray8 => "GRAY8",
             PixelFormat::Rgb24 => "RGB24",
+            PixelFormat::Bgr24 => "BGR24",
             PixelFormat::Rgba32 => "RGBA32",
             PixelFormat::Bgra32 => "BGRA32",
         }
@@ -174,6 +178,11 @@ impl GrayImage {
                         *o = luma_bt601(p[0], p[1], p[2]);
                     }
                 }
+                PixelFormat::Bgr24 => {
+                    for (o, p) in out.iter_mut().zip(src.chunks_exact(3)) {
+                        *o = luma_bt601(p[2], p[1], p[0]);
+                    }
+                }
                 PixelFormat::Rgba32 => {
                     for (o, p) in out.iter_mut().zip(src.chunks_exact(4)) {
                         *o = luma_bt601(p[0], p[1], p[2]);
@@ -239,7 +248,7 @@ mod tests {
                 match format {
                     PixelFormat::Gray8 => px[0] = v,
                     // Grey colours (r = g = b) have luma v exactly.
-                    PixelFormat::Rgb24 => px.copy_from_slice(&[v, v, v]),
+                    PixelFormat::Rgb24 | PixelFormat::Bgr24 => px.copy_from_slice(&[v, v, v]),
                     PixelFormat::Rgba32 | PixelFormat::Bgra32 => px.copy_from_slice(&[v, v, v, 7]),
                 }
             }
@@ -293,6 +302,9 @@ mod tests {
         img.convert_from(&layout(PixelFormat::Rgb24), &[0, 0, 255])
             .unwrap();
         assert_eq!(img.pixels, [29]);
+        img.convert_from(&layout(PixelFormat::Bgr24), &[0, 0, 255])
+            .unwrap();
+        assert_eq!(img.pixels, [76]);
     }
 
     #[test]

@@ -1,0 +1,203 @@
+//! Camera intrinsics from a file, for cameras that do not report their own
+//! (UVC webcams, video files):
+//!
+//! - our `camera` JSON: a [`CameraIntrinsics`] object (`width`, `height`,
+//!   `fx`, `fy`, `cx`, `cy`, `distortion`), or a file with such an object
+//!   under `"camera"` (a recorded session's `session.json`);
+//! - OpenCV camera files (YAML, XML or JSON through `cv::FileStorage`) as
+//!   written by OpenCV's calibration sample: `image_width`, `image_height`,
+//!   `camera_matrix` (3×3) and `distortion_coefficients` (k1, k2, p1, p2[, k3…]).
+
+use crate::geometry::CameraIntrinsics;
+use opencv::core::{FileNode, FileNodeTraitConst, FileStorage, FileStorageTraitConst, Mat};
+use opencv::prelude::*;
+use std::path::Path;
+
+/// Reads intrinsics from `path`; the error names the file and what is wrong.
+pub fn load_intrinsics(path: &Path) -> Result<CameraIntrinsics, String> {
+    let shown = path.display();
+    let text = std::fs::read(path).map_err(|e| format!("{shown}: {e}"))?;
+    let intrinsics = match serde_json::from_slice::<serde_json::Value>(&text) {
+        Ok(value) if value.get("fx").is_some() || value.get("camera").is_some() => {
+            let camera = value.get("camera").cloned().unwrap_or(value);
+            serde_json::from_value::<CameraIntrinsics>(camera)
+                .map_err(|e| format!("{shown}: not a vrparity camera object: {e}"))?
+        }
+        // Anything else (YAML, XML, OpenCV's JSON) goes to FileStorage.
+        _ => load_opencv(path).map_err(|e| format!("{shown}: {e}"))?,
+    };
+    intrinsics.validate().map_err(|e| format!("{shown}: {e}"))?;
+    Ok(intrinsics)
+}
+
+fn load_opencv(path: &Path) -> Result<CameraIntrinsics, String> {
+    let cv = |what: &str, e: opencv::Error| format!("OpenCV FileStorage {what}: {e}");
+    let storage =
+        FileStorage::new(path, opencv::core::FileStorage_READ, "").map_err(|e| cv("open", e))?;
+    if !storage.is_opened().map_err(|e| cv("open", e))? {
+        return Err("not a JSON, YAML or XML camera file".into());
+    }
+    let node = |name: &str| -> Result<Option<FileNode>, String> {
+        let n = storage.get(name).map_err(|e| cv(name, e))?;
+        Ok(if n.is_none().map_err(|e| cv(name, e))? {
+            None
+        } else {
+            Some(n)
+        })
+    };
+    let size = |name: &str| -> Result<u32, String> {
+        let n = node(name)?.ok_or_else(|| format!("no {name}"))?;
+        let v = n.to_i32().map_err(|e| cv(name, e))?;
+        u32::try_from(v).map_err(|_| format!("{name} = {v} is negative"))
+    };
+    let width = size("image_width")?;
+    let height = size("image_height")?;
+    let k = matrix_values(
+        &node("camera_matrix")?
+            .ok_or("no camera_matrix")?
+            .mat()
+            .map_err(|e| cv("camera_matrix", e))?,
+    )
+    .map_err(|e| format!("camera_matrix: {e}"))?;
+    if k.len() != 9 {
+        return Err(format!(
+            "camera_matrix has {} values, expected 9 (3x3)",
+            k.len()
+        ));
+    }
+    if k[1] != 0.0 || k[3] != 0.0 || k[6] != 0.0 || k[7] != 0.0 || k[8] != 1.0 {
+        return Err(format!(
+            "camera_matrix {k:?} is not a pinhole matrix [fx 0 cx; 0 fy cy; 0 0 1] (skew is not supported)"
+        ));
+    }
+    let mut distortion = [0.0; 5];
+    if let Some(d) = node("distortion_coefficients")? {
+        let d = matrix_values(&d.mat().map_err(|e| cv("distortion_coefficients", e))?)
+            .map_err(|e| format!("distortion_coefficients: {e}"))?;
+        if d.len() < 4 {
+            return Err(format!(
+                "distortion_coefficients has {} values, expected at least 4 (k1 k2 p1 p2)",
+                d.len()
+            ));
+        }
+        // The rational and thin-prism terms (k4… s4, τ) are not modelled: only zeros pass.
+        if let Some(extra) = d.iter().skip(5).find(|&&v| v != 0.0) {
+            return Err(format!(
+                "distortion_coefficients beyond k3 are not supported (found {extra}); \
+                 calibrate with the 5-parameter model"
+            ));
+        }
+        for (o, v) in distortion.iter_mut().zip(&d) {
+            *o = *v;
+        }
+    }
+    Ok(CameraIntrinsics {
+        width,
+        height,
+        fx: k[0],
+        fy: k[4],
+        cx: k[2],
+        cy: k[5],
+        distortion,
+    })
+}
+
+/// All the values of a small matrix, row by row, as f64.
+fn matrix_values(m: &Mat) -> Result<Vec<f64>, String> {
+    if m.empty() {
+        return Err("empty or not a matrix".into());
+    }
+    let mut converted = Mat::default();
+    m.convert_to(&mut converted, opencv::core::CV_64F, 1.0, 0.0)
+        .map_err(|e| e.to_string())?;
+    let continuous = converted.try_clone().map_err(|e| e.to_string())?;
+    let values = continuous
+        .data_typed::<f64>()
+        .map_err(|e| e.to_string())?
+        .to_vec();
+    if let Some(v) = values.iter().find(|v| !v.is_finite()) {
+        return Err(format!("value {v} is not finite"));
+    }
+    Ok(values)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn temp_file(name: &str, text: &str) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("vrparity-intrinsics-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join(name);
+        std::fs::write(&path, text).unwrap();
+        path
+    }
+
+    #[test]
+    fn reads_opencv_yaml_and_json_and_our_camera_json() {
+        let yaml = temp_file(
+            "cam.yml",
+            "%YAML:1.0\n---\nimage_width: 1280\nimage_height: 720\n\
+             camera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n\
+             \x20  data: [ 912.5, 0., 641.25, 0., 911.0, 361.5, 0., 0., 1. ]\n\
+             distortion_coefficients: !!opencv-matrix\n   rows: 5\n   cols: 1\n   dt: d\n\
+             \x20  data: [ 0.1, -0.2, 0.001, -0.002, 0.05 ]\n",
+        );
+        let c = load_intrinsics(&yaml).unwrap();
+        assert_eq!((c.width, c.height), (1280, 720));
+        assert_eq!((c.fx, c.fy, c.cx, c.cy), (912.5, 911.0, 641.25, 361.5));
+        assert_eq!(c.distortion, [0.1, -0.2, 0.001, -0.002, 0.05]);
+
+        let cv_json = temp_file(
+            "cam.json",
+            r#"{"image_width": 640, "image_height": 480,
+                "camera_matrix": {"type_id": "opencv-matrix", "rows": 3, "cols": 3, "dt": "d",
+                                  "data": [600.0, 0.0, 320.0, 0.0, 601.0, 240.0, 0.0, 0.0, 1.0]},
+                "distortion_coefficients": {"type_id": "opencv-matrix", "rows": 1, "cols": 4,
+                                  "dt": "d", "data": [0.01, 0.02, 0.0, 0.0]}}"#,
+        );
+        let c = load_intrinsics(&cv_json).unwrap();
+        assert_eq!((c.width, c.fx, c.fy, c.cy), (640, 600.0, 601.0, 240.0));
+        assert_eq!(c.distortion, [0.01, 0.02, 0.0, 0.0, 0.0]);
+
+        let ours = CameraIntrinsics::d435i_like(1280, 720);
+        let path = temp_file("ours.json", &serde_json::to_string(&ours).unwrap());
+        assert_eq!(load_intrinsics(&path).unwrap(), ours);
+        let session = temp_file(
+            "session.json",
+            &format!(
+                r#"{{"format": "vrparity-session", "camera": {}}}"#,
+                serde_json::to_string(&ours).unwrap()
+            ),
+        );
+        assert_eq!(load_intrinsics(&session).unwrap(), ours);
+    }
+
+    #[test]
+    fn bad_files_are_errors_naming_the_problem() {
+        let missing = load_intrinsics(Path::new("/nonexistent/cam.yml")).unwrap_err();
+        assert!(missing.contains("/nonexistent/cam.yml"), "{missing}");
+        let no_matrix = temp_file(
+            "nomatrix.yml",
+            "%YAML:1.0\n---\nimage_width: 10\nimage_height: 10\n",
+        );
+        let e = load_intrinsics(&no_matrix).unwrap_err();
+        assert!(e.contains("camera_matrix"), "{e}");
+        let bad_ours = temp_file(
+            "bad.json",
+            r#"{"width": 0, "height": 720, "fx": 1, "fy": 1, "cx": 0, "cy": 0}"#,
+        );
+        let e = load_intrinsics(&bad_ours).unwrap_err();
+        assert!(e.contains("empty"), "{e}");
+        let rational = temp_file(
+            "rational.yml",
+            "%YAML:1.0\n---\nimage_width: 10\nimage_height: 10\n\
+             camera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n\
+             \x20  data: [ 5., 0., 5., 0., 5., 5., 0., 0., 1. ]\n\
+             distortion_coefficients: !!opencv-matrix\n   rows: 8\n   cols: 1\n   dt: d\n\
+             \x20  data: [ 0., 0., 0., 0., 0., 0.3, 0., 0. ]\n",
+        );
+        let e = load_intrinsics(&rational).unwrap_err();
+        assert!(e.contains("beyond k3"), "{e}");
+    }
+}
