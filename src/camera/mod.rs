@@ -3,6 +3,9 @@
 pub mod clock;
 mod frame;
 pub mod intrinsics_file;
+pub mod level;
+#[cfg(feature = "realsense")]
+pub mod realsense;
 pub mod recorded;
 pub mod replay;
 pub mod source;

@@ -10,6 +10,7 @@ mod align;
 mod average;
 mod camera_model;
 mod convention;
+pub mod level;
 mod pose;
 mod restrict;
 

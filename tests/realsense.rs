@@ -1,0 +1,345 @@
+//! The `recording:` source (feature `realsense`) against the real
+//! librealsense runtime, without a camera: recordings of rendered scenes are
+//! written with librealsense's own recorder through a software device
+//! (tests/realsense/record.py, pyrealsense2) and played back through the
+//! production source and capture thread.
+//!
+//! Needs the runtime of scripts/realsense-runtime.sh in the environment
+//! (scripts/test.sh sets it up): `eval "$(scripts/realsense-runtime.sh)"`,
+//! and `LD_PRELOAD=$VRPARITY_REALSENSE_PRELOAD` when running.
+
+use nalgebra::{Unit, UnitQuaternion, Vector3};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::mpsc;
+use vrparity::calibration::{CalibrationConfig, CalibrationResult};
+use vrparity::camera::level::GravityAccumulator;
+use vrparity::camera::replay::{Pipeline, ReplayReport};
+use vrparity::camera::{
+    open_source, CaptureThread, GrayImage, SinkControl, SourceSpec, SourceState, SourceStatus,
+};
+use vrparity::geometry::level::cv_to_unity_vector;
+use vrparity::geometry::CameraIntrinsics;
+use vrparity::synth::session::{Scenario, SimSession, VR_INTERVAL_US};
+
+const FRAMES: usize = 30;
+/// Pure colour patches at the top-left corner, away from the markers.
+const RED_PATCH: (usize, usize) = (8, 8);
+const BLUE_PATCH: (usize, usize) = (40, 8);
+const PATCH: usize = 24;
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("vrparity-rs-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+struct Rendered {
+    sim: SimSession,
+    /// Grey frames as rendered, with the patches' grey painted in.
+    frames: Vec<GrayImage>,
+    timestamps_us: Vec<i64>,
+}
+
+fn in_patch(x: usize, y: usize, (px, py): (usize, usize)) -> bool {
+    (px..px + PATCH).contains(&x) && (py..py + PATCH).contains(&y)
+}
+
+/// Renders a still scene and writes it as raw RGB8 with a red and a blue patch.
+fn render(dir: &Path, frames: usize) -> Rendered {
+    let mut sim = SimSession::new(Scenario::Still, 1280, 720, 3).unwrap();
+    let (w, h) = (1280usize, 720usize);
+    let mut out = Rendered {
+        sim: SimSession::new(Scenario::Still, 1280, 720, 3).unwrap(),
+        frames: Vec::new(),
+        timestamps_us: Vec::new(),
+    };
+    let mut image = GrayImage::new(w as u32, h as u32);
+    for i in 0..frames {
+        let ts = sim.render_frame(i, &mut image);
+        let mut rgb = Vec::with_capacity(w * h * 3);
+        for (k, &v) in image.pixels.iter().enumerate() {
+            let (x, y) = (k % w, k / w);
+            rgb.extend_from_slice(&if in_patch(x, y, RED_PATCH) {
+                [255, 0, 0]
+            } else if in_patch(x, y, BLUE_PATCH) {
+                [0, 0, 255]
+            } else {
+                [v, v, v]
+            });
+        }
+        std::fs::write(dir.join(format!("{i:03}.rgb")), &rgb).unwrap();
+        // BT.601 grey of the patches: red 76, blue 29 (swapped channels give 29 and 76).
+        for (k, p) in image.pixels.iter_mut().enumerate() {
+            let (x, y) = (k % w, k / w);
+            if in_patch(x, y, RED_PATCH) {
+                *p = 76;
+            } else if in_patch(x, y, BLUE_PATCH) {
+                *p = 29;
+            }
+        }
+        out.frames.push(image.clone());
+        out.timestamps_us.push(ts);
+    }
+    out.sim = sim;
+    out
+}
+
+/// The accelerometer reading (OpenCV camera axes) of a camera whose table
+/// marker is mounted `tilt_deg` off its twin: true up turned by the tilt.
+fn accel_reading(sim: &SimSession, tilt_deg: f64) -> Vector3<f64> {
+    let up_camera = sim.rig.world_from_camera.rotation.inverse() * Vector3::y();
+    let axis = Unit::new_normalize(up_camera.cross(&Vector3::z()));
+    let tilted = UnitQuaternion::from_axis_angle(&axis, tilt_deg.to_radians()) * up_camera;
+    // Unity → OpenCV camera axes is the same S_y flip both ways.
+    cv_to_unity_vector(&tilted) * 9.80665
+}
+
+/// Writes the recording with tests/realsense/record.py.
+fn record(dir: &Path, rendered: &Rendered, reading: Vector3<f64>, color_frames: usize) -> PathBuf {
+    let out = dir.join("recording.db3");
+    let k = rendered.sim.scene.intrinsics;
+    let frames: Vec<_> = rendered
+        .timestamps_us
+        .iter()
+        .enumerate()
+        .map(|(i, ts)| {
+            serde_json::json!({"file": dir.join(format!("{i:03}.rgb")), "timestamp_us": ts})
+        })
+        .collect();
+    let manifest = serde_json::json!({
+        "out": out, "serial": "000000000042", "width": k.width, "height": k.height, "fps": 30,
+        "intrinsics": {"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy, "distortion": k.distortion},
+        "frames": frames, "color_frames": color_frames,
+        "accel": {"reading": [reading.x, reading.y, reading.z],
+                  "color_from_accel_rotation": [1, 0, 0, 0, 1, 0, 0, 0, 1], "per_frame": 2},
+    });
+    let manifest_path = dir.join("manifest.json");
+    std::fs::write(&manifest_path, manifest.to_string()).unwrap();
+    let site = std::env::var("VRPARITY_REALSENSE_PYTHONPATH").expect(
+        "VRPARITY_REALSENSE_PYTHONPATH is not set: run eval \"$(scripts/realsense-runtime.sh)\" first",
+    );
+    let python = std::env::var("PYTHON").unwrap_or_else(|_| "python3".into());
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/realsense/record.py");
+    let status = Command::new(python)
+        .arg(script)
+        .arg(&manifest_path)
+        .env("PYTHONPATH", site)
+        // The recorder runs in its own process: keep our preload out of it.
+        .env_remove("LD_PRELOAD")
+        .status()
+        .unwrap();
+    assert!(status.success(), "record.py failed");
+    out
+}
+
+struct Played {
+    frames: Vec<(i64, GrayImage)>,
+    intrinsics: Vec<Option<CameraIntrinsics>>,
+    gravity: GravityAccumulator,
+    status: SourceStatus,
+}
+
+fn play(path: &Path) -> Played {
+    let spec = SourceSpec::parse(&format!("recording:{}", path.display())).unwrap();
+    let (tx, rx) = mpsc::channel();
+    let capture = CaptureThread::start(open_source(&spec).unwrap(), move |frame, accel| {
+        // Only convert and hand on: playback runs in real time.
+        let mut grey = GrayImage::new(0, 0);
+        frame.to_gray(&mut grey).unwrap();
+        tx.send((frame.timestamp_us, grey, frame.intrinsics, accel.to_vec()))
+            .unwrap();
+        SinkControl::Continue
+    })
+    .unwrap();
+    let status = capture.join();
+    let mut played = Played {
+        frames: Vec::new(),
+        intrinsics: Vec::new(),
+        gravity: GravityAccumulator::new(),
+        status,
+    };
+    for (ts, grey, intrinsics, accel) in rx.iter() {
+        played.frames.push((ts, grey));
+        played.intrinsics.push(intrinsics);
+        played.gravity.add(&accel);
+    }
+    played
+}
+
+/// Frames + the simulated VR poses through the same pipeline as replay.
+fn calibrate(sim: &SimSession, frames: &[(i64, GrayImage)], samples: usize) -> ReplayReport {
+    let info = sim.info();
+    let config = info.calibration_config(&CalibrationConfig {
+        sample_count: samples,
+        ..CalibrationConfig::default()
+    });
+    let method = config.method;
+    let mut pipeline = Pipeline::new(config, info.dictionary, sim.scene.intrinsics).unwrap();
+    let end_us = frames.last().map_or(0, |f| f.0) + 2 * VR_INTERVAL_US;
+    let mut t = 0;
+    for (ts, image) in frames {
+        while t <= (*ts + VR_INTERVAL_US).min(end_us) {
+            pipeline.feed_vr_pose(&sim.vr_pose(t)).unwrap();
+            t += VR_INTERVAL_US;
+        }
+        pipeline.feed_frame(*ts, image).unwrap();
+        if pipeline.result().is_some() {
+            break;
+        }
+    }
+    pipeline.finish(method)
+}
+
+fn errors(sim: &SimSession, r: &CalibrationResult) -> (f64, f64, f64) {
+    sim.errors(&r.world_from_rig)
+}
+
+#[test]
+fn a_recording_plays_with_its_intrinsics_colours_and_tilt_and_calibrates_like_replay() {
+    let dir = temp_dir("full");
+    let rendered = render(&dir, FRAMES);
+    let sim = &rendered.sim;
+    let tilt_deg = 1.5;
+    let path = record(&dir, &rendered, accel_reading(sim, tilt_deg), FRAMES);
+    let played = play(&path);
+    assert_eq!(
+        played.status.state,
+        SourceState::Ended,
+        "{:?}",
+        played.status
+    );
+
+    // The frames in order, with the recorded timestamps and exactly the pixels.
+    // Real-time playback on a loaded machine may drop a frame, as a camera would.
+    assert!(
+        played.frames.len() >= FRAMES - 2,
+        "{} frames delivered",
+        played.frames.len()
+    );
+    let mut last = None;
+    for (ts, grey) in &played.frames {
+        let i = rendered
+            .timestamps_us
+            .iter()
+            .position(|t| (t - ts).abs() <= 1)
+            .unwrap_or_else(|| panic!("a frame at {ts} µs was never recorded"));
+        assert!(last < Some(i), "frame {i} out of order");
+        last = Some(i);
+        assert!(*grey == rendered.frames[i], "frame {i}: pixels differ");
+    }
+    // Channel order: the red patch is red (grey 76), the blue one blue (29).
+    let first = &played.frames[0].1;
+    assert_eq!(
+        first.get(RED_PATCH.0 as u32 + 3, RED_PATCH.1 as u32 + 3),
+        76
+    );
+    assert_eq!(
+        first.get(BLUE_PATCH.0 as u32 + 3, BLUE_PATCH.1 as u32 + 3),
+        29
+    );
+    // The stream profile's intrinsics are the rendering camera's (f32 precision).
+    let k = sim.scene.intrinsics;
+    for got in &played.intrinsics {
+        let got = got.expect("the recording carries intrinsics");
+        assert_eq!((got.width, got.height), (k.width, k.height));
+        for (a, b) in [
+            (got.fx, k.fx),
+            (got.fy, k.fy),
+            (got.cx, k.cx),
+            (got.cy, k.cy),
+        ] {
+            assert!((a - b).abs() < 1e-3, "{a} vs {b}");
+        }
+    }
+
+    // Calibration through the recording equals the replay path on the rendered frames.
+    let from_recording = calibrate(sim, &played.frames, FRAMES);
+    let direct: Vec<_> = rendered
+        .timestamps_us
+        .iter()
+        .copied()
+        .zip(rendered.frames.iter().cloned())
+        .collect();
+    let from_replay = calibrate(sim, &direct, FRAMES);
+    let r = from_recording.result.as_ref().expect("calibrated");
+    let (head, yaw, tilt) = errors(sim, r);
+    let (head_replay, yaw_replay, _) = errors(sim, from_replay.result.as_ref().unwrap());
+    eprintln!(
+        "recording: head {:.2} mm (replay {:.2}), yaw {:.3}° (replay {:.3}°)",
+        head * 1e3,
+        head_replay * 1e3,
+        yaw.to_degrees(),
+        yaw_replay.to_degrees()
+    );
+    assert!(head < 0.003, "head error {} mm", head * 1e3);
+    assert!(yaw.to_degrees() < 0.5, "yaw error {}°", yaw.to_degrees());
+    assert!(tilt < 1e-6, "floor tilt {tilt}°");
+    // As accurate as replaying the rendered frames (bit-identical when no frame dropped).
+    assert!(
+        head <= head_replay + 3e-4,
+        "head {head} vs replay {head_replay}"
+    );
+    assert!(
+        yaw <= yaw_replay + 0.02f64.to_radians(),
+        "yaw {yaw} vs replay {yaw_replay}"
+    );
+
+    // The level check reports the tilt that was put in.
+    let level = played
+        .gravity
+        .check(
+            &sim.rig.config.world_from_table_marker,
+            &from_recording.samples,
+        )
+        .unwrap();
+    eprintln!(
+        "level: {:.3}° from {} readings (put in {tilt_deg}°)",
+        level.check.angle_deg, level.readings
+    );
+    assert!(level.readings >= FRAMES - 2, "{} readings", level.readings);
+    assert!(
+        (level.check.angle_deg - tilt_deg).abs() < 0.15,
+        "{}",
+        level.check.angle_deg
+    );
+    let warning = level.warning.expect("a 1.5° tilt is warned about");
+    assert!(warning.contains("1.50° off its virtual twin"), "{warning}");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_recording_whose_colour_ends_early_is_a_source_error_and_the_result_survives() {
+    let dir = temp_dir("early");
+    let rendered = render(&dir, FRAMES);
+    let sim = &rendered.sim;
+    let path = record(&dir, &rendered, accel_reading(sim, 0.0), 12);
+    let played = play(&path);
+    assert_eq!(
+        played.status.state,
+        SourceState::Failed,
+        "{:?}",
+        played.status
+    );
+    let message = played.status.message.clone().unwrap();
+    assert!(message.contains("ended early"), "{message}");
+    // The pipeline may hold back the last colour frames it could not pair.
+    assert!(
+        (8..=12).contains(&played.frames.len()),
+        "{} frames",
+        played.frames.len()
+    );
+    // What arrived before the end still calibrates, and the level is level.
+    let report = calibrate(sim, &played.frames, 10);
+    let r = report.result.expect("calibrated before the end");
+    let (head, yaw, _) = errors(sim, &r);
+    assert!(head < 0.004 && yaw.to_degrees() < 0.5, "{head} {yaw}");
+    let level = played
+        .gravity
+        .check(&sim.rig.config.world_from_table_marker, &report.samples)
+        .unwrap();
+    assert!(level.check.angle_deg < 0.15, "{}", level.check.angle_deg);
+    assert_eq!(level.warning, None);
+    std::fs::remove_dir_all(dir).unwrap();
+}
