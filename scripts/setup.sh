@@ -7,7 +7,10 @@ packages=(
   build-essential pkg-config clang libclang-dev   # C harness; clang for the opencv crate's binding generator
   libopencv-dev libopencv-contrib-dev             # OpenCV 4.6 with the contrib aruco module
   libapriltag-dev                                 # AprilTag 3: reference detector in the accuracy benchmark
+  libusb-1.0-0 libpython3.11                      # librealsense runtime of the RealSense tests (scripts/realsense-runtime.sh)
 )
+# scripts/realsense-runtime.sh downloads the pyrealsense2 wheel with pip.
+python3 -m pip --version >/dev/null 2>&1 || packages+=(python3-pip)
 
 missing=()
 for p in "${packages[@]}"; do

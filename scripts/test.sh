@@ -12,4 +12,15 @@ cargo clippy --all-targets -- -D warnings
 echo "== cargo test"
 cargo test --all-targets
 cargo test --doc
+
+# The plugin's own cameras: video files through OpenCV videoio, and RealSense
+# recordings through the real librealsense runtime (from the pyrealsense2 wheel;
+# it needs libpython loaded first). Only the feature-gated test crates.
+echo "== camera features (uvc, realsense)"
+eval "$(scripts/realsense-runtime.sh)"
+export CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER="env LD_PRELOAD=$VRPARITY_REALSENSE_PRELOAD"
+cargo clippy --features uvc,realsense --lib --bins --test uvc --test realsense -- -D warnings
+cargo test --features uvc,realsense --test uvc
+# Sequential: recordings play in real time.
+cargo test --features uvc,realsense --test realsense -- --test-threads=1
 echo "== all checks passed"

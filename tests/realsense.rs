@@ -343,3 +343,40 @@ fn a_recording_whose_colour_ends_early_is_a_source_error_and_the_result_survives
     assert_eq!(level.warning, None);
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn listing_devices_works_against_the_runtime_and_finds_none_here() {
+    // No camera is attached to the test machine: an empty list, not an error.
+    let devices = vrparity::camera::realsense_devices().unwrap();
+    assert!(devices.is_empty(), "{devices:?}");
+    let out = Command::new(env!("CARGO_BIN_EXE_vrparity"))
+        .args(["cameras", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), "[]");
+    let out = Command::new(env!("CARGO_BIN_EXE_vrparity"))
+        .arg("cameras")
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&out.stdout).contains("no RealSense device is connected"));
+}
+
+#[test]
+fn a_missing_recording_or_serial_is_an_open_error() {
+    let e = open_source(&SourceSpec::parse("recording:/nonexistent/a.db3").unwrap())
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("/nonexistent/a.db3"), "{e}");
+    let e = open_source(&SourceSpec::parse("realsense:123456").unwrap())
+        .err()
+        .unwrap();
+    assert!(
+        e.to_string().contains("RealSense 123456: not connected"),
+        "{e}"
+    );
+}

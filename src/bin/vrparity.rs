@@ -138,6 +138,12 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// List the connected RealSense cameras: serial, firmware, colour modes and intrinsics.
+    Cameras {
+        /// Print one JSON array instead of the readable list.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 fn main() -> ExitCode {
@@ -191,6 +197,7 @@ fn main() -> ExitCode {
             size_mm,
             out,
         } => markers_command(dictionary, &ids, size_mm, &out),
+        Command::Cameras { json } => cameras_command(json),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
@@ -715,5 +722,60 @@ fn markers_command(
         dictionary,
         out.display()
     );
+    Ok(())
+}
+
+// `vrparity cameras`: the RealSense devices the plugin's own camera can open.
+fn cameras_command(json: bool) -> Result<(), String> {
+    let devices = vrparity::camera::realsense_devices().map_err(|e| e.to_string())?;
+    if json {
+        let list: Vec<_> = devices
+            .iter()
+            .map(|d| {
+                serde_json::json!({
+                    "name": d.name, "serial": d.serial, "firmware": d.firmware,
+                    "accelerometer": d.has_accelerometer,
+                    "color_modes": d.color_modes.iter().map(|m| serde_json::json!({
+                        "width": m.mode.width, "height": m.mode.height, "fps": m.mode.fps,
+                        "format": m.format, "intrinsics": m.intrinsics,
+                    })).collect::<Vec<_>>(),
+                })
+            })
+            .collect();
+        println!("{}", serde_json::Value::Array(list));
+        return Ok(());
+    }
+    if devices.is_empty() {
+        println!("no RealSense device is connected");
+    }
+    for d in &devices {
+        println!(
+            "{}  serial {}  firmware {}{}",
+            d.name,
+            d.serial,
+            d.firmware,
+            if d.has_accelerometer {
+                "  (accelerometer)"
+            } else {
+                ""
+            }
+        );
+        println!("  open with: realsense:{}", d.serial);
+        for m in &d.color_modes {
+            match &m.intrinsics {
+                Some(k) => println!(
+                    "  colour {:<14} {:<6} fx {:.2} fy {:.2} cx {:.2} cy {:.2} distortion {:?}",
+                    m.mode.to_string(),
+                    m.format,
+                    k.fx,
+                    k.fy,
+                    k.cx,
+                    k.cy,
+                    k.distortion
+                ),
+                None => println!("  colour {:<14} {:<6}", m.mode.to_string(), m.format),
+            }
+        }
+    }
     Ok(())
 }

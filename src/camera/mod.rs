@@ -15,6 +15,7 @@ pub mod uvc;
 pub use frame::{luma_bt601, FrameLayout, GrayImage, PixelFormat};
 pub use recorded::{RecordedSession, SessionInfo, SessionWriter};
 pub use source::{
-    open_source, AccelSample, CaptureThread, ColorMode, FileClock, Frame, FrameSource, Pace,
-    SinkControl, SourceError, SourceKind, SourceOptions, SourceSpec, SourceState, SourceStatus,
+    open_source, realsense_devices, AccelSample, CaptureThread, ColorMode, FileClock, Frame,
+    FrameSource, Pace, RealSenseDevice, RealSenseMode, SinkControl, SourceError, SourceKind,
+    SourceOptions, SourceSpec, SourceState, SourceStatus,
 };

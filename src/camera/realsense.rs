@@ -534,3 +534,49 @@ impl RealSenseSource {
         }
     }
 }
+
+/// The connected devices with their colour modes and factory intrinsics.
+pub fn list_devices() -> Result<Vec<super::source::RealSenseDevice>, SourceError> {
+    use super::source::{RealSenseDevice, RealSenseMode};
+    let context =
+        Context::new().map_err(|e| SourceError::Open(rs_err("cannot create a context", e)))?;
+    let mut out = Vec::new();
+    for device in context.query_devices(HashSet::new()) {
+        let mut modes = Vec::new();
+        let mut has_accelerometer = false;
+        for sensor in device.sensors() {
+            for profile in sensor.stream_profiles() {
+                match profile.kind() {
+                    Rs2StreamKind::Accel => has_accelerometer = true,
+                    Rs2StreamKind::Color => {
+                        let intrinsics = profile
+                            .intrinsics()
+                            .ok()
+                            .and_then(|i| intrinsics_from_rs(&i).ok());
+                        let (width, height) = intrinsics.map_or((0, 0), |i| (i.width, i.height));
+                        modes.push(RealSenseMode {
+                            mode: ColorMode {
+                                width,
+                                height,
+                                fps: profile.framerate().max(0) as u32,
+                            },
+                            format: format!("{:?}", profile.format()).to_uppercase(),
+                            intrinsics,
+                        });
+                    }
+                    _ => {}
+                }
+            }
+        }
+        modes.sort_by_key(|m| (m.mode.width, m.mode.height, m.mode.fps, m.format.clone()));
+        modes.dedup();
+        out.push(RealSenseDevice {
+            name: info(&device, Rs2CameraInfo::Name),
+            serial: info(&device, Rs2CameraInfo::SerialNumber),
+            firmware: info(&device, Rs2CameraInfo::FirmwareVersion),
+            has_accelerometer,
+            color_modes: modes,
+        });
+    }
+    Ok(out)
+}

@@ -306,12 +306,17 @@ fn open_realsense(spec: &SourceSpec) -> Result<Box<dyn FrameSource>, SourceError
 
 #[cfg(not(feature = "realsense"))]
 fn open_realsense(_spec: &SourceSpec) -> Result<Box<dyn FrameSource>, SourceError> {
-    Err(SourceError::NotCompiled(
+    Err(not_compiled_realsense())
+}
+
+#[cfg(not(feature = "realsense"))]
+fn not_compiled_realsense() -> SourceError {
+    SourceError::NotCompiled(
         "RealSense support is not compiled in: this build of vrparity was made without the \
          `realsense` cargo feature (see docs/cameras.md); a D435i can still be opened as a \
          webcam with uvc:<index>"
             .into(),
-    ))
+    )
 }
 
 #[cfg(feature = "uvc")]
@@ -326,6 +331,35 @@ fn open_uvc(_spec: &SourceSpec) -> Result<Box<dyn FrameSource>, SourceError> {
          made without the `uvc` cargo feature (see docs/cameras.md)"
             .into(),
     ))
+}
+
+/// A colour mode a RealSense device offers, with its factory intrinsics.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RealSenseMode {
+    pub mode: ColorMode,
+    /// librealsense's name of the pixel format (`RGB8`, `YUYV`, …).
+    pub format: String,
+    pub intrinsics: Option<CameraIntrinsics>,
+}
+
+/// A connected RealSense device (`vrparity cameras`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RealSenseDevice {
+    pub name: String,
+    pub serial: String,
+    pub firmware: String,
+    /// Whether it has an accelerometer (D435i, D455…) for the level check.
+    pub has_accelerometer: bool,
+    pub color_modes: Vec<RealSenseMode>,
+}
+
+/// The connected RealSense devices, or [`SourceError::NotCompiled`] in a
+/// build without the `realsense` feature.
+pub fn realsense_devices() -> Result<Vec<RealSenseDevice>, SourceError> {
+    #[cfg(feature = "realsense")]
+    return super::realsense::list_devices();
+    #[cfg(not(feature = "realsense"))]
+    Err(not_compiled_realsense())
 }
 
 /// Where a capture thread is.
