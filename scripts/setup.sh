@@ -8,6 +8,8 @@ packages=(
   libopencv-dev libopencv-contrib-dev             # OpenCV 4.6 with the contrib aruco module
   libapriltag-dev                                 # AprilTag 3: reference detector in the accuracy benchmark
   libusb-1.0-0 libpython3.11                      # librealsense runtime of the RealSense tests (scripts/realsense-runtime.sh)
+  mono-mcs mono-runtime                           # C# compiler and runtime: the Unity package's tests (scripts/test-csharp.sh)
+  nunit-console libnunit-framework2.6.3-cil       # NUnit 2.6 runner and nunit.framework.dll
 )
 # scripts/realsense-runtime.sh downloads the pyrealsense2 wheel with pip.
 python3 -m pip --version >/dev/null 2>&1 || packages+=(python3-pip)
@@ -21,7 +23,7 @@ if [ ${#missing[@]} -gt 0 ]; then
   echo "setup: installing ${missing[*]}" >&2
   if [ "$(id -u)" -eq 0 ]; then SUDO=""; else SUDO="sudo"; fi
   $SUDO apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${missing[@]}" >/dev/null
 fi
 
 command -v cargo >/dev/null || { echo "setup: cargo not found; install Rust stable (rustup)" >&2; exit 1; }

@@ -233,3 +233,69 @@ fn cli_detect_and_markers() {
     assert!(!out.status.success());
     fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn cli_demo_runs_both_methods() {
+    for args in [
+        &["demo", "--samples", "10"][..],
+        &["demo", "--poses", "--samples", "20"][..],
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_vrparity"))
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = String::from_utf8_lossy(&out.stdout);
+        let rows: Vec<&str> = text
+            .lines()
+            .filter(|l| l.contains(" mm ") && (l.contains("world-yaw") || l.contains("paper")))
+            .collect();
+        assert!(rows.len() >= 4, "{args:?}: {text}");
+        // world-yaw never tilts the floor.
+        for row in rows.iter().filter(|r| r.contains("world-yaw")) {
+            assert!(row.contains("0.000e0°"), "{row}");
+        }
+    }
+}
+
+#[test]
+fn replay_with_the_latency_offset_recovers_an_80_ms_session() {
+    let (dir, sim) = write_session("latency", Scenario::Latency, 30);
+    let session = RecordedSession::load(&dir).unwrap();
+    let run = |latency_us: i64| {
+        let options = ReplayOptions {
+            camera_latency_us: latency_us,
+            ..Default::default()
+        };
+        let report = replay(&session, options, |_| {}).unwrap();
+        let r = report.result.expect("calibrated");
+        (
+            sim.errors(&r.world_from_rig),
+            r.quality.position_residual_rms_mm,
+        )
+    };
+    let ((head_on, yaw_on, _), residual_on) = run(vrparity::synth::session::LATENCY_SCENARIO_US);
+    let ((head_off, _, _), residual_off) = run(0);
+    // Pairing each frame with the VR pose of its capture time removes the sway's
+    // timing error: the residual drops and the result meets the targets.
+    assert!(
+        residual_on < 0.7 * residual_off,
+        "{residual_on} vs {residual_off} mm"
+    );
+    assert!(
+        head_on < 0.003 && yaw_on.to_degrees() < 0.5,
+        "{} mm {}°",
+        head_on * 1e3,
+        yaw_on.to_degrees()
+    );
+    println!(
+        "head error with the offset {:.2} mm, without {:.2} mm",
+        head_on * 1e3,
+        head_off * 1e3
+    );
+    fs::remove_dir_all(dir).unwrap();
+}
