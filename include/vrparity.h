@@ -26,6 +26,36 @@
 #define VRP_ABI_VERSION 2
 
 /**
+ * `VrpSourceStatus::state`: no source is open.
+ */
+#define VRP_SOURCE_STATE_NONE 0
+
+/**
+ * Delivering frames.
+ */
+#define VRP_SOURCE_STATE_STREAMING 1
+
+/**
+ * The camera went away (unplugged); trying to open it again every 0.5 s.
+ */
+#define VRP_SOURCE_STATE_RECONNECTING 2
+
+/**
+ * A file source ended normally.
+ */
+#define VRP_SOURCE_STATE_ENDED 3
+
+/**
+ * Closed by `vrp_close_source` (never seen: closing forgets the source).
+ */
+#define VRP_SOURCE_STATE_STOPPED 4
+
+/**
+ * The source failed and stopped (message in `VrpSourceStatus::message`).
+ */
+#define VRP_SOURCE_STATE_FAILED 5
+
+/**
  * The largest accepted camera width and height, pixels.
  */
 #define VRP_MAX_FRAME_SIDE 16384
@@ -107,6 +137,11 @@ enum VrpStatus
    * names the file and what is wrong. Nothing was changed.
    */
   VRP_STATUS_BAD_FILE = 14,
+  /**
+   * This build of the plugin lacks the feature asked for (for example
+   * RealSense support); the message names it.
+   */
+  VRP_STATUS_NOT_SUPPORTED = 15,
   /**
    * A Rust panic was caught at the boundary. The context stays usable.
    */
@@ -745,6 +780,29 @@ typedef struct VrpRecordStats {
 } VrpRecordStats;
 
 /**
+ * The state of the context's own camera, from `vrp_source_status`.
+ */
+typedef struct VrpSourceStatus {
+  /**
+   * `VRP_SOURCE_STATE_*`.
+   */
+  uint32_t state;
+  /**
+   * Frames the source delivered (each then goes the way of `vrp_feed_frame`).
+   */
+  uint64_t frames;
+  /**
+   * Times the camera went away.
+   */
+  uint64_t disconnects;
+  /**
+   * Frames dropped before the queue: no camera intrinsics known, or a size
+   * other than the camera's (the reason: `vrp_source_message`).
+   */
+  uint64_t frames_rejected;
+} VrpSourceStatus;
+
+/**
  * Yaw about world +Y plus a translation: the floor never tilts (default).
  */
 #define VRP_METHOD_WORLD_YAW 0
@@ -1267,6 +1325,65 @@ VrpStatus vrp_record_stop(struct VrpContext *ctx);
  * `ctx` must be NULL or a live context; `out` NULL or a writable `VrpRecordStats`.
  */
 VrpStatus vrp_record_stats(struct VrpContext *ctx, struct VrpRecordStats *out);
+
+/**
+ * Opens the context's own camera from a source string and starts reading it
+ * on a capture thread the context owns: `realsense`, `realsense:<serial>`,
+ * `recording:<path>`, `uvc:<index>`, `video:<path>`, with options
+ * `?mode=1280x720@30&intrinsics=<file>&pace=realtime|max&clock=file|live`
+ * (docs/cameras.md). Frames then go exactly as through `vrp_feed_frame`
+ * (results: `vrp_get_detections`, `vrp_get_transform`; counters:
+ * `vrp_frame_stats`), stamped on the `vrp_clock_us` clock (file sources: the
+ * file's timeline unless `clock=live`). A source that reports its
+ * intrinsics (RealSense, `intrinsics=`) sets the context's camera, keeping
+ * the dictionary of `vrp_set_camera` (default APRILTAG_36h11); otherwise
+ * `vrp_set_camera` must give them. An open source is closed first.
+ *
+ * Errors: NULL_POINTER; INVALID_ARGUMENT for a malformed string (the message
+ * says what is wrong); NOT_SUPPORTED when this build lacks the source's
+ * feature ("RealSense support is not compiled in"); IO_ERROR when the camera
+ * or file cannot be opened. Failures later (unplugging, the end of a file)
+ * are reported by `vrp_source_status`; the calibration and its last result
+ * are never touched by them.
+ *
+ * # Safety
+ * `ctx` must be NULL or a live context; `source` NULL or a NUL-terminated string.
+ */
+VrpStatus vrp_open_source(struct VrpContext *ctx, const char *source);
+
+/**
+ * Stops and forgets the context's own camera (joining its capture thread);
+ * frames already queued are still processed. OK when none is open.
+ * `vrp_context_destroy` closes it too.
+ *
+ * # Safety
+ * `ctx` must be NULL or a live context.
+ */
+VrpStatus vrp_close_source(struct VrpContext *ctx);
+
+/**
+ * The state of the context's own camera into `*out`: streaming,
+ * reconnecting after an unplug, ended, failed, or none open. The message
+ * that goes with it: `vrp_source_message`.
+ *
+ * # Safety
+ * `ctx` must be NULL or a live context; `out` NULL or a writable `VrpSourceStatus`.
+ */
+VrpStatus vrp_source_status(struct VrpContext *ctx, struct VrpSourceStatus *out);
+
+/**
+ * The message of the context's own camera — the last event or error worth
+ * telling (unplugged, reconnected, failed, why frames were rejected) — into
+ * `buf` (`len` bytes, NUL-terminated UTF-8; empty if none), as
+ * `vrp_last_error` copies: truncated on a character boundary with
+ * BUFFER_TOO_SMALL if it does not fit; `*out_needed` (if not NULL) receives
+ * the size needed, NUL included.
+ *
+ * # Safety
+ * `ctx` must be NULL or a live context; `buf` NULL (with `len` 0) or
+ * writable for `len` bytes; `out_needed` NULL or writable.
+ */
+VrpStatus vrp_source_message(struct VrpContext *ctx, char *buf, size_t len, size_t *out_needed);
 
 #ifdef __cplusplus
 }  // extern "C"

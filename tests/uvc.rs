@@ -262,3 +262,88 @@ fn missing_files_and_bad_intrinsics_are_open_errors() {
     assert!(e.to_string().contains("/nonexistent/cam.yml"), "{e}");
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn the_abi_opens_a_video_as_the_contexts_own_camera() {
+    use std::mem::MaybeUninit;
+    use vrparity::ffi::*;
+    let dir = temp_dir("abi");
+    let path = dir.join("still.avi");
+    let written = write_video(&path, 8);
+    let intrinsics_path = dir.join("camera.json");
+    std::fs::write(
+        &intrinsics_path,
+        serde_json::to_string(&written.sim.scene.intrinsics).unwrap(),
+    )
+    .unwrap();
+    let mut ctx = std::ptr::null_mut();
+    assert_eq!(unsafe { vrp_context_create(&mut ctx) }, VrpStatus::Ok);
+    let source = std::ffi::CString::new(format!(
+        "video:{}?intrinsics={}",
+        path.display(),
+        intrinsics_path.display()
+    ))
+    .unwrap();
+    assert_eq!(
+        unsafe { vrp_open_source(ctx, source.as_ptr()) },
+        VrpStatus::Ok
+    );
+    // Real-time pace: 8 frames at 30 fps. Wait for the end (bounded by the test runner).
+    let status = loop {
+        let mut s = MaybeUninit::<VrpSourceStatus>::uninit();
+        assert_eq!(
+            unsafe { vrp_source_status(ctx, s.as_mut_ptr()) },
+            VrpStatus::Ok
+        );
+        let s = unsafe { s.assume_init() };
+        if s.state != VRP_SOURCE_STATE_STREAMING {
+            break s;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    assert_eq!(status.state, VRP_SOURCE_STATE_ENDED);
+    assert_eq!((status.frames, status.frames_rejected), (8, 0));
+    let mut message = [0 as std::ffi::c_char; 64];
+    let mut needed = 0usize;
+    assert_eq!(
+        unsafe { vrp_source_message(ctx, message.as_mut_ptr(), message.len(), &mut needed) },
+        VrpStatus::Ok
+    );
+    assert_eq!(needed, 1, "a file that ended normally leaves no message");
+    assert_eq!(unsafe { vrp_flush(ctx, 10_000) }, VrpStatus::Ok);
+    let mut stats = MaybeUninit::<VrpFrameStats>::uninit();
+    assert_eq!(
+        unsafe { vrp_frame_stats(ctx, stats.as_mut_ptr()) },
+        VrpStatus::Ok
+    );
+    let stats = unsafe { stats.assume_init() };
+    // Every frame took vrp_feed_frame's path: queued, then processed or dropped.
+    assert_eq!(stats.frames_received, 8);
+    assert_eq!(stats.frames_processed + stats.frames_dropped, 8);
+    assert!(stats.frames_usable >= 1, "{stats:?}");
+    // The last processed frame's detections: both markers, on the file's timeline.
+    let mut found = [MaybeUninit::<VrpDetection>::uninit(); 8];
+    let (mut count, mut ts) = (0usize, 0i64);
+    assert_eq!(
+        unsafe { vrp_get_detections(ctx, found[0].as_mut_ptr(), found.len(), &mut count, &mut ts) },
+        VrpStatus::Ok
+    );
+    let ids: Vec<i32> = found[..count]
+        .iter()
+        .map(|d| unsafe { d.assume_init() }.id)
+        .collect();
+    assert!(ids.contains(&0) && ids.contains(&1), "{ids:?}");
+    assert!(
+        written.timestamps_us.iter().any(|t| (t - ts).abs() <= 2),
+        "{ts}"
+    );
+    assert_eq!(unsafe { vrp_close_source(ctx) }, VrpStatus::Ok);
+    let mut s = MaybeUninit::<VrpSourceStatus>::uninit();
+    assert_eq!(
+        unsafe { vrp_source_status(ctx, s.as_mut_ptr()) },
+        VrpStatus::Ok
+    );
+    assert_eq!(unsafe { s.assume_init() }.state, VRP_SOURCE_STATE_NONE);
+    unsafe { vrp_context_destroy(ctx) };
+    std::fs::remove_dir_all(dir).unwrap();
+}

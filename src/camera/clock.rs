@@ -12,6 +12,8 @@ fn epoch() -> Instant {
 
 /// Now, on the plugin clock (µs).
 pub fn now_us() -> i64 {
+    // The epoch first: on the very first call it is "now", and now is 0.
+    epoch();
     instant_to_us(Instant::now())
 }
 

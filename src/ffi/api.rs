@@ -13,8 +13,7 @@ use crate::calibration::{
 use crate::geometry::Pose;
 use std::ffi::{c_char, CStr};
 use std::path::PathBuf;
-use std::sync::{MutexGuard, OnceLock};
-use std::time::Instant;
+use std::sync::MutexGuard;
 
 fn null_pointer(name: &str) -> FfiError {
     FfiError::new(
@@ -43,7 +42,7 @@ pub(crate) fn check_out<T>(p: *mut T, name: &str) -> Result<(), FfiError> {
 
 /// Copies `message` NUL-terminated into `buf` (`len` bytes). Truncates on a
 /// UTF-8 character boundary and returns BUFFER_TOO_SMALL if it does not fit.
-unsafe fn copy_message(
+pub(crate) unsafe fn copy_message(
     message: &str,
     buf: *mut c_char,
     len: usize,
@@ -103,11 +102,8 @@ pub extern "C" fn vrp_version_string() -> *const c_char {
 /// with it so they can be paired.
 #[no_mangle]
 pub extern "C" fn vrp_clock_us() -> i64 {
-    static EPOCH: OnceLock<Instant> = OnceLock::new();
-    ffi_boundary_no_context!("vrp_clock_us", {
-        let epoch = *EPOCH.get_or_init(Instant::now);
-        i64::try_from(epoch.elapsed().as_micros()).unwrap_or(i64::MAX)
-    })
+    // The clock the plugin's own cameras stamp their frames on, too.
+    ffi_boundary_no_context!("vrp_clock_us", crate::camera::clock::now_us())
 }
 
 /// The name of a status code, e.g. "VRP_STATUS_NOT_FINITE"; "VRP_STATUS_UNKNOWN"

@@ -37,6 +37,8 @@ pub struct VrpContext {
     /// The recording writer while recording (`vrp_record_start`); joined by
     /// `vrp_record_stop` or, finishing the recording, when the context is dropped.
     pub(crate) recording: Mutex<Option<JoinHandle<RecordOutcome>>>,
+    /// The context's own camera (`vrp_open_source`); stopped first on drop.
+    pub(crate) source: Mutex<Option<crate::camera::CaptureThread>>,
 }
 
 pub(crate) struct Shared {
@@ -48,6 +50,7 @@ pub(crate) struct Shared {
     pub(crate) frames: FrameQueue,
     pub(crate) detections: Mutex<DetectionSnapshot>,
     pub(crate) recorder: Recorder,
+    pub(crate) source_rejections: Mutex<super::source::SourceRejections>,
     #[cfg(test)]
     pub(crate) hooks: test_hooks::WorkerHooks,
 }
@@ -63,11 +66,13 @@ impl VrpContext {
                 frames: FrameQueue::new(),
                 detections: Mutex::new(DetectionSnapshot::default()),
                 recorder: Recorder::default(),
+                source_rejections: Mutex::default(),
                 #[cfg(test)]
                 hooks: test_hooks::WorkerHooks::default(),
             }),
             worker: Mutex::new(None),
             recording: Mutex::new(None),
+            source: Mutex::new(None),
         })
     }
 
@@ -96,6 +101,15 @@ impl VrpContext {
 
 impl Drop for VrpContext {
     fn drop(&mut self) {
+        // The capture thread feeds the queue: stop it before the worker.
+        let source = self
+            .source
+            .get_mut()
+            .unwrap_or_else(|p| p.into_inner())
+            .take();
+        if let Some(source) = source {
+            source.stop();
+        }
         self.shared.frames.stop();
         let handle = self
             .worker

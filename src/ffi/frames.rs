@@ -48,7 +48,7 @@ pub(crate) fn check_markers_in_camera_dictionary(
 }
 
 /// Starts the detection worker if it is not running (first frame, or it died).
-fn ensure_worker(c: &VrpContext) -> Result<(), FfiError> {
+pub(crate) fn ensure_worker(c: &VrpContext) -> Result<(), FfiError> {
     let mut slot = c.worker.lock().unwrap_or_else(|p| p.into_inner());
     if slot.as_ref().is_some_and(|h| !h.is_finished()) {
         return Ok(());

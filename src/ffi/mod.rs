@@ -24,6 +24,7 @@ mod api;
 mod context;
 mod frames;
 mod recorder;
+mod source;
 mod status;
 mod types;
 mod worker;
@@ -31,6 +32,7 @@ mod worker;
 pub use api::*;
 pub use context::VrpContext;
 pub use frames::*;
+pub use source::*;
 pub use status::VrpStatus;
 pub use types::*;
 

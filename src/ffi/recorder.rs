@@ -267,7 +267,15 @@ pub(crate) fn check_config_change(
 
 /// For `vrp_set_camera`: stores the camera, unless a recording runs with another one.
 pub(crate) fn set_camera(c: &VrpContext, setup: Arc<CameraSetup>) -> Result<(), FfiError> {
-    let s = c.shared.recorder.lock();
+    set_camera_shared(&c.shared, setup)
+}
+
+/// [`set_camera`] for the capture thread of the context's own camera.
+pub(crate) fn set_camera_shared(
+    shared: &super::context::Shared,
+    setup: Arc<CameraSetup>,
+) -> Result<(), FfiError> {
+    let s = shared.recorder.lock();
     if let Some(r) = &s.recorded {
         if *r.camera != *setup {
             return Err(FfiError::new(
@@ -279,7 +287,7 @@ pub(crate) fn set_camera(c: &VrpContext, setup: Arc<CameraSetup>) -> Result<(), 
             ));
         }
     }
-    *c.shared.camera.lock().unwrap_or_else(|p| p.into_inner()) = Some(setup);
+    *shared.camera.lock().unwrap_or_else(|p| p.into_inner()) = Some(setup);
     Ok(())
 }
 

@@ -46,6 +46,9 @@ pub enum VrpStatus {
     /// another format, a newer version, an invalid configuration); the message
     /// names the file and what is wrong. Nothing was changed.
     BadFile = 14,
+    /// This build of the plugin lacks the feature asked for (for example
+    /// RealSense support); the message names it.
+    NotSupported = 15,
     /// A Rust panic was caught at the boundary. The context stays usable.
     Panic = 100,
     /// An internal error that should not happen; please report it.
@@ -70,13 +73,14 @@ impl VrpStatus {
             VrpStatus::Timeout => c"VRP_STATUS_TIMEOUT",
             VrpStatus::IoError => c"VRP_STATUS_IO_ERROR",
             VrpStatus::BadFile => c"VRP_STATUS_BAD_FILE",
+            VrpStatus::NotSupported => c"VRP_STATUS_NOT_SUPPORTED",
             VrpStatus::Panic => c"VRP_STATUS_PANIC",
             VrpStatus::Internal => c"VRP_STATUS_INTERNAL",
         }
     }
 
     /// All codes, for the name lookup of a raw value coming from C.
-    pub(crate) const ALL: [VrpStatus; 17] = [
+    pub(crate) const ALL: [VrpStatus; 18] = [
         VrpStatus::Ok,
         VrpStatus::NullPointer,
         VrpStatus::InvalidArgument,
@@ -92,6 +96,7 @@ impl VrpStatus {
         VrpStatus::Timeout,
         VrpStatus::IoError,
         VrpStatus::BadFile,
+        VrpStatus::NotSupported,
         VrpStatus::Panic,
         VrpStatus::Internal,
     ];

@@ -110,6 +110,19 @@ namespace VrParity.Interop
         public static extern VrpStatus vrp_flush(ContextHandle ctx, uint timeout_ms);
 
         [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_open_source(ContextHandle ctx, byte[] source);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_close_source(ContextHandle ctx);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_source_status(ContextHandle ctx, out VrpSourceStatus @out);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_source_message(
+            ContextHandle ctx, [Out] byte[] buf, UIntPtr len, out UIntPtr out_needed);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
         public static extern VrpStatus vrp_record_start(ContextHandle ctx, byte[] folder_utf8);
 
         [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]

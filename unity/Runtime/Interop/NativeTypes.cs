@@ -21,6 +21,14 @@ namespace VrParity.Interop
         public const uint VRP_WARNING_PRECISION_NOT_REACHED = 2;
         public const uint VRP_WARNING_MANY_OUTLIERS = 4;
 
+        // VrpSourceStatus.state: the plugin's own camera (vrp_open_source).
+        public const uint VRP_SOURCE_STATE_NONE = 0;
+        public const uint VRP_SOURCE_STATE_STREAMING = 1;
+        public const uint VRP_SOURCE_STATE_RECONNECTING = 2;
+        public const uint VRP_SOURCE_STATE_ENDED = 3;
+        public const uint VRP_SOURCE_STATE_STOPPED = 4;
+        public const uint VRP_SOURCE_STATE_FAILED = 5;
+
         public const uint VRP_PIXEL_FORMAT_GRAY8 = 1;
         public const uint VRP_PIXEL_FORMAT_RGB24 = 2;
         public const uint VRP_PIXEL_FORMAT_RGBA32 = 3;
@@ -68,6 +76,7 @@ namespace VrParity.Interop
         Timeout = 12,
         IoError = 13,
         BadFile = 14,
+        NotSupported = 15,
         Panic = 100,
         Internal = 101,
     }
@@ -367,6 +376,16 @@ namespace VrParity.Interop
         public ulong frames_usable;
         public uint frames_pending;
         public VrpStatus last_worker_status;
+    }
+
+    /// <summary>State of the plugin's own camera (<c>VrpSourceStatus</c>).</summary>
+    [StructLayout(LayoutKind.Sequential)]
+    public struct VrpSourceStatus
+    {
+        public uint state;
+        public ulong frames;
+        public ulong disconnects;
+        public ulong frames_rejected;
     }
 
     /// <summary>Counters of the recording (<c>VrpRecordStats</c>).</summary>

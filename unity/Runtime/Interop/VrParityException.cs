@@ -38,6 +38,7 @@ namespace VrParity
                 case VrpStatus.Timeout: return new VrParityTimeoutException(message);
                 case VrpStatus.IoError: return new VrParityIoException(message);
                 case VrpStatus.BadFile: return new VrParityBadFileException(message);
+                case VrpStatus.NotSupported: return new VrParityNotSupportedException(message);
                 case VrpStatus.Panic: return new VrParityPanicException(message);
                 case VrpStatus.Internal: return new VrParityInternalException(message);
                 default: return new VrParityException(status, message);
@@ -166,6 +167,12 @@ namespace VrParity
     public sealed class VrParityBadFileException : VrParityException
     {
         public VrParityBadFileException(string message) : base(VrpStatus.BadFile, message) { }
+    }
+
+    /// <summary>NOT_SUPPORTED: this build of the plugin lacks the feature asked for (e.g. RealSense support).</summary>
+    public sealed class VrParityNotSupportedException : VrParityException
+    {
+        public VrParityNotSupportedException(string message) : base(VrpStatus.NotSupported, message) { }
     }
 
     /// <summary>PANIC: a bug in the plugin was caught at the boundary; the context stays usable.</summary>

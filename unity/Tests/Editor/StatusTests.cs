@@ -40,6 +40,7 @@ namespace VrParity.Tests
                 case VrpStatus.Timeout: return typeof(VrParityTimeoutException);
                 case VrpStatus.IoError: return typeof(VrParityIoException);
                 case VrpStatus.BadFile: return typeof(VrParityBadFileException);
+                case VrpStatus.NotSupported: return typeof(VrParityNotSupportedException);
                 case VrpStatus.Panic: return typeof(VrParityPanicException);
                 case VrpStatus.Internal: return typeof(VrParityInternalException);
             }
