@@ -380,3 +380,128 @@ fn a_missing_recording_or_serial_is_an_open_error() {
         "{e}"
     );
 }
+
+/// Through the ABI: the context's own camera on a recording whose colour ends
+/// early calibrates, reports the early end as a source failure, and keeps the
+/// published result.
+#[test]
+fn through_the_abi_an_early_end_is_a_failed_source_and_the_transform_survives() {
+    use std::mem::MaybeUninit;
+    use vrparity::ffi::*;
+    let dir = temp_dir("abi");
+    let rendered = render(&dir, FRAMES);
+    let sim = &rendered.sim;
+    let path = record(&dir, &rendered, accel_reading(sim, 0.0), 16);
+
+    let pose = |p: &vrparity::geometry::Pose| {
+        let [x, y, z] = p.position_array().map(|v| v as f32);
+        let [qx, qy, qz, qw] = p.rotation_xyzw().map(|v| v as f32);
+        VrpPose {
+            position: VrpVec3 { x, y, z },
+            rotation: VrpQuat {
+                x: qx,
+                y: qy,
+                z: qz,
+                w: qw,
+            },
+        }
+    };
+    let mut ctx = std::ptr::null_mut();
+    assert_eq!(unsafe { vrp_context_create(&mut ctx) }, VrpStatus::Ok);
+    let mut config = MaybeUninit::<VrpConfig>::uninit();
+    assert_eq!(
+        unsafe { vrp_get_config(ctx, config.as_mut_ptr()) },
+        VrpStatus::Ok
+    );
+    let rig = &sim.rig.config;
+    let config = VrpConfig {
+        table_marker_id: rig.table_marker.id,
+        table_marker_size_m: rig.table_marker.size_m as f32,
+        head_marker_id: rig.head_marker.id,
+        head_marker_size_m: rig.head_marker.size_m as f32,
+        world_from_table_marker: pose(&rig.world_from_table_marker),
+        center_eye_from_head_marker: pose(&rig.center_eye_from_head_marker),
+        sample_count: 6,
+        ..unsafe { config.assume_init() }
+    };
+    assert_eq!(unsafe { vrp_set_config(ctx, &config) }, VrpStatus::Ok);
+    assert_eq!(unsafe { vrp_calibration_begin(ctx) }, VrpStatus::Ok);
+    // The recording's timeline is the file's (clock=file): VR poses covering it.
+    let mut t = 0;
+    while t <= rendered.timestamps_us[FRAMES - 1] + VR_INTERVAL_US {
+        let p = sim.vr_pose(t);
+        let s = unsafe {
+            vrp_feed_vr_pose(
+                ctx,
+                t,
+                &pose(&p.world_from_rig),
+                &pose(&p.rig_from_center_eye),
+            )
+        };
+        assert_eq!(s, VrpStatus::Ok);
+        t += VR_INTERVAL_US;
+    }
+    // No vrp_set_camera: the recording's intrinsics are the camera.
+    let source = std::ffi::CString::new(format!("recording:{}", path.display())).unwrap();
+    assert_eq!(
+        unsafe { vrp_open_source(ctx, source.as_ptr()) },
+        VrpStatus::Ok
+    );
+    let status = loop {
+        let mut s = MaybeUninit::<VrpSourceStatus>::uninit();
+        assert_eq!(
+            unsafe { vrp_source_status(ctx, s.as_mut_ptr()) },
+            VrpStatus::Ok
+        );
+        let s = unsafe { s.assume_init() };
+        if s.state != VRP_SOURCE_STATE_STREAMING {
+            break s;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    let mut buf = [0 as std::ffi::c_char; 512];
+    assert_eq!(
+        unsafe { vrp_source_message(ctx, buf.as_mut_ptr(), buf.len(), std::ptr::null_mut()) },
+        VrpStatus::Ok
+    );
+    let message = unsafe { std::ffi::CStr::from_ptr(buf.as_ptr()) }
+        .to_string_lossy()
+        .into_owned();
+    assert_eq!(status.state, VRP_SOURCE_STATE_FAILED, "{message}");
+    assert!(message.contains("ended early"), "{message}");
+    assert_eq!(status.frames_rejected, 0);
+    assert_eq!(unsafe { vrp_flush(ctx, 10_000) }, VrpStatus::Ok);
+    let mut world_from_rig = pose(&vrparity::geometry::Pose::IDENTITY);
+    let mut generation = 0;
+    assert_eq!(
+        unsafe { vrp_get_transform(ctx, &mut world_from_rig, &mut generation) },
+        VrpStatus::Ok,
+        "calibrated from the frames before the end"
+    );
+    let p = world_from_rig;
+    let estimate = vrparity::geometry::Pose::from_unity(
+        [p.position.x, p.position.y, p.position.z].map(f64::from),
+        [p.rotation.x, p.rotation.y, p.rotation.z, p.rotation.w].map(f64::from),
+    )
+    .unwrap();
+    let (head, yaw, _) = sim.errors(&estimate);
+    eprintln!(
+        "abi recording: {} frames, head {:.2} mm, yaw {:.3}°",
+        status.frames,
+        head * 1e3,
+        yaw.to_degrees()
+    );
+    assert!(
+        head < 0.005 && yaw.to_degrees() < 0.5,
+        "{head} m, {yaw} rad"
+    );
+    // Closing the failed source leaves the result in place.
+    assert_eq!(unsafe { vrp_close_source(ctx) }, VrpStatus::Ok);
+    assert_eq!(
+        unsafe { vrp_get_transform(ctx, &mut world_from_rig, &mut generation) },
+        VrpStatus::Ok
+    );
+    assert_eq!(generation, 1);
+    unsafe { vrp_context_destroy(ctx) };
+    std::fs::remove_dir_all(dir).unwrap();
+}
