@@ -13,6 +13,8 @@ pub enum PixelFormat {
     Gray8,
     /// Bytes R, G, B.
     Rgb24,
+    /// Bytes B, G, R (OpenCV's `CV_8UC3`).
+    Bgr24,
     /// Bytes R, G, B, A (Unity `Color32`, `TextureFormat.RGBA32`).
     Rgba32,
     /// Bytes B, G, R, A (Windows/DirectShow, `TextureFormat.BGRA32`).
@@ -20,9 +22,10 @@ pub enum PixelFormat {
 }
 
 impl PixelFormat {
-    pub const ALL: [PixelFormat; 4] = [
+    pub const ALL: [PixelFormat; 5] = [
         PixelFormat::Gray8,
         PixelFormat::Rgb24,
+        PixelFormat::Bgr24,
         PixelFormat::Rgba32,
         PixelFormat::Bgra32,
     ];
@@ -30,7 +33,7 @@ impl PixelFormat {
     pub fn bytes_per_pixel(self) -> usize {
         match self {
             PixelFormat::Gray8 => 1,
-            PixelFormat::Rgb24 => 3,
+            PixelFormat::Rgb24 | PixelFormat::Bgr24 => 3,
             PixelFormat::Rgba32 | PixelFormat::Bgra32 => 4,
         }
     }
@@ -39,6 +42,7 @@ impl PixelFormat {
         match self {
             PixelFormat::Gray8 => "GRAY8",
             PixelFormat::Rgb24 => "RGB24",
+            PixelFormat::Bgr24 => "BGR24",
             PixelFormat::Rgba32 => "RGBA32",
             PixelFormat::Bgra32 => "BGRA32",
         }
@@ -82,10 +86,11 @@ fn luma_row_4<const RED: usize>(out: &mut [u8], src: &[u8]) {
     }
 }
 
+/// Grey of one row of 3-byte pixels, red at byte `RED` (0 for RGB24, 2 for BGR24).
 #[inline(always)]
-fn luma_row_rgb24(out: &mut [u8], src: &[u8]) {
+fn luma_row_3<const RED: usize>(out: &mut [u8], src: &[u8]) {
     for (o, p) in out.iter_mut().zip(src.chunks_exact(3)) {
-        *o = luma_bt601_fast(p[0], p[1], p[2]);
+        *o = luma_bt601_fast(p[RED], p[1], p[2 - RED]);
     }
 }
 
@@ -119,7 +124,8 @@ fn for_each_row(
 fn convert_rows(layout: &FrameLayout, data: &[u8], pixels: &mut [u8]) {
     match layout.format {
         PixelFormat::Gray8 => for_each_row(layout, data, pixels, |o, s| o.copy_from_slice(s)),
-        PixelFormat::Rgb24 => for_each_row(layout, data, pixels, luma_row_rgb24),
+        PixelFormat::Rgb24 => for_each_row(layout, data, pixels, luma_row_3::<0>),
+        PixelFormat::Bgr24 => for_each_row(layout, data, pixels, luma_row_3::<2>),
         PixelFormat::Rgba32 => for_each_row(layout, data, pixels, luma_row_4::<0>),
         PixelFormat::Bgra32 => for_each_row(layout, data, pixels, luma_row_4::<2>),
     }
@@ -398,6 +404,7 @@ mod tests {
             match format {
                 PixelFormat::Gray8 => px[0] = r,
                 PixelFormat::Rgb24 => px.copy_from_slice(&[r, g, b]),
+                PixelFormat::Bgr24 => px.copy_from_slice(&[b, g, r]),
                 PixelFormat::Rgba32 => px.copy_from_slice(&[r, g, b, a]),
                 PixelFormat::Bgra32 => px.copy_from_slice(&[b, g, r, a]),
             }
@@ -426,7 +433,12 @@ mod tests {
         let variants = available_variants();
         // All 2^24 colours: one 256x256 frame of (g, b) per red level.
         let mut grey = vec![0u8; 256 * 256];
-        for format in [PixelFormat::Rgba32, PixelFormat::Bgra32, PixelFormat::Rgb24] {
+        for format in [
+            PixelFormat::Rgba32,
+            PixelFormat::Bgra32,
+            PixelFormat::Rgb24,
+            PixelFormat::Bgr24,
+        ] {
             for r in 0..=255u8 {
                 let colours: Vec<[u8; 4]> = (0..256 * 256)
                     .map(|i| [r, (i >> 8) as u8, i as u8, r ^ 0xA5])
@@ -486,7 +498,7 @@ mod tests {
                 match format {
                     PixelFormat::Gray8 => px[0] = v,
                     // Grey colours (r = g = b) have luma v exactly.
-                    PixelFormat::Rgb24 => px.copy_from_slice(&[v, v, v]),
+                    PixelFormat::Rgb24 | PixelFormat::Bgr24 => px.copy_from_slice(&[v, v, v]),
                     PixelFormat::Rgba32 | PixelFormat::Bgra32 => px.copy_from_slice(&[v, v, v, 7]),
                 }
             }
@@ -540,6 +552,9 @@ mod tests {
         img.convert_from(&layout(PixelFormat::Rgb24), &[0, 0, 255])
             .unwrap();
         assert_eq!(img.pixels, [29]);
+        img.convert_from(&layout(PixelFormat::Bgr24), &[0, 0, 255])
+            .unwrap();
+        assert_eq!(img.pixels, [76]);
     }
 
     #[test]

@@ -1,0 +1,507 @@
+//! The `recording:` source (feature `realsense`) against the real
+//! librealsense runtime, without a camera: recordings of rendered scenes are
+//! written with librealsense's own recorder through a software device
+//! (tests/realsense/record.py, pyrealsense2) and played back through the
+//! production source and capture thread.
+//!
+//! Needs the runtime of scripts/realsense-runtime.sh in the environment
+//! (scripts/test.sh sets it up): `eval "$(scripts/realsense-runtime.sh)"`,
+//! and `LD_PRELOAD=$VRPARITY_REALSENSE_PRELOAD` when running.
+
+use nalgebra::{Unit, UnitQuaternion, Vector3};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::mpsc;
+use vrparity::calibration::{CalibrationConfig, CalibrationResult};
+use vrparity::camera::level::GravityAccumulator;
+use vrparity::camera::replay::{Pipeline, ReplayReport};
+use vrparity::camera::{
+    open_source, CaptureThread, GrayImage, SinkControl, SourceSpec, SourceState, SourceStatus,
+};
+use vrparity::geometry::level::cv_to_unity_vector;
+use vrparity::geometry::CameraIntrinsics;
+use vrparity::synth::session::{Scenario, SimSession, VR_INTERVAL_US};
+
+const FRAMES: usize = 30;
+/// Pure colour patches at the top-left corner, away from the markers.
+const RED_PATCH: (usize, usize) = (8, 8);
+const BLUE_PATCH: (usize, usize) = (40, 8);
+const PATCH: usize = 24;
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("vrparity-rs-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+struct Rendered {
+    sim: SimSession,
+    /// Grey frames as rendered, with the patches' grey painted in.
+    frames: Vec<GrayImage>,
+    timestamps_us: Vec<i64>,
+}
+
+fn in_patch(x: usize, y: usize, (px, py): (usize, usize)) -> bool {
+    (px..px + PATCH).contains(&x) && (py..py + PATCH).contains(&y)
+}
+
+/// Renders a still scene and writes it as raw RGB8 with a red and a blue patch.
+fn render(dir: &Path, frames: usize) -> Rendered {
+    let mut sim = SimSession::new(Scenario::Still, 1280, 720, 3).unwrap();
+    let (w, h) = (1280usize, 720usize);
+    let mut out = Rendered {
+        sim: SimSession::new(Scenario::Still, 1280, 720, 3).unwrap(),
+        frames: Vec::new(),
+        timestamps_us: Vec::new(),
+    };
+    let mut image = GrayImage::new(w as u32, h as u32);
+    for i in 0..frames {
+        let ts = sim.render_frame(i, &mut image);
+        let mut rgb = Vec::with_capacity(w * h * 3);
+        for (k, &v) in image.pixels.iter().enumerate() {
+            let (x, y) = (k % w, k / w);
+            rgb.extend_from_slice(&if in_patch(x, y, RED_PATCH) {
+                [255, 0, 0]
+            } else if in_patch(x, y, BLUE_PATCH) {
+                [0, 0, 255]
+            } else {
+                [v, v, v]
+            });
+        }
+        std::fs::write(dir.join(format!("{i:03}.rgb")), &rgb).unwrap();
+        // BT.601 grey of the patches: red 76, blue 29 (swapped channels give 29 and 76).
+        for (k, p) in image.pixels.iter_mut().enumerate() {
+            let (x, y) = (k % w, k / w);
+            if in_patch(x, y, RED_PATCH) {
+                *p = 76;
+            } else if in_patch(x, y, BLUE_PATCH) {
+                *p = 29;
+            }
+        }
+        out.frames.push(image.clone());
+        out.timestamps_us.push(ts);
+    }
+    out.sim = sim;
+    out
+}
+
+/// The accelerometer reading (OpenCV camera axes) of a camera whose table
+/// marker is mounted `tilt_deg` off its twin: true up turned by the tilt.
+fn accel_reading(sim: &SimSession, tilt_deg: f64) -> Vector3<f64> {
+    let up_camera = sim.rig.world_from_camera.rotation.inverse() * Vector3::y();
+    let axis = Unit::new_normalize(up_camera.cross(&Vector3::z()));
+    let tilted = UnitQuaternion::from_axis_angle(&axis, tilt_deg.to_radians()) * up_camera;
+    // Unity → OpenCV camera axes is the same S_y flip both ways.
+    cv_to_unity_vector(&tilted) * 9.80665
+}
+
+/// Writes the recording with tests/realsense/record.py.
+fn record(dir: &Path, rendered: &Rendered, reading: Vector3<f64>, color_frames: usize) -> PathBuf {
+    let out = dir.join("recording.db3");
+    let k = rendered.sim.scene.intrinsics;
+    let frames: Vec<_> = rendered
+        .timestamps_us
+        .iter()
+        .enumerate()
+        .map(|(i, ts)| {
+            serde_json::json!({"file": dir.join(format!("{i:03}.rgb")), "timestamp_us": ts})
+        })
+        .collect();
+    let manifest = serde_json::json!({
+        "out": out, "serial": "000000000042", "width": k.width, "height": k.height, "fps": 30,
+        "intrinsics": {"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy, "distortion": k.distortion},
+        "frames": frames, "color_frames": color_frames,
+        "accel": {"reading": [reading.x, reading.y, reading.z],
+                  "color_from_accel_rotation": [1, 0, 0, 0, 1, 0, 0, 0, 1], "per_frame": 2},
+    });
+    let manifest_path = dir.join("manifest.json");
+    std::fs::write(&manifest_path, manifest.to_string()).unwrap();
+    let site = std::env::var("VRPARITY_REALSENSE_PYTHONPATH").expect(
+        "VRPARITY_REALSENSE_PYTHONPATH is not set: run eval \"$(scripts/realsense-runtime.sh)\" first",
+    );
+    let python = std::env::var("PYTHON").unwrap_or_else(|_| "python3".into());
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/realsense/record.py");
+    let status = Command::new(python)
+        .arg(script)
+        .arg(&manifest_path)
+        .env("PYTHONPATH", site)
+        // The recorder runs in its own process: keep our preload out of it.
+        .env_remove("LD_PRELOAD")
+        .status()
+        .unwrap();
+    assert!(status.success(), "record.py failed");
+    out
+}
+
+struct Played {
+    frames: Vec<(i64, GrayImage)>,
+    intrinsics: Vec<Option<CameraIntrinsics>>,
+    gravity: GravityAccumulator,
+    status: SourceStatus,
+}
+
+fn play(path: &Path) -> Played {
+    let spec = SourceSpec::parse(&format!("recording:{}", path.display())).unwrap();
+    let (tx, rx) = mpsc::channel();
+    let capture = CaptureThread::start(open_source(&spec).unwrap(), move |frame, accel| {
+        // Only convert and hand on: playback runs in real time.
+        let mut grey = GrayImage::new(0, 0);
+        frame.to_gray(&mut grey).unwrap();
+        tx.send((frame.timestamp_us, grey, frame.intrinsics, accel.to_vec()))
+            .unwrap();
+        SinkControl::Continue
+    })
+    .unwrap();
+    let status = capture.join();
+    let mut played = Played {
+        frames: Vec::new(),
+        intrinsics: Vec::new(),
+        gravity: GravityAccumulator::new(),
+        status,
+    };
+    for (ts, grey, intrinsics, accel) in rx.iter() {
+        played.frames.push((ts, grey));
+        played.intrinsics.push(intrinsics);
+        played.gravity.add(&accel);
+    }
+    played
+}
+
+/// Frames + the simulated VR poses through the same pipeline as replay.
+fn calibrate(sim: &SimSession, frames: &[(i64, GrayImage)], samples: usize) -> ReplayReport {
+    let info = sim.info();
+    let config = info.calibration_config(&CalibrationConfig {
+        sample_count: samples,
+        ..CalibrationConfig::default()
+    });
+    let method = config.method;
+    let mut pipeline = Pipeline::new(config, info.dictionary, sim.scene.intrinsics).unwrap();
+    let end_us = frames.last().map_or(0, |f| f.0) + 2 * VR_INTERVAL_US;
+    let mut t = 0;
+    for (ts, image) in frames {
+        while t <= (*ts + VR_INTERVAL_US).min(end_us) {
+            pipeline.feed_vr_pose(&sim.vr_pose(t)).unwrap();
+            t += VR_INTERVAL_US;
+        }
+        pipeline.feed_frame(*ts, image).unwrap();
+        if pipeline.result().is_some() {
+            break;
+        }
+    }
+    pipeline.finish(method)
+}
+
+fn errors(sim: &SimSession, r: &CalibrationResult) -> (f64, f64, f64) {
+    sim.errors(&r.world_from_rig)
+}
+
+#[test]
+fn a_recording_plays_with_its_intrinsics_colours_and_tilt_and_calibrates_like_replay() {
+    let dir = temp_dir("full");
+    let rendered = render(&dir, FRAMES);
+    let sim = &rendered.sim;
+    let tilt_deg = 1.5;
+    let path = record(&dir, &rendered, accel_reading(sim, tilt_deg), FRAMES);
+    let played = play(&path);
+    assert_eq!(
+        played.status.state,
+        SourceState::Ended,
+        "{:?}",
+        played.status
+    );
+
+    // The frames in order, with the recorded timestamps and exactly the pixels.
+    // Real-time playback on a loaded machine may drop a frame, as a camera would.
+    assert!(
+        played.frames.len() >= FRAMES - 2,
+        "{} frames delivered",
+        played.frames.len()
+    );
+    let mut last = None;
+    for (ts, grey) in &played.frames {
+        let i = rendered
+            .timestamps_us
+            .iter()
+            .position(|t| (t - ts).abs() <= 1)
+            .unwrap_or_else(|| panic!("a frame at {ts} µs was never recorded"));
+        assert!(last < Some(i), "frame {i} out of order");
+        last = Some(i);
+        assert!(*grey == rendered.frames[i], "frame {i}: pixels differ");
+    }
+    // Channel order: the red patch is red (grey 76), the blue one blue (29).
+    let first = &played.frames[0].1;
+    assert_eq!(
+        first.get(RED_PATCH.0 as u32 + 3, RED_PATCH.1 as u32 + 3),
+        76
+    );
+    assert_eq!(
+        first.get(BLUE_PATCH.0 as u32 + 3, BLUE_PATCH.1 as u32 + 3),
+        29
+    );
+    // The stream profile's intrinsics are the rendering camera's (f32 precision).
+    let k = sim.scene.intrinsics;
+    for got in &played.intrinsics {
+        let got = got.expect("the recording carries intrinsics");
+        assert_eq!((got.width, got.height), (k.width, k.height));
+        for (a, b) in [
+            (got.fx, k.fx),
+            (got.fy, k.fy),
+            (got.cx, k.cx),
+            (got.cy, k.cy),
+        ] {
+            assert!((a - b).abs() < 1e-3, "{a} vs {b}");
+        }
+    }
+
+    // Calibration through the recording equals the replay path on the rendered frames.
+    let from_recording = calibrate(sim, &played.frames, FRAMES);
+    let direct: Vec<_> = rendered
+        .timestamps_us
+        .iter()
+        .copied()
+        .zip(rendered.frames.iter().cloned())
+        .collect();
+    let from_replay = calibrate(sim, &direct, FRAMES);
+    let r = from_recording.result.as_ref().expect("calibrated");
+    let (head, yaw, tilt) = errors(sim, r);
+    let (head_replay, yaw_replay, _) = errors(sim, from_replay.result.as_ref().unwrap());
+    eprintln!(
+        "recording: head {:.2} mm (replay {:.2}), yaw {:.3}° (replay {:.3}°)",
+        head * 1e3,
+        head_replay * 1e3,
+        yaw.to_degrees(),
+        yaw_replay.to_degrees()
+    );
+    assert!(head < 0.003, "head error {} mm", head * 1e3);
+    assert!(yaw.to_degrees() < 0.5, "yaw error {}°", yaw.to_degrees());
+    assert!(tilt < 1e-6, "floor tilt {tilt}°");
+    // As accurate as replaying the rendered frames (bit-identical when no frame dropped).
+    assert!(
+        head <= head_replay + 3e-4,
+        "head {head} vs replay {head_replay}"
+    );
+    assert!(
+        yaw <= yaw_replay + 0.02f64.to_radians(),
+        "yaw {yaw} vs replay {yaw_replay}"
+    );
+
+    // The level check reports the tilt that was put in.
+    let level = played
+        .gravity
+        .check(
+            &sim.rig.config.world_from_table_marker,
+            &from_recording.samples,
+        )
+        .unwrap();
+    eprintln!(
+        "level: {:.3}° from {} readings (put in {tilt_deg}°)",
+        level.check.angle_deg, level.readings
+    );
+    assert!(level.readings >= FRAMES - 2, "{} readings", level.readings);
+    assert!(
+        (level.check.angle_deg - tilt_deg).abs() < 0.15,
+        "{}",
+        level.check.angle_deg
+    );
+    let warning = level.warning.expect("a 1.5° tilt is warned about");
+    assert!(warning.contains("1.50° off its virtual twin"), "{warning}");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_recording_whose_colour_ends_early_is_a_source_error_and_the_result_survives() {
+    let dir = temp_dir("early");
+    let rendered = render(&dir, FRAMES);
+    let sim = &rendered.sim;
+    let path = record(&dir, &rendered, accel_reading(sim, 0.0), 12);
+    let played = play(&path);
+    assert_eq!(
+        played.status.state,
+        SourceState::Failed,
+        "{:?}",
+        played.status
+    );
+    let message = played.status.message.clone().unwrap();
+    assert!(message.contains("ended early"), "{message}");
+    // The pipeline may hold back the last colour frames it could not pair.
+    assert!(
+        (8..=12).contains(&played.frames.len()),
+        "{} frames",
+        played.frames.len()
+    );
+    // What arrived before the end still calibrates, and the level is level.
+    let report = calibrate(sim, &played.frames, 10);
+    let r = report.result.expect("calibrated before the end");
+    let (head, yaw, _) = errors(sim, &r);
+    assert!(head < 0.004 && yaw.to_degrees() < 0.5, "{head} {yaw}");
+    let level = played
+        .gravity
+        .check(&sim.rig.config.world_from_table_marker, &report.samples)
+        .unwrap();
+    assert!(level.check.angle_deg < 0.15, "{}", level.check.angle_deg);
+    assert_eq!(level.warning, None);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn listing_devices_works_against_the_runtime_and_finds_none_here() {
+    // No camera is attached to the test machine: an empty list, not an error.
+    let devices = vrparity::camera::realsense_devices().unwrap();
+    assert!(devices.is_empty(), "{devices:?}");
+    let out = Command::new(env!("CARGO_BIN_EXE_vrparity"))
+        .args(["cameras", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), "[]");
+    let out = Command::new(env!("CARGO_BIN_EXE_vrparity"))
+        .arg("cameras")
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&out.stdout).contains("no RealSense device is connected"));
+}
+
+#[test]
+fn a_missing_recording_or_serial_is_an_open_error() {
+    let e = open_source(&SourceSpec::parse("recording:/nonexistent/a.db3").unwrap())
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("/nonexistent/a.db3"), "{e}");
+    let e = open_source(&SourceSpec::parse("realsense:123456").unwrap())
+        .err()
+        .unwrap();
+    assert!(
+        e.to_string().contains("RealSense 123456: not connected"),
+        "{e}"
+    );
+}
+
+/// Through the ABI: the context's own camera on a recording whose colour ends
+/// early calibrates, reports the early end as a source failure, and keeps the
+/// published result.
+#[test]
+fn through_the_abi_an_early_end_is_a_failed_source_and_the_transform_survives() {
+    use std::mem::MaybeUninit;
+    use vrparity::ffi::*;
+    let dir = temp_dir("abi");
+    let rendered = render(&dir, FRAMES);
+    let sim = &rendered.sim;
+    let path = record(&dir, &rendered, accel_reading(sim, 0.0), 16);
+
+    let pose = |p: &vrparity::geometry::Pose| {
+        let [x, y, z] = p.position_array().map(|v| v as f32);
+        let [qx, qy, qz, qw] = p.rotation_xyzw().map(|v| v as f32);
+        VrpPose {
+            position: VrpVec3 { x, y, z },
+            rotation: VrpQuat {
+                x: qx,
+                y: qy,
+                z: qz,
+                w: qw,
+            },
+        }
+    };
+    let mut ctx = std::ptr::null_mut();
+    assert_eq!(unsafe { vrp_context_create(&mut ctx) }, VrpStatus::Ok);
+    let mut config = MaybeUninit::<VrpConfig>::uninit();
+    assert_eq!(
+        unsafe { vrp_get_config(ctx, config.as_mut_ptr()) },
+        VrpStatus::Ok
+    );
+    let rig = &sim.rig.config;
+    let config = VrpConfig {
+        table_marker_id: rig.table_marker.id,
+        table_marker_size_m: rig.table_marker.size_m as f32,
+        head_marker_id: rig.head_marker.id,
+        head_marker_size_m: rig.head_marker.size_m as f32,
+        world_from_table_marker: pose(&rig.world_from_table_marker),
+        center_eye_from_head_marker: pose(&rig.center_eye_from_head_marker),
+        sample_count: 6,
+        ..unsafe { config.assume_init() }
+    };
+    assert_eq!(unsafe { vrp_set_config(ctx, &config) }, VrpStatus::Ok);
+    assert_eq!(unsafe { vrp_calibration_begin(ctx) }, VrpStatus::Ok);
+    // The recording's timeline is the file's (clock=file): VR poses covering it.
+    let mut t = 0;
+    while t <= rendered.timestamps_us[FRAMES - 1] + VR_INTERVAL_US {
+        let p = sim.vr_pose(t);
+        let s = unsafe {
+            vrp_feed_vr_pose(
+                ctx,
+                t,
+                &pose(&p.world_from_rig),
+                &pose(&p.rig_from_center_eye),
+            )
+        };
+        assert_eq!(s, VrpStatus::Ok);
+        t += VR_INTERVAL_US;
+    }
+    // No vrp_set_camera: the recording's intrinsics are the camera.
+    let source = std::ffi::CString::new(format!("recording:{}", path.display())).unwrap();
+    assert_eq!(
+        unsafe { vrp_open_source(ctx, source.as_ptr()) },
+        VrpStatus::Ok
+    );
+    let status = loop {
+        let mut s = MaybeUninit::<VrpSourceStatus>::uninit();
+        assert_eq!(
+            unsafe { vrp_source_status(ctx, s.as_mut_ptr()) },
+            VrpStatus::Ok
+        );
+        let s = unsafe { s.assume_init() };
+        if s.state != VRP_SOURCE_STATE_STREAMING {
+            break s;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    let mut buf = [0 as std::ffi::c_char; 512];
+    assert_eq!(
+        unsafe { vrp_source_message(ctx, buf.as_mut_ptr(), buf.len(), std::ptr::null_mut()) },
+        VrpStatus::Ok
+    );
+    let message = unsafe { std::ffi::CStr::from_ptr(buf.as_ptr()) }
+        .to_string_lossy()
+        .into_owned();
+    assert_eq!(status.state, VRP_SOURCE_STATE_FAILED, "{message}");
+    assert!(message.contains("ended early"), "{message}");
+    assert_eq!(status.frames_rejected, 0);
+    assert_eq!(unsafe { vrp_flush(ctx, 10_000) }, VrpStatus::Ok);
+    let mut world_from_rig = pose(&vrparity::geometry::Pose::IDENTITY);
+    let mut generation = 0;
+    assert_eq!(
+        unsafe { vrp_get_transform(ctx, &mut world_from_rig, &mut generation) },
+        VrpStatus::Ok,
+        "calibrated from the frames before the end"
+    );
+    let p = world_from_rig;
+    let estimate = vrparity::geometry::Pose::from_unity(
+        [p.position.x, p.position.y, p.position.z].map(f64::from),
+        [p.rotation.x, p.rotation.y, p.rotation.z, p.rotation.w].map(f64::from),
+    )
+    .unwrap();
+    let (head, yaw, _) = sim.errors(&estimate);
+    eprintln!(
+        "abi recording: {} frames, head {:.2} mm, yaw {:.3}°",
+        status.frames,
+        head * 1e3,
+        yaw.to_degrees()
+    );
+    assert!(
+        head < 0.005 && yaw.to_degrees() < 0.5,
+        "{head} m, {yaw} rad"
+    );
+    // Closing the failed source leaves the result in place.
+    assert_eq!(unsafe { vrp_close_source(ctx) }, VrpStatus::Ok);
+    assert_eq!(
+        unsafe { vrp_get_transform(ctx, &mut world_from_rig, &mut generation) },
+        VrpStatus::Ok
+    );
+    assert_eq!(generation, 1);
+    unsafe { vrp_context_destroy(ctx) };
+    std::fs::remove_dir_all(dir).unwrap();
+}
