@@ -41,6 +41,22 @@ fn best_mean_ns(rounds: usize, iters: u64, mut f: impl FnMut()) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
+/// `cargo bench` passes `--bench`; without it (`cargo test --all-targets`)
+/// this is a smoke run: criterion runs each benchmark once, and so few calls
+/// are timed here that the figures mean nothing.
+fn reps(n: usize) -> usize {
+    if std::env::args().any(|a| a == "--bench") {
+        n
+    } else {
+        n.min(3)
+    }
+}
+
+/// The `q` quantile of sorted `t`.
+fn pct(t: &[f64], q: f64) -> f64 {
+    t[((t.len() - 1) as f64 * q).round() as usize]
+}
+
 fn record(name: &str, ns: f64) {
     MEANS.lock().unwrap().push((name.to_owned(), ns));
 }
@@ -134,7 +150,7 @@ fn get_transform(c: &mut Criterion, rig: &Calibrated) {
     group.bench_function("worker_idle", |b| b.iter(&mut call));
     record(
         "get_transform/worker_idle",
-        best_mean_ns(5, 2_000_000, || {
+        best_mean_ns(5, reps(2_000_000) as u64, || {
             call();
         }),
     );
@@ -145,7 +161,7 @@ fn get_transform(c: &mut Criterion, rig: &Calibrated) {
     std::thread::sleep(Duration::from_millis(300));
     group.bench_function("worker_busy", |b| b.iter(&mut call));
     let mut not_ok = 0u64;
-    let busy_ns = best_mean_ns(5, 2_000_000, || {
+    let busy_ns = best_mean_ns(5, reps(2_000_000) as u64, || {
         if call() != VrpStatus::Ok {
             not_ok += 1;
         }
@@ -154,7 +170,7 @@ fn get_transform(c: &mut Criterion, rig: &Calibrated) {
     // Batches of 1000 timed calls: a call that blocked on the worker would
     // show as batches of the order of a detection (milliseconds) in the high
     // percentiles; a rare single spike is this thread being descheduled.
-    let mut batches: Vec<f64> = (0..5_000)
+    let mut batches: Vec<f64> = (0..reps(5_000))
         .map(|_| {
             let start = Instant::now();
             for _ in 0..1_000 {
@@ -164,7 +180,6 @@ fn get_transform(c: &mut Criterion, rig: &Calibrated) {
         })
         .collect();
     batches.sort_by(f64::total_cmp);
-    let pct = |q: f64| batches[((batches.len() - 1) as f64 * q) as usize];
     let fed = busy.stop();
     assert_eq!(unsafe { vrp_flush(ctx, 60_000) }, VrpStatus::Ok);
     let frames = processed(ctx) - before;
@@ -173,10 +188,10 @@ fn get_transform(c: &mut Criterion, rig: &Calibrated) {
         "get_transform with the worker busy: {frames} frames detected meanwhile ({fed} fed), \
          {not_ok} calls not OK; ns per call in batches of 1000: median {:.1}, p99 {:.1}, \
          p99.9 {:.1}, max {:.1}",
-        pct(0.5),
-        pct(0.99),
-        pct(0.999),
-        pct(1.0)
+        pct(&batches, 0.5),
+        pct(&batches, 0.99),
+        pct(&batches, 0.999),
+        pct(&batches, 1.0)
     );
 }
 
@@ -225,7 +240,7 @@ fn feed_frame(c: &mut Criterion, rig: &Calibrated) {
         // Interleaved single calls for the ratios, so that all three see the
         // same load; the median and the minimum (the least disturbed call).
         let mut times = [Vec::new(), Vec::new(), Vec::new()];
-        for _ in 0..300 {
+        for _ in 0..reps(300) {
             for (t, f) in
                 times
                     .iter_mut()
@@ -243,7 +258,7 @@ fn feed_frame(c: &mut Criterion, rig: &Calibrated) {
             ("memcpy", &mut memcpy as &mut dyn FnMut()),
             ("vrp_feed_frame", &mut feed),
         ] {
-            let mut t: Vec<f64> = (0..300)
+            let mut t: Vec<f64> = (0..reps(300))
                 .map(|_| {
                     let start = Instant::now();
                     f();
@@ -255,11 +270,11 @@ fn feed_frame(c: &mut Criterion, rig: &Calibrated) {
             println!(
                 "{name} {what} back to back: median {:.3} ms, mean {:.3} ms, p90 {:.3} ms, \
                  p99 {:.3} ms, max {:.3} ms",
-                t[150] / 1e6,
+                pct(&t, 0.5) / 1e6,
                 mean / 1e6,
-                t[270] / 1e6,
-                t[297] / 1e6,
-                t[299] / 1e6
+                pct(&t, 0.9) / 1e6,
+                pct(&t, 0.99) / 1e6,
+                pct(&t, 1.0) / 1e6
             );
         }
         for (t, what) in times
