@@ -187,6 +187,40 @@ namespace VrParity
         }
 
         /// <summary>
+        /// Opens the plugin's own camera (<c>realsense</c>, <c>realsense:SERIAL</c>,
+        /// <c>recording:PATH</c>, <c>uvc:INDEX</c>, <c>video:PATH</c>; see the package
+        /// documentation) on a capture thread the plugin owns: its frames never pass
+        /// through Unity's main thread. <see cref="VrParityNotSupportedException"/> when
+        /// this plugin build lacks the source, <see cref="VrParityArgumentException"/> for a
+        /// malformed string, <see cref="VrParityIoException"/> if it cannot be opened.
+        /// </summary>
+        public void OpenSource(string source)
+        {
+            var bytes = Utf8.ToNulTerminated(source, "source");
+            var h = Handle;
+            VrParityException.Check(NativeMethods.vrp_open_source(h, bytes), h);
+        }
+
+        /// <summary>Stops the plugin's own camera, if one is open.</summary>
+        public void CloseSource()
+        {
+            var h = Handle;
+            VrParityException.Check(NativeMethods.vrp_close_source(h), h);
+        }
+
+        /// <summary>State and counters of the plugin's own camera (state NONE when none is open).</summary>
+        public VrpSourceStatus SourceStatus
+        {
+            get
+            {
+                var h = Handle;
+                VrpSourceStatus s;
+                VrParityException.Check(NativeMethods.vrp_source_status(h, out s), h);
+                return s;
+            }
+        }
+
+        /// <summary>
         /// Records every frame and VR pose fed from now on into <paramref name="folder"/>
         /// (created if missing, must not hold a session), in the format
         /// <c>vrparity replay</c> reads. A background thread writes; feeding never waits

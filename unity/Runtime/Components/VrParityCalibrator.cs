@@ -72,6 +72,9 @@ namespace VrParity.Unity
         [Tooltip("Folder of a recorded session, for FrameSource.RecordedSession.")]
         public string recordedSessionFolder = "";
 
+        [Tooltip("The plugin's own camera, for the PluginCamera source: realsense, realsense:SERIAL, uvc:0, video:PATH, recording:PATH.")]
+        public string pluginCameraSource = "realsense";
+
         [Header("Persistence")]
         [Tooltip("Load the saved calibration on start and move the rig there.")]
         public bool autoLoad = true;
@@ -232,9 +235,16 @@ namespace VrParity.Unity
                 progress = 0f;
                 if (frameSource == FrameSource.PluginCamera)
                 {
-                    throw new NotSupportedException("this plugin build cannot open a camera itself (no such function in C ABI v2): choose WebCamTexture, RecordedSession or Manual");
+                    // The plugin captures on its own thread; a source that knows its
+                    // intrinsics (RealSense) replaces the camera model given here.
+                    ctx.Config = BuildConfig();
+                    ctx.SetCamera(cameraModel);
+                    if (ctx.SourceStatus.state != VrpConstants.VRP_SOURCE_STATE_STREAMING)
+                    {
+                        ctx.OpenSource(pluginCameraSource);
+                    }
                 }
-                if (frameSource == FrameSource.RecordedSession)
+                else if (frameSource == FrameSource.RecordedSession)
                 {
                     player = new SessionPlayer(RecordedSession.Load(recordedSessionFolder));
                     player.Configure(ctx);

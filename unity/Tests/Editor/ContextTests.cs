@@ -161,5 +161,18 @@ namespace VrParity.Tests
             GC.WaitForPendingFinalizers();
             Assert.AreEqual(VrpSessionState.Idle, ctx.Status.state);
         }
+    
+        [Test]
+        public void PluginCameraSourcesReportWhatTheyCannotOpen()
+        {
+            Assert.AreEqual(VrpConstants.VRP_SOURCE_STATE_NONE, ctx.SourceStatus.state);
+            // The default plugin build has no RealSense support compiled in.
+            var e = Assert.Throws<VrParityNotSupportedException>(() => ctx.OpenSource("realsense"));
+            StringAssert.Contains("not compiled in", e.Message);
+            Assert.Throws<VrParityArgumentException>(() => ctx.OpenSource("teleport:3"));
+            Assert.Throws<ArgumentNullException>(() => ctx.OpenSource(null));
+            ctx.CloseSource();
+            Assert.AreEqual(VrpConstants.VRP_SOURCE_STATE_NONE, ctx.SourceStatus.state);
+        }
     }
 }
