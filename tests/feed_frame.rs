@@ -24,16 +24,7 @@ fn last_error(ctx: *mut VrpContext) -> String {
 
 fn camera_of(sim: &SimSession) -> VrpCameraConfig {
     let k = sim.scene.intrinsics;
-    VrpCameraConfig {
-        width: k.width,
-        height: k.height,
-        fx: k.fx,
-        fy: k.fy,
-        cx: k.cx,
-        cy: k.cy,
-        distortion: k.distortion,
-        dictionary: VRP_DICTIONARY_APRILTAG_36H11,
-    }
+    VrpCameraConfig::from_intrinsics(&k, VRP_DICTIONARY_APRILTAG_36H11)
 }
 
 /// A context configured like the simulated rig, with its camera set.
@@ -46,19 +37,7 @@ fn context_for(sim: &SimSession, sample_count: u32) -> *mut VrpContext {
         VrpStatus::Ok
     );
     let rig = &sim.rig.config;
-    let pose = |p: &vrparity::geometry::Pose| {
-        let [x, y, z] = p.position_array().map(|v| v as f32);
-        let [qx, qy, qz, qw] = p.rotation_xyzw().map(|v| v as f32);
-        VrpPose {
-            position: VrpVec3 { x, y, z },
-            rotation: VrpQuat {
-                x: qx,
-                y: qy,
-                z: qz,
-                w: qw,
-            },
-        }
-    };
+    let pose = |p: &vrparity::geometry::Pose| VrpPose::from_core(p);
     let config = VrpConfig {
         table_marker_id: rig.table_marker.id,
         table_marker_size_m: rig.table_marker.size_m as f32,
@@ -536,19 +515,7 @@ fn the_worker_calibrates_from_frames() {
     let mut grey = GrayImage::new(1280, 720);
     let vr = |ctx: *mut VrpContext, t: i64, sim: &SimSession| {
         let p = sim.vr_pose(t);
-        let pose = |p: &vrparity::geometry::Pose| {
-            let [x, y, z] = p.position_array().map(|v| v as f32);
-            let [qx, qy, qz, qw] = p.rotation_xyzw().map(|v| v as f32);
-            VrpPose {
-                position: VrpVec3 { x, y, z },
-                rotation: VrpQuat {
-                    x: qx,
-                    y: qy,
-                    z: qz,
-                    w: qw,
-                },
-            }
-        };
+        let pose = |p: &vrparity::geometry::Pose| VrpPose::from_core(p);
         let s = unsafe {
             vrp_feed_vr_pose(
                 ctx,

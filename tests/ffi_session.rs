@@ -77,17 +77,7 @@ fn temp_dir(name: &str) -> PathBuf {
 }
 
 fn vrp_pose(p: &Pose) -> VrpPose {
-    let [x, y, z] = p.position_array().map(|v| v as f32);
-    let [qx, qy, qz, qw] = p.rotation_xyzw().map(|v| v as f32);
-    VrpPose {
-        position: VrpVec3 { x, y, z },
-        rotation: VrpQuat {
-            x: qx,
-            y: qy,
-            z: qz,
-            w: qw,
-        },
-    }
+    VrpPose::from_core(p)
 }
 
 fn bits(p: &VrpPose) -> [u32; 7] {
@@ -97,16 +87,7 @@ fn bits(p: &VrpPose) -> [u32; 7] {
 
 fn camera_of(sim: &SimSession) -> VrpCameraConfig {
     let k = sim.scene.intrinsics;
-    VrpCameraConfig {
-        width: k.width,
-        height: k.height,
-        fx: k.fx,
-        fy: k.fy,
-        cx: k.cx,
-        cy: k.cy,
-        distortion: k.distortion,
-        dictionary: VRP_DICTIONARY_APRILTAG_36H11,
-    }
+    VrpCameraConfig::from_intrinsics(&k, VRP_DICTIONARY_APRILTAG_36H11)
 }
 
 #[test]
@@ -475,16 +456,7 @@ fn context_for_session(session: &RecordedSession, sample_count: u32) -> *mut Vrp
     };
     assert_eq!(unsafe { vrp_set_config(ctx, &c) }, VrpStatus::Ok);
     let k = info.camera;
-    let camera = VrpCameraConfig {
-        width: k.width,
-        height: k.height,
-        fx: k.fx,
-        fy: k.fy,
-        cx: k.cx,
-        cy: k.cy,
-        distortion: k.distortion,
-        dictionary: VRP_DICTIONARY_APRILTAG_36H11,
-    };
+    let camera = VrpCameraConfig::from_intrinsics(&k, VRP_DICTIONARY_APRILTAG_36H11);
     assert_eq!(unsafe { vrp_set_camera(ctx, &camera) }, VrpStatus::Ok);
     ctx
 }

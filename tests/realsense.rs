@@ -393,19 +393,7 @@ fn through_the_abi_an_early_end_is_a_failed_source_and_the_transform_survives() 
     let sim = &rendered.sim;
     let path = record(&dir, &rendered, accel_reading(sim, 0.0), 16);
 
-    let pose = |p: &vrparity::geometry::Pose| {
-        let [x, y, z] = p.position_array().map(|v| v as f32);
-        let [qx, qy, qz, qw] = p.rotation_xyzw().map(|v| v as f32);
-        VrpPose {
-            position: VrpVec3 { x, y, z },
-            rotation: VrpQuat {
-                x: qx,
-                y: qy,
-                z: qz,
-                w: qw,
-            },
-        }
-    };
+    let pose = |p: &vrparity::geometry::Pose| VrpPose::from_core(p);
     let mut ctx = std::ptr::null_mut();
     assert_eq!(unsafe { vrp_context_create(&mut ctx) }, VrpStatus::Ok);
     let mut config = MaybeUninit::<VrpConfig>::uninit();

@@ -15,17 +15,7 @@ pub const HEIGHT: u32 = 720;
 const FLUSH_MS: u32 = 60_000;
 
 fn vrp_pose(p: &Pose) -> VrpPose {
-    let [x, y, z] = p.position_array().map(|v| v as f32);
-    let [qx, qy, qz, qw] = p.rotation_xyzw().map(|v| v as f32);
-    VrpPose {
-        position: VrpVec3 { x, y, z },
-        rotation: VrpQuat {
-            x: qx,
-            y: qy,
-            z: qz,
-            w: qw,
-        },
-    }
+    VrpPose::from_core(p)
 }
 
 pub fn identity_pose() -> VrpPose {
@@ -71,16 +61,7 @@ pub fn calibrated_context() -> Calibrated {
     };
     assert_eq!(unsafe { vrp_set_config(ctx, &config) }, VrpStatus::Ok);
     let k = sim.scene.intrinsics;
-    let camera = VrpCameraConfig {
-        width: k.width,
-        height: k.height,
-        fx: k.fx,
-        fy: k.fy,
-        cx: k.cx,
-        cy: k.cy,
-        distortion: k.distortion,
-        dictionary: VRP_DICTIONARY_APRILTAG_36H11,
-    };
+    let camera = VrpCameraConfig::from_intrinsics(&k, VRP_DICTIONARY_APRILTAG_36H11);
     assert_eq!(unsafe { vrp_set_camera(ctx, &camera) }, VrpStatus::Ok);
     assert_eq!(unsafe { vrp_calibration_begin(ctx) }, VrpStatus::Ok);
 

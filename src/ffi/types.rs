@@ -308,6 +308,22 @@ pub const VRP_PIXEL_FORMAT_BGRA32: VrpPixelFormat = 4;
 /// values of OpenCV's `cv::aruco::PREDEFINED_DICTIONARY_NAME` (`DICT_4X4_50`
 /// = 0 ... `DICT_APRILTAG_36h11` = 20), so an OpenCV id can be passed as is.
 pub type VrpDictionary = u32;
+
+impl VrpCameraConfig {
+    /// The ABI form of a camera model with a `VRP_DICTIONARY_*`.
+    pub fn from_intrinsics(k: &CameraIntrinsics, dictionary: VrpDictionary) -> VrpCameraConfig {
+        VrpCameraConfig {
+            width: k.width,
+            height: k.height,
+            fx: k.fx,
+            fy: k.fy,
+            cx: k.cx,
+            cy: k.cy,
+            distortion: k.distortion,
+            dictionary,
+        }
+    }
+}
 pub const VRP_DICTIONARY_4X4_50: VrpDictionary = 0;
 pub const VRP_DICTIONARY_4X4_100: VrpDictionary = 1;
 pub const VRP_DICTIONARY_4X4_250: VrpDictionary = 2;
@@ -529,7 +545,8 @@ impl VrpPose {
             .map_err(|m| FfiError::new(VrpStatus::InvalidArgument, format!("{what}: {m}")))
     }
 
-    pub(crate) fn from_core(pose: &Pose) -> VrpPose {
+    /// A core pose at the ABI (f32, Unity convention); also for hosts written in Rust.
+    pub fn from_core(pose: &Pose) -> VrpPose {
         let [px, py, pz] = pose.position_array();
         let [qx, qy, qz, qw] = pose.rotation_xyzw();
         VrpPose {
