@@ -128,7 +128,7 @@ impl CameraIntrinsics {
 
     /// Projects a point in the Unity camera frame (+Y up) to pixels.
     pub fn project_unity(&self, p_unity: &Vector3<f64>) -> Option<Vector2<f64>> {
-        self.project_cv(&Vector3::new(p_unity.x, -p_unity.y, p_unity.z))
+        self.project_cv(&super::unity_to_cv_vector(p_unity))
     }
 
     /// Normalised, undistorted ray direction (z = 1) through a pixel, OpenCV frame.

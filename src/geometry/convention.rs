@@ -23,6 +23,17 @@ pub fn opencv_to_unity(rotation_cv: &Matrix3<f64>, translation_cv: &Vector3<f64>
     Pose::from_matrix(&r, s_y() * translation_cv)
 }
 
+/// A point or direction in the OpenCV camera frame (+Y down) → the Unity
+/// camera frame (+Y up): `S_y · v`.
+pub fn cv_to_unity_vector(v_cv: &Vector3<f64>) -> Vector3<f64> {
+    Vector3::new(v_cv.x, -v_cv.y, v_cv.z)
+}
+
+/// Inverse of [`cv_to_unity_vector`] (the flip is its own inverse; the name says the direction).
+pub fn unity_to_cv_vector(v_unity: &Vector3<f64>) -> Vector3<f64> {
+    Vector3::new(v_unity.x, -v_unity.y, v_unity.z)
+}
+
 /// Inverse of [`opencv_to_unity`]: `(R_cv, t_cv)` of a Unity-convention `camera_from_marker`.
 pub fn unity_to_opencv(camera_from_marker: &Pose) -> (Matrix3<f64>, Vector3<f64>) {
     let r = s_y() * camera_from_marker.rotation_matrix() * s_z();

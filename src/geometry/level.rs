@@ -99,11 +99,9 @@ pub fn level_check(
     }
 }
 
-/// A specific force in the OpenCV camera frame (+Y down) as a Unity camera
-/// frame vector (+Y up): the same `S_y` flip as every other boundary crossing.
-pub fn cv_to_unity_vector(v_cv: &Vector3<f64>) -> Vector3<f64> {
-    Vector3::new(v_cv.x, -v_cv.y, v_cv.z)
-}
+/// Accelerometer readings cross from the OpenCV camera frame with the same
+/// flip as every other camera-frame vector.
+pub use super::convention::cv_to_unity_vector;
 
 #[cfg(test)]
 mod tests {

@@ -20,7 +20,7 @@ pub use average::{
     RobustMean,
 };
 pub use camera_model::CameraIntrinsics;
-pub use convention::{opencv_to_unity, unity_to_opencv};
+pub use convention::{cv_to_unity_vector, opencv_to_unity, unity_to_cv_vector, unity_to_opencv};
 pub use pose::Pose;
 pub use restrict::{restrict_y, tilt_of, up_axis_tilt_deg, yaw_of, yaw_rotation};
 

@@ -16,7 +16,7 @@ use super::raster::{
     Scratch, P2,
 };
 use crate::camera::GrayImage;
-use crate::geometry::{CameraIntrinsics, Pose};
+use crate::geometry::{cv_to_unity_vector, unity_to_cv_vector, CameraIntrinsics, Pose};
 use nalgebra::{Matrix3, Vector2, Vector3};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -606,7 +606,7 @@ impl<'a> Prep<'a> {
                 for k in 0..STEPS {
                     let f = k as f64 / STEPS as f64;
                     let p = to_cam(a.0 + f * (b.0 - a.0), a.1 + f * (b.1 - a.1));
-                    let pc = Vector3::new(p.x, -p.y, p.z);
+                    let pc = unity_to_cv_vector(&p);
                     let r = (pc.x * pc.x + pc.y * pc.y).sqrt() / pc.z;
                     match cam.project_cv(&pc) {
                         Some(px) if r <= 1.5 * r_max + 1e-9 => {
@@ -695,7 +695,7 @@ impl<'a> Prep<'a> {
     /// Plane hit of an undistorted OpenCV ray (x, y, 1).
     #[inline]
     fn hit(&self, ray_cv: &Vector3<f64>) -> Hit {
-        let d = self.marker_from_camera_r * Vector3::new(ray_cv.x, -ray_cv.y, ray_cv.z);
+        let d = self.marker_from_camera_r * cv_to_unity_vector(ray_cv);
         let o = &self.camera_in_marker;
         if d.z.is_nan() || d.z <= 0.0 {
             return MISS;
