@@ -266,6 +266,7 @@ fn c_replay_of_a_recorded_session_matches_replay_bit_for_bit() {
         method: Method::WorldYaw,
         sample_count: Some(sample_count),
         camera_latency_us: 0,
+        level_with_gravity: false,
     };
     let abi = RecordedSession::load(work.join("abi")).unwrap();
     let expected = replay(&abi, options, |_| {})

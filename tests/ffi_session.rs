@@ -214,10 +214,15 @@ fn saved_with_result(world_from_rig: Pose) -> SavedCalibration {
             samples_rejected: 1,
             position_std_error_mm: 0.31,
             yaw_std_error_deg: 0.04,
+            level_angle_deg: Some(1.25),
+            level_readings: 312,
+            levelled_with_gravity: true,
             warnings: QualityWarnings {
                 large_tilt_discarded: true,
                 precision_not_reached: false,
                 many_outliers: true,
+                table_marker_tilted: true,
+                levelling_not_applied: false,
             },
             ..Quality::default()
         },
@@ -251,9 +256,13 @@ fn load_publishes_the_saved_result_and_save_writes_it_back() {
     assert_eq!(bits(&result.world_from_rig), bits(&pose));
     assert_eq!(
         result.warnings,
-        VRP_WARNING_LARGE_TILT_DISCARDED | VRP_WARNING_MANY_OUTLIERS
+        VRP_WARNING_LARGE_TILT_DISCARDED | VRP_WARNING_MANY_OUTLIERS | VRP_WARNING_TABLE_MARKER_TILTED
     );
     assert_eq!((result.samples_used, result.samples_rejected), (20, 1));
+    assert_eq!(result.has_level_check, 1);
+    assert_eq!(result.level_angle_deg, 1.25);
+    assert_eq!(result.level_readings, 312);
+    assert_eq!(result.levelled_with_gravity, 1);
     assert_eq!(status(ctx).state, VrpSessionState::Converged);
     assert_eq!(config(ctx).sample_count, 21);
     assert_eq!(settings(ctx).camera_latency_us, 40_000);
@@ -522,6 +531,7 @@ fn replay_options(sample_count: u32) -> ReplayOptions {
         method: Method::WorldYaw,
         sample_count: Some(sample_count as usize),
         camera_latency_us: 0,
+        level_with_gravity: false,
     }
 }
 

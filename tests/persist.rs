@@ -112,3 +112,61 @@ fn corrupt_truncated_or_foreign_files_leave_the_state_untouched() {
     assert_eq!(busy.status().state, SessionState::Collecting);
     fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn level_fields_round_trip_and_files_without_them_still_load() {
+    let dir = std::env::temp_dir().join(format!("vrparity-persist-level-{}", std::process::id()));
+    fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("calibration.json");
+    // A calibration with the accelerometer level check and levelling on.
+    let mut rig = SimRig::lab(4);
+    rig.set_table_tilt_deg(1.0);
+    rig.config.sample_count = 12;
+    rig.config.level_with_gravity = true;
+    let mut s = CalibrationSession::new(rig.config.clone());
+    s.begin().unwrap();
+    for i in 0..12 {
+        let f = rig.frame(i, 0);
+        s.feed_accel(&rig.accel_samples(f.timestamp_us - 33_000, f.timestamp_us))
+            .unwrap();
+        s.feed_vr_pose(f.timestamp_us, f.world_from_rig, f.rig_from_center_eye)
+            .unwrap();
+        s.feed_observation(
+            f.timestamp_us,
+            f.camera_from_table_marker,
+            f.camera_from_head_marker,
+        )
+        .unwrap();
+    }
+    let q = s.result().unwrap().quality;
+    assert!(q.level_angle_deg.is_some() && q.levelled_with_gravity);
+    assert!(q.warnings.table_marker_tilted);
+    s.to_saved().save(&path).unwrap();
+    let loaded = SavedCalibration::load(&path).unwrap();
+    assert_eq!(loaded.result, s.result().copied(), "bit-identical result");
+    assert!(loaded.config.level_with_gravity);
+
+    // A file written before the level check existed: no level fields anywhere.
+    let mut json: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(&path).unwrap()).unwrap();
+    json["config"]
+        .as_object_mut()
+        .unwrap()
+        .remove("level_with_gravity");
+    let quality = json["result"]["quality"].as_object_mut().unwrap();
+    for key in ["level_angle_deg", "level_readings", "levelled_with_gravity"] {
+        assert!(quality.remove(key).is_some(), "{key}");
+    }
+    let warnings = quality["warnings"].as_object_mut().unwrap();
+    for key in ["table_marker_tilted", "levelling_not_applied"] {
+        assert!(warnings.remove(key).is_some(), "{key}");
+    }
+    fs::write(&path, json.to_string()).unwrap();
+    let old = SavedCalibration::load(&path).unwrap();
+    let q = old.result.unwrap().quality;
+    assert_eq!(q.level_angle_deg, None, "not checked, never a fake 0");
+    assert_eq!(q.level_readings, 0);
+    assert!(!q.levelled_with_gravity && !q.warnings.table_marker_tilted);
+    assert!(!old.config.level_with_gravity);
+    fs::remove_dir_all(dir).unwrap();
+}

@@ -12,8 +12,7 @@ use nalgebra::{Unit, UnitQuaternion, Vector3};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::mpsc;
-use vrparity::calibration::{CalibrationConfig, CalibrationResult};
-use vrparity::camera::level::GravityAccumulator;
+use vrparity::calibration::{AccelSample, CalibrationConfig, CalibrationResult, GravityAccumulator};
 use vrparity::camera::replay::{Pipeline, ReplayReport};
 use vrparity::camera::{
     open_source, CaptureThread, GrayImage, SinkControl, SourceSpec, SourceState, SourceStatus,
@@ -48,10 +47,14 @@ fn in_patch(x: usize, y: usize, (px, py): (usize, usize)) -> bool {
 
 /// Renders a still scene and writes it as raw RGB8 with a red and a blue patch.
 fn render(dir: &Path, frames: usize) -> Rendered {
-    let mut sim = SimSession::new(Scenario::Still, 1280, 720, 3).unwrap();
+    render_scenario(dir, frames, Scenario::Still)
+}
+
+fn render_scenario(dir: &Path, frames: usize, scenario: Scenario) -> Rendered {
+    let mut sim = SimSession::new(scenario, 1280, 720, 3).unwrap();
     let (w, h) = (1280usize, 720usize);
     let mut out = Rendered {
-        sim: SimSession::new(Scenario::Still, 1280, 720, 3).unwrap(),
+        sim: SimSession::new(scenario, 1280, 720, 3).unwrap(),
         frames: Vec::new(),
         timestamps_us: Vec::new(),
     };
@@ -96,8 +99,39 @@ fn accel_reading(sim: &SimSession, tilt_deg: f64) -> Vector3<f64> {
     cv_to_unity_vector(&tilted) * 9.80665
 }
 
+/// Motion samples per colour frame in the recordings.
+const ACCEL_PER_FRAME: usize = 2;
+
 /// Writes the recording with tests/realsense/record.py.
 fn record(dir: &Path, rendered: &Rendered, reading: Vector3<f64>, color_frames: usize) -> PathBuf {
+    let accel = serde_json::json!({"reading": [reading.x, reading.y, reading.z],
+        "color_from_accel_rotation": [1, 0, 0, 0, 1, 0, 0, 0, 1], "per_frame": ACCEL_PER_FRAME});
+    record_with(dir, rendered, accel, color_frames)
+}
+
+/// A recording whose accelerometer reads the rig's true gravity with the
+/// simulated IMU's noise (0.02 m/s²), one reading per motion sample.
+fn record_noisy(dir: &Path, rendered: &mut Rendered) -> PathBuf {
+    let interval = rendered.sim.rig.frame_interval_us / ACCEL_PER_FRAME as i64;
+    let readings: Vec<_> = (0..rendered.timestamps_us.len() * ACCEL_PER_FRAME)
+        .map(|k| {
+            let t = k as i64 * interval;
+            let v = rendered.sim.rig.accel_samples(t, t)[0].camera_cv;
+            [v.x, v.y, v.z]
+        })
+        .collect();
+    let accel = serde_json::json!({"reading": [0.0, -9.8, 0.0], "readings": readings,
+        "color_from_accel_rotation": [1, 0, 0, 0, 1, 0, 0, 0, 1], "per_frame": ACCEL_PER_FRAME});
+    let frames = rendered.timestamps_us.len();
+    record_with(dir, rendered, accel, frames)
+}
+
+fn record_with(
+    dir: &Path,
+    rendered: &Rendered,
+    accel: serde_json::Value,
+    color_frames: usize,
+) -> PathBuf {
     let out = dir.join("recording.db3");
     let k = rendered.sim.scene.intrinsics;
     let frames: Vec<_> = rendered
@@ -111,9 +145,7 @@ fn record(dir: &Path, rendered: &Rendered, reading: Vector3<f64>, color_frames: 
     let manifest = serde_json::json!({
         "out": out, "serial": "000000000042", "width": k.width, "height": k.height, "fps": 30,
         "intrinsics": {"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy, "distortion": k.distortion},
-        "frames": frames, "color_frames": color_frames,
-        "accel": {"reading": [reading.x, reading.y, reading.z],
-                  "color_from_accel_rotation": [1, 0, 0, 0, 1, 0, 0, 0, 1], "per_frame": 2},
+        "frames": frames, "color_frames": color_frames, "accel": accel,
     });
     let manifest_path = dir.join("manifest.json");
     std::fs::write(&manifest_path, manifest.to_string()).unwrap();
@@ -137,6 +169,8 @@ fn record(dir: &Path, rendered: &Rendered, reading: Vector3<f64>, color_frames: 
 struct Played {
     frames: Vec<(i64, GrayImage)>,
     intrinsics: Vec<Option<CameraIntrinsics>>,
+    /// The accelerometer readings delivered with each frame.
+    accel: Vec<Vec<AccelSample>>,
     gravity: GravityAccumulator,
     status: SourceStatus,
 }
@@ -157,6 +191,7 @@ fn play(path: &Path) -> Played {
     let mut played = Played {
         frames: Vec::new(),
         intrinsics: Vec::new(),
+        accel: Vec::new(),
         gravity: GravityAccumulator::new(),
         status,
     };
@@ -164,25 +199,42 @@ fn play(path: &Path) -> Played {
         played.frames.push((ts, grey));
         played.intrinsics.push(intrinsics);
         played.gravity.add(&accel);
+        played.accel.push(accel);
     }
     played
 }
 
 /// Frames + the simulated VR poses through the same pipeline as replay.
 fn calibrate(sim: &SimSession, frames: &[(i64, GrayImage)], samples: usize) -> ReplayReport {
+    calibrate_with(sim, frames, &[], samples, false)
+}
+
+/// … with the accelerometer readings delivered with each frame fed before it,
+/// and optionally levelling with gravity.
+fn calibrate_with(
+    sim: &SimSession,
+    frames: &[(i64, GrayImage)],
+    accel: &[Vec<AccelSample>],
+    samples: usize,
+    level_with_gravity: bool,
+) -> ReplayReport {
     let info = sim.info();
     let config = info.calibration_config(&CalibrationConfig {
         sample_count: samples,
+        level_with_gravity,
         ..CalibrationConfig::default()
     });
     let method = config.method;
     let mut pipeline = Pipeline::new(config, info.dictionary, sim.scene.intrinsics).unwrap();
     let end_us = frames.last().map_or(0, |f| f.0) + 2 * VR_INTERVAL_US;
     let mut t = 0;
-    for (ts, image) in frames {
+    for (i, (ts, image)) in frames.iter().enumerate() {
         while t <= (*ts + VR_INTERVAL_US).min(end_us) {
             pipeline.feed_vr_pose(&sim.vr_pose(t)).unwrap();
             t += VR_INTERVAL_US;
+        }
+        if let Some(readings) = accel.get(i) {
+            pipeline.feed_accel(readings).unwrap();
         }
         pipeline.feed_frame(*ts, image).unwrap();
         if pipeline.result().is_some() {
@@ -255,7 +307,7 @@ fn a_recording_plays_with_its_intrinsics_colours_and_tilt_and_calibrates_like_re
     }
 
     // Calibration through the recording equals the replay path on the rendered frames.
-    let from_recording = calibrate(sim, &played.frames, FRAMES);
+    let from_recording = calibrate_with(sim, &played.frames, &played.accel, FRAMES, false);
     let direct: Vec<_> = rendered
         .timestamps_us
         .iter()
@@ -286,7 +338,22 @@ fn a_recording_plays_with_its_intrinsics_colours_and_tilt_and_calibrates_like_re
         "yaw {yaw} vs replay {yaw_replay}"
     );
 
-    // The level check reports the tilt that was put in.
+    // The level check reports the tilt that was put in, in the calibration's quality report.
+    let q = &r.quality;
+    let angle = q.level_angle_deg.expect("the recording has an accelerometer");
+    eprintln!(
+        "calibration level check: {angle:.3}° from {} readings (put in {tilt_deg}°)",
+        q.level_readings
+    );
+    assert!((angle - tilt_deg).abs() < 0.1, "{angle}");
+    assert!(q.level_readings >= FRAMES, "{}", q.level_readings);
+    assert!(q.warnings.table_marker_tilted);
+    assert!(!q.levelled_with_gravity);
+    // The replay path without readings: not checked.
+    assert_eq!(
+        from_replay.result.as_ref().unwrap().quality.level_angle_deg,
+        None
+    );
     let level = played
         .gravity
         .check(
@@ -491,5 +558,162 @@ fn through_the_abi_an_early_end_is_a_failed_source_and_the_transform_survives() 
     );
     assert_eq!(generation, 1);
     unsafe { vrp_context_destroy(ctx) };
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// A tilted table marker (the `tilted-table` scene: the physical marker 1.5°
+/// off its twin) recorded with a noisy accelerometer reading the true gravity:
+/// the calibration reports the tilt that was put in, and levelling with
+/// gravity restores the accuracy.
+#[test]
+fn a_tilted_table_recording_reports_its_tilt_and_levelling_restores_the_accuracy() {
+    use vrparity::synth::session::TILTED_TABLE_DEG;
+    let dir = temp_dir("tilted");
+    let mut rendered = render_scenario(&dir, FRAMES, Scenario::TiltedTable);
+    let path = record_noisy(&dir, &mut rendered);
+    let sim = &rendered.sim;
+    let played = play(&path);
+    assert_eq!(played.status.state, SourceState::Ended);
+    let plain = calibrate_with(sim, &played.frames, &played.accel, FRAMES, false);
+    let levelled = calibrate_with(sim, &played.frames, &played.accel, FRAMES, true);
+    let (plain, levelled) = (plain.result.unwrap(), levelled.result.unwrap());
+    let (plain_mm, levelled_mm) = (
+        errors(sim, &plain).0 * 1e3,
+        errors(sim, &levelled).0 * 1e3,
+    );
+    let q = &plain.quality;
+    let angle = q.level_angle_deg.unwrap();
+    eprintln!(
+        "tilted table {TILTED_TABLE_DEG}°: level {angle:.3}° from {} readings; head error \
+         {plain_mm:.2} mm unlevelled, {levelled_mm:.2} mm levelled",
+        q.level_readings
+    );
+    assert!((angle - TILTED_TABLE_DEG).abs() < 0.1, "{angle}");
+    assert!(q.warnings.table_marker_tilted && !q.levelled_with_gravity);
+    assert!(plain_mm > 10.0, "a 1.5° tilt costs tens of mm: {plain_mm}");
+    assert!(levelled.quality.levelled_with_gravity);
+    assert!(levelled_mm < 3.0, "{levelled_mm}");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// The same through the ABI: `vrp_open_source("recording:…")` forwards the
+/// recording's accelerometer to the session; `vrp_calibration_result` carries
+/// the level check and the warning, and `level_with_gravity` levels.
+#[test]
+fn through_the_abi_the_level_check_and_levelling_come_from_the_recording() {
+    use std::mem::MaybeUninit;
+    use vrparity::ffi::*;
+    use vrparity::synth::session::TILTED_TABLE_DEG;
+    let dir = temp_dir("abi-tilted");
+    let mut rendered = render_scenario(&dir, FRAMES, Scenario::TiltedTable);
+    let path = record_noisy(&dir, &mut rendered);
+    let sim = &rendered.sim;
+    let pose = |p: &vrparity::geometry::Pose| VrpPose::from_core(p);
+
+    let run = |level_with_gravity: u32| -> VrpResult {
+        let mut ctx = std::ptr::null_mut();
+        assert_eq!(unsafe { vrp_context_create(&mut ctx) }, VrpStatus::Ok);
+        let mut config = MaybeUninit::<VrpConfig>::uninit();
+        assert_eq!(
+            unsafe { vrp_get_config(ctx, config.as_mut_ptr()) },
+            VrpStatus::Ok
+        );
+        let rig = &sim.rig.config;
+        let config = VrpConfig {
+            table_marker_id: rig.table_marker.id,
+            table_marker_size_m: rig.table_marker.size_m as f32,
+            head_marker_id: rig.head_marker.id,
+            head_marker_size_m: rig.head_marker.size_m as f32,
+            world_from_table_marker: pose(&rig.world_from_table_marker),
+            center_eye_from_head_marker: pose(&rig.center_eye_from_head_marker),
+            sample_count: 20,
+            ..unsafe { config.assume_init() }
+        };
+        assert_eq!(unsafe { vrp_set_config(ctx, &config) }, VrpStatus::Ok);
+        let mut settings = MaybeUninit::<VrpSessionSettings>::uninit();
+        assert_eq!(
+            unsafe { vrp_get_session_settings(ctx, settings.as_mut_ptr()) },
+            VrpStatus::Ok
+        );
+        let settings = VrpSessionSettings {
+            level_with_gravity,
+            ..unsafe { settings.assume_init() }
+        };
+        assert_eq!(
+            unsafe { vrp_set_session_settings(ctx, &settings) },
+            VrpStatus::Ok
+        );
+        assert_eq!(unsafe { vrp_calibration_begin(ctx) }, VrpStatus::Ok);
+        let mut t = 0;
+        while t <= rendered.timestamps_us[FRAMES - 1] + VR_INTERVAL_US {
+            let p = sim.vr_pose(t);
+            let s = unsafe {
+                vrp_feed_vr_pose(
+                    ctx,
+                    t,
+                    &pose(&p.world_from_rig),
+                    &pose(&p.rig_from_center_eye),
+                )
+            };
+            assert_eq!(s, VrpStatus::Ok);
+            t += VR_INTERVAL_US;
+        }
+        let source = std::ffi::CString::new(format!("recording:{}", path.display())).unwrap();
+        assert_eq!(
+            unsafe { vrp_open_source(ctx, source.as_ptr()) },
+            VrpStatus::Ok
+        );
+        loop {
+            let mut s = MaybeUninit::<VrpSourceStatus>::uninit();
+            assert_eq!(
+                unsafe { vrp_source_status(ctx, s.as_mut_ptr()) },
+                VrpStatus::Ok
+            );
+            if unsafe { s.assume_init() }.state != VRP_SOURCE_STATE_STREAMING {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        assert_eq!(unsafe { vrp_flush(ctx, 10_000) }, VrpStatus::Ok);
+        let mut result = MaybeUninit::<VrpResult>::uninit();
+        assert_eq!(
+            unsafe { vrp_calibration_result(ctx, result.as_mut_ptr()) },
+            VrpStatus::Ok,
+            "calibrated from the recording"
+        );
+        unsafe { vrp_context_destroy(ctx) };
+        unsafe { result.assume_init() }
+    };
+    let head_mm = |r: &VrpResult| {
+        let p = r.world_from_rig;
+        let estimate = vrparity::geometry::Pose::from_unity(
+            [p.position.x, p.position.y, p.position.z].map(f64::from),
+            [p.rotation.x, p.rotation.y, p.rotation.z, p.rotation.w].map(f64::from),
+        )
+        .unwrap();
+        sim.errors(&estimate).0 * 1e3
+    };
+    let plain = run(0);
+    let levelled = run(1);
+    eprintln!(
+        "abi tilted table: level {:.3}° from {} readings, head {:.2} mm unlevelled, {:.2} mm levelled",
+        plain.level_angle_deg,
+        plain.level_readings,
+        head_mm(&plain),
+        head_mm(&levelled)
+    );
+    assert_eq!(plain.has_level_check, 1);
+    assert!(
+        (plain.level_angle_deg as f64 - TILTED_TABLE_DEG).abs() < 0.1,
+        "{}",
+        plain.level_angle_deg
+    );
+    assert!(plain.level_readings >= 20, "{}", plain.level_readings);
+    assert_ne!(plain.warnings & VRP_WARNING_TABLE_MARKER_TILTED, 0);
+    assert_eq!(plain.levelled_with_gravity, 0);
+    assert!(head_mm(&plain) > 10.0);
+    assert_eq!(levelled.levelled_with_gravity, 1);
+    assert_eq!(levelled.warnings & VRP_WARNING_LEVELLING_NOT_APPLIED, 0);
+    assert!(head_mm(&levelled) < 3.0, "{}", head_mm(&levelled));
     std::fs::remove_dir_all(dir).unwrap();
 }

@@ -35,6 +35,10 @@ struct ReplayArgs {
     /// Camera latency to compensate, milliseconds: a frame stamped t was captured at t − latency.
     #[arg(long, default_value_t = 0.0)]
     latency_ms: f64,
+    /// Level the real branch with the session's accelerometer (accel.csv): for
+    /// a table marker mounted tilted relative to its virtual twin.
+    #[arg(long)]
+    level_with_gravity: bool,
 }
 
 impl ReplayArgs {
@@ -49,6 +53,7 @@ impl ReplayArgs {
             method: self.method,
             sample_count: self.samples,
             camera_latency_us: (self.latency_ms * 1e3).round() as i64,
+            level_with_gravity: self.level_with_gravity,
         })
     }
 }
@@ -489,6 +494,13 @@ fn replay_json(report: &ReplayReport) -> String {
         "samples_used": q.map_or(0, |q| q.samples_used),
         "samples_rejected": q.map_or(0, |q| q.samples_rejected),
         "quality": q,
+        "level": q.map(|q| serde_json::json!({
+            "checked": q.level_angle_deg.is_some(),
+            "angle_deg": q.level_angle_deg,
+            "readings": q.level_readings,
+            "levelled_with_gravity": q.levelled_with_gravity,
+            "table_marker_tilted": q.warnings.table_marker_tilted,
+        })),
         "frames": report.frames,
         "failure": report.failure,
     });
@@ -532,7 +544,29 @@ fn print_replay(folder: &std::path::Path, report: &ReplayReport) {
                 "  tilt          discarded {:.3}°, floor tilt {:.1e}°",
                 q.discarded_tilt_deg, q.floor_tilt_deg
             );
+            match q.level_angle_deg {
+                Some(angle) => println!(
+                    "  level         table marker {angle:.3}° off gravity ({} accelerometer readings){}",
+                    q.level_readings,
+                    if q.levelled_with_gravity {
+                        "; real branch levelled with gravity"
+                    } else {
+                        ""
+                    }
+                ),
+                None => println!("  level         not checked (no accelerometer readings)"),
+            }
             let w = &q.warnings;
+            if w.table_marker_tilted {
+                println!(
+                    "  WARNING       the table marker is mounted {:.2}° off its virtual twin relative to gravity (≈ {:.0} mm at 1 m): level it, move its twin, or use --level-with-gravity",
+                    q.level_angle_deg.unwrap_or(0.0),
+                    q.level_angle_deg.unwrap_or(0.0).to_radians().tan() * 1000.0
+                );
+            }
+            if w.levelling_not_applied {
+                println!("  WARNING       levelling with gravity was asked for, but there were no accelerometer readings: not levelled");
+            }
             if w.large_tilt_discarded {
                 println!("  WARNING       the restriction discarded {:.2}° of pitch/roll: is the table marker level with its virtual twin, and the head-marker offset right?", q.discarded_tilt_deg);
             }

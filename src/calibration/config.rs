@@ -76,6 +76,13 @@ pub struct CalibrationConfig {
     /// stamped on arrival is 60–140 ms late.
     #[serde(default)]
     pub camera_latency_us: i64,
+    /// Level the real branch with gravity: rotate each `camera_from_table_marker`
+    /// about the marker's centre so that the virtual world's up seen through it
+    /// is the accelerometer's up (a D435i's IMU). Off by default: the IMU's own
+    /// bias (a few mg, 0.1–0.3°) limits it. Needs accelerometer readings; without
+    /// them the calibration runs unlevelled and its quality says so.
+    #[serde(default)]
+    pub level_with_gravity: bool,
 }
 
 /// Sample gating (DESIGN §6): each rejected frame is counted by reason.
@@ -152,6 +159,7 @@ impl Default for CalibrationConfig {
             gates: Gates::default(),
             convergence: Convergence::default(),
             camera_latency_us: 0,
+            level_with_gravity: false,
         }
     }
 }

@@ -29,11 +29,23 @@ pub struct QualityWarnings {
     pub precision_not_reached: bool,
     /// More than a quarter of the samples were rejected as outliers.
     pub many_outliers: bool,
+    /// The accelerometer level check found the physical table marker mounted
+    /// more than [`super::LEVEL_WARNING_DEG`] off its virtual twin.
+    #[serde(default)]
+    pub table_marker_tilted: bool,
+    /// Levelling with gravity was asked for, but there were no usable
+    /// accelerometer readings: the result is not levelled.
+    #[serde(default)]
+    pub levelling_not_applied: bool,
 }
 
 impl QualityWarnings {
     pub fn any(&self) -> bool {
-        self.large_tilt_discarded || self.precision_not_reached || self.many_outliers
+        self.large_tilt_discarded
+            || self.precision_not_reached
+            || self.many_outliers
+            || self.table_marker_tilted
+            || self.levelling_not_applied
     }
 }
 
@@ -61,6 +73,20 @@ pub struct Quality {
     pub yaw_from_positions_deg: Option<f64>,
     /// RMS horizontal spread of the head-marker positions (m).
     pub head_motion_m: f64,
+    /// Accelerometer level check: the angle (deg) between gravity and the
+    /// virtual world's up seen through the table marker, i.e. how far the
+    /// physical table marker is mounted tilted relative to its twin (measured
+    /// before any levelling). `None`: not checked (no accelerometer readings
+    /// while the samples were taken, or the camera moved).
+    #[serde(default)]
+    pub level_angle_deg: Option<f64>,
+    /// Accelerometer readings the level check averaged (0 when not checked).
+    #[serde(default)]
+    pub level_readings: usize,
+    /// The real branch was levelled with gravity before calibrating
+    /// (`CalibrationConfig::level_with_gravity` and readings available).
+    #[serde(default)]
+    pub levelled_with_gravity: bool,
     pub warnings: QualityWarnings,
 }
 
@@ -367,10 +393,13 @@ fn world_yaw(
             yaw_from_rotation_deg: yaw_rot.to_degrees(),
             yaw_from_positions_deg: yaw_from_positions.map(f64::to_degrees),
             head_motion_m: head_motion,
+            level_angle_deg: None,
+            level_readings: 0,
+            levelled_with_gravity: false,
             warnings: QualityWarnings {
                 large_tilt_discarded: restrict && discarded_tilt_deg > TILT_WARNING_DEG,
-                precision_not_reached: false,
                 many_outliers: 4 * (n - used) > n,
+                ..QualityWarnings::default()
             },
         },
         method: if restrict {
@@ -449,6 +478,9 @@ fn paper(
             yaw_from_rotation_deg: yaw_of(&d_mean_rotation)?.to_degrees(),
             yaw_from_positions_deg: None,
             head_motion_m: 0.0,
+            level_angle_deg: None,
+            level_readings: 0,
+            levelled_with_gravity: false,
             warnings: QualityWarnings {
                 large_tilt_discarded: tilt_of(&d_mean_rotation)?.to_degrees() > TILT_WARNING_DEG,
                 ..QualityWarnings::default()

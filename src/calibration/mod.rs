@@ -6,6 +6,7 @@
 
 mod config;
 mod gating;
+pub mod level;
 mod method;
 pub mod persist;
 mod sample;
@@ -13,6 +14,7 @@ mod session;
 
 pub use config::{CalibrationConfig, Convergence, Gates, MarkerSpec, Method, MAX_SAMPLE_COUNT};
 pub use gating::{Rejection, RejectionCounts};
+pub use level::{AccelSample, GravityAccumulator, LevelReport, LEVEL_WARNING_DEG};
 pub use method::{
     calibrate, resolve_ambiguities, CalibrationResult, Quality, QualityWarnings, TILT_WARNING_DEG,
 };

@@ -7,6 +7,7 @@
 //! only by a newer converged one.
 
 use super::gating::{Rejection, RejectionCounts};
+use super::level::{level_samples, AccelSample, GravityAccumulator, LevelReport};
 use super::persist::SavedCalibration;
 use super::{
     calibrate, CalibrationConfig, CalibrationError, CalibrationResult, ObservedPose, Sample,
@@ -140,6 +141,8 @@ pub struct CalibrationSession {
     result: Option<CalibrationResult>,
     failure_reason: Option<FailureReason>,
     failure: Option<String>,
+    /// Accelerometer readings (camera frame) for the level check.
+    gravity: GravityAccumulator,
 }
 
 impl CalibrationSession {
@@ -158,6 +161,7 @@ impl CalibrationSession {
             result: None,
             failure_reason: None,
             failure: None,
+            gravity: GravityAccumulator::new(),
         }
     }
 
@@ -205,6 +209,47 @@ impl CalibrationSession {
         let done = self.process_pending()?;
         self.check_timeout(timestamp_us);
         Ok(done)
+    }
+
+    /// Accelerometer readings of the camera (colour camera frame, OpenCV
+    /// axes, on the frames' clock), for the level check. Taken in any state:
+    /// the check uses those from the time its samples span (± 0.5 s).
+    pub fn feed_accel(&mut self, readings: &[AccelSample]) -> Result<(), CalibrationError> {
+        if let Some(r) = readings.iter().find(|r| !r.is_finite()) {
+            return Err(CalibrationError::InvalidInput(format!(
+                "accelerometer reading at {} µs contains NaN or infinity",
+                r.timestamp_us
+            )));
+        }
+        self.gravity.add(readings);
+        Ok(())
+    }
+
+    /// The level check over the current samples (`Err` says why there is none).
+    pub fn level_report(&self) -> Result<LevelReport, String> {
+        self.gravity
+            .check(&self.config.world_from_table_marker, &self.samples)
+    }
+
+    /// Calibrates the current samples, levelled with gravity when configured,
+    /// and puts the level check into the quality report.
+    fn calibrate_samples(&self) -> Result<CalibrationResult, CalibrationError> {
+        let level = self.level_report().ok();
+        let wanted = self.config.level_with_gravity;
+        let mut r = match (&level, wanted) {
+            (Some(l), true) => calibrate(
+                &self.config,
+                &level_samples(&self.samples, &l.check.levelling_rotation()),
+            )?,
+            _ => calibrate(&self.config, &self.samples)?,
+        };
+        let q = &mut r.quality;
+        q.level_angle_deg = level.as_ref().map(|l| l.check.angle_deg);
+        q.level_readings = level.as_ref().map_or(0, |l| l.readings);
+        q.levelled_with_gravity = wanted && level.is_some();
+        q.warnings.table_marker_tilted = level.as_ref().is_some_and(|l| l.warning.is_some());
+        q.warnings.levelling_not_applied = wanted && level.is_none();
+        Ok(r)
     }
 
     /// One camera frame with both markers: poses in Unity convention.
@@ -395,7 +440,7 @@ impl CalibrationSession {
         if n < c.min_samples.min(self.config.sample_count) {
             return None;
         }
-        match calibrate(&self.config, &self.samples) {
+        match self.calibrate_samples() {
             Ok(mut r) => {
                 let ratio = precision_ratio(&self.config, &r);
                 self.latest = Some(r);
@@ -502,7 +547,7 @@ impl CalibrationSession {
         if self.state != SessionState::Collecting {
             return None;
         }
-        match calibrate(&self.config, &self.samples) {
+        match self.calibrate_samples() {
             Ok(mut r) => {
                 if precision_ratio(&self.config, &r) > 1.0 {
                     r.quality.warnings.precision_not_reached = true;

@@ -3,7 +3,6 @@
 pub mod clock;
 mod frame;
 pub mod intrinsics_file;
-pub mod level;
 #[cfg(feature = "realsense")]
 pub mod realsense;
 pub mod recorded;

@@ -1,8 +1,9 @@
 //! The recorded-session folder (DESIGN §7): `session.json`, `frames.csv` with
-//! PNG frames, and `vr_poses.csv`. What the plugin records and `replay` reads.
+//! PNG frames, `vr_poses.csv`, and — optional — `accel.csv` (the camera's
+//! accelerometer). What the plugin records and `replay` reads.
 
 pub use crate::calibration::write_atomic;
-use crate::calibration::{CalibrationConfig, MarkerSpec, VrPose};
+use crate::calibration::{AccelSample, CalibrationConfig, MarkerSpec, VrPose};
 use crate::camera::GrayImage;
 use crate::geometry::{CameraIntrinsics, Pose};
 use crate::synth::{read_png, write_png};
@@ -16,6 +17,10 @@ pub const SESSION_FORMAT: &str = "vrparity-session";
 pub const SESSION_VERSION: u32 = 1;
 pub const VR_POSES_HEADER: &str = "timestamp_us,rig_px,rig_py,rig_pz,rig_qx,rig_qy,rig_qz,rig_qw,eye_px,eye_py,eye_pz,eye_qx,eye_qy,eye_qz,eye_qw";
 pub const FRAMES_HEADER: &str = "timestamp_us,file";
+/// `accel.csv` (optional: older sessions and cameras without an IMU have none):
+/// the specific force in m/s² in the colour camera frame, OpenCV axes (+Y
+/// down: a level camera at rest reads about (0, −9.8, 0)), on the frames' clock.
+pub const ACCEL_HEADER: &str = "timestamp_us,ax,ay,az";
 
 /// `session.json`. Extra fields are ignored, so newer writers stay readable.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -75,6 +80,8 @@ pub struct RecordedSession {
     pub info: SessionInfo,
     pub frames: Vec<FrameEntry>,
     pub vr_poses: Vec<VrPose>,
+    /// `accel.csv`, empty when the session has none.
+    pub accel: Vec<AccelSample>,
 }
 
 fn read_text(path: &Path) -> Result<String, String> {
@@ -217,11 +224,37 @@ impl RecordedSession {
                 rig_from_center_eye,
             });
         }
+        let accel_path = folder.join("accel.csv");
+        let mut accel = Vec::new();
+        if accel_path.exists() {
+            let text = read_text(&accel_path)?;
+            let names: Vec<&str> = ACCEL_HEADER.split(',').collect();
+            for (line, f) in csv_rows(&accel_path, &text, ACCEL_HEADER)? {
+                if f.len() != 4 {
+                    return Err(format!(
+                        "{}:{line}: expected 4 fields ({ACCEL_HEADER}), found {}",
+                        accel_path.display(),
+                        f.len()
+                    ));
+                }
+                let timestamp_us = parse_i64(&accel_path, line, names[0], f[0])?;
+                let mut v = [0.0; 3];
+                for (k, slot) in v.iter_mut().enumerate() {
+                    *slot = parse_f64(&accel_path, line, names[k + 1], f[k + 1])?;
+                }
+                accel.push(AccelSample {
+                    timestamp_us,
+                    camera_cv: v.into(),
+                });
+            }
+            accel.sort_by_key(|a| a.timestamp_us);
+        }
         Ok(RecordedSession {
             folder,
             info,
             frames,
             vr_poses,
+            accel,
         })
     }
 
@@ -253,6 +286,7 @@ pub struct SessionWriter {
     folder: PathBuf,
     frames_csv: String,
     poses_csv: String,
+    accel_csv: String,
     frame_count: usize,
 }
 
@@ -274,6 +308,7 @@ impl SessionWriter {
             folder,
             frames_csv: format!("{FRAMES_HEADER}\n"),
             poses_csv: format!("{VR_POSES_HEADER}\n"),
+            accel_csv: String::new(),
             frame_count: 0,
         })
     }
@@ -293,7 +328,23 @@ impl SessionWriter {
         self.poses_csv.push('\n');
     }
 
+    /// One accelerometer reading; `accel.csv` is written only if there is one.
+    pub fn add_accel(&mut self, sample: &AccelSample) {
+        if self.accel_csv.is_empty() {
+            let _ = writeln!(self.accel_csv, "{ACCEL_HEADER}");
+        }
+        let v = sample.camera_cv;
+        let _ = writeln!(
+            self.accel_csv,
+            "{},{:?},{:?},{:?}",
+            sample.timestamp_us, v.x, v.y, v.z
+        );
+    }
+
     pub fn finish(self) -> Result<PathBuf, String> {
+        if !self.accel_csv.is_empty() {
+            write_atomic(&self.folder.join("accel.csv"), self.accel_csv.as_bytes())?;
+        }
         write_atomic(&self.folder.join("vr_poses.csv"), self.poses_csv.as_bytes())?;
         write_atomic(&self.folder.join("frames.csv"), self.frames_csv.as_bytes())?;
         Ok(self.folder)

@@ -4,7 +4,7 @@
 
 use super::{GrayImage, RecordedSession};
 use crate::calibration::{
-    CalibrationConfig, CalibrationResult, CalibrationSession, Method, Sample, SessionStatus,
+    AccelSample, CalibrationConfig, CalibrationResult, CalibrationSession, Method, Sample, SessionStatus,
     VrPose, MAX_SAMPLE_COUNT,
 };
 use crate::geometry::CameraIntrinsics;
@@ -42,6 +42,8 @@ pub struct ReplayOptions {
     pub method: Method,
     pub sample_count: Option<usize>,
     pub camera_latency_us: i64,
+    /// Level the real branch with the recorded accelerometer (`accel.csv`).
+    pub level_with_gravity: bool,
 }
 
 /// Detection + calibration session, fed frame by frame.
@@ -104,6 +106,12 @@ impl Pipeline {
         Ok(())
     }
 
+    /// Accelerometer readings, for the level check (see
+    /// `CalibrationSession::feed_accel`).
+    pub fn feed_accel(&mut self, readings: &[AccelSample]) -> Result<(), String> {
+        self.session.feed_accel(readings).map_err(|e| e.to_string())
+    }
+
     pub fn feed_frame(&mut self, timestamp_us: i64, image: &GrayImage) -> Result<(), String> {
         let observation = self.processor.process(image).map_err(|e| e.to_string())?;
         self.counts.frames += 1;
@@ -160,14 +168,22 @@ pub fn replay(
             .unwrap_or(session.frames.len())
             .clamp(1, MAX_SAMPLE_COUNT),
         camera_latency_us: options.camera_latency_us,
+        level_with_gravity: options.level_with_gravity,
         ..CalibrationConfig::default()
     });
     let info_path = session.folder.join("session.json");
     let mut pipeline = Pipeline::new(config, session.info.dictionary, session.info.camera)
         .map_err(|e| format!("{}: {e}", info_path.display()))?;
     let mut next_pose = 0;
+    let mut next_accel = 0;
     let n = session.frames.len();
     for (i, frame) in session.frames.iter().enumerate() {
+        // The accelerometer readings up to the frame, as a live source delivers them.
+        let upto = session.accel[next_accel..].partition_point(|a| a.timestamp_us <= frame.timestamp_us);
+        pipeline
+            .feed_accel(&session.accel[next_accel..next_accel + upto])
+            .map_err(|e| format!("{}: {e}", session.folder.join("accel.csv").display()))?;
+        next_accel += upto;
         // Every VR pose up to the frame's time, and one past it so it can be interpolated.
         while next_pose < session.vr_poses.len()
             && (next_pose == 0 || session.vr_poses[next_pose - 1].timestamp_us < frame.timestamp_us)

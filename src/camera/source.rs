@@ -24,7 +24,6 @@
 
 use super::{FrameLayout, GrayImage};
 use crate::geometry::CameraIntrinsics;
-use nalgebra::Vector3;
 use std::fmt;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -239,13 +238,8 @@ fn parse_mode(value: &str) -> Result<ColorMode, String> {
     Ok(mode)
 }
 
-/// One accelerometer sample: the specific force (m/s², "up" at rest) in the
-/// colour camera's frame, OpenCV convention (+X right, +Y down, +Z forward).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct AccelSample {
-    pub timestamp_us: i64,
-    pub camera_cv: Vector3<f64>,
-}
+/// Accelerometer samples are core data (the calibration's level check takes them).
+pub use crate::calibration::AccelSample;
 
 /// A frame as a source delivers it, borrowed from the source's buffer until
 /// the next call.
@@ -571,6 +565,7 @@ where
 mod tests {
     use super::*;
     use crate::camera::PixelFormat;
+    use nalgebra::Vector3;
     use std::collections::VecDeque;
 
     #[test]

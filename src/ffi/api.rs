@@ -4,7 +4,8 @@
 use super::context::{Published, VrpContext};
 use super::status::{FfiError, VrpStatus};
 use super::types::{
-    VrpConfig, VrpCvPose, VrpPose, VrpResult, VrpSessionSettings, VrpStatusDetails, VrpStatusInfo,
+    VrpAccelSample, VrpConfig, VrpCvPose, VrpPose, VrpResult, VrpSessionSettings,
+    VrpStatusDetails, VrpStatusInfo,
 };
 use super::VRP_ABI_VERSION;
 use crate::calibration::{
@@ -376,6 +377,67 @@ pub unsafe extern "C" fn vrp_feed_observation_opencv(
         let head = head.to_core("camera_from_head_marker")?;
         feed_observation_core(c, timestamp_us, table, head)
     })
+}
+
+/// Most readings one `vrp_feed_accel` call takes (a minute at 250 Hz).
+pub const VRP_MAX_ACCEL_READINGS: usize = 16384;
+
+/// Feeds `count` accelerometer readings of the camera for the level check
+/// (`VrpResult.level_angle_deg`) and, if `VrpSessionSettings.level_with_gravity`
+/// is set, for levelling the real branch with gravity. Each is the specific
+/// force in m/s² in the colour camera's frame, OpenCV convention (see
+/// `VrpAccelSample`), stamped on the clock of the frames and observations.
+/// Taken in any state; a calibration uses the readings from the time its
+/// samples span (± 0.5 s), so feed them as they arrive, before the frames
+/// they go with. The context's own RealSense camera (`vrp_open_source`)
+/// feeds its own readings. All or nothing: NOT_FINITE for a NaN/Inf reading
+/// (the message names it), INVALID_ARGUMENT for more than
+/// `VRP_MAX_ACCEL_READINGS`; `readings` may be NULL only with `count` 0.
+///
+/// # Safety
+/// `ctx` must be NULL or a live context; `readings` NULL (with `count` 0) or
+/// readable for `count` `VrpAccelSample`s.
+#[no_mangle]
+pub unsafe extern "C" fn vrp_feed_accel(
+    ctx: *mut VrpContext,
+    readings: *const VrpAccelSample,
+    count: usize,
+) -> VrpStatus {
+    ffi_boundary!(ctx, "vrp_feed_accel", |c| {
+        if count == 0 {
+            return Ok(());
+        }
+        if readings.is_null() || !readings.is_aligned() {
+            return Err(null_pointer("readings"));
+        }
+        if count > VRP_MAX_ACCEL_READINGS {
+            return Err(FfiError::new(
+                VrpStatus::InvalidArgument,
+                format!("count {count} is more than VRP_MAX_ACCEL_READINGS ({VRP_MAX_ACCEL_READINGS})"),
+            ));
+        }
+        // SAFETY: non-NULL and aligned; the caller guarantees `count` readable elements,
+        // and every bit pattern is a valid VrpAccelSample.
+        let raw = unsafe { std::slice::from_raw_parts(readings, count) };
+        let core = raw
+            .iter()
+            .enumerate()
+            .map(|(i, r)| r.to_core(i))
+            .collect::<Result<Vec<_>, _>>()?;
+        feed_accel_core(&c.shared, &core)
+    })
+}
+
+/// Readings into the session and, if recording, the recorder (session locked,
+/// so they are recorded in the order the session took them).
+pub(crate) fn feed_accel_core(
+    shared: &super::context::Shared,
+    readings: &[crate::calibration::AccelSample],
+) -> Result<(), FfiError> {
+    let mut session = shared.session();
+    session.feed_accel(readings)?;
+    shared.recorder.offer_accel(readings);
+    Ok(())
 }
 
 /// Starts collecting samples for a new calibration (the previous result stays

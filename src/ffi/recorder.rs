@@ -16,7 +16,7 @@ use super::context::{Shared, VrpContext};
 use super::status::{FfiError, VrpStatus};
 use super::types::{VrpConfig, VrpRecordStats};
 use super::worker::CameraSetup;
-use crate::calibration::{CalibrationConfig, VrPose};
+use crate::calibration::{AccelSample, CalibrationConfig, VrPose};
 use crate::camera::{GrayImage, SessionInfo, SessionWriter};
 use std::collections::VecDeque;
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -30,10 +30,13 @@ pub(crate) const RECORD_QUEUE_FRAMES: usize = 8;
 const RECORD_QUEUE_BYTES: usize = 64 << 20;
 /// VR poses waiting: over a minute at 120 Hz (they are tiny).
 const RECORD_QUEUE_POSES: usize = 8192;
+/// Accelerometer readings waiting: over a minute at 250 Hz.
+const RECORD_QUEUE_ACCEL: usize = 16_384;
 
 enum Item {
     Frame { timestamp_us: i64, image: GrayImage },
     VrPose(VrPose),
+    Accel(AccelSample),
 }
 
 /// What the recording's `session.json` describes: changing it while
@@ -57,6 +60,7 @@ struct RecState {
     queued_frames: usize,
     queued_bytes: usize,
     queued_poses: usize,
+    queued_accel: usize,
     /// Frames admitted but still being copied by a feeding thread.
     in_flight: usize,
     /// The writer is writing a frame it took from the queue.
@@ -153,6 +157,26 @@ impl Recorder {
         self.wake.notify_one();
     }
 
+    /// Queues accelerometer readings the session accepted, if recording
+    /// (`accel.csv`). Called with the session locked, as VR poses are.
+    pub(crate) fn offer_accel(&self, readings: &[AccelSample]) {
+        let mut s = self.lock();
+        if !s.active || readings.is_empty() {
+            return;
+        }
+        // Beyond the bound the readings are left out (the level check of a
+        // replay needs only a fraction of them); VrpRecordStats keeps its layout.
+        for r in readings {
+            if s.queued_accel >= RECORD_QUEUE_ACCEL {
+                break;
+            }
+            s.queued_accel += 1;
+            s.queue.push_back(Item::Accel(*r));
+        }
+        drop(s);
+        self.wake.notify_one();
+    }
+
     pub(crate) fn stats(&self) -> VrpRecordStats {
         let s = self.lock();
         let c = s.stats;
@@ -182,6 +206,7 @@ impl Recorder {
                         s.writing_frame = true;
                     }
                     Item::VrPose(_) => s.queued_poses -= 1,
+                    Item::Accel(_) => s.queued_accel -= 1,
                 }
                 return Some(item);
             }
@@ -388,6 +413,7 @@ fn write_all(shared: &Shared, mut writer: SessionWriter) -> Result<(), String> {
                     let r = writer.add_frame(timestamp_us, &image);
                     recorder.frame_written(image, r);
                 }
+                Item::Accel(a) => writer.add_accel(&a),
                 Item::VrPose(pose) => {
                     writer.add_vr_pose(&pose);
                     recorder.pose_written();

@@ -171,7 +171,14 @@ pub unsafe extern "C" fn vrp_open_source(ctx: *mut VrpContext, source: *const c_
             .unwrap_or_else(|p| p.into_inner()) = SourceRejections::default();
         let shared = c.shared.clone();
         let mut cached = None;
-        let capture = CaptureThread::start(opened, move |frame, _accel| {
+        let capture = CaptureThread::start(opened, move |frame, accel| {
+            // The readings first: the frame's sample may complete a calibration
+            // that checks the level with them.
+            if !accel.is_empty() {
+                // A non-finite batch is refused whole by the session; the
+                // frame still goes on, and there is no caller to tell.
+                let _ = super::api::feed_accel_core(&shared, accel);
+            }
             feed(&shared, &mut cached, frame);
             SinkControl::Continue
         })

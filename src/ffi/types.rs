@@ -162,6 +162,19 @@ pub struct VrpResult {
     pub head_motion_m: f32,
     /// `VRP_WARNING_*` flags (0: no warning). Unknown bits may be added later: ignore them.
     pub warnings: VrpWarnings,
+    /// Accelerometer level check: the angle between gravity and the virtual
+    /// world's up seen through the table marker, degrees — how far the
+    /// physical table marker is mounted tilted relative to its virtual twin
+    /// (before any levelling). Valid only if `has_level_check` is 1.
+    pub level_angle_deg: f32,
+    /// 1 if the level was checked (accelerometer readings were fed while the
+    /// samples were taken), else 0: then `level_angle_deg` is 0 and means nothing.
+    pub has_level_check: u32,
+    /// Accelerometer readings the level check averaged.
+    pub level_readings: u32,
+    /// 1 if the real branch was levelled with gravity before calibrating
+    /// (`VrpSessionSettings.level_with_gravity` and readings available).
+    pub levelled_with_gravity: u32,
     /// Always 0 (padding made explicit, so C# and C agree on the size).
     pub reserved: u32,
 }
@@ -176,6 +189,29 @@ pub const VRP_WARNING_LARGE_TILT_DISCARDED: VrpWarnings = 1;
 pub const VRP_WARNING_PRECISION_NOT_REACHED: VrpWarnings = 2;
 /// More than a quarter of the samples were rejected as outliers.
 pub const VRP_WARNING_MANY_OUTLIERS: VrpWarnings = 4;
+/// The accelerometer level check found the physical table marker mounted more
+/// than 0.5 degrees off its virtual twin relative to gravity (every degree is
+/// about 17 mm at 1 m from the marker): level it, move its twin, or set
+/// `VrpSessionSettings.level_with_gravity`.
+pub const VRP_WARNING_TABLE_MARKER_TILTED: VrpWarnings = 8;
+/// `level_with_gravity` was set but no accelerometer readings were fed while
+/// the samples were taken: the result is not levelled.
+pub const VRP_WARNING_LEVELLING_NOT_APPLIED: VrpWarnings = 16;
+
+/// One accelerometer reading for `vrp_feed_accel`: the specific force in
+/// m/s² ("up" at rest: gravity's reaction) in the colour camera's frame,
+/// **OpenCV convention** (+X right, +Y down, +Z forward), as librealsense
+/// reports a D435i's accelerometer once rotated by its accel→colour
+/// extrinsics: a level camera at rest reads about (0, -9.81, 0).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VrpAccelSample {
+    /// On the clock of the frames (`vrp_clock_us`, or the file's timeline).
+    pub timestamp_us: i64,
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+}
 
 /// Sample gating, convergence and camera latency of the calibration (the parts
 /// of the configuration that are not in `VrpConfig`). Get a valid starting
@@ -209,6 +245,14 @@ pub struct VrpSessionSettings {
     /// 1: reject marker poses whose two planar solutions are about equally
     /// good; 0 (default): keep them and resolve them against the other samples.
     pub reject_ambiguous: u32,
+    /// 1: level the real branch with gravity (the accelerometer readings of
+    /// `vrp_feed_accel` or of the context's own RealSense camera) before
+    /// calibrating, for a table marker mounted tilted relative to its twin;
+    /// 0 (default): only report the tilt. Limited by the IMU's own bias
+    /// (0.1-0.3 degrees on a D435i).
+    pub level_with_gravity: u32,
+    /// Always 0 (padding made explicit).
+    pub reserved: u32,
 }
 
 /// Why the last calibration failed, in `VrpStatusDetails.failure_reason`.
@@ -479,8 +523,13 @@ const _: () = {
     assert!(size_of::<VrpStatusInfo>() == 32);
     assert!(offset_of!(VrpStatusInfo, state) == 24);
     assert!(offset_of!(VrpStatusInfo, progress) == 28);
-    assert!(size_of::<VrpResult>() == 96);
+    assert!(size_of::<VrpResult>() == 112);
     assert!(offset_of!(VrpResult, warnings) == 88);
+    assert!(offset_of!(VrpResult, level_angle_deg) == 92);
+    assert!(offset_of!(VrpResult, has_level_check) == 96);
+    assert!(offset_of!(VrpResult, level_readings) == 100);
+    assert!(offset_of!(VrpResult, levelled_with_gravity) == 104);
+    assert!(size_of::<VrpAccelSample>() == 32 && offset_of!(VrpAccelSample, z) == 24);
     assert!(offset_of!(VrpResult, world_from_rig) == 8);
     assert!(offset_of!(VrpResult, method) == 36);
     assert!(offset_of!(VrpResult, floor_tilt_deg) == 68);
@@ -499,7 +548,8 @@ const _: () = {
     assert!(size_of::<VrpFrameStats>() == 48);
     assert!(offset_of!(VrpFrameStats, frames_pending) == 40);
     assert!(offset_of!(VrpFrameStats, last_worker_status) == 44);
-    assert!(size_of::<VrpSessionSettings>() == 72 && align_of::<VrpSessionSettings>() == 8);
+    assert!(size_of::<VrpSessionSettings>() == 80 && align_of::<VrpSessionSettings>() == 8);
+    assert!(offset_of!(VrpSessionSettings, level_with_gravity) == 72);
     assert!(offset_of!(VrpSessionSettings, timeout_us) == 48);
     assert!(offset_of!(VrpSessionSettings, min_samples) == 64);
     assert!(size_of::<VrpFailureReason>() == 4);
@@ -693,6 +743,10 @@ impl VrpResult {
             has_yaw_from_positions: u32::from(q.yaw_from_positions_deg.is_some()),
             head_motion_m: q.head_motion_m as f32,
             warnings: warnings_to_raw(&q.warnings),
+            level_angle_deg: q.level_angle_deg.unwrap_or(0.0) as f32,
+            has_level_check: u32::from(q.level_angle_deg.is_some()),
+            level_readings: saturate_u32(q.level_readings),
+            levelled_with_gravity: u32::from(q.levelled_with_gravity),
             reserved: 0,
         }
     }
@@ -708,6 +762,12 @@ pub(crate) fn warnings_to_raw(w: &QualityWarnings) -> VrpWarnings {
     }
     if w.many_outliers {
         flags |= VRP_WARNING_MANY_OUTLIERS;
+    }
+    if w.table_marker_tilted {
+        flags |= VRP_WARNING_TABLE_MARKER_TILTED;
+    }
+    if w.levelling_not_applied {
+        flags |= VRP_WARNING_LEVELLING_NOT_APPLIED;
     }
     flags
 }
@@ -726,6 +786,8 @@ impl VrpSessionSettings {
             camera_latency_us: c.camera_latency_us,
             min_samples: saturate_u32(v.min_samples),
             reject_ambiguous: u32::from(g.reject_ambiguous),
+            level_with_gravity: u32::from(c.level_with_gravity),
+            reserved: 0,
         }
     }
 
@@ -748,16 +810,16 @@ impl VrpSessionSettings {
         ] {
             check_finite(&format!("settings.{name}"), &[v])?;
         }
-        let reject_ambiguous = match self.reject_ambiguous {
-            0 => false,
-            1 => true,
-            other => {
-                return Err(FfiError::new(
-                    VrpStatus::InvalidArgument,
-                    format!("settings.reject_ambiguous {other} is not 0 or 1"),
-                ))
-            }
+        let flag = |name: &str, v: u32| match v {
+            0 => Ok(false),
+            1 => Ok(true),
+            other => Err(FfiError::new(
+                VrpStatus::InvalidArgument,
+                format!("settings.{name} {other} is not 0 or 1"),
+            )),
         };
+        let reject_ambiguous = flag("reject_ambiguous", self.reject_ambiguous)?;
+        let level_with_gravity = flag("level_with_gravity", self.level_with_gravity)?;
         Ok(CalibrationConfig {
             gates: Gates {
                 max_reprojection_error_px: self.max_reprojection_error_px,
@@ -773,7 +835,19 @@ impl VrpSessionSettings {
                 timeout_us: self.timeout_us,
             },
             camera_latency_us: self.camera_latency_us,
+            level_with_gravity,
             ..base.clone()
+        })
+    }
+}
+
+impl VrpAccelSample {
+    /// Checks and converts; the message names the reading.
+    pub(crate) fn to_core(self, index: usize) -> Result<crate::calibration::AccelSample, FfiError> {
+        check_finite(&format!("readings[{index}]"), &[self.x, self.y, self.z])?;
+        Ok(crate::calibration::AccelSample {
+            timestamp_us: self.timestamp_us,
+            camera_cv: Vector3::new(self.x, self.y, self.z),
         })
     }
 }

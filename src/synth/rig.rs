@@ -2,7 +2,8 @@
 //! a camera on a tripod, and the marker poses a detector would report, with
 //! optional noise and IPPE-style flips. Drives the demo and the calibration tests.
 
-use crate::calibration::CalibrationConfig;
+use crate::calibration::{AccelSample, CalibrationConfig};
+use crate::geometry::level::{cv_to_unity_vector, STANDARD_GRAVITY};
 use crate::geometry::{yaw_rotation, Pose};
 use nalgebra::{Unit, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -36,6 +37,28 @@ impl PoseNoise {
             lateral_m: 0.001,
             rotation_rad: 1.5f64.to_radians(),
             flip_probability: 0.03,
+        }
+    }
+}
+
+/// The camera's accelerometer (a D435i's BMI055): rate, white noise and a
+/// constant bias, in the colour camera frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AccelModel {
+    pub rate_hz: f64,
+    /// White noise per reading and axis (m/s²).
+    pub noise_m_s2: f64,
+    /// Constant bias (m/s², colour camera frame, OpenCV axes).
+    pub bias_m_s2: Vector3<f64>,
+}
+
+impl AccelModel {
+    /// 200 Hz, 0.02 m/s² noise, no bias.
+    pub fn d435i() -> AccelModel {
+        AccelModel {
+            rate_hz: 200.0,
+            noise_m_s2: 0.02,
+            bias_m_s2: Vector3::zeros(),
         }
     }
 }
@@ -141,7 +164,13 @@ pub struct SimRig {
     pub head: HeadMotion,
     pub noise: PoseNoise,
     pub frame_interval_us: i64,
+    /// How the physical table marker is mounted relative to its virtual twin:
+    /// `world_from_real_table_marker = world_from_table_marker · table_mounting`
+    /// (a rotation about the marker's centre; identity = mounted exactly).
+    pub table_mounting: UnitQuaternion<f64>,
+    pub accel: AccelModel,
     rng: rand::rngs::StdRng,
+    accel_rng: rand::rngs::StdRng,
 }
 
 /// The rotation of a head with the given yaw, pitch and roll (applied yaw · pitch · roll).
@@ -212,8 +241,63 @@ impl SimRig {
             head,
             noise: PoseNoise::NONE,
             frame_interval_us: 33_333,
+            table_mounting: UnitQuaternion::identity(),
+            accel: AccelModel::d435i(),
             rng,
+            accel_rng: rand::rngs::StdRng::seed_from_u64(seed ^ 0xacce1),
         }
+    }
+
+    /// Mounts the physical table marker tilted by `tilt_deg` relative to its
+    /// twin, about the horizontal world axis through its centre that is
+    /// perpendicular to the camera's view (the marker leans towards the camera).
+    pub fn set_table_tilt_deg(&mut self, tilt_deg: f64) {
+        let view = self.camera_axis();
+        let axis = Vector3::y().cross(&Vector3::new(view.x, 0.0, view.z));
+        let world_tilt =
+            UnitQuaternion::from_axis_angle(&Unit::new_normalize(axis), tilt_deg.to_radians());
+        let twin = self.config.world_from_table_marker.rotation;
+        self.table_mounting = twin.inverse() * world_tilt * twin;
+    }
+
+    /// Where the physical table marker is (the twin, with the mounting error).
+    pub fn world_from_real_table_marker(&self) -> Pose {
+        self.config.world_from_table_marker * Pose::from_rotation(self.table_mounting)
+    }
+
+    /// The exact specific force the camera's accelerometer feels at rest
+    /// (m/s², colour camera frame, OpenCV axes): gravity's reaction, "up".
+    pub fn accel_true_cv(&self) -> Vector3<f64> {
+        let up_camera = self.world_from_camera.rotation.inverse() * Vector3::y();
+        cv_to_unity_vector(&up_camera) * STANDARD_GRAVITY
+    }
+
+    /// The accelerometer's readings from `from_us` to `to_us` (inclusive) at
+    /// its rate, with its noise and bias.
+    pub fn accel_samples(&mut self, from_us: i64, to_us: i64) -> Vec<AccelSample> {
+        let interval_us = (1e6 / self.accel.rate_hz).round().max(1.0) as i64;
+        let truth = self.accel_true_cv() + self.accel.bias_m_s2;
+        let sigma = self.accel.noise_m_s2;
+        let g = Normal::new(0.0, sigma.max(0.0)).expect("valid sigma");
+        let mut out = Vec::new();
+        let mut t = from_us;
+        while t <= to_us {
+            let noise = if sigma > 0.0 {
+                Vector3::new(
+                    g.sample(&mut self.accel_rng),
+                    g.sample(&mut self.accel_rng),
+                    g.sample(&mut self.accel_rng),
+                )
+            } else {
+                Vector3::zeros()
+            };
+            out.push(AccelSample {
+                timestamp_us: t,
+                camera_cv: truth + noise,
+            });
+            t += interval_us;
+        }
+        out
     }
 
     /// `rig_from_center_eye` at time `t` (seconds): the head pose with a slow
@@ -301,7 +385,7 @@ impl SimRig {
     }
 
     pub fn camera_from_table_marker_true(&self) -> Pose {
-        self.world_from_camera.inverse() * self.config.world_from_table_marker
+        self.world_from_camera.inverse() * self.world_from_real_table_marker()
     }
 
     /// Frame `i`: timestamps start at `start_us` and advance by `frame_interval_us`.

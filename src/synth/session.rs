@@ -3,7 +3,7 @@
 
 use super::rig::{HeadShake, HeadStep, SimRig};
 use super::{Clutter, Occluder, Scene, SceneMarker};
-use crate::calibration::VrPose;
+use crate::calibration::{AccelSample, VrPose};
 use crate::camera::{GrayImage, SessionInfo, SessionWriter};
 use crate::geometry::{yaw_rotation, CameraIntrinsics, Pose};
 use crate::vision::{marker_pattern, Dictionary};
@@ -44,6 +44,11 @@ pub enum Scenario {
     /// A swaying head (4 cm, 3°) filmed by a camera with 80 ms latency: frame
     /// timestamps are the capture time + [`LATENCY_SCENARIO_US`].
     Latency,
+    /// Still head; the physical table marker is mounted [`TILTED_TABLE_DEG`]
+    /// off its virtual twin (leaning towards the camera), and the camera's
+    /// accelerometer is recorded: the level check sees the tilt, and
+    /// levelling with gravity removes its error.
+    TiltedTable,
 }
 
 /// When the step of [`Scenario::Step`] starts and how long it takes (s), and its length (m).
@@ -55,13 +60,15 @@ pub const FAST_START_S: f64 = 0.8;
 pub const FAST_DURATION_S: f64 = 1.2;
 /// The camera latency of [`Scenario::Latency`], µs.
 pub const LATENCY_SCENARIO_US: i64 = 80_000;
+/// The table marker's mounting tilt in [`Scenario::TiltedTable`] (deg).
+pub const TILTED_TABLE_DEG: f64 = 1.5;
 /// Same-dictionary distractor ids of [`Scenario::Distractors`].
 pub const DISTRACTOR_IDS: [i32; 3] = [2, 7, 23];
 /// The foreign marker of [`Scenario::Distractors`]: another dictionary, with the head marker's id.
 pub const DISTRACTOR_OTHER_DICTIONARY: Dictionary = Dictionary::Aruco6x6_250;
 
 impl Scenario {
-    pub const ALL: [Scenario; 8] = [
+    pub const ALL: [Scenario; 9] = [
         Scenario::Still,
         Scenario::Sway,
         Scenario::Pitched,
@@ -70,6 +77,7 @@ impl Scenario {
         Scenario::Occluded,
         Scenario::Distractors,
         Scenario::Latency,
+        Scenario::TiltedTable,
     ];
 
     pub fn name(self) -> &'static str {
@@ -82,6 +90,7 @@ impl Scenario {
             Scenario::Occluded => "occluded",
             Scenario::Distractors => "distractors",
             Scenario::Latency => "latency",
+            Scenario::TiltedTable => "tilted-table",
         }
     }
 
@@ -96,6 +105,9 @@ impl Scenario {
             Scenario::Occluded => "swaying head, head marker occluded in every third frame",
             Scenario::Distractors => "extra markers of the same and of another dictionary",
             Scenario::Latency => "swaying head, camera latency 80 ms in the frame timestamps",
+            Scenario::TiltedTable => {
+                "still head, table marker mounted 1.5° off its twin, accelerometer recorded"
+            }
         }
     }
 
@@ -158,9 +170,12 @@ pub struct SimSession {
     /// Frames whose head marker is hidden by an occluder.
     pub occlusion: Option<Occlusion>,
     pub scenario: Scenario,
+    /// Whether [`Self::write`] records the camera's accelerometer (`accel.csv`).
+    pub accelerometer: bool,
 }
 
-/// Index of the head marker in `scene.markers` (the table marker is 0).
+/// Indices of the table and head markers in `scene.markers`.
+const TABLE_MARKER: usize = 0;
 const HEAD_MARKER: usize = 1;
 
 impl SimSession {
@@ -213,6 +228,11 @@ impl SimSession {
                 rig.head.sway_rad = 3f64.to_radians();
                 latency_us = LATENCY_SCENARIO_US;
             }
+            Scenario::TiltedTable => {
+                rig.head.sway_m = 0.0;
+                rig.head.sway_rad = 0.0;
+                rig.set_table_tilt_deg(TILTED_TABLE_DEG);
+            }
         }
         let dictionary = Dictionary::default();
         let mut scene = Scene::new(CameraIntrinsics::d435i_like(width, height));
@@ -228,7 +248,7 @@ impl SimSession {
         scene.markers.push(SceneMarker::new(
             marker_pattern(dictionary, c.table_marker.id)?,
             c.table_marker.size_m,
-            c.world_from_table_marker,
+            rig.world_from_real_table_marker(),
         ));
         scene.markers.push(SceneMarker::new(
             marker_pattern(dictionary, c.head_marker.id)?,
@@ -266,7 +286,22 @@ impl SimSession {
             latency_us,
             occlusion,
             scenario,
+            accelerometer: scenario == Scenario::TiltedTable,
         })
+    }
+
+    /// Mounts the physical table marker tilted by `tilt_deg` (see
+    /// [`SimRig::set_table_tilt_deg`]), in the rig and in the rendered scene.
+    pub fn set_table_tilt_deg(&mut self, tilt_deg: f64) {
+        self.rig.set_table_tilt_deg(tilt_deg);
+        self.scene.markers[TABLE_MARKER].world_from_marker = self.rig.world_from_real_table_marker();
+    }
+
+    /// The accelerometer readings of a session of `frames` frames (from 0 to
+    /// the last frame's timestamp), on the frames' clock.
+    pub fn accel_readings(&mut self, frames: usize) -> Vec<AccelSample> {
+        let end_us = frames.saturating_sub(1) as i64 * self.rig.frame_interval_us + self.latency_us;
+        self.rig.accel_samples(0, end_us)
     }
 
     pub fn info(&self) -> SessionInfo {
@@ -331,6 +366,11 @@ impl SimSession {
         for i in 0..frames {
             let ts = self.render_frame(i, &mut image);
             writer.add_frame(ts, &image)?;
+        }
+        if self.accelerometer {
+            for a in self.accel_readings(frames) {
+                writer.add_accel(&a);
+            }
         }
         writer.finish()?;
         Ok(())

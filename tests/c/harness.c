@@ -31,12 +31,15 @@ _Static_assert(sizeof(VrpCvPose) == 48 && offsetof(VrpCvPose, tvec) == 24, "VrpC
 _Static_assert(sizeof(VrpConfig) == 80 && offsetof(VrpConfig, method) == 72, "VrpConfig layout");
 _Static_assert(sizeof(VrpStatusInfo) == 32 && offsetof(VrpStatusInfo, state) == 24,
                "VrpStatusInfo layout");
-_Static_assert(sizeof(VrpResult) == 96 && offsetof(VrpResult, world_from_rig) == 8 &&
-                   offsetof(VrpResult, warnings) == 88,
+_Static_assert(sizeof(VrpResult) == 112 && offsetof(VrpResult, world_from_rig) == 8 &&
+                   offsetof(VrpResult, warnings) == 88 && offsetof(VrpResult, level_angle_deg) == 92 &&
+                   offsetof(VrpResult, levelled_with_gravity) == 104,
                "VrpResult layout");
-_Static_assert(sizeof(VrpSessionSettings) == 72 && offsetof(VrpSessionSettings, timeout_us) == 48 &&
-                   offsetof(VrpSessionSettings, min_samples) == 64,
+_Static_assert(sizeof(VrpSessionSettings) == 80 && offsetof(VrpSessionSettings, timeout_us) == 48 &&
+                   offsetof(VrpSessionSettings, min_samples) == 64 &&
+                   offsetof(VrpSessionSettings, level_with_gravity) == 72,
                "VrpSessionSettings layout");
+_Static_assert(sizeof(VrpAccelSample) == 32 && offsetof(VrpAccelSample, x) == 8, "VrpAccelSample layout");
 _Static_assert(sizeof(VrpRejectionCounts) == 64, "VrpRejectionCounts layout");
 _Static_assert(sizeof(VrpStatusDetails) == 88 && offsetof(VrpStatusDetails, failure_reason) == 76 &&
                    offsetof(VrpStatusDetails, hint) == 80,
@@ -361,12 +364,39 @@ static void test_calibration(void) {
     OK(ctx, vrp_calibration_failure(ctx, failure, sizeof failure, &needed));
     assert(needed == 1 && failure[0] == '\0');
 
-    /* Recalibrate from OpenCV rvec/tvec: same truth, next generation. */
+    /* No accelerometer readings: the level was not checked. */
+    assert(result.has_level_check == 0 && result.level_readings == 0);
+    assert((result.warnings & VRP_WARNING_TABLE_MARKER_TILTED) == 0);
+
+    /* Recalibrate from OpenCV rvec/tvec: same truth, next generation. With
+     * the camera's true gravity fed (OpenCV camera axes: +Y down), the level
+     * checks at 0 and levelling with gravity changes nothing. */
+    {
+        Vec3 up_unity = quat_rotate(quat_conj(s.world_from_camera.q), (Vec3){0, 1, 0});
+        VrpAccelSample readings[100];
+        for (int i = 0; i < 100; i++) {
+            readings[i].timestamp_us = t + i * 40000;
+            readings[i].x = 9.80665 * up_unity.x;
+            readings[i].y = -9.80665 * up_unity.y;
+            readings[i].z = 9.80665 * up_unity.z;
+        }
+        OK(ctx, vrp_feed_accel(ctx, readings, 100));
+        VrpSessionSettings settings;
+        OK(ctx, vrp_get_session_settings(ctx, &settings));
+        assert(settings.level_with_gravity == 0);
+        settings.level_with_gravity = 1;
+        OK(ctx, vrp_set_session_settings(ctx, &settings));
+    }
     OK(ctx, vrp_calibration_begin(ctx));
     feed_samples(ctx, &s, (int)samples, &t, 1);
     OK(ctx, vrp_get_transform(ctx, &pose, &generation));
     assert(generation == 2);
-    check_against_truth(&s, pose, "opencv convention");
+    check_against_truth(&s, pose, "opencv convention, levelled with gravity");
+    OK(ctx, vrp_calibration_result(ctx, &result));
+    printf("  level check %.4f deg from %u readings\n", result.level_angle_deg, result.level_readings);
+    assert(result.has_level_check == 1 && result.levelled_with_gravity == 1);
+    assert(result.level_readings > 0 && result.level_angle_deg < 1e-3f);
+    assert((result.warnings & VRP_WARNING_TABLE_MARKER_TILTED) == 0);
 
     /* Cancel keeps the published transform. */
     OK(ctx, vrp_calibration_begin(ctx));
@@ -533,6 +563,13 @@ static void test_null_pointers(void) {
     EXPECT(NULL, vrp_feed_observation_opencv(NULL, 0, &cv, &cv), NP);
     EXPECT(ctx, vrp_feed_observation_opencv(ctx, 0, NULL, &cv), NP);
     EXPECT(ctx, vrp_feed_observation_opencv(ctx, 0, &cv, NULL), NP);
+    {
+        VrpAccelSample a = {0, 0.0, -9.8, 0.0};
+        EXPECT(NULL, vrp_feed_accel(NULL, &a, 1), NP);
+        EXPECT(ctx, vrp_feed_accel(ctx, NULL, 1), NP);
+        OK(ctx, vrp_feed_accel(ctx, NULL, 0));
+        OK(ctx, vrp_feed_accel(ctx, &a, 1));
+    }
     EXPECT(NULL, vrp_calibration_begin(NULL), NP);
     EXPECT(NULL, vrp_calibration_cancel(NULL), NP);
     EXPECT(NULL, vrp_calibration_status(NULL, &st), NP);
@@ -620,6 +657,19 @@ static void test_bad_numbers(void) {
     cv_bad.tvec[2] = (double)nan;
     EXPECT(ctx, vrp_feed_observation_opencv(ctx, 0, &cv, &cv_bad), VRP_STATUS_NOT_FINITE);
     OK(ctx, vrp_feed_observation_opencv(ctx, 0, &cv, &cv));
+
+    {
+        VrpAccelSample a[2] = {{0, 0.0, -9.8, 0.0}, {5000, 0.0, (double)nan, 0.0}};
+        EXPECT(ctx, vrp_feed_accel(ctx, a, 2), VRP_STATUS_NOT_FINITE);
+        char msg[256];
+        OK(ctx, vrp_last_error(ctx, msg, sizeof msg, NULL));
+        assert(strstr(msg, "readings[1]") != NULL);
+        EXPECT(ctx, vrp_feed_accel(ctx, a, (size_t)VRP_MAX_ACCEL_READINGS + 1), VRP_STATUS_INVALID_ARGUMENT);
+        VrpSessionSettings settings;
+        OK(ctx, vrp_get_session_settings(ctx, &settings));
+        settings.level_with_gravity = 2;
+        EXPECT(ctx, vrp_set_session_settings(ctx, &settings), VRP_STATUS_INVALID_ARGUMENT);
+    }
 
     VrpConfig c0, c;
     OK(ctx, vrp_get_config(ctx, &c0));

@@ -17,6 +17,8 @@ The manifest (written by tests/realsense.rs):
   color_frames   optional: colour frames stop after this many (the
                  accelerometer goes on): a recording whose colour ends early
   accel          {reading: [x y z] m/s^2 in the accelerometer's frame,
+                  readings: optional, one [x y z] per motion sample (frames x
+                            per_frame, in order) instead of the constant reading,
                   color_from_accel_rotation: row-major 3x3,
                   per_frame: samples between colour frames}
 """
@@ -97,7 +99,10 @@ def main(manifest_path):
         for j in range(acc["per_frame"]):
             mf = rs.software_motion_frame()
             v = rs.vector()
-            v.x, v.y, v.z = acc["reading"]
+            if "readings" in acc:
+                v.x, v.y, v.z = acc["readings"][i * acc["per_frame"] + j]
+            else:
+                v.x, v.y, v.z = acc["reading"]
             mf.data = v
             mf.timestamp = t_ms + j * interval_ms / acc["per_frame"]
             mf.domain = rs.timestamp_domain.hardware_clock

@@ -32,6 +32,16 @@ namespace VrParity
                 w.Add(string.Format(CultureInfo.InvariantCulture,
                     "precision target not reached (±{0:F2} mm, ±{1:F3}°): collect more samples or hold the head still", r.position_std_error_mm, r.yaw_std_error_deg));
             }
+            if (Has(r, VrpConstants.VRP_WARNING_TABLE_MARKER_TILTED))
+            {
+                w.Add(string.Format(CultureInfo.InvariantCulture,
+                    "the table marker is mounted {0:F2}° off its virtual twin relative to gravity (about {1:F0} mm at 1 m): level it, move its twin, or level with gravity",
+                    r.level_angle_deg, Math.Tan(r.level_angle_deg * Math.PI / 180.0) * 1000.0));
+            }
+            if (Has(r, VrpConstants.VRP_WARNING_LEVELLING_NOT_APPLIED))
+            {
+                w.Add("levelling with gravity was asked for, but no accelerometer readings came: the result is not levelled");
+            }
             if (Has(r, VrpConstants.VRP_WARNING_MANY_OUTLIERS))
             {
                 w.Add(string.Format(CultureInfo.InvariantCulture,
@@ -46,6 +56,18 @@ namespace VrParity
             return string.Format(CultureInfo.InvariantCulture,
                 "residual {0:F2} mm RMS, ±{1:F2} mm, yaw ±{2:F3}° (spread {3:F3}°), {4} samples ({5} rejected)",
                 r.position_residual_rms_mm, r.position_std_error_mm, r.yaw_std_error_deg, r.yaw_spread_deg, r.samples_used, r.samples_rejected);
+        }
+
+        /// <summary>The accelerometer level check in one line ("not checked" without readings).</summary>
+        public static string Level(VrpResult r)
+        {
+            if (r.has_level_check == 0)
+            {
+                return "level not checked (no accelerometer readings)";
+            }
+            return string.Format(CultureInfo.InvariantCulture,
+                "table marker {0:F2}° off gravity ({1} readings){2}",
+                r.level_angle_deg, r.level_readings, r.levelled_with_gravity != 0 ? ", levelled with gravity" : "");
         }
 
         /// <summary>What to tell the user while collecting, for a <c>VrpHint</c>; empty for none.</summary>

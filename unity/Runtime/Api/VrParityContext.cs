@@ -287,6 +287,29 @@ namespace VrParity
         }
 
         /// <summary>
+        /// Feeds <paramref name="count"/> accelerometer readings from <paramref name="readings"/>
+        /// (colour camera frame, OpenCV axes, m/s², stamped on the frames' clock) for the
+        /// level check and, with <c>VrpSessionSettings.level_with_gravity</c>, for levelling
+        /// with gravity. Not needed for the plugin's own RealSense camera, which feeds its own.
+        /// </summary>
+        public unsafe void FeedAccel(VrpAccelSample[] readings, int count)
+        {
+            if (readings == null)
+            {
+                throw new ArgumentNullException("readings");
+            }
+            if (count < 0 || count > readings.Length)
+            {
+                throw new ArgumentOutOfRangeException("count", count, "must be between 0 and readings.Length");
+            }
+            var h = Handle;
+            fixed (VrpAccelSample* p = readings)
+            {
+                VrParityException.Check(NativeMethods.vrp_feed_accel(h, count == 0 ? null : p, (UIntPtr)count), h);
+            }
+        }
+
+        /// <summary>
         /// Sets the camera whose frames <see cref="FeedFrame(IntPtr,long,int,int,int,PixelFormat,long)"/>
         /// receives: size, OpenCV intrinsics and distortion, marker dictionary.
         /// </summary>

@@ -56,6 +56,10 @@ namespace VrParity.Interop
             ContextHandle ctx, long timestamp_us, ref VrpPose camera_from_table_marker, ref VrpPose camera_from_head_marker);
 
         [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern unsafe VrpStatus vrp_feed_accel(
+            ContextHandle ctx, VrpAccelSample* readings, UIntPtr count);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
         public static extern VrpStatus vrp_feed_observation_opencv(
             ContextHandle ctx, long timestamp_us, ref VrpCvPose camera_from_table_marker, ref VrpCvPose camera_from_head_marker);
 

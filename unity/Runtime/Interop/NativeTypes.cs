@@ -9,7 +9,7 @@ namespace VrParity.Interop
     /// <summary>The <c>#define</c>d constants of the C ABI, under their C names.</summary>
     public static class VrpConstants
     {
-        public const uint VRP_ABI_VERSION = 2;
+        public const uint VRP_ABI_VERSION = 3;
         public const uint VRP_MAX_FRAME_SIDE = 16384;
 
         public const uint VRP_METHOD_WORLD_YAW = 0;
@@ -20,6 +20,11 @@ namespace VrParity.Interop
         public const uint VRP_WARNING_LARGE_TILT_DISCARDED = 1;
         public const uint VRP_WARNING_PRECISION_NOT_REACHED = 2;
         public const uint VRP_WARNING_MANY_OUTLIERS = 4;
+        public const uint VRP_WARNING_TABLE_MARKER_TILTED = 8;
+        public const uint VRP_WARNING_LEVELLING_NOT_APPLIED = 16;
+
+        /// <summary>Most readings one <c>vrp_feed_accel</c> call takes.</summary>
+        public const uint VRP_MAX_ACCEL_READINGS = 16384;
 
         // VrpSourceStatus.state: the plugin's own camera (vrp_open_source).
         public const uint VRP_SOURCE_STATE_NONE = 0;
@@ -222,6 +227,24 @@ namespace VrParity.Interop
         public uint min_samples;
         /// <summary>1: reject ambiguous marker poses; 0: resolve them against the other samples.</summary>
         public uint reject_ambiguous;
+        /// <summary>1: level the real branch with gravity (accelerometer readings); 0 (default): only report the tilt.</summary>
+        public uint level_with_gravity;
+        public uint reserved;
+    }
+
+    /// <summary>
+    /// One accelerometer reading (<c>VrpAccelSample</c>): specific force in m/s² in the
+    /// colour camera's frame, OpenCV convention (+X right, +Y down, +Z forward); a
+    /// level camera at rest reads about (0, -9.81, 0).
+    /// </summary>
+    [StructLayout(LayoutKind.Sequential)]
+    public struct VrpAccelSample
+    {
+        /// <summary>On the clock of the frames (<c>vrp_clock_us</c>).</summary>
+        public long timestamp_us;
+        public double x;
+        public double y;
+        public double z;
     }
 
     /// <summary>A marker pose as OpenCV gives it: Rodrigues <c>rvec</c>, <c>tvec</c> in metres.</summary>
@@ -305,6 +328,12 @@ namespace VrParity.Interop
         public float head_motion_m;
         /// <summary><c>VRP_WARNING_*</c> flags; unknown bits may be added later.</summary>
         public uint warnings;
+        /// <summary>Accelerometer level check: table marker tilt relative to gravity, degrees; valid if <c>has_level_check</c> is 1.</summary>
+        public float level_angle_deg;
+        public uint has_level_check;
+        public uint level_readings;
+        /// <summary>1 if the real branch was levelled with gravity.</summary>
+        public uint levelled_with_gravity;
         public uint reserved;
     }
 

@@ -158,8 +158,9 @@ namespace VrParity.Tests
             Assert.IsTrue(h.Structs.ContainsKey("VrpConfig") && h.Structs["VrpConfig"].Count == 8, "VrpConfig");
             Assert.AreEqual(3, h.Structs["VrpCvPose"][0].ArrayLength, "VrpCvPose.rvec[3]");
             Assert.AreEqual(0L, h.Enums["VrpStatus"]["VRP_STATUS_OK"]);
-            Assert.AreEqual(2L, h.Defines["VRP_ABI_VERSION"]);
-            Assert.AreEqual(10, h.Structs["VrpSessionSettings"].Count, "VrpSessionSettings");
+            Assert.AreEqual(3L, h.Defines["VRP_ABI_VERSION"]);
+            Assert.AreEqual(12, h.Structs["VrpSessionSettings"].Count, "VrpSessionSettings");
+            Assert.AreEqual(4, h.Structs["VrpAccelSample"].Count, "VrpAccelSample");
             Assert.AreEqual(14L, h.Enums["VrpStatus"]["VRP_STATUS_BAD_FILE"]);
             Assert.AreEqual(3L, h.Enums["VrpHint"]["VRP_HINT_STEP_TOWARDS_CAMERA"]);
             Assert.IsTrue(h.Functions.Any(f => f.Name == "vrp_save" && f.Params.Count == 2 && f.Params[1].Type == "const char *"), "vrp_save");

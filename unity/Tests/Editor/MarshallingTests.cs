@@ -74,6 +74,7 @@ namespace VrParity.Tests
                     camera_latency_us = 87654,
                     min_samples = 7,
                     reject_ambiguous = 1,
+                    level_with_gravity = 1,
                 };
                 ctx.SessionSettings = s;
                 Assert.AreEqual(s, ctx.SessionSettings, "f64 fields round-trip exactly");
@@ -97,6 +98,8 @@ namespace VrParity.Tests
             Assert.AreEqual(0L, s.camera_latency_us);
             Assert.AreEqual(10u, s.min_samples);
             Assert.AreEqual(0u, s.reject_ambiguous);
+            Assert.AreEqual(0u, s.level_with_gravity, "levelling with gravity is off by default");
+            Assert.AreEqual(0u, s.reserved);
             using (var ctx = new VrParityContext())
             {
                 Assert.AreEqual(s, ctx.SessionSettings, "a new context starts with the defaults");
@@ -124,6 +127,10 @@ namespace VrParity.Tests
                 s = before;
                 s.reject_ambiguous = 2;
                 Assert.Throws<VrParityArgumentException>(() => ctx.SessionSettings = s);
+                s = before;
+                s.level_with_gravity = 2;
+                e = Assert.Throws<VrParityArgumentException>(() => ctx.SessionSettings = s);
+                StringAssert.Contains("level_with_gravity", e.Message);
                 Assert.AreEqual(before, ctx.SessionSettings);
                 ctx.BeginCalibration();
                 Assert.Throws<VrParityBusyException>(() => ctx.SessionSettings = before);
@@ -308,6 +315,66 @@ namespace VrParity.Tests
                 }
                 Assert.Greater(r.head_motion_m, 0f);
                 Assert.Less(r.head_motion_m, 0.1f);
+                // No accelerometer readings: the level was not checked (and nothing pretends it was).
+                Assert.AreEqual(0u, r.has_level_check);
+                Assert.AreEqual(0f, r.level_angle_deg);
+                Assert.AreEqual(0u, r.level_readings);
+                Assert.AreEqual(0u, r.levelled_with_gravity);
+                StringAssert.Contains("not checked", Quality.Level(r));
+            }
+        }
+
+        [Test]
+        public void AccelerometerReadingsGiveTheLevelCheckAndItsWarning()
+        {
+            using (var ctx = new VrParityContext())
+            {
+                var config = ctx.Config;
+                config.sample_count = 10;
+                var rig = new SimulatedRig(config);
+                ctx.Config = rig.Config;
+                // The rig's camera is level: true up in its OpenCV frame is -Y. The readings
+                // say the world is tilted by 2 degrees about the camera's Z axis, i.e. the table
+                // marker (which the virtual up comes from) is mounted 2 degrees off.
+                const double tiltDeg = 2.0;
+                double a = tiltDeg * Math.PI / 180.0;
+                var readings = new VrpAccelSample[80];
+                for (int i = 0; i < readings.Length; i++)
+                {
+                    readings[i] = new VrpAccelSample { timestamp_us = i * 5000L, x = 9.81 * Math.Sin(a), y = -9.81 * Math.Cos(a), z = 0 };
+                }
+                ctx.FeedAccel(readings, readings.Length);
+                ctx.BeginCalibration();
+                rig.Feed(ctx, 10, 0);
+                var r = ctx.Result;
+                Assert.AreEqual(1u, r.has_level_check);
+                Assert.AreEqual(tiltDeg, r.level_angle_deg, 1e-3);
+                Assert.AreEqual(80u, r.level_readings);
+                Assert.AreEqual(0u, r.levelled_with_gravity);
+                Assert.IsTrue(Quality.Has(r, VrpConstants.VRP_WARNING_TABLE_MARKER_TILTED));
+                Assert.IsTrue(Quality.Warnings(r).Exists(w => w.Contains("2.00° off its virtual twin")), string.Join("; ", Quality.Warnings(r).ToArray()));
+                StringAssert.Contains("2.00° off gravity (80 readings)", Quality.Level(r));
+
+                // Levelling on: the result says it levelled.
+                var settings = ctx.SessionSettings;
+                settings.level_with_gravity = 1;
+                ctx.SessionSettings = settings;
+                for (int i = 0; i < readings.Length; i++)
+                {
+                    readings[i].timestamp_us += 1000000L;
+                }
+                ctx.FeedAccel(readings, readings.Length);
+                ctx.BeginCalibration();
+                rig.Feed(ctx, 10, 1000000);
+                Assert.AreEqual(1u, ctx.Result.levelled_with_gravity);
+                Assert.AreEqual(tiltDeg, ctx.Result.level_angle_deg, 1e-3, "the tilt as measured, before levelling");
+
+                // Bad input: named, and nothing fed.
+                readings[3].y = double.NaN;
+                var e = Assert.Throws<VrParityNotFiniteException>(() => ctx.FeedAccel(readings, 5));
+                StringAssert.Contains("readings[3]", e.Message);
+                ctx.FeedAccel(readings, 0);
+                Assert.Throws<ArgumentOutOfRangeException>(() => ctx.FeedAccel(readings, 81));
             }
         }
 

@@ -30,6 +30,8 @@ namespace VrParity.Tests
             if ((bool)Json.Get(w, "large_tilt_discarded", "quality.warnings")) flags |= VrpConstants.VRP_WARNING_LARGE_TILT_DISCARDED;
             if ((bool)Json.Get(w, "precision_not_reached", "quality.warnings")) flags |= VrpConstants.VRP_WARNING_PRECISION_NOT_REACHED;
             if ((bool)Json.Get(w, "many_outliers", "quality.warnings")) flags |= VrpConstants.VRP_WARNING_MANY_OUTLIERS;
+            if ((bool)Json.Get(w, "table_marker_tilted", "quality.warnings")) flags |= VrpConstants.VRP_WARNING_TABLE_MARKER_TILTED;
+            if ((bool)Json.Get(w, "levelling_not_applied", "quality.warnings")) flags |= VrpConstants.VRP_WARNING_LEVELLING_NOT_APPLIED;
             return flags;
         }
 
