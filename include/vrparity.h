@@ -23,7 +23,12 @@
  * signature, a struct layout or a constant's meaning. Compare it with
  * `vrp_abi_version()` at load time.
  */
-#define VRP_ABI_VERSION 2
+#define VRP_ABI_VERSION 3
+
+/**
+ * Most readings one `vrp_feed_accel` call takes (a minute at 250 Hz).
+ */
+#define VRP_MAX_ACCEL_READINGS 16384
 
 /**
  * `VrpSourceStatus::state`: no source is open.
@@ -408,6 +413,18 @@ typedef struct VrpSessionSettings {
    * good; 0 (default): keep them and resolve them against the other samples.
    */
   uint32_t reject_ambiguous;
+  /**
+   * 1: level the real branch with gravity (the accelerometer readings of
+   * `vrp_feed_accel` or of the context's own RealSense camera) before
+   * calibrating, for a table marker mounted tilted relative to its twin;
+   * 0 (default): only report the tilt. Limited by the IMU's own bias
+   * (0.1-0.3 degrees on a D435i).
+   */
+  uint32_t level_with_gravity;
+  /**
+   * Always 0 (padding made explicit).
+   */
+  uint32_t reserved;
 } VrpSessionSettings;
 
 /**
@@ -421,6 +438,23 @@ typedef struct VrpCvPose {
   double rvec[3];
   double tvec[3];
 } VrpCvPose;
+
+/**
+ * One accelerometer reading for `vrp_feed_accel`: the specific force in
+ * m/s² ("up" at rest: gravity's reaction) in the colour camera's frame,
+ * **OpenCV convention** (+X right, +Y down, +Z forward), as librealsense
+ * reports a D435i's accelerometer once rotated by its accel→colour
+ * extrinsics: a level camera at rest reads about (0, -9.81, 0).
+ */
+typedef struct VrpAccelSample {
+  /**
+   * On the clock of the frames (`vrp_clock_us`, or the file's timeline).
+   */
+  int64_t timestamp_us;
+  double x;
+  double y;
+  double z;
+} VrpAccelSample;
 
 /**
  * Progress of the calibration session, from `vrp_calibration_status`.
@@ -591,6 +625,27 @@ typedef struct VrpResult {
    * `VRP_WARNING_*` flags (0: no warning). Unknown bits may be added later: ignore them.
    */
   VrpWarnings warnings;
+  /**
+   * Accelerometer level check: the angle between gravity and the virtual
+   * world's up seen through the table marker, degrees — how far the
+   * physical table marker is mounted tilted relative to its virtual twin
+   * (before any levelling). Valid only if `has_level_check` is 1.
+   */
+  float level_angle_deg;
+  /**
+   * 1 if the level was checked (accelerometer readings were fed while the
+   * samples were taken), else 0: then `level_angle_deg` is 0 and means nothing.
+   */
+  uint32_t has_level_check;
+  /**
+   * Accelerometer readings the level check averaged.
+   */
+  uint32_t level_readings;
+  /**
+   * 1 if the real branch was levelled with gravity before calibrating
+   * (`VrpSessionSettings.level_with_gravity` and readings available).
+   */
+  uint32_t levelled_with_gravity;
   /**
    * Always 0 (padding made explicit, so C# and C agree on the size).
    */
@@ -836,6 +891,20 @@ typedef struct VrpSourceStatus {
 #define VRP_WARNING_MANY_OUTLIERS 4
 
 /**
+ * The accelerometer level check found the physical table marker mounted more
+ * than 0.5 degrees off its virtual twin relative to gravity (every degree is
+ * about 17 mm at 1 m from the marker): level it, move its twin, or set
+ * `VrpSessionSettings.level_with_gravity`.
+ */
+#define VRP_WARNING_TABLE_MARKER_TILTED 8
+
+/**
+ * `level_with_gravity` was set but no accelerometer readings were fed while
+ * the samples were taken: the result is not levelled.
+ */
+#define VRP_WARNING_LEVELLING_NOT_APPLIED 16
+
+/**
  * One byte per pixel, grey.
  */
 #define VRP_PIXEL_FORMAT_GRAY8 1
@@ -1057,6 +1126,27 @@ VrpStatus vrp_feed_observation_opencv(struct VrpContext *ctx,
                                       int64_t timestamp_us,
                                       const struct VrpCvPose *camera_from_table_marker,
                                       const struct VrpCvPose *camera_from_head_marker);
+
+/**
+ * Feeds `count` accelerometer readings of the camera for the level check
+ * (`VrpResult.level_angle_deg`) and, if `VrpSessionSettings.level_with_gravity`
+ * is set, for levelling the real branch with gravity. Each is the specific
+ * force in m/s² in the colour camera's frame, OpenCV convention (see
+ * `VrpAccelSample`), stamped on the clock of the frames and observations.
+ * Taken in any state; a calibration uses the readings from the time its
+ * samples span (± 0.5 s), so feed them as they arrive, before the frames
+ * they go with. The context's own RealSense camera (`vrp_open_source`)
+ * feeds its own readings. All or nothing: NOT_FINITE for a NaN/Inf reading
+ * (the message names it), INVALID_ARGUMENT for more than
+ * `VRP_MAX_ACCEL_READINGS`; `readings` may be NULL only with `count` 0.
+ *
+ * # Safety
+ * `ctx` must be NULL or a live context; `readings` NULL (with `count` 0) or
+ * readable for `count` `VrpAccelSample`s.
+ */
+VrpStatus vrp_feed_accel(struct VrpContext *ctx,
+                         const struct VrpAccelSample *readings,
+                         size_t count);
 
 /**
  * Starts collecting samples for a new calibration (the previous result stays
