@@ -12,7 +12,7 @@ use vrparity::camera::replay::{replay, ReplayOptions};
 use vrparity::camera::RecordedSession;
 use vrparity::ffi::*;
 use vrparity::geometry::Pose;
-use vrparity::synth::session::{Scenario, SimSession};
+use vrparity::synth::session::{Scenario, SimSession, TILTED_TABLE_DEG};
 
 const FLUSH_MS: u32 = 60_000;
 
@@ -102,6 +102,7 @@ fn settings_roundtrip_are_checked_and_survive_set_config() {
     assert_eq!(default.timeout_us, core.convergence.timeout_us);
     assert_eq!(default.min_samples as usize, core.convergence.min_samples);
     assert_eq!(default.reject_ambiguous, 0);
+    assert_eq!(default.level_with_gravity, 0, "off by default");
     assert_eq!(settings(ctx), default);
 
     let custom = VrpSessionSettings {
@@ -115,6 +116,8 @@ fn settings_roundtrip_are_checked_and_survive_set_config() {
         camera_latency_us: 80_000,
         min_samples: 12,
         reject_ambiguous: 1,
+        level_with_gravity: 1,
+        reserved: 0,
     };
     assert_eq!(
         unsafe { vrp_set_session_settings(ctx, &custom) },
@@ -146,6 +149,14 @@ fn settings_roundtrip_are_checked_and_survive_set_config() {
             },
             VrpStatus::InvalidArgument,
             "settings.reject_ambiguous 2",
+        ),
+        (
+            VrpSessionSettings {
+                level_with_gravity: 3,
+                ..custom
+            },
+            VrpStatus::InvalidArgument,
+            "settings.level_with_gravity 3",
         ),
         (
             VrpSessionSettings {
@@ -256,7 +267,9 @@ fn load_publishes_the_saved_result_and_save_writes_it_back() {
     assert_eq!(bits(&result.world_from_rig), bits(&pose));
     assert_eq!(
         result.warnings,
-        VRP_WARNING_LARGE_TILT_DISCARDED | VRP_WARNING_MANY_OUTLIERS | VRP_WARNING_TABLE_MARKER_TILTED
+        VRP_WARNING_LARGE_TILT_DISCARDED
+            | VRP_WARNING_MANY_OUTLIERS
+            | VRP_WARNING_TABLE_MARKER_TILTED
     );
     assert_eq!((result.samples_used, result.samples_rejected), (20, 1));
     assert_eq!(result.has_level_check, 1);
@@ -496,12 +509,29 @@ fn feed_like_unity(ctx: *mut VrpContext, session: &RecordedSession) {
             last_error(ctx)
         );
     };
+    let mut next_accel = 0;
     for (i, frame) in session.frames.iter().enumerate() {
         while next < poses.len() && (next == 0 || poses[next - 1].timestamp_us < frame.timestamp_us)
         {
             feed_pose(next);
             next += 1;
         }
+        // The accelerometer readings up to the frame (accel.csv, if any), as replay feeds them.
+        let readings: Vec<VrpAccelSample> = session.accel[next_accel..]
+            .iter()
+            .take_while(|a| a.timestamp_us <= frame.timestamp_us)
+            .map(|a| VrpAccelSample {
+                timestamp_us: a.timestamp_us,
+                x: a.camera_cv.x,
+                y: a.camera_cv.y,
+                z: a.camera_cv.z,
+            })
+            .collect();
+        next_accel += readings.len();
+        assert_eq!(
+            unsafe { vrp_feed_accel(ctx, readings.as_ptr(), readings.len()) },
+            VrpStatus::Ok
+        );
         let image = session.load_frame(i).unwrap();
         let s = unsafe {
             vrp_feed_frame(
@@ -629,6 +659,77 @@ fn a_live_run_recorded_through_the_abi_replays_to_the_same_bits() {
         r.samples_used
     );
     unsafe { vrp_context_destroy(ctx) };
+}
+
+/// A tilted table marker with the accelerometer fed through `vrp_feed_accel`
+/// and levelling on: the recording keeps the readings (`accel.csv`), and its
+/// replay reproduces the level check and the levelled result bit for bit.
+#[test]
+fn a_recording_with_accelerometer_replays_the_level_check_and_the_levelling() {
+    let dir = temp_dir("record_level");
+    let mut sim = SimSession::new(Scenario::TiltedTable, 1280, 720, 5).unwrap();
+    sim.write(&dir.join("sim"), 30).unwrap();
+    let input = RecordedSession::load(dir.join("sim")).unwrap();
+    assert!(!input.accel.is_empty());
+    // Fewer than the frames with both markers: the live run stops at the limit.
+    let samples = 20;
+    let ctx = context_for_session(&input, samples);
+    let s = VrpSessionSettings {
+        level_with_gravity: 1,
+        ..settings(ctx)
+    };
+    assert_eq!(unsafe { vrp_set_session_settings(ctx, &s) }, VrpStatus::Ok);
+    let recorded = dir.join("recorded");
+    assert_eq!(
+        unsafe { vrp_record_start(ctx, c_path(&recorded).as_ptr()) },
+        VrpStatus::Ok
+    );
+    assert_eq!(unsafe { vrp_calibration_begin(ctx) }, VrpStatus::Ok);
+    feed_like_unity(ctx, &input);
+    let live: VrpResult = get(|p| unsafe { vrp_calibration_result(ctx, p) });
+    assert_eq!(unsafe { vrp_record_stop(ctx) }, VrpStatus::Ok);
+    unsafe { vrp_context_destroy(ctx) };
+
+    assert_eq!(live.has_level_check, 1);
+    assert_eq!(live.levelled_with_gravity, 1);
+    assert_ne!(live.warnings & VRP_WARNING_TABLE_MARKER_TILTED, 0);
+    assert!((live.level_angle_deg as f64 - TILTED_TABLE_DEG).abs() < 0.1);
+
+    let back = RecordedSession::load(&recorded).unwrap();
+    let fed = input
+        .accel
+        .iter()
+        .filter(|a| a.timestamp_us <= back.frames.last().unwrap().timestamp_us)
+        .count();
+    assert_eq!(back.accel.len(), fed, "every reading fed is recorded");
+    assert_eq!(back.accel[..], input.accel[..fed]);
+    let options = ReplayOptions {
+        level_with_gravity: true,
+        ..replay_options(samples)
+    };
+    let replayed = replay(&back, options, |_| {})
+        .unwrap()
+        .result
+        .expect("calibrates");
+    let q = &replayed.quality;
+    assert_eq!(
+        bits(&live.world_from_rig),
+        bits(&vrp_pose(&replayed.world_from_rig))
+    );
+    assert_eq!(
+        live.level_angle_deg.to_bits(),
+        (q.level_angle_deg.unwrap() as f32).to_bits()
+    );
+    assert_eq!(live.level_readings as usize, q.level_readings);
+    assert!(q.levelled_with_gravity && q.warnings.table_marker_tilted);
+    let (head_m, _, _) = sim.errors(&replayed.world_from_rig);
+    eprintln!(
+        "recorded tilted table: level {:.3}° from {} readings, levelled head error {:.2} mm",
+        live.level_angle_deg,
+        live.level_readings,
+        head_m * 1e3
+    );
+    assert!(head_m < 0.003, "{head_m}");
 }
 
 #[test]

@@ -106,7 +106,10 @@ fn levelling_with_gravity_removes_the_error_of_a_tilted_table_marker() {
         levelled.quality.level_angle_deg.unwrap()
     );
     assert!(untilted_mm < 0.1, "{untilted_mm}");
-    assert!(plain_mm > 10.0, "a 1.5° tilt must cost tens of mm: {plain_mm}");
+    assert!(
+        plain_mm > 10.0,
+        "a 1.5° tilt must cost tens of mm: {plain_mm}"
+    );
     assert!(levelled_mm < 1.0, "{levelled_mm}");
     let q = &levelled.quality;
     assert!(q.levelled_with_gravity);

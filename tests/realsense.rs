@@ -12,7 +12,9 @@ use nalgebra::{Unit, UnitQuaternion, Vector3};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::mpsc;
-use vrparity::calibration::{AccelSample, CalibrationConfig, CalibrationResult, GravityAccumulator};
+use vrparity::calibration::{
+    AccelSample, CalibrationConfig, CalibrationResult, GravityAccumulator,
+};
 use vrparity::camera::replay::{Pipeline, ReplayReport};
 use vrparity::camera::{
     open_source, CaptureThread, GrayImage, SinkControl, SourceSpec, SourceState, SourceStatus,
@@ -340,7 +342,9 @@ fn a_recording_plays_with_its_intrinsics_colours_and_tilt_and_calibrates_like_re
 
     // The level check reports the tilt that was put in, in the calibration's quality report.
     let q = &r.quality;
-    let angle = q.level_angle_deg.expect("the recording has an accelerometer");
+    let angle = q
+        .level_angle_deg
+        .expect("the recording has an accelerometer");
     eprintln!(
         "calibration level check: {angle:.3}° from {} readings (put in {tilt_deg}°)",
         q.level_readings
@@ -577,10 +581,7 @@ fn a_tilted_table_recording_reports_its_tilt_and_levelling_restores_the_accuracy
     let plain = calibrate_with(sim, &played.frames, &played.accel, FRAMES, false);
     let levelled = calibrate_with(sim, &played.frames, &played.accel, FRAMES, true);
     let (plain, levelled) = (plain.result.unwrap(), levelled.result.unwrap());
-    let (plain_mm, levelled_mm) = (
-        errors(sim, &plain).0 * 1e3,
-        errors(sim, &levelled).0 * 1e3,
-    );
+    let (plain_mm, levelled_mm) = (errors(sim, &plain).0 * 1e3, errors(sim, &levelled).0 * 1e3);
     let q = &plain.quality;
     let angle = q.level_angle_deg.unwrap();
     eprintln!(

@@ -227,10 +227,8 @@ mod tests {
         let mut g = GravityAccumulator::new();
         g.add(&[accel(0, Vector3::y())]);
         let mut samples: Vec<Sample> = (0..9).map(|i| sample(i * 1000)).collect();
-        samples[4].camera_from_table_marker = Pose::from_rotation(UnitQuaternion::from_axis_angle(
-            &Vector3::x_axis(),
-            0.6,
-        ));
+        samples[4].camera_from_table_marker =
+            Pose::from_rotation(UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.6));
         let report = g.check(&Pose::IDENTITY, &samples).unwrap();
         assert!(report.check.angle_deg < 1e-6, "{}", report.check.angle_deg);
     }

@@ -4,8 +4,8 @@
 
 use super::{GrayImage, RecordedSession};
 use crate::calibration::{
-    AccelSample, CalibrationConfig, CalibrationResult, CalibrationSession, Method, Sample, SessionStatus,
-    VrPose, MAX_SAMPLE_COUNT,
+    AccelSample, CalibrationConfig, CalibrationResult, CalibrationSession, Method, Sample,
+    SessionStatus, VrPose, MAX_SAMPLE_COUNT,
 };
 use crate::geometry::CameraIntrinsics;
 use crate::vision::{Dictionary, FrameProcessor};
@@ -179,7 +179,8 @@ pub fn replay(
     let n = session.frames.len();
     for (i, frame) in session.frames.iter().enumerate() {
         // The accelerometer readings up to the frame, as a live source delivers them.
-        let upto = session.accel[next_accel..].partition_point(|a| a.timestamp_us <= frame.timestamp_us);
+        let upto =
+            session.accel[next_accel..].partition_point(|a| a.timestamp_us <= frame.timestamp_us);
         pipeline
             .feed_accel(&session.accel[next_accel..next_accel + upto])
             .map_err(|e| format!("{}: {e}", session.folder.join("accel.csv").display()))?;

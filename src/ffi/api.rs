@@ -4,8 +4,8 @@
 use super::context::{Published, VrpContext};
 use super::status::{FfiError, VrpStatus};
 use super::types::{
-    VrpAccelSample, VrpConfig, VrpCvPose, VrpPose, VrpResult, VrpSessionSettings,
-    VrpStatusDetails, VrpStatusInfo,
+    VrpAccelSample, VrpConfig, VrpCvPose, VrpPose, VrpResult, VrpSessionSettings, VrpStatusDetails,
+    VrpStatusInfo,
 };
 use super::VRP_ABI_VERSION;
 use crate::calibration::{
@@ -413,7 +413,9 @@ pub unsafe extern "C" fn vrp_feed_accel(
         if count > VRP_MAX_ACCEL_READINGS {
             return Err(FfiError::new(
                 VrpStatus::InvalidArgument,
-                format!("count {count} is more than VRP_MAX_ACCEL_READINGS ({VRP_MAX_ACCEL_READINGS})"),
+                format!(
+                    "count {count} is more than VRP_MAX_ACCEL_READINGS ({VRP_MAX_ACCEL_READINGS})"
+                ),
             ));
         }
         // SAFETY: non-NULL and aligned; the caller guarantees `count` readable elements,

@@ -294,7 +294,8 @@ impl SimSession {
     /// [`SimRig::set_table_tilt_deg`]), in the rig and in the rendered scene.
     pub fn set_table_tilt_deg(&mut self, tilt_deg: f64) {
         self.rig.set_table_tilt_deg(tilt_deg);
-        self.scene.markers[TABLE_MARKER].world_from_marker = self.rig.world_from_real_table_marker();
+        self.scene.markers[TABLE_MARKER].world_from_marker =
+            self.rig.world_from_real_table_marker();
     }
 
     /// The accelerometer readings of a session of `frames` frames (from 0 to
