@@ -74,6 +74,8 @@ namespace VrParity.Unity
 
         [Tooltip("The plugin's own camera, for the PluginCamera source: realsense, realsense:SERIAL, uvc:0, video:PATH, recording:PATH.")]
         public string pluginCameraSource = "realsense";
+        [Tooltip("Level the real branch with the D435i's accelerometer (for a table marker mounted tilted relative to its twin). Off by default: the IMU's bias limits it to 0.1-0.3 degrees.")]
+        public bool levelWithGravity = false;
 
         [Header("Persistence")]
         [Tooltip("Load the saved calibration on start and move the rig there.")]
@@ -230,6 +232,9 @@ namespace VrParity.Unity
                 {
                     ctx.CancelCalibration();
                 }
+                var settings = ctx.SessionSettings;
+                settings.level_with_gravity = levelWithGravity ? 1u : 0u;
+                ctx.SessionSettings = settings;
                 lastFailure = "";
                 failureReason = VrpFailureReason.None;
                 progress = 0f;
@@ -457,7 +462,7 @@ namespace VrParity.Unity
             lastResult = result;
             warnings = Quality.Warnings(result);
             string summary = Quality.Summary(result);
-            Debug.Log("vrparity: calibrated, " + summary);
+            Debug.Log("vrparity: calibrated, " + summary + "; " + Quality.Level(result));
             foreach (var w in warnings)
             {
                 Debug.LogWarning("vrparity: " + w);
