@@ -129,8 +129,8 @@ namespace VrParity.Tests
                 Assert.Throws<VrParityArgumentException>(() => ctx.SessionSettings = s);
                 s = before;
                 s.level_with_gravity = 2;
-                e = Assert.Throws<VrParityArgumentException>(() => ctx.SessionSettings = s);
-                StringAssert.Contains("level_with_gravity", e.Message);
+                var flag = Assert.Throws<VrParityArgumentException>(() => ctx.SessionSettings = s);
+                StringAssert.Contains("level_with_gravity", flag.Message);
                 Assert.AreEqual(before, ctx.SessionSettings);
                 ctx.BeginCalibration();
                 Assert.Throws<VrParityBusyException>(() => ctx.SessionSettings = before);
