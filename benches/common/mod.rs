@@ -35,11 +35,10 @@ pub struct Calibrated {
 // The context is made for use from any thread (src/ffi/context.rs).
 unsafe impl Send for Calibrated {}
 
-/// A context configured like the simulated rig (Still scenario, 1280x720),
-/// calibrated by feeding frames and VR poses, so `vrp_get_transform` returns
-/// a published transform (generation 1).
-pub fn calibrated_context() -> Calibrated {
-    let mut sim = SimSession::new(Scenario::Still, WIDTH, HEIGHT, 11).expect("simulated session");
+/// A context configured through the C ABI for `sim`'s rig (markers, their
+/// poses) and camera (APRILTAG_36h11), not calibrating yet;
+/// `sample_count` overrides the default number of samples.
+pub fn configured_context(sim: &SimSession, sample_count: Option<u32>) -> *mut VrpContext {
     let mut ctx = null_mut();
     assert_eq!(unsafe { vrp_context_create(&mut ctx) }, VrpStatus::Ok);
     let mut config = std::mem::MaybeUninit::<VrpConfig>::uninit();
@@ -47,8 +46,8 @@ pub fn calibrated_context() -> Calibrated {
         unsafe { vrp_get_config(ctx, config.as_mut_ptr()) },
         VrpStatus::Ok
     );
+    let config = unsafe { config.assume_init() };
     let rig = &sim.rig.config;
-    let samples = 8;
     let config = VrpConfig {
         table_marker_id: rig.table_marker.id,
         table_marker_size_m: rig.table_marker.size_m as f32,
@@ -56,13 +55,23 @@ pub fn calibrated_context() -> Calibrated {
         head_marker_size_m: rig.head_marker.size_m as f32,
         world_from_table_marker: vrp_pose(&rig.world_from_table_marker),
         center_eye_from_head_marker: vrp_pose(&rig.center_eye_from_head_marker),
-        sample_count: samples,
-        ..unsafe { config.assume_init() }
+        sample_count: sample_count.unwrap_or(config.sample_count),
+        ..config
     };
     assert_eq!(unsafe { vrp_set_config(ctx, &config) }, VrpStatus::Ok);
     let k = sim.scene.intrinsics;
     let camera = VrpCameraConfig::from_intrinsics(&k, VRP_DICTIONARY_APRILTAG_36H11);
     assert_eq!(unsafe { vrp_set_camera(ctx, &camera) }, VrpStatus::Ok);
+    ctx
+}
+
+/// A context configured like the simulated rig (Still scenario, 1280x720),
+/// calibrated by feeding frames and VR poses, so `vrp_get_transform` returns
+/// a published transform (generation 1).
+pub fn calibrated_context() -> Calibrated {
+    let mut sim = SimSession::new(Scenario::Still, WIDTH, HEIGHT, 11).expect("simulated session");
+    let samples = 8;
+    let ctx = configured_context(&sim, Some(samples));
     assert_eq!(unsafe { vrp_calibration_begin(ctx) }, VrpStatus::Ok);
 
     let mut grey = GrayImage::new(WIDTH, HEIGHT);
@@ -175,5 +184,173 @@ pub fn feed_bottom_up(
             format,
             timestamp_us,
         )
+    }
+}
+
+/// A rendered sequence played forwards and backwards for as long as needed
+/// (0, 1, …, n−1, n−2, …, 1, 0, 1, …), with the VR poses of the same
+/// triangle-wave time: the head's motion stays continuous (it only
+/// reverses), so frames and VR poses agree at every stream time.
+pub struct Looped {
+    pub sim: SimSession,
+    /// Frame `i` of the sequence, encoded for `vrp_feed_frame`.
+    pub frames: Vec<Vec<u8>>,
+    pub format: VrpPixelFormat,
+    pub frame_interval_us: i64,
+}
+
+impl Looped {
+    /// `frames` frames (at least 2) of `scenario` at 1280x720, in `format`, bottom-up.
+    pub fn new(scenario: Scenario, frames: usize, format: VrpPixelFormat) -> Looped {
+        assert!(frames >= 2);
+        let mut sim = SimSession::new(scenario, WIDTH, HEIGHT, 5).expect("simulated session");
+        let mut grey = GrayImage::new(WIDTH, HEIGHT);
+        let encoded = (0..frames)
+            .map(|i| {
+                let ts = sim.render_frame(i, &mut grey);
+                assert_eq!(ts, i as i64 * sim.rig.frame_interval_us, "no latency");
+                encode_bottom_up(&grey, format)
+            })
+            .collect();
+        let frame_interval_us = sim.rig.frame_interval_us;
+        Looped {
+            sim,
+            frames: encoded,
+            format,
+            frame_interval_us,
+        }
+    }
+
+    /// The sequence time (µs) shown at stream time `t_us`.
+    pub fn sequence_time_us(&self, t_us: i64) -> i64 {
+        let span = (self.frames.len() as i64 - 1) * self.frame_interval_us;
+        let m = t_us.rem_euclid(2 * span);
+        if m <= span {
+            m
+        } else {
+            2 * span - m
+        }
+    }
+
+    /// Stream frame `k`: its timestamp and its encoded pixels.
+    pub fn frame(&self, k: usize) -> (i64, &[u8]) {
+        let ts = k as i64 * self.frame_interval_us;
+        let i = (self.sequence_time_us(ts) / self.frame_interval_us) as usize;
+        (ts, &self.frames[i])
+    }
+
+    /// Feeds the VR poses from `*t_vr_us` up to `until_us` (90 Hz).
+    pub fn feed_vr_poses(&self, ctx: *mut VrpContext, t_vr_us: &mut i64, until_us: i64) {
+        while *t_vr_us <= until_us {
+            let mut p = self.sim.vr_pose(self.sequence_time_us(*t_vr_us));
+            p.timestamp_us = *t_vr_us;
+            let s = unsafe {
+                vrp_feed_vr_pose(
+                    ctx,
+                    p.timestamp_us,
+                    &vrp_pose(&p.world_from_rig),
+                    &vrp_pose(&p.rig_from_center_eye),
+                )
+            };
+            assert_eq!(s, VrpStatus::Ok);
+            *t_vr_us += VR_INTERVAL_US;
+        }
+    }
+}
+
+pub fn frame_stats(ctx: *mut VrpContext) -> VrpFrameStats {
+    let mut stats = std::mem::MaybeUninit::<VrpFrameStats>::uninit();
+    assert_eq!(
+        unsafe { vrp_frame_stats(ctx, stats.as_mut_ptr()) },
+        VrpStatus::Ok
+    );
+    unsafe { stats.assume_init() }
+}
+
+/// Linux /proc readings for the CPU and memory figures.
+pub mod procfs {
+    /// CPU time of the whole process so far (user + system, all threads,
+    /// including ended ones), seconds; clock-tick resolution (10 ms).
+    pub fn process_cpu_s() -> f64 {
+        let stat = std::fs::read_to_string("/proc/self/stat").expect("/proc/self/stat");
+        // Fields after the command name (which may hold spaces), from field 3.
+        let rest = &stat[stat.rfind(')').expect("stat format") + 2..];
+        let f: Vec<&str> = rest.split_whitespace().collect();
+        let ticks: f64 =
+            f[11].parse::<f64>().expect("utime") + f[12].parse::<f64>().expect("stime");
+        ticks / 100.0
+    }
+
+    /// CPU time of thread `tid` of this process, ns (scheduler accounting, exact).
+    pub fn thread_cpu_ns(tid: u32) -> u64 {
+        let s = std::fs::read_to_string(format!("/proc/self/task/{tid}/schedstat"))
+            .expect("task schedstat");
+        s.split_whitespace()
+            .next()
+            .and_then(|v| v.parse().ok())
+            .expect("schedstat run time")
+    }
+
+    /// CPU time of the calling thread, ns.
+    pub fn this_thread_cpu_ns() -> u64 {
+        let s = std::fs::read_to_string("/proc/thread-self/schedstat").expect("schedstat");
+        s.split_whitespace()
+            .next()
+            .and_then(|v| v.parse().ok())
+            .expect("schedstat run time")
+    }
+
+    /// The id of the oldest live thread of this process named `name` (its
+    /// `comm`), if any. Threads a thread starts inherit its name (OpenCV's
+    /// pool threads started by the detection worker are also
+    /// "vrparity-detect"), and thread ids grow, so the oldest is the one named.
+    pub fn thread_named(name: &str) -> Option<u32> {
+        threads()
+            .into_iter()
+            .filter(|(_, comm, _)| comm == name)
+            .map(|(tid, _, _)| tid)
+            .min()
+    }
+
+    /// The calling thread's id.
+    pub fn this_thread_id() -> u32 {
+        std::fs::read_link("/proc/thread-self")
+            .ok()
+            .and_then(|p| p.file_name()?.to_str()?.parse().ok())
+            .expect("/proc/thread-self")
+    }
+
+    /// Every live thread of this process: `(tid, comm, CPU ns)`.
+    pub fn threads() -> Vec<(u32, String, u64)> {
+        let Ok(dir) = std::fs::read_dir("/proc/self/task") else {
+            return Vec::new();
+        };
+        dir.filter_map(|e| {
+            let e = e.ok()?;
+            let tid: u32 = e.file_name().to_str()?.parse().ok()?;
+            let comm = std::fs::read_to_string(e.path().join("comm")).ok()?;
+            let s = std::fs::read_to_string(e.path().join("schedstat")).ok()?;
+            let ns = s.split_whitespace().next()?.parse().ok()?;
+            Some((tid, comm.trim_end().to_string(), ns))
+        })
+        .collect()
+    }
+
+    /// `(VmRSS, VmHWM)` of the process, KiB.
+    pub fn rss_kib() -> (u64, u64) {
+        let s = std::fs::read_to_string("/proc/self/status").expect("/proc/self/status");
+        let field = |name: &str| {
+            s.lines()
+                .find_map(|l| l.strip_prefix(name))
+                .and_then(|v| v.split_whitespace().next()?.parse().ok())
+                .unwrap_or(0)
+        };
+        (field("VmRSS:"), field("VmHWM:"))
+    }
+
+    pub fn loadavg() -> String {
+        std::fs::read_to_string("/proc/loadavg")
+            .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+            .unwrap_or_else(|_| "?".into())
     }
 }
