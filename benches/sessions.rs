@@ -1,5 +1,12 @@
-//! Session benchmark (issue 4 targets): frames and processing time from the first
-//! frame to a converged calibration, and the accuracy reached, per scenario.
+//! Session benchmark (issue 4 targets, issue 7 benchmark 5): frames and
+//! processing time from the first frame to a converged calibration, and the
+//! accuracy reached, per scenario.
+//!
+//! The processing (VR poses and frames into `camera::replay::Pipeline`, which
+//! detects on the calling thread) is timed three ways: wall time, the CPU time
+//! of the calling thread, and the CPU time of all the process's threads
+//! (OpenCV's pool threads work for it too), both from the scheduler's
+//! accounting (`/proc/self/task/*/schedstat`). Rendering is not counted.
 //!
 //!     cargo bench --bench sessions            # full run, markdown tables on stdout
 //!
@@ -12,10 +19,21 @@ use vrparity::camera::GrayImage;
 use vrparity::geometry::median_of;
 use vrparity::synth::session::{Scenario, SimSession, LATENCY_SCENARIO_US, VR_INTERVAL_US};
 
+mod common;
+use common::procfs;
+
+/// CPU time of all live threads of the process, ns.
+fn all_threads_cpu_ns() -> u64 {
+    procfs::threads().iter().map(|(_, _, ns)| ns).sum()
+}
+
 struct Run {
     frames_to_result: usize,
     converged: bool,
     processing: Duration,
+    /// CPU time of the processing: the calling thread's, and all threads'.
+    thread_cpu_ns: u64,
+    process_cpu_ns: u64,
     head_error_mm: f64,
     yaw_error_deg: f64,
     tilt_deg: f64,
@@ -34,10 +52,12 @@ fn run(scenario: Scenario, seed: u64) -> Result<Run, String> {
     let mut image = GrayImage::new(w, h);
     let mut vr_t = 0;
     let mut processing = Duration::ZERO;
+    let (mut thread_cpu_ns, mut process_cpu_ns) = (0, 0);
     let frames = scenario.default_frames();
     let mut fed = 0;
     for i in 0..frames {
         let ts = sim.render_frame(i, &mut image);
+        let (thread_before, process_before) = (procfs::this_thread_cpu_ns(), all_threads_cpu_ns());
         let start = Instant::now();
         while vr_t <= ts + VR_INTERVAL_US {
             pipeline.feed_vr_pose(&sim.vr_pose(vr_t))?;
@@ -45,6 +65,8 @@ fn run(scenario: Scenario, seed: u64) -> Result<Run, String> {
         }
         pipeline.feed_frame(ts, &image)?;
         processing += start.elapsed();
+        thread_cpu_ns += procfs::this_thread_cpu_ns() - thread_before;
+        process_cpu_ns += all_threads_cpu_ns().saturating_sub(process_before);
         fed = i + 1;
         if pipeline.result().is_some() {
             break;
@@ -65,6 +87,8 @@ fn run(scenario: Scenario, seed: u64) -> Result<Run, String> {
         frames_to_result: fed,
         converged,
         processing,
+        thread_cpu_ns,
+        process_cpu_ns,
         head_error_mm: head * 1e3,
         yaw_error_deg: yaw.to_degrees(),
         tilt_deg: tilt,
@@ -79,8 +103,13 @@ fn main() {
     } else {
         (vec![Scenario::Still, Scenario::Step], vec![1])
     };
-    println!("| scenario | targets met early | frames to result (median / max) | processing ms (median) | head error mm (median / max) | yaw error ° (median / max) | floor tilt ° (max) | head-moving rejections |");
-    println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
+    println!(
+        "OpenCV threads: {} (its default). Load {}.\n",
+        opencv::core::get_num_threads().unwrap_or(0),
+        procfs::loadavg()
+    );
+    println!("| scenario | targets met early | frames to result (median / max) | processing wall ms (median) | CPU ms, calling thread (median / max) | CPU ms, all threads (median / max) | CPU ms per frame, all threads (median) | head error mm (median / max) | yaw error ° (median / max) | floor tilt ° (max) | head-moving rejections |");
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
     for scenario in scenarios {
         let runs: Vec<Run> = seeds
             .iter()
@@ -89,19 +118,31 @@ fn main() {
         let col = |f: &dyn Fn(&Run) -> f64| runs.iter().map(f).collect::<Vec<f64>>();
         let frames = col(&|r| r.frames_to_result as f64);
         let ms = col(&|r| r.processing.as_secs_f64() * 1e3);
+        let thread_ms = col(&|r| r.thread_cpu_ns as f64 * 1e-6);
+        let process_ms = col(&|r| r.process_cpu_ns as f64 * 1e-6);
+        let per_frame = col(&|r| r.process_cpu_ns as f64 * 1e-6 / r.frames_to_result as f64);
         let head = col(&|r| r.head_error_mm);
         let yaw = col(&|r| r.yaw_error_deg);
         let tilt = col(&|r| r.tilt_deg).into_iter().fold(0.0, f64::max);
         assert!(head.iter().chain(&yaw).all(|v| v.is_finite()));
+        assert!(
+            thread_ms.iter().all(|&v| v > 0.0),
+            "the processing must show CPU time"
+        );
         let max = |v: &[f64]| v.iter().copied().fold(f64::MIN, f64::max);
         println!(
-            "| {} | {}/{} | {:.0} / {:.0} | {:.0} | {:.2} / {:.2} | {:.3} / {:.3} | {:.1e} | {} |",
+            "| {} | {}/{} | {:.0} / {:.0} | {:.0} | {:.0} / {:.0} | {:.0} / {:.0} | {:.1} | {:.2} / {:.2} | {:.3} / {:.3} | {:.1e} | {} |",
             scenario.name(),
             runs.iter().filter(|r| r.converged).count(),
             runs.len(),
             median_of(&frames),
             max(&frames),
             median_of(&ms),
+            median_of(&thread_ms),
+            max(&thread_ms),
+            median_of(&process_ms),
+            max(&process_ms),
+            median_of(&per_frame),
             median_of(&head),
             max(&head),
             median_of(&yaw),
