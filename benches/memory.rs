@@ -220,6 +220,15 @@ fn main() {
                 k + 1,
                 recording || record.contains(&(k + 1 - every)),
             ));
+            if (k + 1) % (every * 10) == 0 {
+                let s = samples[samples.len() - 1];
+                eprintln!(
+                    "frame {}: VmRSS {:.1} MiB, {:.0} s",
+                    k + 1,
+                    s.rss_kib as f64 / 1024.0,
+                    start.elapsed().as_secs_f64()
+                );
+            }
         }
     }
     assert_eq!(unsafe { vrp_flush(ctx, 60_000) }, VrpStatus::Ok);
@@ -312,6 +321,37 @@ fn main() {
         mib(last.malloc_kib),
         mib(last.malloc_kib) - mib(reference.malloc_kib)
     );
+    // The same after the recording window, whose writer thread and buffers
+    // raise the RSS once.
+    let settled: Vec<&Sample> = samples
+        .iter()
+        .filter(|s| s.frame >= record.end + every)
+        .collect();
+    if let (Some(a), Some(b)) = (settled.first(), settled.last()) {
+        let points = |f: &dyn Fn(&Sample) -> u64| {
+            settled
+                .iter()
+                .map(|s| (minutes(s.frame), f(s) as f64))
+                .collect::<Vec<_>>()
+        };
+        let (lo, hi) = settled.iter().fold((u64::MAX, 0), |(lo, hi), s| {
+            (lo.min(s.rss_kib), hi.max(s.rss_kib))
+        });
+        println!(
+            "\nAfter the recording window (from {:.2} min, {} samples): VmRSS {:.1} → {:.1} MiB \
+             (range {:.1}–{:.1}), slope {:+.1} KiB/min; malloc in use {:.1} → {:.1} MiB, slope {:+.1} KiB/min.",
+            minutes(a.frame),
+            settled.len(),
+            mib(a.rss_kib),
+            mib(b.rss_kib),
+            mib(lo),
+            mib(hi),
+            slope(&points(&|s| s.rss_kib)),
+            mib(a.malloc_kib),
+            mib(b.malloc_kib),
+            slope(&points(&|s| s.malloc_kib)),
+        );
+    }
     println!(
         "\nPeak RSS (VmHWM) {:.1} MiB; highest VmRSS sampled {:.1} MiB.\n",
         mib(last.hwm_kib),
