@@ -57,7 +57,10 @@ fn run(scenario: Scenario, seed: u64) -> Result<Run, String> {
     let mut fed = 0;
     for i in 0..frames {
         let ts = sim.render_frame(i, &mut image);
-        let (thread_before, process_before) = (procfs::this_thread_cpu_ns(), all_threads_cpu_ns());
+        // Innermost the calling thread's reading, so it does not count the
+        // (much longer) reading of every thread's figures.
+        let process_before = all_threads_cpu_ns();
+        let thread_before = procfs::this_thread_cpu_ns();
         let start = Instant::now();
         while vr_t <= ts + VR_INTERVAL_US {
             pipeline.feed_vr_pose(&sim.vr_pose(vr_t))?;
