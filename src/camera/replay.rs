@@ -105,6 +105,8 @@ impl Pipeline {
     }
 
     pub fn feed_frame(&mut self, timestamp_us: i64, image: &GrayImage) -> Result<(), String> {
+        // As the plugin's worker: the same tracking decisions for the same frames.
+        self.processor.begin_frame(timestamp_us);
         let observation = self.processor.process(image).map_err(|e| e.to_string())?;
         self.counts.frames += 1;
         match observation.sample_poses() {

@@ -14,7 +14,7 @@ use super::types::{VrpDetection, VrpFrameStats, VrpPose};
 use crate::calibration::{CalibrationResult, MarkerSpec, SessionState};
 use crate::camera::GrayImage;
 use crate::geometry::CameraIntrinsics;
-use crate::vision::{Dictionary, FrameProcessor, VisionError};
+use crate::vision::{Dictionary, FrameObservation, FrameProcessor, VisionError};
 use std::collections::VecDeque;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
@@ -209,6 +209,7 @@ struct Outcome {
 struct WorkerState {
     processor: Option<(FrameProcessor, Arc<CameraSetup>, MarkerSpec, MarkerSpec)>,
     detections: Vec<VrpDetection>,
+    observation: FrameObservation,
 }
 
 /// The worker thread's body. Each frame runs inside its own panic boundary: a
@@ -219,6 +220,7 @@ pub(crate) fn run(shared: Arc<Shared>) {
         let mut state = WorkerState {
             processor: None,
             detections: Vec::new(),
+            observation: FrameObservation::default(),
         };
         while let Some(frame) = shared.frames.next() {
             #[cfg(test)]
@@ -285,10 +287,13 @@ fn process(shared: &Shared, state: &mut WorkerState, frame: &QueuedFrame) -> Out
     let Some((processor, ..)) = state.processor.as_mut() else {
         return fail(VrpStatus::Internal, "no frame processor".into());
     };
-    let observation = match processor.process(&frame.image) {
-        Ok(o) => o,
-        Err(e) => return fail(vision_status(&e), e.to_string()),
-    };
+    // A new camera setup got a fresh processor above; a time jump (source
+    // reopened) resets the tracking, exactly as replay does.
+    processor.begin_frame(frame.timestamp_us);
+    let observation = &mut state.observation;
+    if let Err(e) = processor.process_into(&frame.image, observation) {
+        return fail(vision_status(&e), e.to_string());
+    }
 
     // Publish for overlays: swap the filled buffer in, no allocation once warm.
     state.detections.clear();

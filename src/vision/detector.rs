@@ -1,13 +1,13 @@
 //! Marker detection: OpenCV ArUco finds and decodes the markers, then the
 //! chosen corner refinement places the corners.
 
-use super::refine::{check_image, refine_corners_edge};
+use super::refine::{check_image, refine_corners_edge_with, RefineScratch};
 use super::{Dictionary, VisionError};
 use crate::camera::GrayImage;
 use crate::geometry::CameraIntrinsics;
 use nalgebra::Vector2;
 use opencv::aruco;
-use opencv::core::{Mat, Point2f, Ptr, Vector};
+use opencv::core::{Mat, Point2f, Ptr, Rect, Vector};
 use opencv::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -86,8 +86,17 @@ pub struct MarkerDetection {
     pub corners_px: [Vector2<f64>; 4],
 }
 
+/// How often a tracking detector searches the whole frame: at most
+/// `DEFAULT_FULL_SEARCH_INTERVAL - 1` tracked frames between two full searches
+/// (a third of a second at 30 fps). See [`Detector::set_tracking`].
+pub const DEFAULT_FULL_SEARCH_INTERVAL: u32 = 10;
+
 /// A reusable detector: owns the OpenCV dictionary, parameters and output
-/// buffers, so detecting a frame allocates little.
+/// buffers, so detecting a frame allocates little (nothing on the Rust heap
+/// with [`Self::detect_into`] once the buffers have grown).
+///
+/// With tracking on ([`Self::set_tracking`]) it keeps the last frame's markers
+/// and searches only regions of interest around them (see there).
 pub struct Detector {
     dictionary: Dictionary,
     refinement: CornerRefinement,
@@ -97,6 +106,30 @@ pub struct Detector {
     corners: Vector<Vector<Point2f>>,
     ids: Vector<i32>,
     rejected: Vector<Vector<Point2f>>,
+    tracking: bool,
+    /// Ids that must be tracked for a frame to be searched by regions only.
+    expected_ids: Vec<i32>,
+    full_search_interval: u32,
+    /// Tracked frames since the last full search.
+    tracked_since_full_search: u32,
+    /// The markers of the last frame (only kept while tracking).
+    tracks: Vec<MarkerDetection>,
+    rois: Vec<Rect>,
+    /// OpenCV's unrefined quads of this frame, full-image coordinates.
+    candidates: Vec<(i32, [Vector2<f64>; 4])>,
+    scratch: RefineScratch,
+    counts: SearchCounts,
+}
+
+/// How the frames a detector saw were searched (for benches and tests).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SearchCounts {
+    /// Frames searched whole: first frame, periodic, or a tracked marker lost.
+    pub full_searches: u64,
+    /// Of those, the ones forced by a tracked marker not found in its region.
+    pub lost_track_searches: u64,
+    /// Frames where only the regions around the last markers were searched.
+    pub tracked_frames: u64,
 }
 
 // Compile-time check: a detector may move to a worker thread.
@@ -127,6 +160,15 @@ impl Detector {
             corners: Vector::new(),
             ids: Vector::new(),
             rejected: Vector::new(),
+            tracking: false,
+            expected_ids: Vec::new(),
+            full_search_interval: DEFAULT_FULL_SEARCH_INTERVAL,
+            tracked_since_full_search: 0,
+            tracks: Vec::new(),
+            rois: Vec::new(),
+            candidates: Vec::new(),
+            scratch: RefineScratch::default(),
+            counts: SearchCounts::default(),
         };
         detector.set_refinement(refinement);
         Ok(detector)
@@ -158,12 +200,75 @@ impl Detector {
         &mut self.cv_params
     }
 
+    /// Tracking: keep this frame's markers and, on the next frames, search only
+    /// regions of interest around them (each grown by about one marker side
+    /// for motion and OpenCV's threshold windows), mapping the corners back to
+    /// the full image; the corner refinement always runs on the full image.
+    /// The whole frame is searched again on the first frame, when a tracked
+    /// marker is not found in its region (same frame), and every
+    /// [`Self::set_full_search_interval`] frames, so markers entering the view
+    /// (or a second marker with a tracked id) are found within that many
+    /// frames. Off by default: every frame is searched whole.
+    ///
+    /// A marker found in a region gets the same corners as in a full search
+    /// when its neighbourhood lies inside the region (OpenCV's unrefined
+    /// corners are integer contour points), so tracking changes what is
+    /// found, not where.
+    pub fn set_tracking(&mut self, on: bool) {
+        self.tracking = on;
+        self.reset();
+    }
+
+    pub fn tracking(&self) -> bool {
+        self.tracking
+    }
+
+    /// While tracking, a frame is searched whole unless every one of `ids`
+    /// was found in the previous frame: a marker the caller needs (the
+    /// calibration's table and head markers) is then looked for in every
+    /// frame, as without tracking, and only other markers wait for the
+    /// periodic full search.
+    pub fn set_expected_ids(&mut self, ids: &[i32]) {
+        self.expected_ids.clear();
+        self.expected_ids.extend_from_slice(ids);
+    }
+
+    /// Full search at least every `frames` frames while tracking (1 = always).
+    pub fn set_full_search_interval(&mut self, frames: u32) {
+        self.full_search_interval = frames.max(1);
+    }
+
+    /// Forgets the tracked markers: the next frame is searched whole. Call on
+    /// discontinuities (camera reconfigured, source reopened, a jump in time).
+    pub fn reset(&mut self) {
+        self.tracks.clear();
+        self.tracked_since_full_search = 0;
+    }
+
+    /// How the frames so far were searched.
+    pub fn search_counts(&self) -> SearchCounts {
+        self.counts
+    }
+
     /// Finds and decodes the markers of the dictionary in `image`.
     ///
     /// With [`CornerRefinement::Edge`], a marker whose sides cannot be measured
     /// (mostly occluded, cut by the image border) is left out rather than
-    /// returned with biased corners.
+    /// returned with biased corners. Markers come sorted by id, then position.
     pub fn detect(&mut self, image: &GrayImage) -> Result<Vec<MarkerDetection>, VisionError> {
+        let mut out = Vec::new();
+        self.detect_into(image, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`Self::detect`] into a caller-owned vector (cleared first): no Rust
+    /// heap allocation once the buffers have grown.
+    pub fn detect_into(
+        &mut self,
+        image: &GrayImage,
+        out: &mut Vec<MarkerDetection>,
+    ) -> Result<(), VisionError> {
+        out.clear();
         check_image(image)?;
         let (w, h) = (image.width, image.height);
         if w > i32::MAX as u32 || h > i32::MAX as u32 {
@@ -174,27 +279,91 @@ impl Detector {
         // Borrows the pixels: no copy.
         let mat = Mat::new_rows_cols_with_data::<u8>(h as i32, w as i32, &image.pixels)
             .map_err(|e| VisionError::opencv("Mat::new_rows_cols_with_data", e))?;
+
+        let track = self.tracking
+            && !self.tracks.is_empty()
+            && self.tracked_since_full_search + 1 < self.full_search_interval
+            && self
+                .expected_ids
+                .iter()
+                .all(|id| self.tracks.iter().any(|t| t.id == *id));
+        let mut lost = false;
+        if track {
+            self.regions_of_interest(w as i32, h as i32);
+            self.candidates.clear();
+            for i in 0..self.rois.len() {
+                let r = self.rois[i];
+                // A view into the borrowed frame: no copy either.
+                let roi = Mat::roi(&mat, r).map_err(|e| VisionError::opencv("Mat::roi", e))?;
+                self.run_opencv(&roi)?;
+                self.collect_candidates(r.x, r.y);
+            }
+            self.refine_candidates(image, out);
+            lost = self.tracks.iter().any(|t| {
+                let reach = roi_margin(t) + 0.5 * longest_side(t);
+                !out.iter()
+                    .any(|d| d.id == t.id && (centre(d) - centre(t)).norm() <= reach)
+            });
+        }
+        if track && !lost {
+            self.tracked_since_full_search += 1;
+            self.counts.tracked_frames += 1;
+        } else {
+            out.clear();
+            self.run_opencv(&mat)?;
+            self.candidates.clear();
+            self.collect_candidates(0, 0);
+            self.refine_candidates(image, out);
+            self.tracked_since_full_search = 0;
+            self.counts.full_searches += 1;
+            self.counts.lost_track_searches += u64::from(lost);
+        }
+        remove_repeats(out);
+        // A fixed order whatever the search found first: a tracked frame and
+        // a full search of the same image give the same list.
+        out.sort_unstable_by(|a, b| {
+            a.id.cmp(&b.id)
+                .then(a.corners_px[0].y.total_cmp(&b.corners_px[0].y))
+                .then(a.corners_px[0].x.total_cmp(&b.corners_px[0].x))
+        });
+        self.tracks.clear();
+        if self.tracking {
+            self.tracks.extend_from_slice(out);
+        }
+        Ok(())
+    }
+
+    fn run_opencv(&mut self, image: &impl opencv::core::ToInputArray) -> Result<(), VisionError> {
         aruco::detect_markers(
-            &mat,
+            image,
             &self.cv_dictionary,
             &mut self.corners,
             &mut self.ids,
             &self.cv_params,
             &mut self.rejected,
         )
-        .map_err(|e| VisionError::opencv("aruco::detect_markers", e))?;
+        .map_err(|e| VisionError::opencv("aruco::detect_markers", e))
+    }
 
-        let mut out = Vec::with_capacity(self.ids.len());
+    /// OpenCV's last output, shifted by the region's origin, into `candidates`.
+    fn collect_candidates(&mut self, x0: i32, y0: i32) {
         for (id, quad) in self.ids.iter().zip(self.corners.iter()) {
             if quad.len() != 4 {
                 continue;
             }
             let mut corners_px = [Vector2::zeros(); 4];
             for (c, p) in corners_px.iter_mut().zip(quad.iter()) {
-                *c = Vector2::new(p.x as f64, p.y as f64);
+                *c = Vector2::new(p.x as f64 + x0 as f64, p.y as f64 + y0 as f64);
             }
+            self.candidates.push((id, corners_px));
+        }
+    }
+
+    fn refine_candidates(&mut self, image: &GrayImage, out: &mut Vec<MarkerDetection>) {
+        for &(id, mut corners_px) in &self.candidates {
             if self.refinement == CornerRefinement::Edge {
-                match refine_corners_edge(
+                match refine_corners_edge_with(
+                    &mut self.scratch,
                     image,
                     &corners_px,
                     self.dictionary.cells(),
@@ -206,6 +375,86 @@ impl Detector {
             }
             out.push(MarkerDetection { id, corners_px });
         }
-        Ok(out)
+    }
+
+    /// One rectangle per tracked marker, grown for motion, clipped to the
+    /// image, overlapping ones merged (so no marker is found twice).
+    fn regions_of_interest(&mut self, w: i32, h: i32) {
+        self.rois.clear();
+        for t in &self.tracks {
+            let m = roi_margin(t);
+            let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+            for c in &t.corners_px {
+                x0 = x0.min(c.x - m);
+                y0 = y0.min(c.y - m);
+                x1 = x1.max(c.x + m);
+                y1 = y1.max(c.y + m);
+            }
+            let x0 = (x0.floor().max(0.0) as i32).min(w - 1);
+            let y0 = (y0.floor().max(0.0) as i32).min(h - 1);
+            let x1 = (x1.ceil().min(w as f64) as i32).max(x0 + 1);
+            let y1 = (y1.ceil().min(h as f64) as i32).max(y0 + 1);
+            self.rois.push(Rect::new(x0, y0, x1 - x0, y1 - y0));
+        }
+        // Merge until no two overlap (a handful of rectangles).
+        let mut merged = true;
+        while merged {
+            merged = false;
+            'outer: for i in 0..self.rois.len() {
+                for j in i + 1..self.rois.len() {
+                    let (a, b) = (self.rois[i], self.rois[j]);
+                    if a.x < b.x + b.width
+                        && b.x < a.x + a.width
+                        && a.y < b.y + b.height
+                        && b.y < a.y + a.height
+                    {
+                        let x0 = a.x.min(b.x);
+                        let y0 = a.y.min(b.y);
+                        let x1 = (a.x + a.width).max(b.x + b.width);
+                        let y1 = (a.y + a.height).max(b.y + b.height);
+                        self.rois[i] = Rect::new(x0, y0, x1 - x0, y1 - y0);
+                        self.rois.swap_remove(j);
+                        merged = true;
+                        break 'outer;
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn centre(d: &MarkerDetection) -> Vector2<f64> {
+    d.corners_px.iter().sum::<Vector2<f64>>() / 4.0
+}
+
+fn longest_side(d: &MarkerDetection) -> f64 {
+    (0..4)
+        .map(|k| (d.corners_px[(k + 1) % 4] - d.corners_px[k]).norm())
+        .fold(0.0, f64::max)
+}
+
+/// How far a tracked marker's region reaches beyond its corners, px: one
+/// side for motion (a 30 px head marker may move ~15 px between frames at
+/// 1 m/s), plus OpenCV's largest threshold window (23 px) so that the
+/// marker's surroundings threshold as in the whole image.
+fn roi_margin(t: &MarkerDetection) -> f64 {
+    longest_side(t) + 16.0
+}
+
+/// Drops a detection of the same id at (nearly) the same place as an earlier
+/// one; two printed markers with one id are never that close.
+fn remove_repeats(out: &mut Vec<MarkerDetection>) {
+    let mut i = 0;
+    while i < out.len() {
+        let d = out[i];
+        let near = 0.5 * longest_side(&d);
+        if out[..i]
+            .iter()
+            .any(|e| e.id == d.id && (centre(e) - centre(&d)).norm() < near)
+        {
+            out.remove(i);
+        } else {
+            i += 1;
+        }
     }
 }

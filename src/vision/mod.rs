@@ -12,11 +12,15 @@ mod pose;
 mod processor;
 mod refine;
 
-pub use detector::{CornerRefinement, Detector, MarkerDetection};
+pub use detector::{
+    CornerRefinement, Detector, MarkerDetection, SearchCounts, DEFAULT_FULL_SEARCH_INTERVAL,
+};
 pub use dictionary::{marker_pattern, Dictionary};
 pub use draw::{draw_overlay, marker_sheet_png, marker_sheet_svg, RgbImage};
 pub use pose::{estimate_pose, MarkerPose, AMBIGUITY_NOISE_FLOOR_PX, AMBIGUITY_RATIO};
-pub use processor::{shortest_side_px, FrameObservation, FrameProcessor, SeenMarker};
+pub use processor::{
+    shortest_side_px, FrameObservation, FrameProcessor, SeenMarker, TRACKING_MAX_GAP_US,
+};
 pub use refine::refine_corners_edge;
 
 pub use crate::synth::MarkerPattern;

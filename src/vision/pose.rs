@@ -126,8 +126,10 @@ pub fn estimate_pose(
         1e-12,
     )
     .map_err(|e| VisionError::opencv("TermCriteria::new", e))?;
-    let mut solutions: Vec<(Matrix3<f64>, Vector3<f64>, f64)> = Vec::new();
-    for i in 0..n as usize {
+    // IPPE gives at most two solutions; a fixed array keeps this allocation-free.
+    let mut solutions = [(Matrix3::zeros(), Vector3::zeros(), f64::INFINITY); 2];
+    let mut found = 0;
+    for i in 0..(n as usize).min(2) {
         let mut rvec = rvecs
             .get(i)
             .map_err(|e| VisionError::opencv("rvecs.get", e))?;
@@ -142,10 +144,15 @@ pub fn estimate_pose(
         let t = vec3_from_mat(&tvec)?;
         let err = rms_reprojection(&object, corners_px, &r, &t, intrinsics);
         if err.is_finite() && r.iter().all(|v| v.is_finite()) {
-            solutions.push((r, t, err));
+            solutions[found] = (r, t, err);
+            found += 1;
         }
     }
-    solutions.sort_by(|a, b| a.2.total_cmp(&b.2));
+    // Best first; equal errors keep IPPE's order.
+    if found == 2 && solutions[1].2.total_cmp(&solutions[0].2).is_lt() {
+        solutions.swap(0, 1);
+    }
+    let solutions = &solutions[..found];
     let (r, t, best) = *solutions.first().ok_or_else(|| {
         VisionError::Degenerate("no pose solution puts the marker in front of the camera".into())
     })?;

@@ -69,12 +69,23 @@ impl FrameObservation {
 }
 
 /// Detector + camera model + the two markers of interest.
+///
+/// Tracks the markers from frame to frame ([`Detector::set_tracking`], on by
+/// default): the result of a frame depends on the frames before it only in
+/// what is searched, and identically for the plugin's worker and `replay`
+/// given the same frame sequence.
 pub struct FrameProcessor {
     detector: Detector,
     intrinsics: CameraIntrinsics,
     table: MarkerSpec,
     head: MarkerSpec,
+    detections: Vec<MarkerDetection>,
+    last_timestamp_us: Option<i64>,
 }
+
+/// A gap between frames longer than this (or time going backwards) is a
+/// discontinuity: the tracked markers are forgotten ([`FrameProcessor::begin_frame`]).
+pub const TRACKING_MAX_GAP_US: i64 = 500_000;
 
 impl FrameProcessor {
     pub fn new(
@@ -88,12 +99,36 @@ impl FrameProcessor {
         dictionary.check_id(head.id)?;
         let mut detector = Detector::new(dictionary)?;
         detector.set_intrinsics(Some(intrinsics));
+        detector.set_tracking(true);
+        detector.set_expected_ids(&[table.id, head.id]);
         Ok(FrameProcessor {
             detector,
             intrinsics,
             table,
             head,
+            detections: Vec::new(),
+            last_timestamp_us: None,
         })
+    }
+
+    /// Forgets the tracked markers (see [`Detector::reset`]).
+    pub fn reset(&mut self) {
+        self.detector.reset();
+        self.last_timestamp_us = None;
+    }
+
+    /// Tells the processor the timestamp of the frame about to be processed:
+    /// after a gap of more than [`TRACKING_MAX_GAP_US`] or a step back in time
+    /// (a source reopened, a new recording) it forgets the tracked markers.
+    /// The plugin's worker and `replay` both call it, so their tracking
+    /// evolves identically.
+    pub fn begin_frame(&mut self, timestamp_us: i64) {
+        if let Some(last) = self.last_timestamp_us {
+            if timestamp_us < last || timestamp_us - last > TRACKING_MAX_GAP_US {
+                self.detector.reset();
+            }
+        }
+        self.last_timestamp_us = Some(timestamp_us);
     }
 
     pub fn intrinsics(&self) -> &CameraIntrinsics {
@@ -105,19 +140,31 @@ impl FrameProcessor {
     }
 
     pub fn process(&mut self, image: &GrayImage) -> Result<FrameObservation, VisionError> {
+        let mut out = FrameObservation::default();
+        self.process_into(image, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`Self::process`] into a caller-owned observation (its marker list is
+    /// reused): no Rust heap allocation once the buffers have grown.
+    pub fn process_into(
+        &mut self,
+        image: &GrayImage,
+        out: &mut FrameObservation,
+    ) -> Result<(), VisionError> {
+        out.markers.clear();
+        out.table = None;
+        out.head = None;
+        out.table_id = self.table.id;
+        out.head_id = self.head.id;
         if image.width != self.intrinsics.width || image.height != self.intrinsics.height {
             return Err(VisionError::InvalidInput(format!(
                 "frame is {}x{} but the camera is configured as {}x{}",
                 image.width, image.height, self.intrinsics.width, self.intrinsics.height
             )));
         }
-        let detections = self.detector.detect(image)?;
-        let mut out = FrameObservation {
-            table_id: self.table.id,
-            head_id: self.head.id,
-            ..FrameObservation::default()
-        };
-        for detection in detections {
+        self.detector.detect_into(image, &mut self.detections)?;
+        for &detection in &self.detections {
             let size = if detection.id == self.table.id {
                 Some(self.table.size_m)
             } else if detection.id == self.head.id {
@@ -135,6 +182,6 @@ impl FrameProcessor {
             }
             out.markers.push(SeenMarker { detection, pose });
         }
-        Ok(out)
+        Ok(())
     }
 }

@@ -45,6 +45,35 @@ pub fn refine_corners_edge(
     cells: usize,
     intrinsics: Option<&CameraIntrinsics>,
 ) -> Result<[V2; 4], VisionError> {
+    refine_corners_edge_with(
+        &mut RefineScratch::default(),
+        image,
+        corners_px,
+        cells,
+        intrinsics,
+    )
+}
+
+/// The temporary buffers of [`refine_corners_edge`], kept by the caller so
+/// that refining allocates nothing once they have grown (the detector keeps
+/// one). The results do not depend on what the buffers held before.
+#[derive(Debug, Default)]
+pub(crate) struct RefineScratch {
+    profile: Vec<f64>,
+    points: Vec<V2>,
+    contrasts: Vec<f64>,
+    values: Vec<f64>,
+    kept: Vec<V2>,
+}
+
+/// [`refine_corners_edge`] with caller-owned buffers.
+pub(crate) fn refine_corners_edge_with(
+    scratch: &mut RefineScratch,
+    image: &GrayImage,
+    corners_px: &[V2; 4],
+    cells: usize,
+    intrinsics: Option<&CameraIntrinsics>,
+) -> Result<[V2; 4], VisionError> {
     check_image(image)?;
     if cells < 3 {
         return Err(VisionError::InvalidInput(format!(
@@ -65,7 +94,7 @@ pub fn refine_corners_edge(
     for _ in 0..PASSES {
         let mut lines = [Line::default(); 4];
         for (k, line) in lines.iter_mut().enumerate() {
-            *line = fit_side(image, &lens, &corners_u, k, cells)?;
+            *line = fit_side(scratch, image, &lens, &corners_u, k, cells)?;
         }
         let mut next = corners_u;
         for (k, corner) in next.iter_mut().enumerate() {
@@ -214,6 +243,7 @@ fn sample(image: &GrayImage, p: V2) -> Option<f64> {
 /// Locates the dark→bright edge along `p + s·n` (n: unit, pointing to the
 /// bright side) near s = 0. Returns (s, contrast).
 fn locate_edge(
+    profile: &mut Vec<f64>,
     image: &GrayImage,
     p: V2,
     n: V2,
@@ -224,7 +254,8 @@ fn locate_edge(
     let h = 2.0 * half_width / steps as f64;
     // Plateau estimates average the outermost tenth of the window on each side.
     let end = (steps / 10).max(1);
-    let mut profile = vec![0.0; steps + 1];
+    profile.clear();
+    profile.resize(steps + 1, 0.0);
     let mut c = 0.0;
     let mut contrast = 0.0;
     for _ in 0..8 {
@@ -257,6 +288,7 @@ fn locate_edge(
 
 /// Samples side k (corner k → corner k+1, undistorted) and fits its outer edge.
 fn fit_side(
+    scratch: &mut RefineScratch,
     image: &GrayImage,
     lens: &Lens,
     corners_u: &[V2; 4],
@@ -290,8 +322,15 @@ fn fit_side(
     let usable = length - 2.0 * margin;
     let count = (usable.floor() as usize).clamp(4, 120);
 
-    let mut points = Vec::with_capacity(count);
-    let mut contrasts = Vec::with_capacity(count);
+    let RefineScratch {
+        profile,
+        points,
+        contrasts,
+        values,
+        kept,
+    } = scratch;
+    points.clear();
+    contrasts.clear();
     for i in 0..count {
         let t = margin + usable * (i as f64 + 0.5) / count as f64;
         let p_u = a + dir * t;
@@ -304,7 +343,7 @@ fn fit_side(
             continue;
         }
         let n_d = n_d / n_len;
-        if let Some((s, contrast)) = locate_edge(image, p_d, n_d, half_width, max_shift) {
+        if let Some((s, contrast)) = locate_edge(profile, image, p_d, n_d, half_width, max_shift) {
             points.push(lens.undistort(p_d + n_d * s));
             contrasts.push(contrast);
         }
@@ -312,14 +351,18 @@ fn fit_side(
     let needed = (count / 4).max(3);
     // Occluded stretches show as low contrast: keep profiles near the side's typical contrast.
     if contrasts.len() >= needed {
-        let median = median(&mut contrasts.clone());
-        let kept: Vec<V2> = points
-            .iter()
-            .zip(&contrasts)
-            .filter(|(_, &c)| c >= 0.5 * median)
-            .map(|(p, _)| *p)
-            .collect();
-        points = kept;
+        values.clear();
+        values.extend_from_slice(contrasts);
+        let median = median(values);
+        kept.clear();
+        kept.extend(
+            points
+                .iter()
+                .zip(contrasts.iter())
+                .filter(|(_, &c)| c >= 0.5 * median)
+                .map(|(p, _)| *p),
+        );
+        std::mem::swap(points, kept);
     }
     if points.len() < needed {
         return Err(VisionError::Degenerate(format!(
@@ -328,34 +371,38 @@ fn fit_side(
         )));
     }
     // Iterative outlier rejection by residual MAD.
-    let mut line = fit_line(&points)
+    let mut line = fit_line(points)
         .ok_or_else(|| VisionError::Degenerate(format!("marker side {k}: line fit failed")))?;
     for _ in 0..3 {
-        let mut residuals: Vec<f64> = points.iter().map(|p| line.distance(p).abs()).collect();
-        let sigma = 1.4826 * median(&mut residuals);
+        values.clear();
+        values.extend(points.iter().map(|p| line.distance(p).abs()));
+        let sigma = 1.4826 * median(values);
         let limit = (3.0 * sigma).max(0.05);
-        let inliers: Vec<V2> = points
-            .iter()
-            .copied()
-            .filter(|p| line.distance(p).abs() <= limit)
-            .collect();
-        if inliers.len() == points.len() {
+        kept.clear();
+        kept.extend(
+            points
+                .iter()
+                .copied()
+                .filter(|p| line.distance(p).abs() <= limit),
+        );
+        if kept.len() == points.len() {
             break;
         }
-        if inliers.len() < needed {
+        if kept.len() < needed {
             return Err(VisionError::Degenerate(format!(
                 "marker side {k}: edge points are not on a line"
             )));
         }
-        points = inliers;
-        line = fit_line(&points)
+        std::mem::swap(points, kept);
+        line = fit_line(points)
             .ok_or_else(|| VisionError::Degenerate(format!("marker side {k}: line fit failed")))?;
     }
     Ok(line)
 }
 
 fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(|a, b| a.total_cmp(b));
+    // Unstable sorting allocates nothing; equal keys under total_cmp are identical bits.
+    v.sort_unstable_by(|a, b| a.total_cmp(b));
     let n = v.len();
     if n == 0 {
         return 0.0;
