@@ -3,8 +3,9 @@
 //!
 //! * the caller's thread: `vrp_feed_frame` (1280x720 bottom-up, each format)
 //!   and `vrp_get_transform` must allocate nothing (asserted);
-//! * the detection worker: its Rust-heap allocations per frame are reported,
-//!   with the code they come from (not asserted: not fixed yet). OpenCV's own
+//! * the detection worker (detection, refinement, poses, the calibration
+//!   feed, the detections snapshot) must make no Rust-heap allocation per
+//!   frame either (asserted); where any come from is printed. OpenCV's own
 //!   C++ allocations (`cv::Mat` buffers) bypass Rust's allocator and are not
 //!   counted here.
 //!
@@ -114,6 +115,7 @@ fn main() {
     let vr_frames_per_camera_frame = 3;
     let mut worker_total = (0u64, 0u64);
     let mut worker_frames = 0u64;
+    let mut worker_by_format = Vec::new();
 
     for (name, format) in [
         ("RGBA32", VRP_PIXEL_FORMAT_RGBA32),
@@ -164,6 +166,7 @@ fn main() {
             caller, 0,
             "{name}: vrp_feed_frame/vrp_get_transform allocated on the caller's thread after warm-up"
         );
+        worker_by_format.push((name, worker));
         worker_total.0 += worker;
         worker_total.1 += bytes;
         worker_frames += frames_per_format;
@@ -220,5 +223,12 @@ fn main() {
     println!("worker allocations of one frame by origin (binding <- innermost vrparity function):");
     for (origin, n) in origins {
         println!("  {n:5}  {origin}");
+    }
+    for (name, worker) in worker_by_format {
+        assert_eq!(
+            worker, 0,
+            "{name}: the detection worker allocated {worker} times in {frames_per_format} frames \
+             after warm-up (origins above)"
+        );
     }
 }

@@ -216,6 +216,9 @@ struct WorkerState {
 /// panic costs that frame (reported as `VRP_STATUS_PANIC` in the stats and the
 /// last error), never the process or the thread.
 pub(crate) fn run(shared: Arc<Shared>) {
+    // Detection keeps up on this one thread: OpenCV must not spread its
+    // loops over the game's cores (a failure only costs speed).
+    let _ = crate::vision::set_opencv_threads(1);
     let body = AssertUnwindSafe(|| {
         let mut state = WorkerState {
             processor: None,

@@ -86,10 +86,24 @@ pub struct MarkerDetection {
     pub corners_px: [Vector2<f64>; 4],
 }
 
+/// A marker followed from frame to frame.
+#[derive(Debug, Clone, Copy)]
+struct Track {
+    /// Where it was last found.
+    last: MarkerDetection,
+    /// Frames since then in which neither its region nor a full search found it.
+    missed: u32,
+}
+
+/// How many frames a tracked marker that neither its region nor a full
+/// search found (occluded, or at the edge of what OpenCV decodes) is still
+/// looked for in its region before it is forgotten.
+const MISSED_FRAMES_KEPT: u32 = 15;
+
 /// How often a tracking detector searches the whole frame: at most
 /// `DEFAULT_FULL_SEARCH_INTERVAL - 1` tracked frames between two full searches
-/// (a third of a second at 30 fps). See [`Detector::set_tracking`].
-pub const DEFAULT_FULL_SEARCH_INTERVAL: u32 = 10;
+/// (half a second at 30 fps). See [`Detector::set_tracking`].
+pub const DEFAULT_FULL_SEARCH_INTERVAL: u32 = 15;
 
 /// A reusable detector: owns the OpenCV dictionary, parameters and output
 /// buffers, so detecting a frame allocates little (nothing on the Rust heap
@@ -109,11 +123,14 @@ pub struct Detector {
     tracking: bool,
     /// Ids that must be tracked for a frame to be searched by regions only.
     expected_ids: Vec<i32>,
+    /// Only markers with an expected id get the corner refinement.
+    refine_only_expected: bool,
     full_search_interval: u32,
     /// Tracked frames since the last full search.
     tracked_since_full_search: u32,
-    /// The markers of the last frame (only kept while tracking).
-    tracks: Vec<MarkerDetection>,
+    /// The markers of the last frame, and recently missed ones (only kept while tracking).
+    tracks: Vec<Track>,
+    next_tracks: Vec<Track>,
     rois: Vec<Rect>,
     /// OpenCV's unrefined quads of this frame, full-image coordinates.
     candidates: Vec<(i32, [Vector2<f64>; 4])>,
@@ -162,9 +179,11 @@ impl Detector {
             rejected: Vector::new(),
             tracking: false,
             expected_ids: Vec::new(),
+            refine_only_expected: false,
             full_search_interval: DEFAULT_FULL_SEARCH_INTERVAL,
             tracked_since_full_search: 0,
             tracks: Vec::new(),
+            next_tracks: Vec::new(),
             rois: Vec::new(),
             candidates: Vec::new(),
             scratch: RefineScratch::default(),
@@ -204,11 +223,14 @@ impl Detector {
     /// regions of interest around them (each grown by about one marker side
     /// for motion and OpenCV's threshold windows), mapping the corners back to
     /// the full image; the corner refinement always runs on the full image.
-    /// The whole frame is searched again on the first frame, when a tracked
-    /// marker is not found in its region (same frame), and every
-    /// [`Self::set_full_search_interval`] frames, so markers entering the view
-    /// (or a second marker with a tracked id) are found within that many
-    /// frames. Off by default: every frame is searched whole.
+    /// The whole frame is searched again on the first frame, when a marker
+    /// found in the last frame is not found in its region (same frame), and
+    /// every [`Self::set_full_search_interval`] frames, so markers entering
+    /// the view (or a second marker with a tracked id) are found within that
+    /// many frames. A marker that the full search did not find either
+    /// (occluded, or too small for OpenCV to decode every frame) is still
+    /// looked for in its region for a few frames without more full searches.
+    /// Off by default: every frame is searched whole.
     ///
     /// A marker found in a region gets the same corners as in a full search
     /// when its neighbourhood lies inside the region (OpenCV's unrefined
@@ -231,6 +253,14 @@ impl Detector {
     pub fn set_expected_ids(&mut self, ids: &[i32]) {
         self.expected_ids.clear();
         self.expected_ids.extend_from_slice(ids);
+    }
+
+    /// With `on`, only markers with an expected id ([`Self::set_expected_ids`])
+    /// get the corner refinement; the others keep OpenCV's unrefined corners
+    /// (good to about a pixel: enough to draw them and to count ids, and
+    /// the refinement is most of the cost of a tracked frame).
+    pub fn set_refine_only_expected(&mut self, on: bool) {
+        self.refine_only_expected = on;
     }
 
     /// Full search at least every `frames` frames while tracking (1 = always).
@@ -286,7 +316,7 @@ impl Detector {
             && self
                 .expected_ids
                 .iter()
-                .all(|id| self.tracks.iter().any(|t| t.id == *id));
+                .all(|id| self.tracks.iter().any(|t| t.last.id == *id));
         let mut lost = false;
         if track {
             self.regions_of_interest(w as i32, h as i32);
@@ -299,10 +329,15 @@ impl Detector {
                 self.collect_candidates(r.x, r.y);
             }
             self.refine_candidates(image, out);
+            // An expected marker found last frame and missing from its region
+            // now may have moved further than the margin: search the whole
+            // frame. One already missed (also by a full search) does not
+            // trigger it again, nor does any other marker (it waits for the
+            // periodic search).
             lost = self.tracks.iter().any(|t| {
-                let reach = roi_margin(t) + 0.5 * longest_side(t);
-                !out.iter()
-                    .any(|d| d.id == t.id && (centre(d) - centre(t)).norm() <= reach)
+                t.missed == 0
+                    && self.expected_ids.contains(&t.last.id)
+                    && !out.iter().any(|d| t.matches(d))
             });
         }
         if track && !lost {
@@ -326,10 +361,20 @@ impl Detector {
                 .then(a.corners_px[0].y.total_cmp(&b.corners_px[0].y))
                 .then(a.corners_px[0].x.total_cmp(&b.corners_px[0].x))
         });
-        self.tracks.clear();
+        self.next_tracks.clear();
         if self.tracking {
-            self.tracks.extend_from_slice(out);
+            self.next_tracks
+                .extend(out.iter().map(|&last| Track { last, missed: 0 }));
+            for t in &self.tracks {
+                if t.missed + 1 < MISSED_FRAMES_KEPT && !out.iter().any(|d| t.matches(d)) {
+                    self.next_tracks.push(Track {
+                        last: t.last,
+                        missed: t.missed + 1,
+                    });
+                }
+            }
         }
+        std::mem::swap(&mut self.tracks, &mut self.next_tracks);
         Ok(())
     }
 
@@ -361,7 +406,8 @@ impl Detector {
 
     fn refine_candidates(&mut self, image: &GrayImage, out: &mut Vec<MarkerDetection>) {
         for &(id, mut corners_px) in &self.candidates {
-            if self.refinement == CornerRefinement::Edge {
+            let refine = !self.refine_only_expected || self.expected_ids.contains(&id);
+            if self.refinement == CornerRefinement::Edge && refine {
                 match refine_corners_edge_with(
                     &mut self.scratch,
                     image,
@@ -382,6 +428,7 @@ impl Detector {
     fn regions_of_interest(&mut self, w: i32, h: i32) {
         self.rois.clear();
         for t in &self.tracks {
+            let t = &t.last;
             let m = roi_margin(t);
             let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
             for c in &t.corners_px {
@@ -423,6 +470,14 @@ impl Detector {
     }
 }
 
+impl Track {
+    /// `d` is this marker: same id, centre within the reach of its region.
+    fn matches(&self, d: &MarkerDetection) -> bool {
+        let reach = roi_margin(&self.last) + 0.5 * longest_side(&self.last);
+        d.id == self.last.id && (centre(d) - centre(&self.last)).norm() <= reach
+    }
+}
+
 fn centre(d: &MarkerDetection) -> Vector2<f64> {
     d.corners_px.iter().sum::<Vector2<f64>>() / 4.0
 }
@@ -433,12 +488,14 @@ fn longest_side(d: &MarkerDetection) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// How far a tracked marker's region reaches beyond its corners, px: one
-/// side for motion (a 30 px head marker may move ~15 px between frames at
-/// 1 m/s), plus OpenCV's largest threshold window (23 px) so that the
-/// marker's surroundings threshold as in the whole image.
+/// How far a tracked marker's region reaches beyond its corners, px: half a
+/// side for motion and the white quiet zone (the 30 px head marker at
+/// 1280x720 moves ~12 px between frames at 1 m/s), plus half of OpenCV's
+/// largest threshold window (23 px) and its border distance, so that the
+/// marker's surroundings threshold as in the whole image. Larger motion is a
+/// lost track: a full search of that frame.
 fn roi_margin(t: &MarkerDetection) -> f64 {
-    longest_side(t) + 16.0
+    0.5 * longest_side(t) + 20.0
 }
 
 /// Drops a detection of the same id at (nearly) the same place as an earlier

@@ -38,6 +38,15 @@ pub enum VisionError {
     OpenCv(String),
 }
 
+/// Sets how many threads OpenCV's parallel loops use, process-wide
+/// (`cv::setNumThreads`; 1 = on the calling thread only). The plugin's
+/// detection worker sets 1 so that detection stays on one core, off the
+/// game's threads (issue 7); results do not depend on it.
+pub fn set_opencv_threads(threads: i32) -> Result<(), VisionError> {
+    opencv::core::set_num_threads(threads)
+        .map_err(|e| VisionError::opencv("cv::setNumThreads", e))
+}
+
 impl VisionError {
     pub(crate) fn opencv(call: &str, e: opencv::Error) -> Self {
         VisionError::OpenCv(format!("OpenCV {call} failed: {e}"))

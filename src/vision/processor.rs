@@ -5,6 +5,7 @@ use super::{estimate_pose, Detector, Dictionary, MarkerDetection, MarkerPose, Vi
 use crate::calibration::{MarkerSpec, ObservedPose, Rejection};
 use crate::camera::GrayImage;
 use crate::geometry::CameraIntrinsics;
+use opencv::prelude::*;
 
 /// A decoded marker and, for the table and head markers (whose sizes are known), its pose.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -83,6 +84,10 @@ pub struct FrameProcessor {
     last_timestamp_us: Option<i64>,
 }
 
+/// Frames at least this wide are searched with one adaptive-threshold window
+/// (see [`FrameProcessor::new`]).
+const WIDE_FRAME_PX: u32 = 1000;
+
 /// A gap between frames longer than this (or time going backwards) is a
 /// discontinuity: the tracked markers are forgotten ([`FrameProcessor::begin_frame`]).
 pub const TRACKING_MAX_GAP_US: i64 = 500_000;
@@ -101,6 +106,21 @@ impl FrameProcessor {
         detector.set_intrinsics(Some(intrinsics));
         detector.set_tracking(true);
         detector.set_expected_ids(&[table.id, head.id]);
+        detector.set_refine_only_expected(true);
+        // Fewer adaptive-threshold windows than OpenCV's three (3, 13, 23 px),
+        // measured on the rendered lab (docs/performance.md): at 1280x720 and
+        // above one 13 px window finds the same markers, about 4x faster;
+        // below, the 8 cm head marker has ~2.5 px cells and needs a small
+        // window: 5 and 15 px find it as often as the default, 1.4x faster.
+        let (min, max) = if intrinsics.width >= WIDE_FRAME_PX {
+            (13, 13)
+        } else {
+            (5, 15)
+        };
+        let params = detector.opencv_parameters_mut();
+        params.set_adaptive_thresh_win_size_min(min);
+        params.set_adaptive_thresh_win_size_max(max);
+        params.set_adaptive_thresh_win_size_step(10);
         Ok(FrameProcessor {
             detector,
             intrinsics,

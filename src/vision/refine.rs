@@ -24,9 +24,6 @@ use nalgebra::{Matrix2, Vector2};
 
 type V2 = Vector2<f64>;
 
-/// Profile sampling step along the normal, px. Fine enough that the trapezoid
-/// integral of the bilinear interpolant is exact to ~1e-3 px.
-const STEP_PX: f64 = 0.05;
 /// Minimum dark-to-bright difference for a profile to count, grey levels.
 const MIN_CONTRAST: f64 = 8.0;
 /// Refinement passes: each resamples the sides along the previous fit.
@@ -59,7 +56,6 @@ pub fn refine_corners_edge(
 /// one). The results do not depend on what the buffers held before.
 #[derive(Debug, Default)]
 pub(crate) struct RefineScratch {
-    profile: Vec<f64>,
     points: Vec<V2>,
     contrasts: Vec<f64>,
     values: Vec<f64>,
@@ -240,39 +236,71 @@ fn sample(image: &GrayImage, p: V2) -> Option<f64> {
     Some(top * (1.0 - fy) + bottom * fy)
 }
 
+/// `∫ I(p + s·n) ds` over `[lo, hi]` of the bilinear interpolant, exactly:
+/// along a line the interpolant is a quadratic inside each pixel cell, so
+/// Simpson's rule per cell has no discretisation error (no sampling step to
+/// tune, and a few evaluations per pixel crossed instead of twenty).
+/// `None` when part of the segment has no four neighbours in the image.
+fn line_integral(image: &GrayImage, p: V2, n: V2, lo: f64, hi: f64) -> Option<f64> {
+    let mut s0 = lo;
+    let mut f0 = sample(image, p + n * s0)?;
+    let mut total = 0.0;
+    while s0 < hi {
+        let q = p + n * s0;
+        // The next grid line crossed along the segment (cell boundary).
+        let mut s1 = hi;
+        if n.x > 1e-12 {
+            s1 = s1.min((q.x.floor() + 1.0 - p.x) / n.x);
+        } else if n.x < -1e-12 {
+            s1 = s1.min((q.x.ceil() - 1.0 - p.x) / n.x);
+        }
+        if n.y > 1e-12 {
+            s1 = s1.min((q.y.floor() + 1.0 - p.y) / n.y);
+        } else if n.y < -1e-12 {
+            s1 = s1.min((q.y.ceil() - 1.0 - p.y) / n.y);
+        }
+        if s1.is_nan() {
+            return None;
+        }
+        if s1 <= s0 {
+            // Rounding at a crossing: step over it.
+            s1 = (s0 + 1e-9).min(hi);
+        }
+        let fm = sample(image, p + n * (0.5 * (s0 + s1)))?;
+        let f1 = sample(image, p + n * s1)?;
+        total += (s1 - s0) / 6.0 * (f0 + 4.0 * fm + f1);
+        s0 = s1;
+        f0 = f1;
+    }
+    Some(total)
+}
+
 /// Locates the dark→bright edge along `p + s·n` (n: unit, pointing to the
 /// bright side) near s = 0. Returns (s, contrast).
 fn locate_edge(
-    profile: &mut Vec<f64>,
     image: &GrayImage,
     p: V2,
     n: V2,
     half_width: f64,
     max_shift: f64,
 ) -> Option<(f64, f64)> {
-    let steps = (2.0 * half_width / STEP_PX).round().max(4.0) as usize;
-    let h = 2.0 * half_width / steps as f64;
     // Plateau estimates average the outermost tenth of the window on each side.
-    let end = (steps / 10).max(1);
-    profile.clear();
-    profile.resize(steps + 1, 0.0);
+    let plateau = 0.2 * half_width;
     let mut c = 0.0;
     let mut contrast = 0.0;
     for _ in 0..8 {
-        for (j, v) in profile.iter_mut().enumerate() {
-            let s = c - half_width + j as f64 * h;
-            *v = sample(image, p + n * s)?;
-        }
-        let dark = profile[..end].iter().sum::<f64>() / end as f64;
-        let bright = profile[steps + 1 - end..].iter().sum::<f64>() / end as f64;
+        let (lo, hi) = (c - half_width, c + half_width);
+        let dark_area = line_integral(image, p, n, lo, lo + plateau)?;
+        let middle_area = line_integral(image, p, n, lo + plateau, hi - plateau)?;
+        let bright_area = line_integral(image, p, n, hi - plateau, hi)?;
+        let dark = dark_area / plateau;
+        let bright = bright_area / plateau;
         contrast = bright - dark;
         if contrast < MIN_CONTRAST {
             return None;
         }
-        // Trapezoid integral of the normalised profile over the window.
-        let mut area = 0.5 * (profile[0] + profile[steps]);
-        area += profile[1..steps].iter().sum::<f64>();
-        let area = (area * h - dark * 2.0 * half_width) / contrast;
+        // Integral of the normalised profile over the window.
+        let area = (dark_area + middle_area + bright_area - dark * 2.0 * half_width) / contrast;
         let next = c + half_width - area;
         if next.is_nan() || next.abs() > max_shift {
             return None;
@@ -323,7 +351,6 @@ fn fit_side(
     let count = (usable.floor() as usize).clamp(4, 120);
 
     let RefineScratch {
-        profile,
         points,
         contrasts,
         values,
@@ -343,7 +370,7 @@ fn fit_side(
             continue;
         }
         let n_d = n_d / n_len;
-        if let Some((s, contrast)) = locate_edge(profile, image, p_d, n_d, half_width, max_shift) {
+        if let Some((s, contrast)) = locate_edge(image, p_d, n_d, half_width, max_shift) {
             points.push(lens.undistort(p_d + n_d * s));
             contrasts.push(contrast);
         }
