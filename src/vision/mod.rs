@@ -43,8 +43,7 @@ pub enum VisionError {
 /// detection worker sets 1 so that detection stays on one core, off the
 /// game's threads (issue 7); results do not depend on it.
 pub fn set_opencv_threads(threads: i32) -> Result<(), VisionError> {
-    opencv::core::set_num_threads(threads)
-        .map_err(|e| VisionError::opencv("cv::setNumThreads", e))
+    opencv::core::set_num_threads(threads).map_err(|e| VisionError::opencv("cv::setNumThreads", e))
 }
 
 impl VisionError {

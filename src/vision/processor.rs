@@ -76,7 +76,8 @@ impl FrameObservation {
 /// what is searched, and identically for the plugin's worker and `replay`
 /// given the same frame sequence.
 pub struct FrameProcessor {
-    detector: Detector,
+    // Boxed: the detector's buffers make it large, and processors are moved around.
+    detector: Box<Detector>,
     intrinsics: CameraIntrinsics,
     table: MarkerSpec,
     head: MarkerSpec,
@@ -122,7 +123,7 @@ impl FrameProcessor {
         params.set_adaptive_thresh_win_size_max(max);
         params.set_adaptive_thresh_win_size_step(10);
         Ok(FrameProcessor {
-            detector,
+            detector: Box::new(detector),
             intrinsics,
             table,
             head,
