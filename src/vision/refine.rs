@@ -6,7 +6,9 @@
 //! border) is located along the side's normal by the *area method*: across a
 //! window `[c − w, c + w]` of the interpolated profile, the dark-to-bright
 //! step sits at `c + w − ∫(I − B)/(W − B)`, where `B`, `W` are the profile's
-//! dark and bright ends. Re-centring the window on the estimate until it stops
+//! dark and bright ends (means over the window's outer tenths). The integrals
+//! are exact integrals of the bilinear interpolant (Simpson's rule per pixel
+//! cell crossed), not sums of fine samples. Re-centring the window on the estimate until it stops
 //! moving makes the window symmetric about the edge, and a symmetric blur
 //! (any point-spread function with `psf(−x) = psf(x)`, pixel integration
 //! included) then gives zero bias, even with truncated blur tails. The window
