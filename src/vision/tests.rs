@@ -854,3 +854,152 @@ fn refinement_rejects_unusable_input() {
         Err(VisionError::InvalidInput(_))
     ));
 }
+
+// ---- Tracking (regions of interest) ------------------------------------------
+
+#[test]
+fn tracking_reports_what_a_whole_frame_search_reports_on_a_moving_sequence() {
+    use crate::synth::session::{Scenario, SimSession};
+    let mut sim = SimSession::new(Scenario::Distractors, 1280, 720, 11).unwrap();
+    let c = sim.rig.config.clone();
+    let new = || {
+        FrameProcessor::new(
+            sim.dictionary,
+            sim.scene.intrinsics,
+            c.table_marker,
+            c.head_marker,
+        )
+        .unwrap()
+    };
+    let mut tracked = new();
+    let mut whole = new();
+    whole.detector_mut().set_tracking(false);
+    let mut image = GrayImage::new(1280, 720);
+    let frames = 2 * DEFAULT_FULL_SEARCH_INTERVAL as usize;
+    for i in 0..frames {
+        sim.render_frame(i, &mut image);
+        let a = tracked.process(&image).unwrap();
+        let b = whole.process(&image).unwrap();
+        assert_eq!(
+            a, b,
+            "frame {i}: tracked and whole-frame observations differ"
+        );
+        assert!(a.table.is_some(), "frame {i}: table marker missed");
+    }
+    let counts = tracked.detector_mut().search_counts();
+    // First frame, then one whole-frame search per interval; the rest by regions.
+    assert!(counts.full_searches >= 2, "{counts:?}");
+    assert!(
+        counts.tracked_frames >= frames as u64 - 4,
+        "the regions were hardly used: {counts:?}"
+    );
+    assert_eq!(
+        whole.detector_mut().search_counts().tracked_frames,
+        0,
+        "tracking off still tracked"
+    );
+}
+
+/// Two markers side by side; `second` false hides the second one.
+fn two_marker_image(cam: &CameraIntrinsics, second: bool) -> GrayImage {
+    let dict = Dictionary::AprilTag36h11;
+    let left = marker_pose_cv(0.1, 0.0, 0.0, Vector3::new(-0.12, 0.0, 0.8));
+    let mut scene = synth_scene(cam, dict, 3, &left, 0.08, 5);
+    if second {
+        let right = marker_pose_cv(-0.2, 0.1, 0.0, Vector3::new(0.12, 0.0, 0.8));
+        let mut m = SceneMarker::new(
+            marker_pattern(dict, 4).unwrap(),
+            0.08,
+            opencv_to_unity(&right.0, &right.1),
+        );
+        m.quiet_zone_cells = 1.5;
+        scene.markers.push(m);
+    }
+    scene.render()
+}
+
+#[test]
+fn a_marker_entering_the_view_is_found_by_the_periodic_search_or_at_once_when_expected() {
+    let cam = CameraIntrinsics::ideal(640, 480, 600.0);
+    let one = two_marker_image(&cam, false);
+    let both = two_marker_image(&cam, true);
+    let ids = |d: &mut Detector, image: &GrayImage| -> Vec<i32> {
+        d.detect(image).unwrap().iter().map(|m| m.id).collect()
+    };
+    let interval = 5;
+    let mut d = Detector::new(Dictionary::AprilTag36h11).unwrap();
+    d.set_tracking(true);
+    d.set_full_search_interval(interval);
+    assert_eq!(
+        ids(&mut d, &one),
+        vec![3],
+        "whole-frame search of the first frame"
+    );
+    // Tracked frames search around marker 3 only: marker 4 waits for the
+    // periodic whole-frame search (frame `interval`, counting from 0).
+    for frame in 1..interval {
+        assert_eq!(
+            ids(&mut d, &both),
+            vec![3],
+            "frame {frame} is searched by regions"
+        );
+    }
+    assert_eq!(
+        ids(&mut d, &both),
+        vec![3, 4],
+        "the periodic search finds marker 4"
+    );
+    assert_eq!(
+        ids(&mut d, &both),
+        vec![3, 4],
+        "and it is tracked from then on"
+    );
+    let counts = d.search_counts();
+    assert_eq!((counts.full_searches, counts.lost_track_searches), (2, 0));
+
+    // Expected ids are searched for in every frame they are not tracked.
+    let mut d = Detector::new(Dictionary::AprilTag36h11).unwrap();
+    d.set_tracking(true);
+    d.set_full_search_interval(interval);
+    d.set_expected_ids(&[3, 4]);
+    assert_eq!(ids(&mut d, &one), vec![3]);
+    assert_eq!(ids(&mut d, &one), vec![3]);
+    assert_eq!(
+        ids(&mut d, &both),
+        vec![3, 4],
+        "an expected marker is found at once"
+    );
+    assert_eq!(d.search_counts().tracked_frames, 0);
+    assert_eq!(ids(&mut d, &both), vec![3, 4]);
+    assert_eq!(
+        d.search_counts().tracked_frames,
+        1,
+        "both tracked: regions only"
+    );
+
+    // A reset forgets the tracks: the next frame is searched whole.
+    d.reset();
+    assert_eq!(ids(&mut d, &both), vec![3, 4]);
+    assert_eq!(d.search_counts().full_searches, 4);
+}
+
+#[test]
+fn a_lost_expected_marker_triggers_a_whole_frame_search_in_the_same_frame() {
+    let cam = CameraIntrinsics::ideal(640, 480, 600.0);
+    let dict = Dictionary::AprilTag36h11;
+    let at = |x: f64| {
+        let pose = marker_pose_cv(0.1, 0.0, 0.0, Vector3::new(x, 0.0, 0.8));
+        synth_scene(&cam, dict, 3, &pose, 0.08, 5).render()
+    };
+    let mut d = Detector::new(dict).unwrap();
+    d.set_tracking(true);
+    d.set_expected_ids(&[3]);
+    assert_eq!(d.detect(&at(-0.15)).unwrap().len(), 1);
+    assert_eq!(d.detect(&at(-0.15)).unwrap().len(), 1);
+    // A jump of ~200 px, far outside the region: found anyway.
+    let found = d.detect(&at(0.15)).unwrap();
+    assert_eq!(found.len(), 1, "the moved marker is found by the fallback");
+    let counts = d.search_counts();
+    assert_eq!(counts.lost_track_searches, 1, "{counts:?}");
+    assert_eq!(counts.tracked_frames, 1, "{counts:?}");
+}
