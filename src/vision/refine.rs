@@ -26,6 +26,8 @@ use nalgebra::{Matrix2, Vector2};
 
 type V2 = Vector2<f64>;
 
+/// Spacing of the samples the plateau (dark and bright end) estimates average, px.
+const PLATEAU_STEP_PX: f64 = 0.05;
 /// Minimum dark-to-bright difference for a profile to count, grey levels.
 const MIN_CONTRAST: f64 = 8.0;
 /// Refinement passes: each resamples the sides along the previous fit.
@@ -286,23 +288,31 @@ fn locate_edge(
     half_width: f64,
     max_shift: f64,
 ) -> Option<(f64, f64)> {
-    // Plateau estimates average the outermost tenth of the window on each side.
-    let plateau = 0.2 * half_width;
+    // Plateau estimates average the outermost tenth of the window on each
+    // side: samples every ~0.05 px, as many as fit in a tenth (which samples
+    // they are matters for small cells, where the border's inner edge blurs
+    // into the dark end).
+    let steps = (2.0 * half_width / PLATEAU_STEP_PX).round().max(4.0) as usize;
+    let h = 2.0 * half_width / steps as f64;
+    let end = (steps / 10).max(1);
     let mut c = 0.0;
     let mut contrast = 0.0;
     for _ in 0..8 {
         let (lo, hi) = (c - half_width, c + half_width);
-        let dark_area = line_integral(image, p, n, lo, lo + plateau)?;
-        let middle_area = line_integral(image, p, n, lo + plateau, hi - plateau)?;
-        let bright_area = line_integral(image, p, n, hi - plateau, hi)?;
-        let dark = dark_area / plateau;
-        let bright = bright_area / plateau;
+        let (mut dark, mut bright) = (0.0, 0.0);
+        for j in 0..end {
+            dark += sample(image, p + n * (lo + j as f64 * h))?;
+            bright += sample(image, p + n * (lo + (steps - j) as f64 * h))?;
+        }
+        let dark = dark / end as f64;
+        let bright = bright / end as f64;
         contrast = bright - dark;
         if contrast < MIN_CONTRAST {
             return None;
         }
+        let window = line_integral(image, p, n, lo, hi)?;
         // Integral of the normalised profile over the window.
-        let area = (dark_area + middle_area + bright_area - dark * 2.0 * half_width) / contrast;
+        let area = (window - dark * 2.0 * half_width) / contrast;
         let next = c + half_width - area;
         if next.is_nan() || next.abs() > max_shift {
             return None;
