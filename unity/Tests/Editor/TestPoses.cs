@@ -62,8 +62,22 @@ namespace VrParity.Tests
 
         public static double AngleBetweenDegrees(VrpQuat a, VrpQuat b)
         {
-            double dot = Math.Abs(a.x * b.x + a.y * b.y + a.z * b.z + a.w * b.w);
-            return 2.0 * Math.Acos(Math.Min(1.0, dot)) * 180.0 / Math.PI;
+            // In double, normalised, and by atan2: acos of a float dot product
+            // near 1 cannot resolve less than ~0.04 degrees (one float step
+            // below 1), far above the tolerances the tests use.
+            double ax = a.x, ay = a.y, az = a.z, aw = a.w;
+            double bx = b.x, by = b.y, bz = b.z, bw = b.w;
+            double na = Math.Sqrt(ax * ax + ay * ay + az * az + aw * aw);
+            double nb = Math.Sqrt(bx * bx + by * by + bz * bz + bw * bw);
+            ax /= na; ay /= na; az /= na; aw /= na;
+            bx /= nb; by /= nb; bz /= nb; bw /= nb;
+            double s = ax * bx + ay * by + az * bz + aw * bw < 0.0 ? -1.0 : 1.0;
+            double dx = ax - s * bx, dy = ay - s * by, dz = az - s * bz, dw = aw - s * bw;
+            double px = ax + s * bx, py = ay + s * by, pz = az + s * bz, pw = aw + s * bw;
+            double diff = Math.Sqrt(dx * dx + dy * dy + dz * dz + dw * dw);
+            double sum = Math.Sqrt(px * px + py * py + pz * pz + pw * pw);
+            // |a - b| = 2 sin(angle / 4), |a + b| = 2 cos(angle / 4) for unit quaternions.
+            return 4.0 * Math.Atan2(diff, sum) * 180.0 / Math.PI;
         }
 
         public static double Distance(VrpVec3 a, VrpVec3 b)
