@@ -74,7 +74,8 @@ impl FrameObservation {
 /// Tracks the markers from frame to frame ([`Detector::set_tracking`], on by
 /// default): the result of a frame depends on the frames before it only in
 /// what is searched, and identically for the plugin's worker and `replay`
-/// given the same frame sequence.
+/// given the same frame sequence. Only the table and head markers get our
+/// corner refinement (and a pose); other markers keep OpenCV's corners.
 pub struct FrameProcessor {
     // Boxed: the detector's buffers make it large, and processors are moved around.
     detector: Box<Detector>,
