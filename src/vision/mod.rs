@@ -12,11 +12,15 @@ mod pose;
 mod processor;
 mod refine;
 
-pub use detector::{CornerRefinement, Detector, MarkerDetection};
+pub use detector::{
+    CornerRefinement, Detector, MarkerDetection, SearchCounts, DEFAULT_FULL_SEARCH_INTERVAL,
+};
 pub use dictionary::{marker_pattern, Dictionary};
 pub use draw::{draw_overlay, marker_sheet_png, marker_sheet_svg, RgbImage};
 pub use pose::{estimate_pose, MarkerPose, AMBIGUITY_NOISE_FLOOR_PX, AMBIGUITY_RATIO};
-pub use processor::{shortest_side_px, FrameObservation, FrameProcessor, SeenMarker};
+pub use processor::{
+    shortest_side_px, FrameObservation, FrameProcessor, SeenMarker, TRACKING_MAX_GAP_US,
+};
 pub use refine::refine_corners_edge;
 
 pub use crate::synth::MarkerPattern;
@@ -32,6 +36,14 @@ pub enum VisionError {
     Degenerate(String),
     /// An OpenCV call failed; the message names the call.
     OpenCv(String),
+}
+
+/// Sets how many threads OpenCV's parallel loops use, process-wide
+/// (`cv::setNumThreads`; 1 = on the calling thread only). The plugin's
+/// detection worker sets 1 so that detection stays on one core, off the
+/// game's threads (issue 7); results do not depend on it.
+pub fn set_opencv_threads(threads: i32) -> Result<(), VisionError> {
+    opencv::core::set_num_threads(threads).map_err(|e| VisionError::opencv("cv::setNumThreads", e))
 }
 
 impl VisionError {

@@ -5,6 +5,7 @@ use super::{estimate_pose, Detector, Dictionary, MarkerDetection, MarkerPose, Vi
 use crate::calibration::{MarkerSpec, ObservedPose, Rejection};
 use crate::camera::GrayImage;
 use crate::geometry::CameraIntrinsics;
+use opencv::prelude::*;
 
 /// A decoded marker and, for the table and head markers (whose sizes are known), its pose.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -69,12 +70,29 @@ impl FrameObservation {
 }
 
 /// Detector + camera model + the two markers of interest.
+///
+/// Tracks the markers from frame to frame ([`Detector::set_tracking`], on by
+/// default): the result of a frame depends on the frames before it only in
+/// what is searched, and identically for the plugin's worker and `replay`
+/// given the same frame sequence. Only the table and head markers get our
+/// corner refinement (and a pose); other markers keep OpenCV's corners.
 pub struct FrameProcessor {
-    detector: Detector,
+    // Boxed: the detector's buffers make it large, and processors are moved around.
+    detector: Box<Detector>,
     intrinsics: CameraIntrinsics,
     table: MarkerSpec,
     head: MarkerSpec,
+    detections: Vec<MarkerDetection>,
+    last_timestamp_us: Option<i64>,
 }
+
+/// Frames at least this wide are searched with one adaptive-threshold window
+/// (see [`FrameProcessor::new`]).
+const WIDE_FRAME_PX: u32 = 1000;
+
+/// A gap between frames longer than this (or time going backwards) is a
+/// discontinuity: the tracked markers are forgotten ([`FrameProcessor::begin_frame`]).
+pub const TRACKING_MAX_GAP_US: i64 = 500_000;
 
 impl FrameProcessor {
     pub fn new(
@@ -88,12 +106,51 @@ impl FrameProcessor {
         dictionary.check_id(head.id)?;
         let mut detector = Detector::new(dictionary)?;
         detector.set_intrinsics(Some(intrinsics));
+        detector.set_tracking(true);
+        detector.set_expected_ids(&[table.id, head.id]);
+        detector.set_refine_only_expected(true);
+        // Fewer adaptive-threshold windows than OpenCV's three (3, 13, 23 px),
+        // measured on the rendered lab (docs/performance.md): at 1280x720 and
+        // above one 13 px window finds the same markers, about 4x faster;
+        // below, the 8 cm head marker has ~2.5 px cells and needs a small
+        // window: 5 and 15 px find it as often as the default, 1.4x faster.
+        let (min, max) = if intrinsics.width >= WIDE_FRAME_PX {
+            (13, 13)
+        } else {
+            (5, 15)
+        };
+        let params = detector.opencv_parameters_mut();
+        params.set_adaptive_thresh_win_size_min(min);
+        params.set_adaptive_thresh_win_size_max(max);
+        params.set_adaptive_thresh_win_size_step(10);
         Ok(FrameProcessor {
-            detector,
+            detector: Box::new(detector),
             intrinsics,
             table,
             head,
+            detections: Vec::new(),
+            last_timestamp_us: None,
         })
+    }
+
+    /// Forgets the tracked markers (see [`Detector::reset`]).
+    pub fn reset(&mut self) {
+        self.detector.reset();
+        self.last_timestamp_us = None;
+    }
+
+    /// Tells the processor the timestamp of the frame about to be processed:
+    /// after a gap of more than [`TRACKING_MAX_GAP_US`] or a step back in time
+    /// (a source reopened, a new recording) it forgets the tracked markers.
+    /// The plugin's worker and `replay` both call it, so their tracking
+    /// evolves identically.
+    pub fn begin_frame(&mut self, timestamp_us: i64) {
+        if let Some(last) = self.last_timestamp_us {
+            if timestamp_us < last || timestamp_us - last > TRACKING_MAX_GAP_US {
+                self.detector.reset();
+            }
+        }
+        self.last_timestamp_us = Some(timestamp_us);
     }
 
     pub fn intrinsics(&self) -> &CameraIntrinsics {
@@ -105,19 +162,31 @@ impl FrameProcessor {
     }
 
     pub fn process(&mut self, image: &GrayImage) -> Result<FrameObservation, VisionError> {
+        let mut out = FrameObservation::default();
+        self.process_into(image, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`Self::process`] into a caller-owned observation (its marker list is
+    /// reused): no Rust heap allocation once the buffers have grown.
+    pub fn process_into(
+        &mut self,
+        image: &GrayImage,
+        out: &mut FrameObservation,
+    ) -> Result<(), VisionError> {
+        out.markers.clear();
+        out.table = None;
+        out.head = None;
+        out.table_id = self.table.id;
+        out.head_id = self.head.id;
         if image.width != self.intrinsics.width || image.height != self.intrinsics.height {
             return Err(VisionError::InvalidInput(format!(
                 "frame is {}x{} but the camera is configured as {}x{}",
                 image.width, image.height, self.intrinsics.width, self.intrinsics.height
             )));
         }
-        let detections = self.detector.detect(image)?;
-        let mut out = FrameObservation {
-            table_id: self.table.id,
-            head_id: self.head.id,
-            ..FrameObservation::default()
-        };
-        for detection in detections {
+        self.detector.detect_into(image, &mut self.detections)?;
+        for &detection in &self.detections {
             let size = if detection.id == self.table.id {
                 Some(self.table.size_m)
             } else if detection.id == self.head.id {
@@ -135,6 +204,6 @@ impl FrameProcessor {
             }
             out.markers.push(SeenMarker { detection, pose });
         }
-        Ok(out)
+        Ok(())
     }
 }

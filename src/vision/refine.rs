@@ -6,7 +6,9 @@
 //! border) is located along the side's normal by the *area method*: across a
 //! window `[c − w, c + w]` of the interpolated profile, the dark-to-bright
 //! step sits at `c + w − ∫(I − B)/(W − B)`, where `B`, `W` are the profile's
-//! dark and bright ends. Re-centring the window on the estimate until it stops
+//! dark and bright ends (means over the window's outer tenths). The integrals
+//! are exact integrals of the bilinear interpolant (Simpson's rule per pixel
+//! cell crossed), not sums of fine samples. Re-centring the window on the estimate until it stops
 //! moving makes the window symmetric about the edge, and a symmetric blur
 //! (any point-spread function with `psf(−x) = psf(x)`, pixel integration
 //! included) then gives zero bias, even with truncated blur tails. The window
@@ -24,9 +26,8 @@ use nalgebra::{Matrix2, Vector2};
 
 type V2 = Vector2<f64>;
 
-/// Profile sampling step along the normal, px. Fine enough that the trapezoid
-/// integral of the bilinear interpolant is exact to ~1e-3 px.
-const STEP_PX: f64 = 0.05;
+/// Spacing of the samples the plateau (dark and bright end) estimates average, px.
+const PLATEAU_STEP_PX: f64 = 0.05;
 /// Minimum dark-to-bright difference for a profile to count, grey levels.
 const MIN_CONTRAST: f64 = 8.0;
 /// Refinement passes: each resamples the sides along the previous fit.
@@ -40,6 +41,34 @@ const PASSES: usize = 2;
 /// Fails when a side has too few measurable edge points (occluded, off-image,
 /// too small) or the fit moved a corner implausibly far.
 pub fn refine_corners_edge(
+    image: &GrayImage,
+    corners_px: &[V2; 4],
+    cells: usize,
+    intrinsics: Option<&CameraIntrinsics>,
+) -> Result<[V2; 4], VisionError> {
+    refine_corners_edge_with(
+        &mut RefineScratch::default(),
+        image,
+        corners_px,
+        cells,
+        intrinsics,
+    )
+}
+
+/// The temporary buffers of [`refine_corners_edge`], kept by the caller so
+/// that refining allocates nothing once they have grown (the detector keeps
+/// one). The results do not depend on what the buffers held before.
+#[derive(Debug, Default)]
+pub(crate) struct RefineScratch {
+    points: Vec<V2>,
+    contrasts: Vec<f64>,
+    values: Vec<f64>,
+    kept: Vec<V2>,
+}
+
+/// [`refine_corners_edge`] with caller-owned buffers.
+pub(crate) fn refine_corners_edge_with(
+    scratch: &mut RefineScratch,
     image: &GrayImage,
     corners_px: &[V2; 4],
     cells: usize,
@@ -65,7 +94,7 @@ pub fn refine_corners_edge(
     for _ in 0..PASSES {
         let mut lines = [Line::default(); 4];
         for (k, line) in lines.iter_mut().enumerate() {
-            *line = fit_side(image, &lens, &corners_u, k, cells)?;
+            *line = fit_side(scratch, image, &lens, &corners_u, k, cells)?;
         }
         let mut next = corners_u;
         for (k, corner) in next.iter_mut().enumerate() {
@@ -211,6 +240,45 @@ fn sample(image: &GrayImage, p: V2) -> Option<f64> {
     Some(top * (1.0 - fy) + bottom * fy)
 }
 
+/// `∫ I(p + s·n) ds` over `[lo, hi]` of the bilinear interpolant, exactly:
+/// along a line the interpolant is a quadratic inside each pixel cell, so
+/// Simpson's rule per cell has no discretisation error (no sampling step to
+/// tune, and a few evaluations per pixel crossed instead of twenty).
+/// `None` when part of the segment has no four neighbours in the image.
+fn line_integral(image: &GrayImage, p: V2, n: V2, lo: f64, hi: f64) -> Option<f64> {
+    let mut s0 = lo;
+    let mut f0 = sample(image, p + n * s0)?;
+    let mut total = 0.0;
+    while s0 < hi {
+        let q = p + n * s0;
+        // The next grid line crossed along the segment (cell boundary).
+        let mut s1 = hi;
+        if n.x > 1e-12 {
+            s1 = s1.min((q.x.floor() + 1.0 - p.x) / n.x);
+        } else if n.x < -1e-12 {
+            s1 = s1.min((q.x.ceil() - 1.0 - p.x) / n.x);
+        }
+        if n.y > 1e-12 {
+            s1 = s1.min((q.y.floor() + 1.0 - p.y) / n.y);
+        } else if n.y < -1e-12 {
+            s1 = s1.min((q.y.ceil() - 1.0 - p.y) / n.y);
+        }
+        if s1.is_nan() {
+            return None;
+        }
+        if s1 <= s0 {
+            // Rounding at a crossing: step over it.
+            s1 = (s0 + 1e-9).min(hi);
+        }
+        let fm = sample(image, p + n * (0.5 * (s0 + s1)))?;
+        let f1 = sample(image, p + n * s1)?;
+        total += (s1 - s0) / 6.0 * (f0 + 4.0 * fm + f1);
+        s0 = s1;
+        f0 = f1;
+    }
+    Some(total)
+}
+
 /// Locates the dark→bright edge along `p + s·n` (n: unit, pointing to the
 /// bright side) near s = 0. Returns (s, contrast).
 fn locate_edge(
@@ -220,28 +288,31 @@ fn locate_edge(
     half_width: f64,
     max_shift: f64,
 ) -> Option<(f64, f64)> {
-    let steps = (2.0 * half_width / STEP_PX).round().max(4.0) as usize;
+    // Plateau estimates average the outermost tenth of the window on each
+    // side: samples every ~0.05 px, as many as fit in a tenth (which samples
+    // they are matters for small cells, where the border's inner edge blurs
+    // into the dark end).
+    let steps = (2.0 * half_width / PLATEAU_STEP_PX).round().max(4.0) as usize;
     let h = 2.0 * half_width / steps as f64;
-    // Plateau estimates average the outermost tenth of the window on each side.
     let end = (steps / 10).max(1);
-    let mut profile = vec![0.0; steps + 1];
     let mut c = 0.0;
     let mut contrast = 0.0;
     for _ in 0..8 {
-        for (j, v) in profile.iter_mut().enumerate() {
-            let s = c - half_width + j as f64 * h;
-            *v = sample(image, p + n * s)?;
+        let (lo, hi) = (c - half_width, c + half_width);
+        let (mut dark, mut bright) = (0.0, 0.0);
+        for j in 0..end {
+            dark += sample(image, p + n * (lo + j as f64 * h))?;
+            bright += sample(image, p + n * (lo + (steps - j) as f64 * h))?;
         }
-        let dark = profile[..end].iter().sum::<f64>() / end as f64;
-        let bright = profile[steps + 1 - end..].iter().sum::<f64>() / end as f64;
+        let dark = dark / end as f64;
+        let bright = bright / end as f64;
         contrast = bright - dark;
         if contrast < MIN_CONTRAST {
             return None;
         }
-        // Trapezoid integral of the normalised profile over the window.
-        let mut area = 0.5 * (profile[0] + profile[steps]);
-        area += profile[1..steps].iter().sum::<f64>();
-        let area = (area * h - dark * 2.0 * half_width) / contrast;
+        let window = line_integral(image, p, n, lo, hi)?;
+        // Integral of the normalised profile over the window.
+        let area = (window - dark * 2.0 * half_width) / contrast;
         let next = c + half_width - area;
         if next.is_nan() || next.abs() > max_shift {
             return None;
@@ -257,6 +328,7 @@ fn locate_edge(
 
 /// Samples side k (corner k → corner k+1, undistorted) and fits its outer edge.
 fn fit_side(
+    scratch: &mut RefineScratch,
     image: &GrayImage,
     lens: &Lens,
     corners_u: &[V2; 4],
@@ -290,8 +362,14 @@ fn fit_side(
     let usable = length - 2.0 * margin;
     let count = (usable.floor() as usize).clamp(4, 120);
 
-    let mut points = Vec::with_capacity(count);
-    let mut contrasts = Vec::with_capacity(count);
+    let RefineScratch {
+        points,
+        contrasts,
+        values,
+        kept,
+    } = scratch;
+    points.clear();
+    contrasts.clear();
     for i in 0..count {
         let t = margin + usable * (i as f64 + 0.5) / count as f64;
         let p_u = a + dir * t;
@@ -312,14 +390,18 @@ fn fit_side(
     let needed = (count / 4).max(3);
     // Occluded stretches show as low contrast: keep profiles near the side's typical contrast.
     if contrasts.len() >= needed {
-        let median = median(&mut contrasts.clone());
-        let kept: Vec<V2> = points
-            .iter()
-            .zip(&contrasts)
-            .filter(|(_, &c)| c >= 0.5 * median)
-            .map(|(p, _)| *p)
-            .collect();
-        points = kept;
+        values.clear();
+        values.extend_from_slice(contrasts);
+        let median = median(values);
+        kept.clear();
+        kept.extend(
+            points
+                .iter()
+                .zip(contrasts.iter())
+                .filter(|(_, &c)| c >= 0.5 * median)
+                .map(|(p, _)| *p),
+        );
+        std::mem::swap(points, kept);
     }
     if points.len() < needed {
         return Err(VisionError::Degenerate(format!(
@@ -328,34 +410,38 @@ fn fit_side(
         )));
     }
     // Iterative outlier rejection by residual MAD.
-    let mut line = fit_line(&points)
+    let mut line = fit_line(points)
         .ok_or_else(|| VisionError::Degenerate(format!("marker side {k}: line fit failed")))?;
     for _ in 0..3 {
-        let mut residuals: Vec<f64> = points.iter().map(|p| line.distance(p).abs()).collect();
-        let sigma = 1.4826 * median(&mut residuals);
+        values.clear();
+        values.extend(points.iter().map(|p| line.distance(p).abs()));
+        let sigma = 1.4826 * median(values);
         let limit = (3.0 * sigma).max(0.05);
-        let inliers: Vec<V2> = points
-            .iter()
-            .copied()
-            .filter(|p| line.distance(p).abs() <= limit)
-            .collect();
-        if inliers.len() == points.len() {
+        kept.clear();
+        kept.extend(
+            points
+                .iter()
+                .copied()
+                .filter(|p| line.distance(p).abs() <= limit),
+        );
+        if kept.len() == points.len() {
             break;
         }
-        if inliers.len() < needed {
+        if kept.len() < needed {
             return Err(VisionError::Degenerate(format!(
                 "marker side {k}: edge points are not on a line"
             )));
         }
-        points = inliers;
-        line = fit_line(&points)
+        std::mem::swap(points, kept);
+        line = fit_line(points)
             .ok_or_else(|| VisionError::Degenerate(format!("marker side {k}: line fit failed")))?;
     }
     Ok(line)
 }
 
 fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(|a, b| a.total_cmp(b));
+    // Unstable sorting allocates nothing; equal keys under total_cmp are identical bits.
+    v.sort_unstable_by(|a, b| a.total_cmp(b));
     let n = v.len();
     if n == 0 {
         return 0.0;
