@@ -93,6 +93,10 @@ struct Track {
     last: MarkerDetection,
     /// Frames since then in which neither its region nor a full search found it.
     missed: u32,
+    /// This frame's region search found an undecoded square where the marker
+    /// was (same place, same size): it has not moved away, its code just
+    /// did not decode (a small marker at the limit of OpenCV's decoder).
+    square_seen: bool,
 }
 
 /// How many frames a tracked marker that neither its region nor a full
@@ -327,6 +331,7 @@ impl Detector {
                 let roi = Mat::roi(&mat, r).map_err(|e| VisionError::opencv("Mat::roi", e))?;
                 self.run_opencv(&roi)?;
                 self.collect_candidates(r.x, r.y);
+                self.note_undecoded_squares(r.x, r.y);
             }
             self.refine_candidates(image, out);
             // An expected marker found last frame and missing from its region
@@ -334,8 +339,11 @@ impl Detector {
             // frame. One already missed (also by a full search) does not
             // trigger it again, nor does any other marker (it waits for the
             // periodic search).
+            // Nor does one whose square is still in place, undecoded: it has
+            // not moved, and a full search would not decode it either.
             lost = self.tracks.iter().any(|t| {
                 t.missed == 0
+                    && !t.square_seen
                     && self.expected_ids.contains(&t.last.id)
                     && !out.iter().any(|d| t.matches(d))
             });
@@ -363,13 +371,17 @@ impl Detector {
         });
         self.next_tracks.clear();
         if self.tracking {
-            self.next_tracks
-                .extend(out.iter().map(|&last| Track { last, missed: 0 }));
+            self.next_tracks.extend(out.iter().map(|&last| Track {
+                last,
+                missed: 0,
+                square_seen: false,
+            }));
             for t in &self.tracks {
                 if t.missed + 1 < MISSED_FRAMES_KEPT && !out.iter().any(|d| t.matches(d)) {
                     self.next_tracks.push(Track {
                         last: t.last,
                         missed: t.missed + 1,
+                        square_seen: false,
                     });
                 }
             }
@@ -401,6 +413,32 @@ impl Detector {
                 *c = Vector2::new(p.x as f64 + x0 as f64, p.y as f64 + y0 as f64);
             }
             self.candidates.push((id, corners_px));
+        }
+    }
+
+    /// Marks the tracks whose marker is still where it was as an undecoded
+    /// square among OpenCV's rejected candidates of a region at `(x0, y0)`:
+    /// centre within a quarter side, sides within 25 %.
+    fn note_undecoded_squares(&mut self, x0: i32, y0: i32) {
+        let offset = Vector2::new(x0 as f64, y0 as f64);
+        for quad in self.rejected.iter() {
+            if quad.len() != 4 {
+                continue;
+            }
+            let mut corners_px = [Vector2::zeros(); 4];
+            for (c, p) in corners_px.iter_mut().zip(quad.iter()) {
+                *c = Vector2::new(p.x as f64, p.y as f64) + offset;
+            }
+            let square = MarkerDetection { id: -1, corners_px };
+            let (c, side) = (centre(&square), longest_side(&square));
+            for t in self.tracks.iter_mut().filter(|t| t.missed == 0) {
+                let last_side = longest_side(&t.last);
+                if (c - centre(&t.last)).norm() <= 0.25 * last_side
+                    && (side - last_side).abs() <= 0.25 * last_side
+                {
+                    t.square_seen = true;
+                }
+            }
         }
     }
 

@@ -1003,3 +1003,48 @@ fn a_lost_expected_marker_triggers_a_whole_frame_search_in_the_same_frame() {
     assert_eq!(counts.lost_track_searches, 1, "{counts:?}");
     assert_eq!(counts.tracked_frames, 1, "{counts:?}");
 }
+
+#[test]
+fn an_undecoded_square_in_place_does_not_trigger_a_whole_frame_search() {
+    let cam = CameraIntrinsics::ideal(640, 480, 600.0);
+    let dict = Dictionary::AprilTag36h11;
+    let pose = marker_pose_cv(0.1, 0.0, 0.0, Vector3::new(0.0, 0.0, 0.8));
+    let clean = synth_scene(&cam, dict, 3, &pose, 0.08, 5).render();
+    let mut d = Detector::new(dict).unwrap();
+    d.set_tracking(true);
+    d.set_expected_ids(&[3]);
+    let found = d.detect(&clean).unwrap();
+    assert_eq!(found.len(), 1);
+    assert_eq!(d.detect(&clean).unwrap().len(), 1);
+    // The same marker with its code cells inverted (its black border kept):
+    // OpenCV still sees the square, but cannot decode it, as happens to a
+    // small marker at the limit of the decoder.
+    let c = &found[0].corners_px;
+    let (x0, x1) = (
+        c.iter().map(|p| p.x).fold(f64::MAX, f64::min),
+        c.iter().map(|p| p.x).fold(f64::MIN, f64::max),
+    );
+    let (y0, y1) = (
+        c.iter().map(|p| p.y).fold(f64::MAX, f64::min),
+        c.iter().map(|p| p.y).fold(f64::MIN, f64::max),
+    );
+    let mut scrambled = clean.clone();
+    let w = scrambled.width as usize;
+    for y in (y0 + 0.3 * (y1 - y0)) as usize..(y0 + 0.7 * (y1 - y0)) as usize {
+        for x in (x0 + 0.3 * (x1 - x0)) as usize..(x0 + 0.7 * (x1 - x0)) as usize {
+            scrambled.pixels[y * w + x] = 255 - scrambled.pixels[y * w + x];
+        }
+    }
+    assert!(d.detect(&scrambled).unwrap().is_empty());
+    let counts = d.search_counts();
+    assert_eq!(counts.lost_track_searches, 0, "{counts:?}");
+    assert_eq!(counts.tracked_frames, 2, "{counts:?}");
+    // Decodable again: found in its region, without a whole-frame search.
+    assert_eq!(d.detect(&clean).unwrap().len(), 1);
+    let counts = d.search_counts();
+    assert_eq!(
+        (counts.full_searches, counts.tracked_frames),
+        (1, 3),
+        "{counts:?}"
+    );
+}
