@@ -23,8 +23,21 @@ mod common;
 use common::procfs;
 
 /// CPU time of all live threads of the process, ns.
-fn all_threads_cpu_ns() -> u64 {
-    procfs::threads().iter().map(|(_, _, ns)| ns).sum()
+/// CPU time of the other threads of the process (OpenCV's pool), ns. They
+/// are asleep between frames, so their scheduler figures are up to date.
+fn other_threads_cpu_ns(this_tid: u32) -> u64 {
+    procfs::threads()
+        .iter()
+        .filter(|(tid, _, _)| *tid != this_tid)
+        .map(|(_, _, ns)| ns)
+        .sum()
+}
+
+fn this_tid() -> u32 {
+    std::fs::read_link("/proc/thread-self")
+        .ok()
+        .and_then(|p| p.file_name()?.to_str()?.parse().ok())
+        .expect("/proc/thread-self")
 }
 
 struct Run {
@@ -40,7 +53,7 @@ struct Run {
     rejected_moving: u64,
 }
 
-fn run(scenario: Scenario, seed: u64) -> Result<Run, String> {
+fn run(scenario: Scenario, seed: u64, level_with_gravity: bool) -> Result<Run, String> {
     let (w, h) = (1280, 720);
     let mut sim = SimSession::new(scenario, w, h, seed)?;
     let mut config = sim.rig.config.clone();
@@ -48,6 +61,12 @@ fn run(scenario: Scenario, seed: u64) -> Result<Run, String> {
     if scenario == Scenario::Latency {
         config.camera_latency_us = LATENCY_SCENARIO_US;
     }
+    config.level_with_gravity = level_with_gravity;
+    let accel = if level_with_gravity {
+        sim.accel_readings(scenario.default_frames())
+    } else {
+        Vec::new()
+    };
     let mut pipeline = Pipeline::new(config, sim.dictionary, sim.scene.intrinsics)?;
     let mut image = GrayImage::new(w, h);
     let mut vr_t = 0;
@@ -55,21 +74,29 @@ fn run(scenario: Scenario, seed: u64) -> Result<Run, String> {
     let (mut thread_cpu_ns, mut process_cpu_ns) = (0, 0);
     let frames = scenario.default_frames();
     let mut fed = 0;
+    let tid = this_tid();
     for i in 0..frames {
         let ts = sim.render_frame(i, &mut image);
         // Innermost the calling thread's reading, so it does not count the
         // (much longer) reading of every thread's figures.
-        let process_before = all_threads_cpu_ns();
+        let others_before = other_threads_cpu_ns(tid);
         let thread_before = procfs::this_thread_cpu_ns();
         let start = Instant::now();
+        // The accelerometer readings up to this frame, as a source delivers them.
+        let upto = accel.partition_point(|a| a.timestamp_us <= ts);
+        let from = accel.partition_point(|a| a.timestamp_us <= ts - sim.rig.frame_interval_us);
+        if upto > from {
+            pipeline.feed_accel(&accel[from..upto])?;
+        }
         while vr_t <= ts + VR_INTERVAL_US {
             pipeline.feed_vr_pose(&sim.vr_pose(vr_t))?;
             vr_t += VR_INTERVAL_US;
         }
         pipeline.feed_frame(ts, &image)?;
         processing += start.elapsed();
-        thread_cpu_ns += procfs::this_thread_cpu_ns() - thread_before;
-        process_cpu_ns += all_threads_cpu_ns().saturating_sub(process_before);
+        let thread_ns = procfs::this_thread_cpu_ns() - thread_before;
+        thread_cpu_ns += thread_ns;
+        process_cpu_ns += thread_ns + other_threads_cpu_ns(tid).saturating_sub(others_before);
         fed = i + 1;
         if pipeline.result().is_some() {
             break;
@@ -104,8 +131,15 @@ fn main() {
     let (scenarios, seeds): (Vec<Scenario>, Vec<u64>) = if full {
         (Scenario::ALL.to_vec(), (1..=5).collect())
     } else {
-        (vec![Scenario::Still, Scenario::Step], vec![1])
+        (vec![Scenario::Still, Scenario::TiltedTable], vec![1])
     };
+    // Every scenario as it comes, and the tilted table once more levelled
+    // with the accelerometer (`level_with_gravity`).
+    let runs_of = scenarios.iter().map(|&s| (s, false)).chain(
+        scenarios
+            .contains(&Scenario::TiltedTable)
+            .then_some((Scenario::TiltedTable, true)),
+    );
     println!(
         "OpenCV threads: {} (its default). Load {}.\n",
         opencv::core::get_num_threads().unwrap_or(0),
@@ -113,10 +147,10 @@ fn main() {
     );
     println!("| scenario | targets met early | frames to result (median / max) | processing wall ms (median) | CPU ms, calling thread (median / max) | CPU ms, all threads (median / max) | CPU ms per frame, all threads (median) | head error mm (median / max) | yaw error ° (median / max) | floor tilt ° (max) | head-moving rejections |");
     println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
-    for scenario in scenarios {
+    for (scenario, levelled) in runs_of {
         let runs: Vec<Run> = seeds
             .iter()
-            .map(|&s| run(scenario, s).unwrap_or_else(|e| panic!("{e}")))
+            .map(|&s| run(scenario, s, levelled).unwrap_or_else(|e| panic!("{e}")))
             .collect();
         let col = |f: &dyn Fn(&Run) -> f64| runs.iter().map(f).collect::<Vec<f64>>();
         let frames = col(&|r| r.frames_to_result as f64);
@@ -135,7 +169,11 @@ fn main() {
         let max = |v: &[f64]| v.iter().copied().fold(f64::MIN, f64::max);
         println!(
             "| {} | {}/{} | {:.0} / {:.0} | {:.0} | {:.0} / {:.0} | {:.0} / {:.0} | {:.1} | {:.2} / {:.2} | {:.3} / {:.3} | {:.1e} | {} |",
-            scenario.name(),
+            if levelled {
+                format!("{}, levelled with gravity", scenario.name())
+            } else {
+                scenario.name().to_string()
+            },
             runs.iter().filter(|r| r.converged).count(),
             runs.len(),
             median_of(&frames),

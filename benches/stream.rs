@@ -54,21 +54,14 @@ fn main() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(if full { 20.0 } else { 2.0 });
     let looped = Looped::new(Scenario::Distractors, 31, VRP_PIXEL_FORMAT_RGBA32);
-    let default_threads = opencv::core::get_num_threads().expect("cv::getNumThreads");
     println!("## End-to-end stream, 1280x720 RGBA32 bottom-up at 30 fps, real time");
+    // The worker sets OpenCV to one thread when it starts
+    // (`vision::set_opencv_threads(1)`), so this is how the plugin runs.
     run(
         &looped,
         seconds,
-        &format!("OpenCV's default thread count ({default_threads}), as the plugin runs"),
+        "as the plugin runs: the detection worker with OpenCV on one thread",
     );
-    if full {
-        opencv::core::set_num_threads(1).expect("cv::setNumThreads");
-        run(
-            &looped,
-            seconds,
-            "OpenCV set to one thread (`cv::setNumThreads(1)`, not what the plugin does today)",
-        );
-    }
 }
 
 fn run(looped: &Looped, seconds: f64, title: &str) {

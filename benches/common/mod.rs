@@ -291,13 +291,27 @@ pub mod procfs {
             .expect("schedstat run time")
     }
 
-    /// CPU time of the calling thread, ns.
+    /// CPU time of the calling thread, ns, from `CLOCK_THREAD_CPUTIME_ID`:
+    /// exact at the moment of the call (the schedstat figure of a running
+    /// thread is only brought up to date at the next scheduler tick).
     pub fn this_thread_cpu_ns() -> u64 {
-        let s = std::fs::read_to_string("/proc/thread-self/schedstat").expect("schedstat");
-        s.split_whitespace()
-            .next()
-            .and_then(|v| v.parse().ok())
-            .expect("schedstat run time")
+        #[repr(C)]
+        struct Timespec {
+            tv_sec: i64,
+            tv_nsec: i64,
+        }
+        extern "C" {
+            fn clock_gettime(clock: i32, ts: *mut Timespec) -> i32;
+        }
+        const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
+        let mut ts = Timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: ts is a valid, writable timespec (x86_64 / aarch64 Linux layout).
+        let rc = unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+        assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID)");
+        ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
     }
 
     /// The id of the oldest live thread of this process named `name` (its

@@ -245,6 +245,13 @@ impl Recorder {
         drop(s);
         self.wake.notify_all();
     }
+
+    /// Frees the pooled frame buffers (up to a queue's worth, ~8 MiB at
+    /// 1280x720) once the writer is gone: a game records now and then, and
+    /// should not carry them between recordings.
+    fn release_buffers(&self) {
+        self.lock().pool = Vec::new();
+    }
 }
 
 /// For `vrp_set_config` and `vrp_load` (session locked): while recording,
@@ -446,7 +453,9 @@ pub(crate) fn stop(c: &VrpContext) -> Result<(), FfiError> {
     let Some(handle) = slot.take() else {
         return Ok(());
     };
-    match handle.join() {
+    let joined = handle.join();
+    c.shared.recorder.release_buffers();
+    match joined {
         Ok(Ok(())) => Ok(()),
         Ok(Err(m)) => Err(FfiError::new(VrpStatus::IoError, m)),
         Err(_) => Err(FfiError::new(
