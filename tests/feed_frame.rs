@@ -31,22 +31,9 @@ fn camera_of(sim: &SimSession) -> VrpCameraConfig {
 fn context_for(sim: &SimSession, sample_count: u32) -> *mut VrpContext {
     let mut ctx = null_mut();
     assert_eq!(unsafe { vrp_context_create(&mut ctx) }, VrpStatus::Ok);
-    let mut config = std::mem::MaybeUninit::<VrpConfig>::uninit();
-    assert_eq!(
-        unsafe { vrp_get_config(ctx, config.as_mut_ptr()) },
-        VrpStatus::Ok
-    );
-    let rig = &sim.rig.config;
-    let pose = |p: &vrparity::geometry::Pose| VrpPose::from_core(p);
     let config = VrpConfig {
-        table_marker_id: rig.table_marker.id,
-        table_marker_size_m: rig.table_marker.size_m as f32,
-        head_marker_id: rig.head_marker.id,
-        head_marker_size_m: rig.head_marker.size_m as f32,
-        world_from_table_marker: pose(&rig.world_from_table_marker),
-        center_eye_from_head_marker: pose(&rig.center_eye_from_head_marker),
         sample_count,
-        ..unsafe { config.assume_init() }
+        ..VrpConfig::from_core(&sim.rig.config)
     };
     assert_eq!(unsafe { vrp_set_config(ctx, &config) }, VrpStatus::Ok);
     assert_eq!(

@@ -468,21 +468,9 @@ fn through_the_abi_an_early_end_is_a_failed_source_and_the_transform_survives() 
     let pose = |p: &vrparity::geometry::Pose| VrpPose::from_core(p);
     let mut ctx = std::ptr::null_mut();
     assert_eq!(unsafe { vrp_context_create(&mut ctx) }, VrpStatus::Ok);
-    let mut config = MaybeUninit::<VrpConfig>::uninit();
-    assert_eq!(
-        unsafe { vrp_get_config(ctx, config.as_mut_ptr()) },
-        VrpStatus::Ok
-    );
-    let rig = &sim.rig.config;
     let config = VrpConfig {
-        table_marker_id: rig.table_marker.id,
-        table_marker_size_m: rig.table_marker.size_m as f32,
-        head_marker_id: rig.head_marker.id,
-        head_marker_size_m: rig.head_marker.size_m as f32,
-        world_from_table_marker: pose(&rig.world_from_table_marker),
-        center_eye_from_head_marker: pose(&rig.center_eye_from_head_marker),
         sample_count: 6,
-        ..unsafe { config.assume_init() }
+        ..VrpConfig::from_core(&sim.rig.config)
     };
     assert_eq!(unsafe { vrp_set_config(ctx, &config) }, VrpStatus::Ok);
     assert_eq!(unsafe { vrp_calibration_begin(ctx) }, VrpStatus::Ok);
@@ -615,21 +603,9 @@ fn through_the_abi_the_level_check_and_levelling_come_from_the_recording() {
     let run = |level_with_gravity: u32| -> VrpResult {
         let mut ctx = std::ptr::null_mut();
         assert_eq!(unsafe { vrp_context_create(&mut ctx) }, VrpStatus::Ok);
-        let mut config = MaybeUninit::<VrpConfig>::uninit();
-        assert_eq!(
-            unsafe { vrp_get_config(ctx, config.as_mut_ptr()) },
-            VrpStatus::Ok
-        );
-        let rig = &sim.rig.config;
         let config = VrpConfig {
-            table_marker_id: rig.table_marker.id,
-            table_marker_size_m: rig.table_marker.size_m as f32,
-            head_marker_id: rig.head_marker.id,
-            head_marker_size_m: rig.head_marker.size_m as f32,
-            world_from_table_marker: pose(&rig.world_from_table_marker),
-            center_eye_from_head_marker: pose(&rig.center_eye_from_head_marker),
             sample_count: 20,
-            ..unsafe { config.assume_init() }
+            ..VrpConfig::from_core(&sim.rig.config)
         };
         assert_eq!(unsafe { vrp_set_config(ctx, &config) }, VrpStatus::Ok);
         let mut settings = MaybeUninit::<VrpSessionSettings>::uninit();

@@ -46,17 +46,10 @@ pub fn configured_context(sim: &SimSession, sample_count: Option<u32>) -> *mut V
         unsafe { vrp_get_config(ctx, config.as_mut_ptr()) },
         VrpStatus::Ok
     );
-    let config = unsafe { config.assume_init() };
-    let rig = &sim.rig.config;
+    let default = unsafe { config.assume_init() };
     let config = VrpConfig {
-        table_marker_id: rig.table_marker.id,
-        table_marker_size_m: rig.table_marker.size_m as f32,
-        head_marker_id: rig.head_marker.id,
-        head_marker_size_m: rig.head_marker.size_m as f32,
-        world_from_table_marker: vrp_pose(&rig.world_from_table_marker),
-        center_eye_from_head_marker: vrp_pose(&rig.center_eye_from_head_marker),
-        sample_count: sample_count.unwrap_or(config.sample_count),
-        ..config
+        sample_count: sample_count.unwrap_or(default.sample_count),
+        ..VrpConfig::from_core(&sim.rig.config)
     };
     assert_eq!(unsafe { vrp_set_config(ctx, &config) }, VrpStatus::Ok);
     let k = sim.scene.intrinsics;

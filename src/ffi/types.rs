@@ -654,7 +654,9 @@ fn marker_size(what: &str, size_m: f32) -> Result<f64, FfiError> {
 }
 
 impl VrpConfig {
-    pub(crate) fn from_core(c: &CalibrationConfig) -> VrpConfig {
+    /// The ABI's view of a calibration configuration (for Rust callers and
+    /// tests that configure a context from a core `CalibrationConfig`).
+    pub fn from_core(c: &CalibrationConfig) -> VrpConfig {
         VrpConfig {
             table_marker_id: c.table_marker.id,
             table_marker_size_m: c.table_marker.size_m as f32,
