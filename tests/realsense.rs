@@ -458,7 +458,6 @@ fn a_missing_recording_or_serial_is_an_open_error() {
 /// published result.
 #[test]
 fn through_the_abi_an_early_end_is_a_failed_source_and_the_transform_survives() {
-    use std::mem::MaybeUninit;
     use vrparity::ffi::*;
     let dir = temp_dir("abi");
     let rendered = render(&dir, FRAMES);
@@ -474,39 +473,8 @@ fn through_the_abi_an_early_end_is_a_failed_source_and_the_transform_survives() 
     };
     assert_eq!(unsafe { vrp_set_config(ctx, &config) }, VrpStatus::Ok);
     assert_eq!(unsafe { vrp_calibration_begin(ctx) }, VrpStatus::Ok);
-    // The recording's timeline is the file's (clock=file): VR poses covering it.
-    let mut t = 0;
-    while t <= rendered.timestamps_us[FRAMES - 1] + VR_INTERVAL_US {
-        let p = sim.vr_pose(t);
-        let s = unsafe {
-            vrp_feed_vr_pose(
-                ctx,
-                t,
-                &pose(&p.world_from_rig),
-                &pose(&p.rig_from_center_eye),
-            )
-        };
-        assert_eq!(s, VrpStatus::Ok);
-        t += VR_INTERVAL_US;
-    }
     // No vrp_set_camera: the recording's intrinsics are the camera.
-    let source = std::ffi::CString::new(format!("recording:{}", path.display())).unwrap();
-    assert_eq!(
-        unsafe { vrp_open_source(ctx, source.as_ptr()) },
-        VrpStatus::Ok
-    );
-    let status = loop {
-        let mut s = MaybeUninit::<VrpSourceStatus>::uninit();
-        assert_eq!(
-            unsafe { vrp_source_status(ctx, s.as_mut_ptr()) },
-            VrpStatus::Ok
-        );
-        let s = unsafe { s.assume_init() };
-        if s.state != VRP_SOURCE_STATE_STREAMING {
-            break s;
-        }
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    };
+    let status = play_recording_through_the_abi(ctx, &rendered, &path);
     let mut buf = [0 as std::ffi::c_char; 512];
     assert_eq!(
         unsafe { vrp_source_message(ctx, buf.as_mut_ptr(), buf.len(), std::ptr::null_mut()) },
@@ -598,7 +566,6 @@ fn through_the_abi_the_level_check_and_levelling_come_from_the_recording() {
     let mut rendered = render_scenario(&dir, FRAMES, Scenario::TiltedTable);
     let path = record_noisy(&dir, &mut rendered);
     let sim = &rendered.sim;
-    let pose = |p: &vrparity::geometry::Pose| VrpPose::from_core(p);
 
     let run = |level_with_gravity: u32| -> VrpResult {
         let mut ctx = std::ptr::null_mut();
@@ -622,36 +589,7 @@ fn through_the_abi_the_level_check_and_levelling_come_from_the_recording() {
             VrpStatus::Ok
         );
         assert_eq!(unsafe { vrp_calibration_begin(ctx) }, VrpStatus::Ok);
-        let mut t = 0;
-        while t <= rendered.timestamps_us[FRAMES - 1] + VR_INTERVAL_US {
-            let p = sim.vr_pose(t);
-            let s = unsafe {
-                vrp_feed_vr_pose(
-                    ctx,
-                    t,
-                    &pose(&p.world_from_rig),
-                    &pose(&p.rig_from_center_eye),
-                )
-            };
-            assert_eq!(s, VrpStatus::Ok);
-            t += VR_INTERVAL_US;
-        }
-        let source = std::ffi::CString::new(format!("recording:{}", path.display())).unwrap();
-        assert_eq!(
-            unsafe { vrp_open_source(ctx, source.as_ptr()) },
-            VrpStatus::Ok
-        );
-        loop {
-            let mut s = MaybeUninit::<VrpSourceStatus>::uninit();
-            assert_eq!(
-                unsafe { vrp_source_status(ctx, s.as_mut_ptr()) },
-                VrpStatus::Ok
-            );
-            if unsafe { s.assume_init() }.state != VRP_SOURCE_STATE_STREAMING {
-                break;
-            }
-            std::thread::sleep(std::time::Duration::from_millis(20));
-        }
+        play_recording_through_the_abi(ctx, &rendered, &path);
         assert_eq!(unsafe { vrp_flush(ctx, 10_000) }, VrpStatus::Ok);
         let mut result = MaybeUninit::<VrpResult>::uninit();
         assert_eq!(
@@ -694,4 +632,48 @@ fn through_the_abi_the_level_check_and_levelling_come_from_the_recording() {
     assert_eq!(levelled.warnings & VRP_WARNING_LEVELLING_NOT_APPLIED, 0);
     assert!(head_mm(&levelled) < 3.0, "{}", head_mm(&levelled));
     std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// Feeds the simulated VR poses over the recording's timeline (the file's
+/// own, `clock=file`), opens `recording:<path>` as the context's source and
+/// waits until it stops streaming; returns its final status.
+fn play_recording_through_the_abi(
+    ctx: *mut vrparity::ffi::VrpContext,
+    rendered: &Rendered,
+    path: &std::path::Path,
+) -> vrparity::ffi::VrpSourceStatus {
+    use vrparity::ffi::*;
+    let sim = &rendered.sim;
+    let last_us = *rendered.timestamps_us.last().expect("rendered frames");
+    let mut t = 0;
+    while t <= last_us + VR_INTERVAL_US {
+        let p = sim.vr_pose(t);
+        let s = unsafe {
+            vrp_feed_vr_pose(
+                ctx,
+                t,
+                &VrpPose::from_core(&p.world_from_rig),
+                &VrpPose::from_core(&p.rig_from_center_eye),
+            )
+        };
+        assert_eq!(s, VrpStatus::Ok);
+        t += VR_INTERVAL_US;
+    }
+    let source = std::ffi::CString::new(format!("recording:{}", path.display())).unwrap();
+    assert_eq!(
+        unsafe { vrp_open_source(ctx, source.as_ptr()) },
+        VrpStatus::Ok
+    );
+    loop {
+        let mut s = std::mem::MaybeUninit::<VrpSourceStatus>::uninit();
+        assert_eq!(
+            unsafe { vrp_source_status(ctx, s.as_mut_ptr()) },
+            VrpStatus::Ok
+        );
+        let s = unsafe { s.assume_init() };
+        if s.state != VRP_SOURCE_STATE_STREAMING {
+            return s;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
 }
