@@ -39,30 +39,14 @@ fn replay_of_a_rendered_session_is_accurate_and_deterministic() {
     let (dir, sim) = write_session("pitched", Scenario::Pitched, 30);
     let session = RecordedSession::load(&dir).unwrap();
     assert_eq!(session.frames.len(), 30);
-    let a = replay(
-        &session,
-        ReplayOptions {
-            method: Method::WorldYaw,
-            ..Default::default()
-        },
-        |_| {},
-    )
-    .unwrap();
+    let a = replay(&session, ReplayOptions::default(), |_| {}).unwrap();
     let r = a.result.expect("calibrated");
     let (head, yaw, tilt) = sim.errors(&r.world_from_rig);
     assert!(head < 0.003, "head error {} mm", head * 1e3);
     assert!(yaw.to_degrees() < 0.5, "yaw error {}°", yaw.to_degrees());
     assert!(tilt < 1e-6, "floor tilt {tilt}°");
     // The same session replays bit-identically.
-    let b = replay(
-        &session,
-        ReplayOptions {
-            method: Method::WorldYaw,
-            ..Default::default()
-        },
-        |_| {},
-    )
-    .unwrap();
+    let b = replay(&session, ReplayOptions::default(), |_| {}).unwrap();
     assert_eq!(b.result.unwrap().world_from_rig, r.world_from_rig);
     // The paper method tilts the floor for this pitched head.
     let p = replay(
