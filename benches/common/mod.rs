@@ -1,7 +1,7 @@
-//! Set-up shared by the hot-path benchmark (benches/ffi_hot_path.rs) and the
-//! allocation check (tests/hot_path_allocations.rs): a context calibrated
-//! through the exported functions on a simulated session, and its frames
-//! encoded as Unity hands them over.
+//! Set-up shared by the benches and the allocation check
+//! (tests/hot_path_allocations.rs): a context calibrated or configured through
+//! the exported functions on a simulated session, its frames encoded as Unity
+//! hands them over, /proc readers and the counting global allocator.
 #![allow(dead_code)] // each binary uses a different part
 
 use std::ptr::null_mut;
@@ -359,5 +359,32 @@ pub mod procfs {
         std::fs::read_to_string("/proc/loadavg")
             .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
             .unwrap_or_else(|_| "?".into())
+    }
+}
+
+/// A global allocator that reports every allocation (its size) to
+/// `on_alloc` and then uses the system's: `#[global_allocator] static A:
+/// CountingAllocator = CountingAllocator { on_alloc: count };` in the one
+/// binary that counts (the allocation test, the memory bench). `on_alloc`
+/// must not allocate, except through a re-entrancy guard of its own.
+pub struct CountingAllocator {
+    pub on_alloc: fn(usize),
+}
+
+unsafe impl std::alloc::GlobalAlloc for CountingAllocator {
+    unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
+        (self.on_alloc)(layout.size());
+        unsafe { std::alloc::System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: std::alloc::Layout) -> *mut u8 {
+        (self.on_alloc)(layout.size());
+        unsafe { std::alloc::System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: std::alloc::Layout, new_size: usize) -> *mut u8 {
+        (self.on_alloc)(new_size);
+        unsafe { std::alloc::System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: std::alloc::Layout) {
+        unsafe { std::alloc::System.dealloc(ptr, layout) }
     }
 }
