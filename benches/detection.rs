@@ -26,7 +26,8 @@
 //! second table repeats the steady state with OpenCV's default thread count.
 //!
 //! Environment: `DETECTION_FRAMES` (default 60) frames per resolution,
-//! `DETECTION_COLD` (default 5) fresh detectors timed on their first frame.
+//! `DETECTION_COLD` (default 5) fresh detectors timed on their first frame,
+//! `DETECTION_SIZES` (default `640x480,1280x720,1920x1080`) the resolutions.
 //! Without `--bench` (as `cargo test --all-targets` runs it) it does a short
 //! smoke run at 640x480 and checks that every method saw both markers.
 
@@ -369,6 +370,27 @@ fn env_usize(name: &str, default: usize) -> usize {
         .unwrap_or(default)
 }
 
+/// `DETECTION_SIZES` (e.g. `640x480,1280x720`), default all three.
+fn sizes() -> Vec<(u32, u32)> {
+    let default = vec![(640, 480), (1280, 720), (1920, 1080)];
+    let Ok(list) = std::env::var("DETECTION_SIZES") else {
+        return default;
+    };
+    list.split(',')
+        .map(|s| {
+            let (w, h) = s
+                .trim()
+                .split_once('x')
+                .unwrap_or_else(|| panic!("DETECTION_SIZES: \"{s}\" is not WIDTHxHEIGHT"));
+            let parse = |v: &str| {
+                v.parse::<u32>()
+                    .unwrap_or_else(|_| panic!("DETECTION_SIZES: \"{s}\" is not WIDTHxHEIGHT"))
+            };
+            (parse(w), parse(h))
+        })
+        .collect()
+}
+
 fn loadavg() -> String {
     std::fs::read_to_string("/proc/loadavg")
         .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
@@ -407,7 +429,7 @@ fn main() {
          first {warmup} left out of the steady state; cold = first frame of a fresh detector, \
          median of {cold}. OpenCV's default thread count here: {default_threads}."
     );
-    for (w, h) in [(640, 480), (1280, 720), (1920, 1080)] {
+    for (w, h) in sizes() {
         let t0 = Instant::now();
         let seq = render_sequence(w, h, frames);
         let rendered_s = t0.elapsed().as_secs_f64();
