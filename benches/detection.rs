@@ -22,8 +22,11 @@
 //! * AprilTag 3: `apriltag_detector_detect`, tag36h11, `quad_decimate` 2,
 //!   `nthreads` 1, `refine_edges` on, then our `estimate_pose`.
 //!
-//! OpenCV runs on one thread (`cv::setNumThreads(1)`) for the main table; a
-//! second table repeats the steady state with OpenCV's default thread count.
+//! OpenCV runs on one thread (`cv::setNumThreads(1)`) for the main table,
+//! whose ratios are of the measuring thread's CPU time per frame
+//! (`CLOCK_THREAD_CPUTIME_ID`: the work's cost, whatever else loads the
+//! machine), wall-clock medians beside them; a second table repeats the steady
+//! state with OpenCV's default thread count, in wall-clock time.
 //!
 //! Environment: `DETECTION_FRAMES` (default 60) frames per resolution,
 //! `DETECTION_COLD` (default 5) fresh detectors timed on their first frame,
@@ -43,7 +46,9 @@ use vrparity::vision::{estimate_pose, FrameProcessor, MarkerPose};
 
 #[path = "common/apriltag.rs"]
 mod apriltag;
+mod common;
 use apriltag::{AprilTag3, CornerMap, Corners};
+use common::procfs::this_thread_cpu_ns;
 
 /// One rendered frame and the renderer's exact corners of the table and head markers.
 struct Frame {
@@ -227,6 +232,9 @@ impl Method {
 struct Stats {
     /// Steady-state per-frame times, ms.
     times_ms: Vec<f64>,
+    /// The same frames' CPU time of the measuring thread, ms: what the work
+    /// costs on one thread, without the time the machine's load took.
+    cpu_ms: Vec<f64>,
     /// First frame of fresh detectors, ms.
     cold_ms: Vec<f64>,
     frames: usize,
@@ -310,11 +318,13 @@ fn measure(seq: &Sequence, warmup: usize, cold: usize) -> [Stats; 3] {
     let mut methods: Vec<Method> = (0..3).map(|k| Method::new(k, seq, map)).collect();
     for (i, frame) in seq.frames.iter().enumerate() {
         for k in (0..3).map(|j| (j + i) % 3) {
-            let t = Instant::now();
+            let (t, cpu) = (Instant::now(), this_thread_cpu_ns());
             let found = methods[k].run(&frame.image, seq);
             let ms = t.elapsed().as_secs_f64() * 1e3;
+            let cpu_ms = (this_thread_cpu_ns() - cpu) as f64 * 1e-6;
             if i >= warmup {
                 stats[k].times_ms.push(ms);
+                stats[k].cpu_ms.push(cpu_ms);
             }
             stats[k].add(&found, &frame.truth);
         }
@@ -322,29 +332,46 @@ fn measure(seq: &Sequence, warmup: usize, cold: usize) -> [Stats; 3] {
     stats
 }
 
-fn print_table(title: &str, stats: &[Stats; 3], with_cold: bool) {
+/// `one_thread`: every method runs on the measuring thread, so its CPU time
+/// is the work's cost; the ratios are then of CPU medians (wall-clock medians
+/// beside them). With OpenCV's own threads only wall clock is comparable.
+fn print_table(title: &str, stats: &[Stats; 3], one_thread: bool) {
     println!("\n{title}\n");
-    let reference = percentile(&stats[OPENCV].times_ms, 0.5);
+    let with_cold = one_thread;
+    let time = |s: &Stats, q: f64| {
+        if one_thread {
+            percentile(&s.cpu_ms, q)
+        } else {
+            percentile(&s.times_ms, q)
+        }
+    };
+    let reference = time(&stats[OPENCV], 0.5);
     let reference_cold = percentile(&stats[OPENCV].cold_ms, 0.5);
-    let apriltag = percentile(&stats[APRILTAG].times_ms, 0.5);
-    print!("| method | median ms | p90 ms | × OpenCV | AprilTag 3 ÷ this |");
+    let apriltag = time(&stats[APRILTAG], 0.5);
+    if one_thread {
+        print!("| method | CPU median ms | CPU p90 ms | wall median ms | × OpenCV | AprilTag 3 ÷ this |");
+    } else {
+        print!("| method | median ms | p90 ms | × OpenCV | AprilTag 3 ÷ this |");
+    }
     if with_cold {
         print!(" cold first frame ms (median) | cold × OpenCV |");
     }
     println!(" table seen / posed | head seen / posed | corner RMS px | worst px |");
     print!("|---|---|---|---|---|");
+    if one_thread {
+        print!("---|");
+    }
     if with_cold {
         print!("---|---|");
     }
     println!("---|---|---|---|");
     for (name, s) in NAMES.iter().zip(stats) {
-        let median = percentile(&s.times_ms, 0.5);
-        print!(
-            "| {name} | {median:.2} | {:.2} | {:.2} | {:.2} |",
-            percentile(&s.times_ms, 0.9),
-            median / reference,
-            apriltag / median,
-        );
+        let median = time(s, 0.5);
+        print!("| {name} | {median:.2} | {:.2} |", time(s, 0.9));
+        if one_thread {
+            print!(" {:.2} |", percentile(&s.times_ms, 0.5));
+        }
+        print!(" {:.2} | {:.2} |", median / reference, apriltag / median);
         if with_cold {
             let c = percentile(&s.cold_ms, 0.5);
             print!(" {c:.2} | {:.2} |", c / reference_cold);
