@@ -43,15 +43,20 @@ fn context_for(sim: &SimSession, sample_count: u32) -> *mut VrpContext {
     ctx
 }
 
-/// The reference: `FrameProcessor` on the grey image, configured like `ctx`
-/// (sizes as the f32 the ABI stores).
-fn reference(sim: &SimSession, grey: &GrayImage) -> FrameObservation {
+/// The reference: a `FrameProcessor` configured like `ctx` (sizes as the f32
+/// the ABI stores). Fed the same frames in the same order as the context's
+/// worker, it tracks the markers the same way.
+fn reference_processor(sim: &SimSession) -> FrameProcessor {
     let mut table = sim.rig.config.table_marker;
     let mut head = sim.rig.config.head_marker;
     table.size_m = table.size_m as f32 as f64;
     head.size_m = head.size_m as f32 as f64;
-    let mut p = FrameProcessor::new(sim.dictionary, sim.scene.intrinsics, table, head).unwrap();
-    p.process(grey).unwrap()
+    FrameProcessor::new(sim.dictionary, sim.scene.intrinsics, table, head).unwrap()
+}
+
+/// The reference processor's observation of a single frame.
+fn reference(sim: &SimSession, grey: &GrayImage) -> FrameObservation {
+    reference_processor(sim).process(grey).unwrap()
 }
 
 fn detections(ctx: *mut VrpContext) -> (Vec<VrpDetection>, i64) {
@@ -175,6 +180,7 @@ fn every_format_and_row_order_gives_the_processors_detections() {
     let ctx = context_for(&sim, 30);
     let mut count = 0;
     let usable = reference(&sim, &grey).sample_poses().is_ok();
+    let mut reference = reference_processor(&sim);
     for format in [
         VRP_PIXEL_FORMAT_GRAY8,
         VRP_PIXEL_FORMAT_RGB24,
@@ -183,7 +189,7 @@ fn every_format_and_row_order_gives_the_processors_detections() {
     ] {
         for (pad, bottom_up) in [(0, true), (12, false)] {
             let (data, stride, expected) = encode(&grey, format, pad, bottom_up);
-            let want = reference(&sim, &expected);
+            let want = reference.process(&expected).unwrap();
             let ids: Vec<i32> = want.markers.iter().map(|m| m.detection.id).collect();
             assert!(
                 ids.contains(&0) && ids.contains(&1),

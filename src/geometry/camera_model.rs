@@ -4,7 +4,7 @@
 //! Points here are in the OpenCV camera frame (+X right, +Y down, +Z forward);
 //! use [`CameraIntrinsics::project_unity`] for points in a Unity camera frame.
 
-use nalgebra::{Vector2, Vector3};
+use nalgebra::{Matrix2, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -82,6 +82,23 @@ impl CameraIntrinsics {
         Vector2::new(
             x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x),
             y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y,
+        )
+    }
+
+    /// The Jacobian of [`Self::distort_normalized`] at `p` (rows: distorted
+    /// x, y; columns: ∂/∂x, ∂/∂y).
+    pub fn distortion_jacobian(&self, p: Vector2<f64>) -> Matrix2<f64> {
+        let [k1, k2, p1, p2, k3] = self.distortion;
+        let (x, y) = (p.x, p.y);
+        let r2 = x * x + y * y;
+        let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
+        // d(radial)/d(r2); d(r2)/dx = 2x.
+        let dradial = k1 + r2 * (2.0 * k2 + 3.0 * r2 * k3);
+        Matrix2::new(
+            radial + 2.0 * x * x * dradial + 2.0 * p1 * y + 6.0 * p2 * x,
+            2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y,
+            2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y,
+            radial + 2.0 * y * y * dradial + 6.0 * p1 * y + 2.0 * p2 * x,
         )
     }
 

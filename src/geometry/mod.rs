@@ -11,6 +11,7 @@ mod average;
 mod camera_model;
 mod convention;
 pub mod level;
+mod pnp;
 mod pose;
 mod restrict;
 
@@ -21,6 +22,7 @@ pub use average::{
 };
 pub use camera_model::CameraIntrinsics;
 pub use convention::{cv_to_unity_vector, opencv_to_unity, unity_to_cv_vector, unity_to_opencv};
+pub use pnp::{refine_pose_reprojection, reprojection_cost};
 pub use pose::Pose;
 pub use restrict::{restrict_y, tilt_of, up_axis_tilt_deg, yaw_of, yaw_rotation};
 

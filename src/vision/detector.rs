@@ -135,11 +135,14 @@ pub struct Detector {
     /// The markers of the last frame, and recently missed ones (only kept while tracking).
     tracks: Vec<Track>,
     next_tracks: Vec<Track>,
-    rois: Vec<Rect>,
+    /// Regions of interest, each with the smallest cell (px) of the markers in it.
+    rois: Vec<(Rect, f64)>,
     /// OpenCV's unrefined quads of this frame, full-image coordinates.
     candidates: Vec<(i32, [Vector2<f64>; 4])>,
     scratch: RefineScratch,
     counts: SearchCounts,
+    /// See [`Detector::set_region_windows_from_cells`].
+    region_windows_from_cells: bool,
 }
 
 /// How the frames a detector saw were searched (for benches and tests).
@@ -192,6 +195,7 @@ impl Detector {
             candidates: Vec::new(),
             scratch: RefineScratch::default(),
             counts: SearchCounts::default(),
+            region_windows_from_cells: false,
         };
         detector.set_refinement(refinement);
         Ok(detector)
@@ -267,6 +271,21 @@ impl Detector {
         self.refine_only_expected = on;
     }
 
+    /// While tracking, search each region with one adaptive-threshold window
+    /// fitted to the markers tracked in it ([`REGION_WINDOW_PER_CELL`] times
+    /// the smallest of their cells, a cell being the longest side over the
+    /// cells per side; odd, 3 to 23 px) instead of the configured range:
+    /// one thresholding pass instead of several, at the scale that decodes
+    /// that marker best (on the rendered lab at 640x480 the 8 cm head marker
+    /// decodes in more frames than with OpenCV's range; docs/performance.md).
+    /// OpenCV's unrefined corners of a region then may differ from a
+    /// whole-frame search's by a fraction of a pixel; after the edge
+    /// refinement they agree to about 0.01 px. Off by default (a tracked frame
+    /// then reports exactly what a whole-frame search reports).
+    pub fn set_region_windows_from_cells(&mut self, on: bool) {
+        self.region_windows_from_cells = on;
+    }
+
     /// Full search at least every `frames` frames while tracking (1 = always).
     pub fn set_full_search_interval(&mut self, frames: u32) {
         self.full_search_interval = frames.max(1);
@@ -325,14 +344,44 @@ impl Detector {
         if track {
             self.regions_of_interest(w as i32, h as i32);
             self.candidates.clear();
+            // OpenCV's contour size limits are rates of the searched image's
+            // longer side: scaled per region, they stay the whole frame's in
+            // pixels. Otherwise a region takes every speck of clutter as a
+            // candidate to decode (most of a region search's time), and finds
+            // squares a full search would not.
+            let min_rate = self.cv_params.min_marker_perimeter_rate();
+            let max_rate = self.cv_params.max_marker_perimeter_rate();
+            let win_min = self.cv_params.adaptive_thresh_win_size_min();
+            let win_max = self.cv_params.adaptive_thresh_win_size_max();
+            let frame_side = f64::from(w.max(h));
+            let mut searched = Ok(());
             for i in 0..self.rois.len() {
-                let r = self.rois[i];
+                let (r, cell_px) = self.rois[i];
+                if self.region_windows_from_cells {
+                    let win = region_window_px(cell_px);
+                    self.cv_params.set_adaptive_thresh_win_size_min(win);
+                    self.cv_params.set_adaptive_thresh_win_size_max(win);
+                }
+                let scale = frame_side / f64::from(r.width.max(r.height));
+                self.cv_params
+                    .set_min_marker_perimeter_rate(min_rate * scale);
+                self.cv_params
+                    .set_max_marker_perimeter_rate(max_rate * scale);
                 // A view into the borrowed frame: no copy either.
-                let roi = Mat::roi(&mat, r).map_err(|e| VisionError::opencv("Mat::roi", e))?;
-                self.run_opencv(&roi)?;
+                searched = Mat::roi(&mat, r)
+                    .map_err(|e| VisionError::opencv("Mat::roi", e))
+                    .and_then(|roi| self.run_opencv(&roi));
+                if searched.is_err() {
+                    break;
+                }
                 self.collect_candidates(r.x, r.y);
                 self.note_undecoded_squares(r.x, r.y);
             }
+            self.cv_params.set_min_marker_perimeter_rate(min_rate);
+            self.cv_params.set_max_marker_perimeter_rate(max_rate);
+            self.cv_params.set_adaptive_thresh_win_size_min(win_min);
+            self.cv_params.set_adaptive_thresh_win_size_max(win_max);
+            searched?;
             self.refine_candidates(image, out);
             // An expected marker found last frame and missing from its region
             // now may have moved further than the margin: search the whole
@@ -479,7 +528,9 @@ impl Detector {
             let y0 = (y0.floor().max(0.0) as i32).min(h - 1);
             let x1 = (x1.ceil().min(w as f64) as i32).max(x0 + 1);
             let y1 = (y1.ceil().min(h as f64) as i32).max(y0 + 1);
-            self.rois.push(Rect::new(x0, y0, x1 - x0, y1 - y0));
+            let cell_px = longest_side(t) / self.dictionary.cells() as f64;
+            self.rois
+                .push((Rect::new(x0, y0, x1 - x0, y1 - y0), cell_px));
         }
         // Merge until no two overlap (a handful of rectangles).
         let mut merged = true;
@@ -487,7 +538,7 @@ impl Detector {
             merged = false;
             'outer: for i in 0..self.rois.len() {
                 for j in i + 1..self.rois.len() {
-                    let (a, b) = (self.rois[i], self.rois[j]);
+                    let ((a, ca), (b, cb)) = (self.rois[i], self.rois[j]);
                     if a.x < b.x + b.width
                         && b.x < a.x + a.width
                         && a.y < b.y + b.height
@@ -497,7 +548,7 @@ impl Detector {
                         let y0 = a.y.min(b.y);
                         let x1 = (a.x + a.width).max(b.x + b.width);
                         let y1 = (a.y + a.height).max(b.y + b.height);
-                        self.rois[i] = Rect::new(x0, y0, x1 - x0, y1 - y0);
+                        self.rois[i] = (Rect::new(x0, y0, x1 - x0, y1 - y0), ca.min(cb));
                         self.rois.swap_remove(j);
                         merged = true;
                         break 'outer;
@@ -534,6 +585,21 @@ fn longest_side(d: &MarkerDetection) -> f64 {
 /// lost track: a full search of that frame.
 fn roi_margin(t: &MarkerDetection) -> f64 {
     0.5 * longest_side(t) + 20.0
+}
+
+/// Threshold window per marker cell for [`Detector::set_region_windows_from_cells`]:
+/// about three cells puts black and white cells in every window (measured
+/// on the rendered lab: 2 and 4 decode the small head marker less often).
+pub const REGION_WINDOW_PER_CELL: f64 = 3.0;
+
+/// The odd adaptive-threshold window for markers whose smallest cell is
+/// `cell_px`, within OpenCV's usual 3 to 23 px.
+fn region_window_px(cell_px: f64) -> i32 {
+    let win = (REGION_WINDOW_PER_CELL * cell_px).round();
+    if !(win >= 3.0) {
+        return 3;
+    }
+    (win.min(23.0) as i32 | 1).min(23)
 }
 
 /// Drops a detection of the same id at (nearly) the same place as an earlier

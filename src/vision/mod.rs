@@ -14,6 +14,7 @@ mod refine;
 
 pub use detector::{
     CornerRefinement, Detector, MarkerDetection, SearchCounts, DEFAULT_FULL_SEARCH_INTERVAL,
+    REGION_WINDOW_PER_CELL,
 };
 pub use dictionary::{marker_pattern, Dictionary};
 pub use draw::{draw_overlay, marker_sheet_png, marker_sheet_svg, RgbImage};

@@ -1,11 +1,12 @@
 //! Marker pose from its 4 corners: IPPE square (both planar solutions),
-//! each refined by Levenberg–Marquardt, and an ambiguity flag.
+//! each refined by Levenberg–Marquardt ([`refine_pose_reprojection`]), and an
+//! ambiguity flag.
 
 use super::VisionError;
-use crate::geometry::{opencv_to_unity, CameraIntrinsics, Pose};
+use crate::geometry::{opencv_to_unity, refine_pose_reprojection, CameraIntrinsics, Pose};
 use nalgebra::{Matrix3, Vector2, Vector3};
 use opencv::calib3d;
-use opencv::core::{Mat, Point2d, Point3d, TermCriteria, TermCriteria_Type, Vector};
+use opencv::core::{Mat, Point2d, Point3d, Vector};
 use opencv::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -120,28 +121,23 @@ pub fn estimate_pose(
         ));
     }
 
-    let criteria = TermCriteria::new(
-        TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
-        50,
-        1e-12,
-    )
-    .map_err(|e| VisionError::opencv("TermCriteria::new", e))?;
     // IPPE gives at most two solutions; a fixed array keeps this allocation-free.
     let mut solutions = [(Matrix3::zeros(), Vector3::zeros(), f64::INFINITY); 2];
     let mut found = 0;
     for i in 0..(n as usize).min(2) {
-        let mut rvec = rvecs
+        let rvec = rvecs
             .get(i)
             .map_err(|e| VisionError::opencv("rvecs.get", e))?;
-        let mut tvec = tvecs
+        let tvec = tvecs
             .get(i)
             .map_err(|e| VisionError::opencv("tvecs.get", e))?;
-        calib3d::solve_pnp_refine_lm(
-            &object_cv, &image_cv, &cam, &dist, &mut rvec, &mut tvec, criteria,
-        )
-        .map_err(|e| VisionError::opencv("solvePnPRefineLM", e))?;
-        let r = rotation_from_rvec(&rvec)?;
-        let t = vec3_from_mat(&tvec)?;
+        let (r, t) = refine_pose_reprojection(
+            &object,
+            corners_px,
+            rotation_from_rvec(&rvec)?,
+            vec3_from_mat(&tvec)?,
+            intrinsics,
+        );
         let err = rms_reprojection(&object, corners_px, &r, &t, intrinsics);
         if err.is_finite() && r.iter().all(|v| v.is_finite()) {
             solutions[found] = (r, t, err);

@@ -114,11 +114,14 @@ impl FrameProcessor {
         // above one 13 px window finds the same markers, about 4x faster;
         // below, the 8 cm head marker has ~2.5 px cells and needs a small
         // window: 5 and 15 px find it as often as the default, 1.4x faster.
+        // These are the whole-frame searches' windows.
         let (min, max) = if intrinsics.width >= WIDE_FRAME_PX {
             (13, 13)
         } else {
             (5, 15)
         };
+        // Tracked regions: one window fitted to each marker's cells.
+        detector.set_region_windows_from_cells(true);
         let params = detector.opencv_parameters_mut();
         params.set_adaptive_thresh_win_size_min(min);
         params.set_adaptive_thresh_win_size_max(max);

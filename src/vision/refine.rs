@@ -30,6 +30,11 @@ type V2 = Vector2<f64>;
 const PLATEAU_STEP_PX: f64 = 0.05;
 /// Minimum dark-to-bright difference for a profile to count, grey levels.
 const MIN_CONTRAST: f64 = 8.0;
+/// The slopes of step(c) (see `locate_edge`) a secant may use: re-centring
+/// moves the window by one, so the step falls by between ~0.1 (a sharp edge
+/// in a wide window) and ~1.5 (blur and plateau changes) per pixel moved.
+const SECANT_SLOPE_MIN: f64 = 0.2;
+const SECANT_SLOPE_MAX: f64 = 2.0;
 /// Refinement passes: each resamples the sides along the previous fit.
 const PASSES: usize = 2;
 
@@ -224,20 +229,48 @@ fn fit_line(points: &[V2]) -> Option<Line> {
 /// Bilinear interpolation with OpenCV's convention (pixel (0,0) centre at (0,0)).
 /// `None` outside the area where all four neighbours exist.
 fn sample(image: &GrayImage, p: V2) -> Option<f64> {
-    let (x0, y0) = (p.x.floor(), p.y.floor());
-    if !(x0 >= 0.0 && y0 >= 0.0)
-        || x0 + 1.0 >= image.width as f64
-        || y0 + 1.0 >= image.height as f64
+    // floor(x) + 1 < width ⇔ x < width − 1; inside, a cast truncates, which
+    // is `floor` for x ≥ 0 (exactly, and without the library call that
+    // `floor` is on baseline x86-64: this is the refinement's inner loop).
+    if !(p.x >= 0.0
+        && p.y >= 0.0
+        && p.x < (image.width - 1) as f64
+        && p.y < (image.height - 1) as f64)
     {
         return None;
     }
-    let (fx, fy) = (p.x - x0, p.y - y0);
+    let (xi, yi) = (p.x as usize, p.y as usize);
+    let (fx, fy) = (p.x - xi as f64, p.y - yi as f64);
     let w = image.width as usize;
-    let i = y0 as usize * w + x0 as usize;
+    let i = yi * w + xi;
     let px = &image.pixels;
     let top = px[i] as f64 * (1.0 - fx) + px[i + 1] as f64 * fx;
     let bottom = px[i + w] as f64 * (1.0 - fx) + px[i + w + 1] as f64 * fx;
     Some(top * (1.0 - fy) + bottom * fy)
+}
+
+/// `x.floor()` by truncation where that is exact (0 ≤ x < 2⁵²: inside any
+/// image), avoiding the library call; the same value for every input.
+fn floor_nonneg(x: f64) -> f64 {
+    if (0.0..4.0e15).contains(&x) {
+        x as i64 as f64
+    } else {
+        x.floor()
+    }
+}
+
+/// `x.ceil()`, the same way as [`floor_nonneg`].
+fn ceil_nonneg(x: f64) -> f64 {
+    if (0.0..4.0e15).contains(&x) {
+        let t = x as i64 as f64;
+        if t < x {
+            t + 1.0
+        } else {
+            t
+        }
+    } else {
+        x.ceil()
+    }
 }
 
 /// `∫ I(p + s·n) ds` over `[lo, hi]` of the bilinear interpolant, exactly:
@@ -254,14 +287,14 @@ fn line_integral(image: &GrayImage, p: V2, n: V2, lo: f64, hi: f64) -> Option<f6
         // The next grid line crossed along the segment (cell boundary).
         let mut s1 = hi;
         if n.x > 1e-12 {
-            s1 = s1.min((q.x.floor() + 1.0 - p.x) / n.x);
+            s1 = s1.min((floor_nonneg(q.x) + 1.0 - p.x) / n.x);
         } else if n.x < -1e-12 {
-            s1 = s1.min((q.x.ceil() - 1.0 - p.x) / n.x);
+            s1 = s1.min((ceil_nonneg(q.x) - 1.0 - p.x) / n.x);
         }
         if n.y > 1e-12 {
-            s1 = s1.min((q.y.floor() + 1.0 - p.y) / n.y);
+            s1 = s1.min((floor_nonneg(q.y) + 1.0 - p.y) / n.y);
         } else if n.y < -1e-12 {
-            s1 = s1.min((q.y.ceil() - 1.0 - p.y) / n.y);
+            s1 = s1.min((ceil_nonneg(q.y) - 1.0 - p.y) / n.y);
         }
         if s1.is_nan() {
             return None;
@@ -297,6 +330,13 @@ fn locate_edge(
     let end = (steps / 10).max(1);
     let mut c = 0.0;
     let mut contrast = 0.0;
+    // The edge is the root of step(c) = c_estimate(c) − c. Re-centring
+    // (c ← c + step) converges only linearly: with the window about as wide
+    // as the blur, each pass removes about two thirds of the error, and 8
+    // passes did not reach 1e-4 px. The secant through the last two passes
+    // finds the root in about four; its slope is kept to what re-centring
+    // can have, so noise cannot throw it far (re-centring is slope −1).
+    let mut last: Option<(f64, f64)> = None;
     for _ in 0..8 {
         let (lo, hi) = (c - half_width, c + half_width);
         let (mut dark, mut bright) = (0.0, 0.0);
@@ -313,11 +353,19 @@ fn locate_edge(
         let window = line_integral(image, p, n, lo, hi)?;
         // Integral of the normalised profile over the window.
         let area = (window - dark * 2.0 * half_width) / contrast;
-        let next = c + half_width - area;
+        let step = half_width - area;
+        let mut next = c + step;
+        if let Some((last_c, last_step)) = last {
+            let slope = (step - last_step) / (c - last_c);
+            if (-SECANT_SLOPE_MAX..=-SECANT_SLOPE_MIN).contains(&slope) {
+                next = c - step / slope;
+            }
+        }
         if next.is_nan() || next.abs() > max_shift {
             return None;
         }
         let done = (next - c).abs() < 1e-4;
+        last = Some((c, step));
         c = next;
         if done {
             break;

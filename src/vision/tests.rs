@@ -348,6 +348,122 @@ fn pose_matches_truth_in_unity_convention() {
     );
 }
 
+/// OpenCV's IPPE + `solvePnPRefineLM`, the pose `estimate_pose` computed
+/// before it refined on its own: (rotation, translation, reprojection RMS px)
+/// of each solution.
+fn opencv_ippe_lm(
+    corners: &[V2; 4],
+    size_m: f64,
+    cam: &CameraIntrinsics,
+) -> Vec<(Matrix3<f64>, Vector3<f64>, f64)> {
+    use opencv::calib3d;
+    use opencv::core::{Mat, Point2d, Point3d, TermCriteria, TermCriteria_Type, Vector};
+    use opencv::prelude::*;
+    let h = size_m / 2.0;
+    let object: Vector<Point3d> = [(-h, h), (h, h), (h, -h), (-h, -h)]
+        .iter()
+        .map(|&(x, y)| Point3d::new(x, y, 0.0))
+        .collect();
+    let image: Vector<Point2d> = corners.iter().map(|c| Point2d::new(c.x, c.y)).collect();
+    let k = Mat::from_slice_2d(&[
+        [cam.fx, 0.0, cam.cx],
+        [0.0, cam.fy, cam.cy],
+        [0.0, 0.0, 1.0],
+    ])
+    .unwrap();
+    let dist = Mat::from_slice(&cam.distortion).unwrap();
+    let (mut rvecs, mut tvecs) = (Vector::<Mat>::new(), Vector::<Mat>::new());
+    let n = calib3d::solve_pnp_generic(
+        &object,
+        &image,
+        &k,
+        &dist,
+        &mut rvecs,
+        &mut tvecs,
+        false,
+        calib3d::SolvePnPMethod::SOLVEPNP_IPPE_SQUARE,
+        &Mat::default(),
+        &Mat::default(),
+        &mut Mat::default(),
+    )
+    .unwrap();
+    let criteria = TermCriteria::new(
+        TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
+        50,
+        1e-12,
+    )
+    .unwrap();
+    (0..n as usize)
+        .map(|i| {
+            let (mut rvec, mut tvec) = (rvecs.get(i).unwrap(), tvecs.get(i).unwrap());
+            calib3d::solve_pnp_refine_lm(
+                &object, &image, &k, &dist, &mut rvec, &mut tvec, criteria,
+            )
+            .unwrap();
+            let mut r = Mat::default();
+            calib3d::rodrigues_def(&rvec, &mut r).unwrap();
+            let r = Matrix3::from_row_slice(r.data_typed::<f64>().unwrap());
+            let t = Vector3::from_row_slice(tvec.data_typed::<f64>().unwrap());
+            let obj = [(-h, h), (h, h), (h, -h), (-h, -h)].map(|(x, y)| Vector3::new(x, y, 0.0));
+            let cost = crate::geometry::reprojection_cost(&obj, corners, &r, &t, cam).unwrap();
+            (r, t, (cost / 4.0).sqrt())
+        })
+        .collect()
+}
+
+#[test]
+fn pose_refinement_matches_opencv_levenberg_marquardt() {
+    // Our refinement replaced OpenCV's solvePnPRefineLM (same objective): on
+    // noisy corners, with and without distortion, near and far, both planar
+    // solutions end where OpenCV's do, never at a higher reprojection error.
+    let mut rng = rand::rngs::StdRng::seed_from_u64(21);
+    let noise = Normal::new(0.0, 0.3).unwrap();
+    let mut distorted = CameraIntrinsics::d435i_like(1280, 720);
+    distorted.distortion = [0.08, -0.2, 0.001, -0.0005, 0.05];
+    let mut compared = 0;
+    for cam in [CameraIntrinsics::d435i_like(640, 480), distorted] {
+        for i in 0..40 {
+            let (size, z) = if i % 2 == 0 { (0.15, 1.0) } else { (0.08, 2.5) };
+            let pose_cv = marker_pose_cv(
+                rng.gen_range(-0.5..0.5),
+                rng.gen_range(-0.6..0.6),
+                rng.gen_range(-3.0..3.0),
+                Vector3::new(rng.gen_range(-0.3..0.3), rng.gen_range(-0.2..0.2), z),
+            );
+            let mut corners = project_corners(&cam, &pose_cv, size);
+            for c in corners.iter_mut() {
+                *c += V2::new(noise.sample(&mut rng), noise.sample(&mut rng));
+            }
+            let ours = estimate_pose(&corners, size, &cam).unwrap();
+            let theirs = opencv_ippe_lm(&corners, size, &cam);
+            let best = theirs
+                .iter()
+                .min_by(|a, b| a.2.total_cmp(&b.2))
+                .expect("OpenCV found a pose");
+            let truth = crate::geometry::opencv_to_unity(&best.0, &best.1);
+            let p = &ours.camera_from_marker;
+            assert!(
+                ours.reprojection_error_px <= best.2 + 1e-9,
+                "ours {} px, OpenCV {} px",
+                ours.reprojection_error_px,
+                best.2
+            );
+            assert!(
+                (p.translation - truth.translation).norm() < 1e-7,
+                "translation differs by {} m",
+                (p.translation - truth.translation).norm()
+            );
+            assert!(
+                p.angle_to(&truth) < 1e-6,
+                "rotation differs by {} rad",
+                p.angle_to(&truth)
+            );
+            compared += 1;
+        }
+    }
+    assert_eq!(compared, 80);
+}
+
 #[test]
 fn small_distant_facing_marker_is_ambiguous() {
     let cam = CameraIntrinsics::d435i_like(1280, 720);
@@ -872,6 +988,10 @@ fn tracking_reports_what_a_whole_frame_search_reports_on_a_moving_sequence() {
         .unwrap()
     };
     let mut tracked = new();
+    // The regions keep the whole frame's threshold windows: then a tracked
+    // frame finds exactly what a whole-frame search finds (the processor's
+    // own windows per region are tested below).
+    tracked.detector_mut().set_region_windows_from_cells(false);
     let mut whole = new();
     whole.detector_mut().set_tracking(false);
     let mut image = GrayImage::new(1280, 720);
@@ -901,6 +1021,72 @@ fn tracking_reports_what_a_whole_frame_search_reports_on_a_moving_sequence() {
 }
 
 /// Two markers side by side; `second` false hides the second one.
+#[test]
+fn region_windows_fitted_to_the_cells_find_the_markers_of_a_whole_frame_search() {
+    // The processor's regions use one threshold window fitted to each
+    // tracked marker's cells: at 640x480 and 1280x720 every table and head
+    // marker a whole-frame search finds is found too, with refined corners
+    // within 0.01 px of the whole-frame search's (OpenCV's starting corners
+    // may differ by a fraction of a pixel; the refinement all but removes it).
+    use crate::synth::session::{Scenario, SimSession};
+    for (w, h) in [(640, 480), (1280, 720)] {
+        let mut sim = SimSession::new(Scenario::Distractors, w, h, 11).unwrap();
+        let c = sim.rig.config.clone();
+        let new = || {
+            FrameProcessor::new(
+                sim.dictionary,
+                sim.scene.intrinsics,
+                c.table_marker,
+                c.head_marker,
+            )
+            .unwrap()
+        };
+        let mut tracked = new();
+        let mut whole = new();
+        whole.detector_mut().set_tracking(false);
+        let mut image = GrayImage::new(w, h);
+        let (mut compared, mut worst, mut heads) = (0, 0.0f64, [0, 0]);
+        for i in 0..2 * DEFAULT_FULL_SEARCH_INTERVAL as usize {
+            sim.render_frame(i, &mut image);
+            let a = tracked.process(&image).unwrap();
+            let b = whole.process(&image).unwrap();
+            heads[0] += usize::from(a.head.is_some());
+            heads[1] += usize::from(b.head.is_some());
+            for id in [c.table_marker.id, c.head_marker.id] {
+                let find = |o: &FrameObservation| {
+                    o.markers
+                        .iter()
+                        .find(|m| m.detection.id == id)
+                        .map(|m| m.detection.corners_px)
+                };
+                match (find(&a), find(&b)) {
+                    (Some(x), Some(y)) => {
+                        worst = worst.max(max_corner_error(&x, &y));
+                        compared += 1;
+                    }
+                    (None, Some(_)) if id == c.table_marker.id => {
+                        panic!("{w}x{h} frame {i}: the table marker was not found in its region")
+                    }
+                    _ => {}
+                }
+            }
+        }
+        eprintln!(
+            "{w}x{h}: {compared} markers compared, worst {worst:.4} px, head in {heads:?} frames"
+        );
+        assert!(compared >= 35, "{w}x{h}: only {compared} markers compared");
+        assert!(
+            worst < 0.01,
+            "{w}x{h}: refined corners differ by up to {worst:.4} px"
+        );
+        // The head marker is decoded at least as often as by the whole-frame search.
+        assert!(
+            heads[0] >= heads[1],
+            "{w}x{h}: head marker in {heads:?} frames"
+        );
+    }
+}
+
 fn two_marker_image(cam: &CameraIntrinsics, second: bool) -> GrayImage {
     let dict = Dictionary::AprilTag36h11;
     let left = marker_pose_cv(0.1, 0.0, 0.0, Vector3::new(-0.12, 0.0, 0.8));
