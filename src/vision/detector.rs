@@ -619,3 +619,35 @@ fn remove_repeats(out: &mut Vec<MarkerDetection>) {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::region_window_px;
+
+    #[test]
+    fn region_windows_are_odd_three_cells_within_opencvs_range() {
+        // 8 cm head marker at 640x480 (~1.9 px cells), table marker (~4.5 px).
+        assert_eq!(region_window_px(1.9), 7);
+        assert_eq!(region_window_px(4.5), 15);
+        for cell in [
+            0.0,
+            0.4,
+            1.0,
+            2.2,
+            3.0,
+            6.0,
+            7.6,
+            50.0,
+            f64::INFINITY,
+            f64::NAN,
+        ] {
+            let w = region_window_px(cell);
+            assert!(
+                w % 2 == 1 && (3..=23).contains(&w),
+                "cell {cell} px: window {w}"
+            );
+        }
+        assert_eq!(region_window_px(f64::NAN), 3);
+        assert_eq!(region_window_px(100.0), 23);
+    }
+}
