@@ -280,7 +280,8 @@ impl Detector {
     /// decodes in more frames than with OpenCV's range; docs/performance.md).
     /// OpenCV's unrefined corners of a region then may differ from a
     /// whole-frame search's by a fraction of a pixel; after the edge
-    /// refinement they agree to about 0.01 px. Off by default (a tracked frame
+    /// refinement they agree to about 0.01 px (0.0125 px at worst on the
+    /// rendered lab at 640x480, 0.0033 px at 1280x720). Off by default (a tracked frame
     /// then reports exactly what a whole-frame search reports).
     pub fn set_region_windows_from_cells(&mut self, on: bool) {
         self.region_windows_from_cells = on;

@@ -30,11 +30,6 @@ type V2 = Vector2<f64>;
 const PLATEAU_STEP_PX: f64 = 0.05;
 /// Minimum dark-to-bright difference for a profile to count, grey levels.
 const MIN_CONTRAST: f64 = 8.0;
-/// The slopes of step(c) (see `locate_edge`) a secant may use: re-centring
-/// moves the window by one, so the step falls by between ~0.1 (a sharp edge
-/// in a wide window) and ~1.5 (blur and plateau changes) per pixel moved.
-const SECANT_SLOPE_MIN: f64 = 0.2;
-const SECANT_SLOPE_MAX: f64 = 2.0;
 /// Refinement passes: each resamples the sides along the previous fit.
 const PASSES: usize = 2;
 
@@ -330,13 +325,13 @@ fn locate_edge(
     let end = (steps / 10).max(1);
     let mut c = 0.0;
     let mut contrast = 0.0;
-    // The edge is the root of step(c) = c_estimate(c) − c. Re-centring
-    // (c ← c + step) converges only linearly: with the window about as wide
-    // as the blur, each pass removes about two thirds of the error, and 8
-    // passes did not reach 1e-4 px. The secant through the last two passes
-    // finds the root in about four; its slope is kept to what re-centring
-    // can have, so noise cannot throw it far (re-centring is slope −1).
-    let mut last: Option<(f64, f64)> = None;
+    // Re-centring converges only linearly (the window is about as wide as
+    // the blur) and mostly ends at the pass limit, a little short of its
+    // fixed point. A secant reaching the fixed point in half the passes was
+    // tried (docs/performance.md, "Session 3"): the fixed point is the more
+    // biased for small cells, where the border's inner edge reaches into the
+    // window, and the lab's head marker lost 20–50 % of position accuracy.
+    // The 0.3-cell window was tuned with this iteration as it is.
     for _ in 0..8 {
         let (lo, hi) = (c - half_width, c + half_width);
         let (mut dark, mut bright) = (0.0, 0.0);
@@ -353,19 +348,11 @@ fn locate_edge(
         let window = line_integral(image, p, n, lo, hi)?;
         // Integral of the normalised profile over the window.
         let area = (window - dark * 2.0 * half_width) / contrast;
-        let step = half_width - area;
-        let mut next = c + step;
-        if let Some((last_c, last_step)) = last {
-            let slope = (step - last_step) / (c - last_c);
-            if (-SECANT_SLOPE_MAX..=-SECANT_SLOPE_MIN).contains(&slope) {
-                next = c - step / slope;
-            }
-        }
+        let next = c + half_width - area;
         if next.is_nan() || next.abs() > max_shift {
             return None;
         }
         let done = (next - c).abs() < 1e-4;
-        last = Some((c, step));
         c = next;
         if done {
             break;

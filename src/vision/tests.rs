@@ -1026,7 +1026,7 @@ fn region_windows_fitted_to_the_cells_find_the_markers_of_a_whole_frame_search()
     // The processor's regions use one threshold window fitted to each
     // tracked marker's cells: at 640x480 and 1280x720 every table and head
     // marker a whole-frame search finds is found too, with refined corners
-    // within 0.01 px of the whole-frame search's (OpenCV's starting corners
+    // within 0.02 px of the whole-frame search's (OpenCV's starting corners
     // may differ by a fraction of a pixel; the refinement all but removes it).
     use crate::synth::session::{Scenario, SimSession};
     for (w, h) in [(640, 480), (1280, 720)] {
@@ -1076,7 +1076,7 @@ fn region_windows_fitted_to_the_cells_find_the_markers_of_a_whole_frame_search()
         );
         assert!(compared >= 35, "{w}x{h}: only {compared} markers compared");
         assert!(
-            worst < 0.01,
+            worst < 0.02,
             "{w}x{h}: refined corners differ by up to {worst:.4} px"
         );
         // The head marker is decoded at least as often as by the whole-frame search.
