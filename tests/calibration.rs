@@ -2,7 +2,10 @@
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
-use vrparity::calibration::{calibrate, CalibrationConfig, Method, Sample};
+use vrparity::calibration::level::level_samples;
+use vrparity::calibration::{
+    calibrate, resolve_ambiguities, CalibrationConfig, CalibrationScratch, Method, Sample,
+};
 use vrparity::geometry::{opencv_to_unity, up_axis_tilt_deg, yaw_rotation, Pose};
 use vrparity::synth::rig::{head_rotation, look_at, PoseNoise, SimRig};
 
@@ -202,4 +205,77 @@ fn conversion_gives_the_placement_back() {
         let a = back.angle_to(&world_from_marker);
         assert!(a < 1e-12, "angle {a}");
     }
+}
+
+#[test]
+fn a_reused_scratch_gives_the_one_shot_results_bit_for_bit() {
+    // One scratch for calibrations of every method, larger and smaller sample
+    // sets, ambiguous and flipped poses, position outliers, errors in between.
+    let mut scratch = CalibrationScratch::with_capacity(4);
+    let flip = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 0.5);
+    let mut rejected = 0;
+    for (k, n) in [25, 3, 120, 1, 0, 60, 7, 40].into_iter().enumerate() {
+        let mut rig = SimRig::lab(60 + k as u64);
+        rig.noise = PoseNoise::typical();
+        rig.head.pitch = (5.0 * k as f64).to_radians();
+        let mut s = samples(&mut rig, n);
+        for (i, x) in s.iter_mut().enumerate() {
+            if k % 2 == 1 {
+                let other = |p: Pose| Pose::new(p.rotation * flip, p.translation);
+                x.camera_from_table_marker_alt = Some(other(x.camera_from_table_marker));
+                x.camera_from_head_marker_alt = Some(other(x.camera_from_head_marker));
+                if i % 3 == 0 {
+                    let best = x.camera_from_head_marker;
+                    x.camera_from_head_marker = other(best);
+                    x.camera_from_head_marker_alt = Some(best);
+                }
+            }
+            if i % 6 == 5 {
+                x.camera_from_head_marker.translation.z += 0.08;
+            }
+        }
+        for method in [Method::WorldYaw, Method::Paper, Method::Full] {
+            let config = CalibrationConfig {
+                method,
+                ..rig.config.clone()
+            };
+            let one_shot = calibrate(&config, &s);
+            let reused = scratch.calibrate(&config, &s);
+            // Debug prints every f64 exactly (and -0 apart from 0).
+            assert_eq!(
+                format!("{reused:?}"),
+                format!("{one_shot:?}"),
+                "{n} samples, {method:?}"
+            );
+            assert_eq!(one_shot.is_ok(), n > 0);
+            if n > 0 {
+                // The samples it calibrated: the public ambiguity resolution's.
+                let resolved = resolve_ambiguities(&config, &s).unwrap();
+                assert_eq!(format!("{:?}", scratch.samples()), format!("{resolved:?}"));
+            }
+            if let Ok(r) = one_shot {
+                rejected += r.quality.samples_rejected;
+            }
+            // Levelled in the scratch = calibrated after `level_samples`.
+            let levelling = UnitQuaternion::from_euler_angles(0.01, -0.02, 0.015);
+            let one_shot = calibrate(&config, &level_samples(&s, &levelling));
+            let reused = scratch.calibrate_levelled(&config, &s, &levelling);
+            assert_eq!(
+                format!("{reused:?}"),
+                format!("{one_shot:?}"),
+                "{n} levelled"
+            );
+        }
+    }
+    assert!(rejected > 10, "outliers were rejected: {rejected}");
+    // Bad input after good: the same errors.
+    let mut s = samples(&mut SimRig::lab(1), 5);
+    s[3].rig_from_center_eye.translation.x = f64::NAN;
+    let config = CalibrationConfig::default();
+    assert_eq!(scratch.calibrate(&config, &s), calibrate(&config, &s));
+    assert!(scratch
+        .calibrate(&config, &s)
+        .unwrap_err()
+        .to_string()
+        .contains("sample 3: rig_from_center_eye"));
 }

@@ -8,10 +8,11 @@
 //! (`camera::RealSenseSource`), a recorded session or the host (`vrp_feed_accel`).
 
 use super::Sample;
-use crate::geometry::level::{cv_to_unity_vector, level_check, mean_up, LevelCheck};
-use crate::geometry::{mean_robust, Pose};
+use crate::geometry::level::{cv_to_unity_vector, level_check, mean_up_of, LevelCheck};
+use crate::geometry::{mean_robust_in, AverageScratch, GeometryError, Pose};
 use nalgebra::{UnitQuaternion, Vector3};
 use std::collections::VecDeque;
+use std::fmt;
 
 /// Above this tilt the physical table marker is reported as mounted tilted
 /// relative to its virtual twin (0.5° ≈ 9 mm at 1 m).
@@ -59,12 +60,78 @@ pub struct LevelReport {
     pub warning: Option<String>,
 }
 
+/// The level check's outcome without its sentences: what a calibration's
+/// convergence check needs, computed without allocating.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LevelSummary {
+    pub check: LevelCheck,
+    pub readings: usize,
+    /// The marker is tilted by more than [`LEVEL_WARNING_DEG`].
+    pub tilted: bool,
+}
+
+/// Why there is no level check; `Display` gives the sentence of
+/// [`GravityAccumulator::check`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum LevelFailure {
+    NoSamples,
+    /// No reading at all: the source has no motion stream.
+    NoReadings,
+    /// Readings, but none from the time the samples were taken.
+    NoReadingsInWindow,
+    /// The readings of the window do not give gravity.
+    Readings(GeometryError),
+    /// The table marker's poses have no robust mean.
+    TableMarkerPoses(GeometryError),
+}
+
+impl fmt::Display for LevelFailure {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            LevelFailure::NoSamples => write!(f, "level check: no calibration samples"),
+            LevelFailure::NoReadings => {
+                write!(
+                    f,
+                    "no accelerometer readings: the source has no motion stream"
+                )
+            }
+            LevelFailure::NoReadingsInWindow => write!(
+                f,
+                "no accelerometer readings while the calibration samples were taken"
+            ),
+            LevelFailure::Readings(e) => write!(f, "level check: {e}"),
+            LevelFailure::TableMarkerPoses(e) => write!(f, "level check: table marker poses: {e}"),
+        }
+    }
+}
+
+/// Buffers of the level check, kept by a session that checks after every
+/// sample: grown to the sample limit, the check allocates nothing.
+#[derive(Debug, Clone, Default)]
+pub struct LevelScratch {
+    rotations: Vec<UnitQuaternion<f64>>,
+    average: AverageScratch,
+}
+
+impl LevelScratch {
+    /// Grows the buffers to hold `samples` samples (never shrinks them).
+    pub fn reserve(&mut self, samples: usize) {
+        crate::geometry::reserve_total(&mut self.rotations, samples);
+        self.average.reserve(samples);
+    }
+}
+
 impl GravityAccumulator {
     pub fn new() -> Self {
         Self::default()
     }
 
     pub fn add(&mut self, samples: &[AccelSample]) {
+        if self.readings.capacity() == 0 && !samples.is_empty() {
+            // The ring's full size at once: it fills in a minute at 250 Hz,
+            // and doubling its way there would allocate on a dozen feeds.
+            self.readings.reserve_exact(MAX_READINGS);
+        }
         for s in samples {
             if self.readings.len() == MAX_READINGS {
                 self.readings.pop_front();
@@ -95,35 +162,15 @@ impl GravityAccumulator {
         world_from_table_marker: &Pose,
         samples: &[Sample],
     ) -> Result<LevelReport, String> {
-        let first = samples.iter().map(|s| s.timestamp_us).min();
-        let last = samples.iter().map(|s| s.timestamp_us).max();
-        let (Some(first), Some(last)) = (first, last) else {
-            return Err("level check: no calibration samples".into());
-        };
-        let window = first.saturating_sub(WINDOW_MARGIN_US)..=last.saturating_add(WINDOW_MARGIN_US);
-        let readings: Vec<_> = self
-            .readings
-            .iter()
-            .filter(|(t, _)| window.contains(t))
-            .map(|(_, r)| *r)
-            .collect();
-        let up = mean_up(&readings).map_err(|e| match (self.readings.len(), readings.len()) {
-            (0, _) => "no accelerometer readings: the source has no motion stream".to_owned(),
-            (_, 0) => {
-                "no accelerometer readings while the calibration samples were taken".to_owned()
-            }
-            _ => format!("level check: {e}"),
-        })?;
-        let rotations: Vec<_> = samples
-            .iter()
-            .map(|s| s.camera_from_table_marker.rotation)
-            .collect();
-        let rotation = mean_robust(&rotations, K_MAD, ROTATION_FLOOR_RAD)
-            .map_err(|e| format!("level check: table marker poses: {e}"))?
-            .mean;
-        let camera_from_table_marker = Pose::new(rotation, Vector3::zeros());
-        let check = level_check(up, world_from_table_marker, &camera_from_table_marker);
-        let warning = (check.angle_deg > LEVEL_WARNING_DEG).then(|| {
+        let summary = self
+            .check_in(
+                world_from_table_marker,
+                samples,
+                &mut LevelScratch::default(),
+            )
+            .map_err(|e| e.to_string())?;
+        let check = summary.check;
+        let warning = summary.tilted.then(|| {
             format!(
                 "the table marker is mounted {:.2}° off its virtual twin relative to gravity \
                  (≈ {:.0} mm at 1 m): level it, or move its twin in the scene",
@@ -133,8 +180,49 @@ impl GravityAccumulator {
         });
         Ok(LevelReport {
             check,
-            readings: readings.len(),
+            readings: summary.readings,
             warning,
+        })
+    }
+
+    /// [`Self::check`] in the caller's buffers, without the sentences.
+    pub fn check_in(
+        &self,
+        world_from_table_marker: &Pose,
+        samples: &[Sample],
+        scratch: &mut LevelScratch,
+    ) -> Result<LevelSummary, LevelFailure> {
+        let first = samples.iter().map(|s| s.timestamp_us).min();
+        let last = samples.iter().map(|s| s.timestamp_us).max();
+        let (Some(first), Some(last)) = (first, last) else {
+            return Err(LevelFailure::NoSamples);
+        };
+        let window = first.saturating_sub(WINDOW_MARGIN_US)..=last.saturating_add(WINDOW_MARGIN_US);
+        let readings = self
+            .readings
+            .iter()
+            .filter(|(t, _)| window.contains(t))
+            .map(|(_, r)| r);
+        let up = mean_up_of(readings.clone()).map_err(|e| {
+            match (self.readings.len(), readings.clone().next().is_none()) {
+                (0, _) => LevelFailure::NoReadings,
+                (_, true) => LevelFailure::NoReadingsInWindow,
+                _ => LevelFailure::Readings(e),
+            }
+        })?;
+        let s = scratch;
+        s.rotations.clear();
+        s.rotations
+            .extend(samples.iter().map(|s| s.camera_from_table_marker.rotation));
+        let rotation = mean_robust_in(&s.rotations, K_MAD, ROTATION_FLOOR_RAD, &mut s.average)
+            .map_err(LevelFailure::TableMarkerPoses)?
+            .mean;
+        let camera_from_table_marker = Pose::new(rotation, Vector3::zeros());
+        let check = level_check(up, world_from_table_marker, &camera_from_table_marker);
+        Ok(LevelSummary {
+            check,
+            readings: readings.count(),
+            tilted: check.angle_deg > LEVEL_WARNING_DEG,
         })
     }
 }
@@ -152,16 +240,19 @@ impl GravityAccumulator {
 /// distances between the table solutions, so ambiguity resolution picks the
 /// same ones.
 pub fn level_samples(samples: &[Sample], levelling: &UnitQuaternion<f64>) -> Vec<Sample> {
+    let mut out = samples.to_vec();
+    level_in_place(&mut out, levelling);
+    out
+}
+
+/// [`level_samples`] in place.
+pub fn level_in_place(samples: &mut [Sample], levelling: &UnitQuaternion<f64>) {
     let inverse = levelling.inverse();
     let level = |p: Pose| Pose::new(inverse * p.rotation, p.translation);
-    samples
-        .iter()
-        .map(|s| Sample {
-            camera_from_table_marker: level(s.camera_from_table_marker),
-            camera_from_table_marker_alt: s.camera_from_table_marker_alt.map(level),
-            ..*s
-        })
-        .collect()
+    for s in samples {
+        s.camera_from_table_marker = level(s.camera_from_table_marker);
+        s.camera_from_table_marker_alt = s.camera_from_table_marker_alt.map(level);
+    }
 }
 
 #[cfg(test)]

@@ -1,9 +1,11 @@
 //! The rig correction from a set of samples (DESIGN §5).
 
+use super::level::level_in_place;
 use super::{CalibrationConfig, CalibrationError, Method, Sample};
 use crate::geometry::{
-    align_yaw, mean_markley, mean_position, mean_robust, mean_sign_aligned, restrict_y, tilt_of,
-    up_axis_tilt_deg, yaw_of, yaw_rotation, GeometryError, Pose,
+    align_yaw, mean_markley, mean_position, mean_robust_in, mean_sign_aligned, median_in,
+    reserve_total, restrict_y, tilt_of, up_axis_tilt_deg, yaw_of, yaw_rotation, AverageScratch,
+    Pose,
 };
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -123,39 +125,157 @@ fn rms(values: impl Iterator<Item = f64>) -> f64 {
 
 /// Computes the new `world_from_rig` from the samples with the configured method.
 /// The reference rig is the last sample's `world_from_rig`.
+///
+/// One-shot: to calibrate again and again (after every sample), keep a
+/// [`CalibrationScratch`] and call [`CalibrationScratch::calibrate`], which
+/// gives the same result, bit for bit, without allocating once warm.
 pub fn calibrate(
     config: &CalibrationConfig,
     samples: &[Sample],
 ) -> Result<CalibrationResult, CalibrationError> {
-    config.validate()?;
-    let needed = 1;
-    if samples.len() < needed {
-        return Err(CalibrationError::NotEnoughSamples {
-            needed,
-            got: samples.len(),
-        });
+    CalibrationScratch::default().calibrate(config, samples)
+}
+
+/// Buffers of a calibration, for a caller that calibrates again and again (a
+/// session's convergence check after every sample): once they have grown to
+/// the largest sample set ([`Self::reserve`] with the sample limit), a
+/// calibration allocates nothing. Results are those of [`calibrate`], bit for bit.
+#[derive(Debug, Clone, Default)]
+pub struct CalibrationScratch {
+    /// The samples as calibrated: copied, levelled, ambiguities resolved.
+    samples: Vec<Sample>,
+    work: Work,
+}
+
+/// The per-sample vectors of the methods.
+#[derive(Debug, Clone, Default)]
+struct Work {
+    /// Real and virtual head-marker poses (`world-yaw`: virtual with the reference rig).
+    real: Vec<Pose>,
+    virt: Vec<Pose>,
+    /// Correction rotations: `C_i` (`world-yaw`), `D_i` (`paper`); table rotations
+    /// while resolving ambiguities.
+    rotations: Vec<UnitQuaternion<f64>>,
+    kept_rotations: Vec<UnitQuaternion<f64>>,
+    /// Head-marker positions, real and virtual (`paper`: the `D_i` translations).
+    p_real: Vec<Vector3<f64>>,
+    p_virt: Vec<Vector3<f64>>,
+    kept_real: Vec<Vector3<f64>>,
+    kept_virt: Vec<Vector3<f64>>,
+    inliers: Vec<bool>,
+    weights: Vec<f64>,
+    residuals: Vec<f64>,
+    kept_residuals: Vec<f64>,
+    deviations: Vec<f64>,
+    sorted: Vec<f64>,
+    per_sample_yaw: Vec<f64>,
+    average: AverageScratch,
+}
+
+impl CalibrationScratch {
+    /// Room for `samples` samples.
+    pub fn with_capacity(samples: usize) -> Self {
+        let mut s = Self::default();
+        s.reserve(samples);
+        s
     }
-    for (i, s) in samples.iter().enumerate() {
-        for (name, p) in [
-            ("camera_from_table_marker", &s.camera_from_table_marker),
-            ("camera_from_head_marker", &s.camera_from_head_marker),
-            ("world_from_rig", &s.world_from_rig),
-            ("rig_from_center_eye", &s.rig_from_center_eye),
-        ] {
-            if !p.is_finite() {
-                return Err(CalibrationError::InvalidInput(format!(
-                    "sample {i}: {name} contains NaN or infinity"
-                )));
+
+    /// Grows the buffers to hold `samples` samples (never shrinks them).
+    pub fn reserve(&mut self, samples: usize) {
+        let n = samples;
+        reserve_total(&mut self.samples, n);
+        let w = &mut self.work;
+        reserve_total(&mut w.real, n);
+        reserve_total(&mut w.virt, n);
+        reserve_total(&mut w.rotations, n);
+        reserve_total(&mut w.kept_rotations, n);
+        reserve_total(&mut w.p_real, n);
+        reserve_total(&mut w.p_virt, n);
+        reserve_total(&mut w.kept_real, n);
+        reserve_total(&mut w.kept_virt, n);
+        reserve_total(&mut w.inliers, n);
+        reserve_total(&mut w.weights, n);
+        reserve_total(&mut w.residuals, n);
+        reserve_total(&mut w.kept_residuals, n);
+        reserve_total(&mut w.deviations, n);
+        reserve_total(&mut w.sorted, n);
+        reserve_total(&mut w.per_sample_yaw, n);
+        w.average.reserve(n);
+    }
+
+    /// The samples of the last calibration as it used them: levelled, the
+    /// ambiguities resolved (see [`resolve_ambiguities`]).
+    pub fn samples(&self) -> &[Sample] {
+        &self.samples
+    }
+
+    /// [`calibrate`] in these buffers.
+    pub fn calibrate(
+        &mut self,
+        config: &CalibrationConfig,
+        samples: &[Sample],
+    ) -> Result<CalibrationResult, CalibrationError> {
+        self.run(config, samples, None)
+    }
+
+    /// [`calibrate`] of the samples with the real branch levelled by
+    /// `levelling` (as [`super::level::level_samples`] does), without the copy.
+    pub fn calibrate_levelled(
+        &mut self,
+        config: &CalibrationConfig,
+        samples: &[Sample],
+        levelling: &UnitQuaternion<f64>,
+    ) -> Result<CalibrationResult, CalibrationError> {
+        self.run(config, samples, Some(levelling))
+    }
+
+    fn run(
+        &mut self,
+        config: &CalibrationConfig,
+        samples: &[Sample],
+        levelling: Option<&UnitQuaternion<f64>>,
+    ) -> Result<CalibrationResult, CalibrationError> {
+        config.validate()?;
+        let needed = 1;
+        if samples.len() < needed {
+            return Err(CalibrationError::NotEnoughSamples {
+                needed,
+                got: samples.len(),
+            });
+        }
+        fill(&mut self.samples, samples.iter().copied());
+        if let Some(levelling) = levelling {
+            level_in_place(&mut self.samples, levelling);
+        }
+        for (i, s) in self.samples.iter().enumerate() {
+            for (name, p) in [
+                ("camera_from_table_marker", &s.camera_from_table_marker),
+                ("camera_from_head_marker", &s.camera_from_head_marker),
+                ("world_from_rig", &s.world_from_rig),
+                ("rig_from_center_eye", &s.rig_from_center_eye),
+            ] {
+                if !p.is_finite() {
+                    return Err(CalibrationError::InvalidInput(format!(
+                        "sample {i}: {name} contains NaN or infinity"
+                    )));
+                }
             }
         }
+        let w = &mut self.work;
+        resolve_in_place(config, &mut self.samples, &mut w.rotations, &mut w.average)?;
+        let samples = &self.samples[..];
+        match config.method {
+            Method::WorldYaw => world_yaw(config, samples, true, w),
+            Method::Full => world_yaw(config, samples, false, w),
+            Method::Paper => paper(config, samples, w),
+        }
     }
-    let resolved = resolve_ambiguities(config, samples)?;
-    let samples = &resolved[..];
-    match config.method {
-        Method::WorldYaw => world_yaw(config, samples, true),
-        Method::Full => world_yaw(config, samples, false),
-        Method::Paper => paper(config, samples),
-    }
+}
+
+/// `v` := `items`, in its own buffer.
+fn fill<T>(v: &mut Vec<T>, items: impl Iterator<Item = T>) {
+    v.clear();
+    v.extend(items);
 }
 
 /// Picks, in each sample, the planar solution of each marker that agrees with
@@ -173,13 +293,32 @@ pub fn resolve_ambiguities(
     samples: &[Sample],
 ) -> Result<Vec<Sample>, CalibrationError> {
     let mut out = samples.to_vec();
-    if out.iter().any(|s| s.camera_from_table_marker_alt.is_some()) {
-        let best: Vec<UnitQuaternion<f64>> = out
-            .iter()
-            .map(|s| s.camera_from_table_marker.rotation)
-            .collect();
-        let centre = mean_robust(&best, K_MAD, ROTATION_FLOOR_RAD)?.median;
-        for s in &mut out {
+    resolve_in_place(
+        config,
+        &mut out,
+        &mut Vec::new(),
+        &mut AverageScratch::default(),
+    )?;
+    Ok(out)
+}
+
+/// [`resolve_ambiguities`] in place; `rotations` and `average` are buffers.
+fn resolve_in_place(
+    config: &CalibrationConfig,
+    samples: &mut [Sample],
+    rotations: &mut Vec<UnitQuaternion<f64>>,
+    average: &mut AverageScratch,
+) -> Result<(), CalibrationError> {
+    if samples
+        .iter()
+        .any(|s| s.camera_from_table_marker_alt.is_some())
+    {
+        fill(
+            rotations,
+            samples.iter().map(|s| s.camera_from_table_marker.rotation),
+        );
+        let centre = mean_robust_in(rotations, K_MAD, ROTATION_FLOOR_RAD, average)?.median;
+        for s in samples.iter_mut() {
             if let Some(alt) = s.camera_from_table_marker_alt.take() {
                 if alt.rotation.angle_to(&centre)
                     < s.camera_from_table_marker.rotation.angle_to(&centre)
@@ -190,7 +329,7 @@ pub fn resolve_ambiguities(
         }
     }
     let up_in = |world_from_marker: &Pose| world_from_marker.rotation.inverse() * Vector3::y();
-    for s in &mut out {
+    for s in samples.iter_mut() {
         if let Some(alt) = s.camera_from_head_marker_alt.take() {
             let up_virtual = up_in(&s.world_from_virtual_head_marker(config, &s.world_from_rig));
             let up_best = up_in(&s.world_from_real_head_marker(config));
@@ -204,81 +343,63 @@ pub fn resolve_ambiguities(
             }
         }
     }
-    Ok(out)
-}
-
-struct Branches {
-    real: Vec<Pose>,
-    /// With the reference rig, so that `C_i = real_i · virtual_i⁻¹` is one constant
-    /// correction of the reference rig even if the rig moved between samples.
-    virtual_ref: Vec<Pose>,
-    world_from_rig_ref: Pose,
-}
-
-fn branches(config: &CalibrationConfig, samples: &[Sample]) -> Branches {
-    let world_from_rig_ref = samples[samples.len() - 1].world_from_rig;
-    Branches {
-        real: samples
-            .iter()
-            .map(|s| s.world_from_real_head_marker(config))
-            .collect(),
-        virtual_ref: samples
-            .iter()
-            .map(|s| s.world_from_virtual_head_marker(config, &world_from_rig_ref))
-            .collect(),
-        world_from_rig_ref,
-    }
+    Ok(())
 }
 
 /// Rejects position outliers given a rotation: residuals beyond k·MAD of
-/// `real − (R·virtual + t)`, with t the mean over the current inliers.
-fn position_inliers(
-    rotation: &UnitQuaternion<f64>,
-    real: &[Vector3<f64>],
-    virt: &[Vector3<f64>],
-    inliers: &mut [bool],
-) -> Result<(), CalibrationError> {
-    let t = translation_given_rotation(rotation, real, virt, inliers)?;
-    let residuals: Vec<f64> = real
-        .iter()
-        .zip(virt)
-        .map(|(b, a)| (b - (rotation * a + t)).norm())
-        .collect();
-    let kept: Vec<f64> = residuals
-        .iter()
-        .zip(inliers.iter())
-        .filter(|(_, &ok)| ok)
-        .map(|(r, _)| *r)
-        .collect();
-    let med = crate::geometry::median_of(&kept);
-    let dev: Vec<f64> = kept.iter().map(|r| (r - med).abs()).collect();
-    let mad = crate::geometry::median_of(&dev);
+/// `real − (R·virtual + t)`, with t the mean over the current inliers
+/// (`w.p_real`, `w.p_virt`, `w.inliers`).
+fn position_inliers(rotation: &UnitQuaternion<f64>, w: &mut Work) -> Result<(), CalibrationError> {
+    let t = translation_given_rotation(rotation, &w.p_real, &w.p_virt, &w.inliers, &mut w.weights)?;
+    fill(
+        &mut w.residuals,
+        w.p_real
+            .iter()
+            .zip(&w.p_virt)
+            .map(|(b, a)| (b - (rotation * a + t)).norm()),
+    );
+    fill(
+        &mut w.kept_residuals,
+        w.residuals
+            .iter()
+            .zip(w.inliers.iter())
+            .filter(|(_, &ok)| ok)
+            .map(|(r, _)| *r),
+    );
+    let med = median_in(&w.kept_residuals, &mut w.sorted);
+    fill(
+        &mut w.deviations,
+        w.kept_residuals.iter().map(|r| (r - med).abs()),
+    );
+    let mad = median_in(&w.deviations, &mut w.sorted);
     let threshold = med + (K_MAD * 1.4826 * mad).max(POSITION_FLOOR_M);
-    for (ok, r) in inliers.iter_mut().zip(&residuals) {
+    for (ok, r) in w.inliers.iter_mut().zip(&w.residuals) {
         *ok = *ok && *r <= threshold;
     }
     Ok(())
 }
 
-/// `t = mean(real) − R · mean(virtual)`: least squares given the rotation.
+/// `t = mean(real) − R · mean(virtual)`: least squares given the rotation
+/// (`weights` is a buffer for the inliers as 0/1 weights).
 fn translation_given_rotation(
     rotation: &UnitQuaternion<f64>,
     real: &[Vector3<f64>],
     virt: &[Vector3<f64>],
     inliers: &[bool],
+    weights: &mut Vec<f64>,
 ) -> Result<Vector3<f64>, CalibrationError> {
-    let w: Vec<f64> = inliers.iter().map(|&b| if b { 1.0 } else { 0.0 }).collect();
-    let b = mean_position(real, Some(&w))?;
-    let a = mean_position(virt, Some(&w))?;
+    fill(weights, inliers.iter().map(|&b| if b { 1.0 } else { 0.0 }));
+    let b = mean_position(real, Some(weights))?;
+    let a = mean_position(virt, Some(weights))?;
     Ok(b - rotation * a)
 }
 
-fn select<T: Copy>(v: &[T], inliers: &[bool]) -> Vec<T> {
-    v.iter()
-        .zip(inliers)
-        .filter(|(_, &ok)| ok)
-        .map(|(x, _)| *x)
-        .collect()
+/// `out` := the elements of `v` whose `inliers` entry is true.
+fn select_into<T: Copy>(out: &mut Vec<T>, v: &[T], inliers: &[bool]) {
+    fill(
+        out,
+        v.iter().zip(inliers).filter(|(_, &ok)| ok).map(|(x, _)| *x),
+    );
 }
 
 /// `world-yaw` (restrict = true) and `full` (restrict = false).
@@ -286,45 +407,62 @@ fn world_yaw(
     config: &CalibrationConfig,
     samples: &[Sample],
     restrict: bool,
+    w: &mut Work,
 ) -> Result<CalibrationResult, CalibrationError> {
-    let b = branches(config, samples);
     let n = samples.len();
-    let corrections: Vec<UnitQuaternion<f64>> = b
-        .real
-        .iter()
-        .zip(&b.virtual_ref)
-        .map(|(r, v)| r.rotation * v.rotation.inverse())
-        .collect();
-    let p_real: Vec<Vector3<f64>> = b.real.iter().map(|p| p.translation).collect();
-    let p_virt: Vec<Vector3<f64>> = b.virtual_ref.iter().map(|p| p.translation).collect();
+    let world_from_rig_ref = samples[n - 1].world_from_rig;
+    fill(
+        &mut w.real,
+        samples
+            .iter()
+            .map(|s| s.world_from_real_head_marker(config)),
+    );
+    // With the reference rig, so that `C_i = real_i · virtual_i⁻¹` is one constant
+    // correction of the reference rig even if the rig moved between samples.
+    fill(
+        &mut w.virt,
+        samples
+            .iter()
+            .map(|s| s.world_from_virtual_head_marker(config, &world_from_rig_ref)),
+    );
+    fill(
+        &mut w.rotations,
+        w.real
+            .iter()
+            .zip(&w.virt)
+            .map(|(r, v)| r.rotation * v.rotation.inverse()),
+    );
+    fill(&mut w.p_real, w.real.iter().map(|p| p.translation));
+    fill(&mut w.p_virt, w.virt.iter().map(|p| p.translation));
 
     // 1. Rotation outliers (a flipped marker pose) against the geodesic median.
-    let robust = mean_robust(&corrections, K_MAD, ROTATION_FLOOR_RAD)?;
-    let mut inliers = robust.inliers.clone();
+    let robust = mean_robust_in(&w.rotations, K_MAD, ROTATION_FLOOR_RAD, &mut w.average)?;
+    fill(&mut w.inliers, w.average.inliers().iter().copied());
     // 2. Position outliers given the robust rotation (restricted or not).
     let provisional = if restrict {
         restrict_y(&robust.mean)?
     } else {
         robust.mean
     };
-    position_inliers(&provisional, &p_real, &p_virt, &mut inliers)?;
-    let used = inliers.iter().filter(|&&b| b).count();
+    position_inliers(&provisional, w)?;
+    let used = w.inliers.iter().filter(|&&b| b).count();
     if used == 0 {
         return Err(CalibrationError::NotEnoughSamples { needed: 1, got: 0 });
     }
 
-    let kept_corrections = select(&corrections, &inliers);
-    let mean_rotation = mean_markley(&kept_corrections, None)?;
+    select_into(&mut w.kept_rotations, &w.rotations, &w.inliers);
+    let mean_rotation = mean_markley(&w.kept_rotations, None)?;
     let discarded_tilt_deg = tilt_of(&mean_rotation)?.to_degrees();
-    let kept_real = select(&p_real, &inliers);
-    let kept_virt = select(&p_virt, &inliers);
+    select_into(&mut w.kept_real, &w.p_real, &w.inliers);
+    select_into(&mut w.kept_virt, &w.p_virt, &w.inliers);
 
     // Per-sample yaw of each correction, relative to the mean's yaw, for the spread.
     let yaw_rot = yaw_of(&mean_rotation)?;
-    let per_sample: Vec<f64> = kept_corrections
-        .iter()
-        .map(|q| yaw_of(q).map(|y| wrap(y - yaw_rot)))
-        .collect::<Result<_, GeometryError>>()?;
+    w.per_sample_yaw.clear();
+    for q in &w.kept_rotations {
+        w.per_sample_yaw.push(wrap(yaw_of(q)? - yaw_rot));
+    }
+    let per_sample = &w.per_sample_yaw;
     let spread = if per_sample.len() > 1 {
         let m = per_sample.iter().sum::<f64>() / per_sample.len() as f64;
         (per_sample.iter().map(|d| (d - m).powi(2)).sum::<f64>() / (per_sample.len() - 1) as f64)
@@ -337,7 +475,7 @@ fn world_yaw(
     // 3. Yaw from the head trajectory, combined by inverse variance.
     let mut yaw_from_positions = None;
     let mut head_motion = 0.0;
-    let (yaw, yaw_se) = match align_yaw(&kept_virt, &kept_real, None) {
+    let (yaw, yaw_se) = match align_yaw(&w.kept_virt, &w.kept_real, None) {
         Ok(fit) => {
             head_motion = fit.horizontal_spread;
             if restrict
@@ -366,16 +504,16 @@ fn world_yaw(
     } else {
         mean_rotation
     };
-    let translation = translation_given_rotation(&rotation, &p_real, &p_virt, &inliers)?;
+    let translation =
+        translation_given_rotation(&rotation, &w.p_real, &w.p_virt, &w.inliers, &mut w.weights)?;
     let correction = Pose::new(rotation, translation);
-    let world_from_rig = correction * b.world_from_rig_ref;
+    let world_from_rig = correction * world_from_rig_ref;
 
-    let residuals: Vec<f64> = kept_real
+    let residual_rms = rms(w
+        .kept_real
         .iter()
-        .zip(&kept_virt)
-        .map(|(r, v)| (r - correction.transform_point(v)).norm())
-        .collect();
-    let residual_rms = rms(residuals.iter().copied());
+        .zip(&w.kept_virt)
+        .map(|(r, v)| (r - correction.transform_point(v)).norm()));
     Ok(CalibrationResult {
         world_from_rig,
         quality: Quality {
@@ -387,7 +525,7 @@ fn world_yaw(
             position_std_error_mm: residual_rms / (used as f64).sqrt() * 1e3,
             discarded_tilt_deg: if restrict { discarded_tilt_deg } else { 0.0 },
             floor_tilt_deg: up_axis_tilt_deg(
-                &b.world_from_rig_ref.rotation,
+                &world_from_rig_ref.rotation,
                 &world_from_rig.rotation,
             ),
             yaw_from_rotation_deg: yaw_rot.to_degrees(),
@@ -415,28 +553,35 @@ fn world_yaw(
 fn paper(
     config: &CalibrationConfig,
     samples: &[Sample],
+    w: &mut Work,
 ) -> Result<CalibrationResult, CalibrationError> {
     let n = samples.len();
     let reference = &samples[n - 1];
-    let real: Vec<Pose> = samples
-        .iter()
-        .map(|s| s.world_from_real_head_marker(config))
-        .collect();
-    let virt: Vec<Pose> = samples
-        .iter()
-        .map(|s| s.world_from_virtual_head_marker(config, &s.world_from_rig))
-        .collect();
-    let d: Vec<Pose> = virt
-        .iter()
-        .zip(&real)
-        .map(|(v, r)| v.inverse() * *r)
-        .collect();
-    let d_rotations: Vec<UnitQuaternion<f64>> = d.iter().map(|p| p.rotation).collect();
-    let d_positions: Vec<Vector3<f64>> = d.iter().map(|p| p.translation).collect();
-    let d_mean_rotation = mean_sign_aligned(&d_rotations, None)?;
+    fill(
+        &mut w.real,
+        samples
+            .iter()
+            .map(|s| s.world_from_real_head_marker(config)),
+    );
+    fill(
+        &mut w.virt,
+        samples
+            .iter()
+            .map(|s| s.world_from_virtual_head_marker(config, &s.world_from_rig)),
+    );
+    // D_i, as its rotations and its translations.
+    w.rotations.clear();
+    w.p_real.clear();
+    for (v, r) in w.virt.iter().zip(&w.real) {
+        let d = v.inverse() * *r;
+        w.rotations.push(d.rotation);
+        w.p_real.push(d.translation);
+    }
+    let (d_rotations, d_positions) = (&w.rotations, &w.p_real);
+    let d_mean_rotation = mean_sign_aligned(d_rotations, None)?;
     let d_restricted = Pose::new(
         restrict_y(&d_mean_rotation)?,
-        mean_position(&d_positions, None)?,
+        mean_position(d_positions, None)?,
     );
     let world_from_virtual_ref =
         reference.world_from_virtual_head_marker(config, &reference.world_from_rig);
@@ -445,17 +590,19 @@ fn paper(
         * config.center_eye_from_head_marker.inverse()
         * reference.rig_from_center_eye.inverse();
 
-    let per_sample: Vec<f64> = d_rotations
-        .iter()
-        .map(|q| yaw_of(q).map(|y| wrap(y - yaw_of(&d_mean_rotation).unwrap_or(0.0))))
-        .collect::<Result<_, GeometryError>>()?;
+    let mean_yaw = yaw_of(&d_mean_rotation).unwrap_or(0.0);
+    w.per_sample_yaw.clear();
+    for q in d_rotations {
+        w.per_sample_yaw.push(wrap(yaw_of(q)? - mean_yaw));
+    }
+    let per_sample = &w.per_sample_yaw;
     let spread = if n > 1 {
         let m = per_sample.iter().sum::<f64>() / n as f64;
         (per_sample.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt()
     } else {
         0.0
     };
-    let residual_rms = rms(samples.iter().zip(&real).map(|(s, r)| {
+    let residual_rms = rms(samples.iter().zip(&w.real).map(|(s, r)| {
         (s.world_from_virtual_head_marker(config, &world_from_rig)
             .translation
             - r.translation)

@@ -14,9 +14,13 @@ mod session;
 
 pub use config::{CalibrationConfig, Convergence, Gates, MarkerSpec, Method, MAX_SAMPLE_COUNT};
 pub use gating::{Rejection, RejectionCounts};
-pub use level::{AccelSample, GravityAccumulator, LevelReport, LEVEL_WARNING_DEG};
+pub use level::{
+    AccelSample, GravityAccumulator, LevelFailure, LevelReport, LevelScratch, LevelSummary,
+    LEVEL_WARNING_DEG,
+};
 pub use method::{
-    calibrate, resolve_ambiguities, CalibrationResult, Quality, QualityWarnings, TILT_WARNING_DEG,
+    calibrate, resolve_ambiguities, CalibrationResult, CalibrationScratch, Quality,
+    QualityWarnings, TILT_WARNING_DEG,
 };
 pub use persist::{write_atomic, SavedCalibration};
 pub use sample::{ObservedPose, Sample};

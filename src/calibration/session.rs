@@ -7,10 +7,11 @@
 //! only by a newer converged one.
 
 use super::gating::{Rejection, RejectionCounts};
-use super::level::{level_samples, AccelSample, GravityAccumulator, LevelReport};
+use super::level::{AccelSample, GravityAccumulator, LevelReport, LevelScratch};
 use super::persist::SavedCalibration;
 use super::{
-    calibrate, CalibrationConfig, CalibrationError, CalibrationResult, ObservedPose, Sample,
+    CalibrationConfig, CalibrationError, CalibrationResult, CalibrationScratch, ObservedPose,
+    Sample,
 };
 use crate::geometry::Pose;
 use serde::Serialize;
@@ -143,6 +144,10 @@ pub struct CalibrationSession {
     failure: Option<String>,
     /// Accelerometer readings (camera frame) for the level check.
     gravity: GravityAccumulator,
+    /// Buffers of the convergence checks (calibration, level check), grown to
+    /// the sample limit at `begin`: a check allocates nothing.
+    scratch: CalibrationScratch,
+    level_scratch: LevelScratch,
 }
 
 impl CalibrationSession {
@@ -162,11 +167,18 @@ impl CalibrationSession {
             failure_reason: None,
             failure: None,
             gravity: GravityAccumulator::new(),
+            scratch: CalibrationScratch::default(),
+            level_scratch: LevelScratch::default(),
         }
     }
 
     pub fn config(&self) -> &CalibrationConfig {
         &self.config
+    }
+
+    /// The state alone (what [`Self::status`] gives, without copying its message).
+    pub fn state(&self) -> SessionState {
+        self.state
     }
 
     pub fn set_config(&mut self, config: CalibrationConfig) -> Result<(), CalibrationError> {
@@ -232,22 +244,31 @@ impl CalibrationSession {
     }
 
     /// Calibrates the current samples, levelled with gravity when configured,
-    /// and puts the level check into the quality report.
-    fn calibrate_samples(&self) -> Result<CalibrationResult, CalibrationError> {
-        let level = self.level_report().ok();
+    /// and puts the level check into the quality report. In the session's
+    /// buffers: after `begin`, it allocates nothing.
+    fn calibrate_samples(&mut self) -> Result<CalibrationResult, CalibrationError> {
+        let level = self
+            .gravity
+            .check_in(
+                &self.config.world_from_table_marker,
+                &self.samples,
+                &mut self.level_scratch,
+            )
+            .ok();
         let wanted = self.config.level_with_gravity;
         let mut r = match (&level, wanted) {
-            (Some(l), true) => calibrate(
+            (Some(l), true) => self.scratch.calibrate_levelled(
                 &self.config,
-                &level_samples(&self.samples, &l.check.levelling_rotation()),
+                &self.samples,
+                &l.check.levelling_rotation(),
             )?,
-            _ => calibrate(&self.config, &self.samples)?,
+            _ => self.scratch.calibrate(&self.config, &self.samples)?,
         };
         let q = &mut r.quality;
         q.level_angle_deg = level.as_ref().map(|l| l.check.angle_deg);
         q.level_readings = level.as_ref().map_or(0, |l| l.readings);
         q.levelled_with_gravity = wanted && level.is_some();
-        q.warnings.table_marker_tilted = level.as_ref().is_some_and(|l| l.warning.is_some());
+        q.warnings.table_marker_tilted = level.as_ref().is_some_and(|l| l.tilted);
         q.warnings.levelling_not_applied = wanted && level.is_none();
         Ok(r)
     }
@@ -575,6 +596,12 @@ impl CalibrationSession {
         }
         self.config.validate()?;
         self.samples.clear();
+        // Room for the sample limit now, on the caller's thread, so that the
+        // samples and the convergence checks never allocate while collecting.
+        let limit = self.config.sample_count;
+        self.samples.reserve_exact(limit);
+        self.scratch.reserve(limit);
+        self.level_scratch.reserve(limit);
         self.pending.clear();
         self.samples_without_vr_pose = 0;
         self.rejected = RejectionCounts::default();
@@ -676,4 +703,232 @@ fn precision_ratio(config: &CalibrationConfig, r: &CalibrationResult) -> f64 {
     let pos = q.position_std_error_mm / c.target_position_std_error_mm.max(1e-12);
     let yaw = q.yaw_std_error_deg / c.target_yaw_std_error_deg.max(1e-12);
     pos.max(yaw)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::calibration::level::level_samples;
+    use crate::calibration::{calibrate, Convergence, Method};
+    use crate::synth::rig::{PoseNoise, SimRig};
+    use nalgebra::{UnitQuaternion, Vector3};
+
+    /// The convergence check as the one-shot functions compute it: the level
+    /// report with its sentences, a levelled copy of the samples, fresh buffers.
+    fn one_shot(s: &CalibrationSession) -> Result<CalibrationResult, CalibrationError> {
+        let level = s.level_report().ok();
+        let wanted = s.config.level_with_gravity;
+        let mut r = match (&level, wanted) {
+            (Some(l), true) => calibrate(
+                &s.config,
+                &level_samples(&s.samples, &l.check.levelling_rotation()),
+            )?,
+            _ => calibrate(&s.config, &s.samples)?,
+        };
+        let q = &mut r.quality;
+        q.level_angle_deg = level.as_ref().map(|l| l.check.angle_deg);
+        q.level_readings = level.as_ref().map_or(0, |l| l.readings);
+        q.levelled_with_gravity = wanted && level.is_some();
+        q.warnings.table_marker_tilted = level.as_ref().is_some_and(|l| l.warning.is_some());
+        q.warnings.levelling_not_applied = wanted && level.is_none();
+        Ok(r)
+    }
+
+    struct Case {
+        name: &'static str,
+        method: Method,
+        frames: usize,
+        pitch_deg: f64,
+        tilt_deg: f64,
+        accel: bool,
+        level_with_gravity: bool,
+        /// Every sample carries the other planar solution of both markers,
+        /// and some samples have the wrong one as their best.
+        ambiguous: bool,
+        /// Every 7th head-marker position 10 cm off (flips come with the noise).
+        outliers: bool,
+    }
+
+    const CASE: Case = Case {
+        name: "",
+        method: Method::WorldYaw,
+        frames: 30,
+        pitch_deg: 0.0,
+        tilt_deg: 0.0,
+        accel: false,
+        level_with_gravity: false,
+        ambiguous: false,
+        outliers: false,
+    };
+
+    fn observed(best: Pose, other: Option<Pose>, swap: bool) -> ObservedPose {
+        let (best, alternative) = match other {
+            Some(o) if swap => (o, Some(best)),
+            o => (best, o),
+        };
+        ObservedPose {
+            best,
+            alternative,
+            reprojection_error_px: 0.0,
+            width_px: f64::INFINITY,
+            ambiguous: alternative.is_some(),
+        }
+    }
+
+    const MIN_SAMPLES: usize = 5;
+
+    #[test]
+    fn the_convergence_check_in_the_sessions_buffers_is_the_one_shot_calibration_bit_for_bit() {
+        let cases = [
+            Case {
+                name: "world-yaw, levelling asked for, no accelerometer at all",
+                level_with_gravity: true,
+                ..CASE
+            },
+            Case {
+                name: "world-yaw, pitched head, outliers",
+                frames: 40,
+                pitch_deg: 25.0,
+                outliers: true,
+                ..CASE
+            },
+            Case {
+                name: "paper, pitched head",
+                method: Method::Paper,
+                frames: 12,
+                pitch_deg: 10.0,
+                ..CASE
+            },
+            Case {
+                name: "world-yaw, ambiguous poses",
+                ambiguous: true,
+                ..CASE
+            },
+            Case {
+                name: "paper, ambiguous poses, outliers",
+                method: Method::Paper,
+                frames: 45,
+                ambiguous: true,
+                outliers: true,
+                ..CASE
+            },
+            Case {
+                name: "full",
+                method: Method::Full,
+                frames: 20,
+                ..CASE
+            },
+            Case {
+                name: "tilted table, accelerometer, level check only",
+                tilt_deg: 1.5,
+                accel: true,
+                ..CASE
+            },
+            Case {
+                name: "tilted table, accelerometer, levelled, ambiguous poses",
+                tilt_deg: 1.5,
+                accel: true,
+                level_with_gravity: true,
+                ambiguous: true,
+                outliers: true,
+                ..CASE
+            },
+            Case {
+                name: "levelling asked for, readings only from earlier calibrations",
+                frames: 15,
+                tilt_deg: 0.8,
+                level_with_gravity: true,
+                ..CASE
+            },
+        ];
+        // One session for all: each calibration starts with the buffers the
+        // previous ones left (larger and smaller sample sets, other methods).
+        let mut session = CalibrationSession::new(CalibrationConfig::default());
+        let (mut checks, mut levelled, mut tilted, mut rejected) = (0, 0, 0, 0);
+        for (k, case) in cases.iter().enumerate() {
+            let mut rig = SimRig::lab(40 + k as u64);
+            rig.noise = PoseNoise::typical();
+            rig.head.pitch = case.pitch_deg.to_radians();
+            rig.set_table_tilt_deg(case.tilt_deg);
+            let mut config = rig.config.clone();
+            config.method = case.method;
+            config.sample_count = 50;
+            config.level_with_gravity = case.level_with_gravity;
+            // Targets of 0: the calibration keeps collecting to the last frame
+            // (from a few samples on; one sample fits exactly).
+            config.convergence = Convergence {
+                target_position_std_error_mm: 0.0,
+                target_yaw_std_error_deg: 0.0,
+                min_samples: MIN_SAMPLES,
+                timeout_us: 3_600_000_000,
+            };
+            session.set_config(config).unwrap();
+            session.begin().unwrap();
+            // Calibrations 10 s apart on one clock.
+            let start_us = 10_000_000 * k as i64;
+            let mut last_accel = start_us;
+            let flip = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.4);
+            for i in 0..case.frames {
+                let f = rig.frame(i, start_us);
+                if case.accel {
+                    let readings = rig.accel_samples(last_accel, f.timestamp_us);
+                    session.feed_accel(&readings).unwrap();
+                    last_accel = f.timestamp_us + 1;
+                }
+                session
+                    .feed_vr_pose(f.timestamp_us, f.world_from_rig, f.rig_from_center_eye)
+                    .unwrap();
+                let mut head = f.camera_from_head_marker;
+                if case.outliers && i % 7 == 3 {
+                    head.translation += Vector3::new(0.1, 0.0, 0.0);
+                }
+                let other = |p: Pose| {
+                    case.ambiguous
+                        .then(|| Pose::new(p.rotation * flip, p.translation))
+                };
+                let table = f.camera_from_table_marker;
+                let done = session
+                    .feed_marker_poses(
+                        f.timestamp_us,
+                        observed(table, other(table), i % 4 == 1),
+                        observed(head, other(head), i % 3 == 2),
+                    )
+                    .unwrap();
+                assert_eq!(done, None, "{}: must keep collecting", case.name);
+                assert_eq!(session.samples.len(), i + 1, "{}", case.name);
+                let ours = session.calibrate_samples();
+                let reference = one_shot(&session);
+                // Debug prints every f64 exactly (and -0 apart from 0).
+                assert_eq!(
+                    format!("{ours:?}"),
+                    format!("{reference:?}"),
+                    "{}, {} samples",
+                    case.name,
+                    i + 1
+                );
+                // The check the session ran itself gave the same.
+                if i + 1 >= MIN_SAMPLES {
+                    assert_eq!(
+                        format!("{:?}", session.latest),
+                        format!("{:?}", reference.as_ref().ok()),
+                        "{}, {} samples",
+                        case.name,
+                        i + 1
+                    );
+                }
+                if let Ok(r) = ours {
+                    checks += 1;
+                    levelled += usize::from(r.quality.levelled_with_gravity);
+                    tilted += usize::from(r.quality.warnings.table_marker_tilted);
+                    rejected += usize::from(r.quality.samples_rejected > 0);
+                }
+            }
+            session.cancel();
+        }
+        // The cases went where they were meant to.
+        assert!(checks > 200, "{checks}");
+        assert!(levelled > 20, "{levelled}");
+        assert!(tilted > 40, "{tilted}");
+        assert!(rejected > 20, "{rejected}");
+    }
 }

@@ -291,7 +291,7 @@ pub unsafe extern "C" fn vrp_feed_vr_pose(
         let world_from_rig = world_from_rig.to_core("world_from_rig")?;
         let rig_from_center_eye = rig_from_center_eye.to_core("rig_from_center_eye")?;
         let mut session = c.session();
-        let before = session.status().state;
+        let before = session.state();
         let completed = session.feed_vr_pose(timestamp_us, world_from_rig, rig_from_center_eye)?;
         c.shared.recorder.offer_vr_pose(crate::calibration::VrPose {
             timestamp_us,
@@ -321,7 +321,7 @@ fn feed_observation_core(
     camera_from_head_marker: Pose,
 ) -> Result<(), FfiError> {
     let mut session = c.session();
-    let before = session.status().state;
+    let before = session.state();
     let completed = session.feed_observation(
         timestamp_us,
         camera_from_table_marker,

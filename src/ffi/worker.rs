@@ -312,7 +312,7 @@ fn process(shared: &Shared, state: &mut WorkerState, frame: &QueuedFrame) -> Out
     // As replay's Pipeline: ambiguous poses go on with both solutions; a frame
     // without a usable pair is counted by reason (and advances the timeout).
     let mut session = shared.session();
-    let before = session.status().state;
+    let before = session.state();
     let (completed, usable) = match observation.sample_poses() {
         Ok((table, head)) => match session.feed_marker_poses(frame.timestamp_us, table, head) {
             Ok(c) => (c, true),
@@ -355,11 +355,12 @@ pub(crate) fn publish_completed(
             .publish(session, &VrpPose::from_core(&result.world_from_rig));
         return Ok(());
     }
-    let status = session.status();
-    if state_before == SessionState::Collecting && status.state == SessionState::Failed {
+    // The state alone on every frame: the status copies the failure message.
+    if state_before == SessionState::Collecting && session.state() == SessionState::Failed {
         return Err(super::status::FfiError::new(
             VrpStatus::CalibrationFailed,
-            status
+            session
+                .status()
                 .failure
                 .unwrap_or_else(|| "the calibration failed".to_owned()),
         ));

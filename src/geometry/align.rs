@@ -54,33 +54,30 @@ pub fn align_yaw(
     // anisotropic: refine ψ by Gauss–Newton on the Mahalanobis cost with the
     // horizontal residual covariance, re-estimated each round.
     let mut yaw = s.atan2(c);
-    let centred: Vec<(Vector3<f64>, Vector3<f64>)> = (0..n)
-        .map(|i| (virtual_points[i] - a_mean, real_points[i] - b_mean))
-        .collect();
-    let horizontal_residuals = |yaw: f64| -> Vec<Vector2<f64>> {
-        let r = yaw_rotation(yaw);
-        centred
-            .iter()
-            .map(|(a, b)| {
-                let d = b - r * a;
-                Vector2::new(d.x, d.z)
-            })
-            .collect()
+    // Centred points and residuals are recomputed where needed rather than
+    // collected: a calibration runs this after every sample, allocation-free.
+    let centred = |i: usize| (virtual_points[i] - a_mean, real_points[i] - b_mean);
+    let horizontal_residual = |rotation: &UnitQuaternion<f64>, i: usize| {
+        let (a, b) = centred(i);
+        let d = b - rotation * a;
+        Vector2::new(d.x, d.z)
     };
     let mut information = 0.0;
     for _ in 0..8 {
-        let res = horizontal_residuals(yaw);
+        let rot = yaw_rotation(yaw);
         let mut cov = Matrix2::zeros();
-        for (i, r) in res.iter().enumerate() {
+        for i in 0..n {
+            let r = horizontal_residual(&rot, i);
             cov += r * r.transpose() * w(i);
         }
         cov /= wsum;
         // A floor keeps exact data (zero residuals) well conditioned: (1 µm)².
         cov += Matrix2::identity() * 1e-12;
         let Some(inv) = cov.try_inverse() else { break };
-        let rot = yaw_rotation(yaw);
         let (mut g, mut h) = (0.0, 0.0);
-        for (i, ((a, _), r)) in centred.iter().zip(&res).enumerate() {
+        for i in 0..n {
+            let (a, _) = centred(i);
+            let r = horizontal_residual(&rot, i);
             let ra = rot * a;
             // d(residual)/dψ = −d(R_ψ a)/dψ = −(z', −x') in the (x, z) plane.
             let j = Vector2::new(-ra.z, ra.x);

@@ -111,6 +111,62 @@ impl RobustMean {
     }
 }
 
+/// The scalars of a [`mean_robust_in`]; the per-input figures stay in the
+/// [`AverageScratch`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobustCentre {
+    /// Markley mean of the inliers.
+    pub mean: UnitQuaternion<f64>,
+    /// Geodesic L1 median of all inputs (the robust centre).
+    pub median: UnitQuaternion<f64>,
+    /// Rejection threshold used (radians).
+    pub threshold: f64,
+}
+
+/// Buffers of the robust averages, for a caller that averages again and
+/// again (a calibration's convergence check after every sample): once they
+/// have grown to the largest input, [`mean_robust_in`] and [`median_in`]
+/// allocate nothing.
+#[derive(Debug, Clone, Default)]
+pub struct AverageScratch {
+    inliers: Vec<bool>,
+    residuals: Vec<f64>,
+    kept: Vec<UnitQuaternion<f64>>,
+    sorted: Vec<f64>,
+}
+
+impl AverageScratch {
+    /// Room for `n` inputs.
+    pub fn with_capacity(n: usize) -> Self {
+        let mut s = Self::default();
+        s.reserve(n);
+        s
+    }
+
+    /// Grows the buffers to hold `n` inputs (never shrinks them).
+    pub fn reserve(&mut self, n: usize) {
+        reserve_total(&mut self.inliers, n);
+        reserve_total(&mut self.residuals, n);
+        reserve_total(&mut self.kept, n);
+        reserve_total(&mut self.sorted, n);
+    }
+
+    /// Of the last [`mean_robust_in`]: `inliers()[i]` is false for rejected inputs.
+    pub fn inliers(&self) -> &[bool] {
+        &self.inliers
+    }
+
+    /// Of the last [`mean_robust_in`]: the angle (radians) of each input from the median.
+    pub fn residuals(&self) -> &[f64] {
+        &self.residuals
+    }
+}
+
+/// Makes room for `n` elements in all (not `n` more).
+pub(crate) fn reserve_total<T>(v: &mut Vec<T>, n: usize) {
+    v.reserve_exact(n.saturating_sub(v.len()));
+}
+
 /// Scale of the MAD to a Gaussian standard deviation.
 const MAD_TO_SIGMA: f64 = 1.4826;
 
@@ -123,36 +179,69 @@ pub fn mean_robust(
     k: f64,
     floor_rad: f64,
 ) -> Result<RobustMean, GeometryError> {
+    let mut scratch = AverageScratch::default();
+    let centre = mean_robust_in(rotations, k, floor_rad, &mut scratch)?;
+    Ok(RobustMean {
+        mean: centre.mean,
+        median: centre.median,
+        inliers: scratch.inliers,
+        residuals: scratch.residuals,
+        threshold: centre.threshold,
+    })
+}
+
+/// [`mean_robust`] in the caller's buffers: the inliers and residuals are
+/// left in `scratch` ([`AverageScratch::inliers`], [`AverageScratch::residuals`]).
+pub fn mean_robust_in(
+    rotations: &[UnitQuaternion<f64>],
+    k: f64,
+    floor_rad: f64,
+    scratch: &mut AverageScratch,
+) -> Result<RobustCentre, GeometryError> {
     check_weights(rotations.len(), None)?;
     let median = geodesic_median(rotations);
-    let residuals: Vec<f64> = rotations.iter().map(|q| q.angle_to(&median)).collect();
-    let mad = median_of(&residuals);
+    let s = scratch;
+    s.residuals.clear();
+    s.residuals
+        .extend(rotations.iter().map(|q| q.angle_to(&median)));
+    let mad = median_in(&s.residuals, &mut s.sorted);
     let threshold = (k * MAD_TO_SIGMA * mad).max(floor_rad);
-    let inliers: Vec<bool> = residuals.iter().map(|&r| r <= threshold).collect();
-    let kept: Vec<UnitQuaternion<f64>> = rotations
-        .iter()
-        .zip(&inliers)
-        .filter(|(_, &ok)| ok)
-        .map(|(q, _)| *q)
-        .collect();
+    s.inliers.clear();
+    s.inliers
+        .extend(s.residuals.iter().map(|&r| r <= threshold));
+    s.kept.clear();
+    s.kept.extend(
+        rotations
+            .iter()
+            .zip(&s.inliers)
+            .filter(|(_, &ok)| ok)
+            .map(|(q, _)| *q),
+    );
     // The median itself is always within the threshold of at least half the inputs.
-    let mean = mean_markley(&kept, None)?;
-    Ok(RobustMean {
+    let mean = mean_markley(&s.kept, None)?;
+    Ok(RobustCentre {
         mean,
         median,
-        inliers,
-        residuals,
         threshold,
     })
 }
 
 /// Median of a slice (average of the two middle values for even length).
 pub fn median_of(values: &[f64]) -> f64 {
+    median_in(values, &mut Vec::new())
+}
+
+/// [`median_of`], sorting a copy in `sorted` (a buffer kept by the caller).
+pub fn median_in(values: &[f64], sorted: &mut Vec<f64>) -> f64 {
     if values.is_empty() {
         return f64::NAN;
     }
-    let mut v: Vec<f64> = values.to_vec();
-    v.sort_by(|a, b| a.total_cmp(b));
+    sorted.clear();
+    sorted.extend_from_slice(values);
+    // Unstable: the stable sort takes a heap buffer above 512 values. Under
+    // `total_cmp` equal values are the same bits, so the order is the same.
+    sorted.sort_unstable_by(|a, b| a.total_cmp(b));
+    let v = &sorted[..];
     let n = v.len();
     if n % 2 == 1 {
         v[n / 2]
@@ -167,15 +256,14 @@ fn geodesic_median(rotations: &[UnitQuaternion<f64>]) -> UnitQuaternion<f64> {
     let n = rotations.len();
     // The medoid costs O(n²); above a few hundred inputs a strided subset is enough.
     let stride = (n / 200).max(1);
-    let candidates: Vec<&UnitQuaternion<f64>> = rotations.iter().step_by(stride).collect();
-    let mut current = *candidates
-        .iter()
+    let candidates = || rotations.iter().step_by(stride);
+    let mut current = *candidates()
         .map(|c| {
-            let cost: f64 = candidates.iter().map(|o| c.angle_to(o)).sum();
+            let cost: f64 = candidates().map(|o| c.angle_to(o)).sum();
             (c, cost)
         })
         .min_by(|a, b| a.1.total_cmp(&b.1))
-        .map(|(c, _)| *c)
+        .map(|(c, _)| c)
         .expect("non-empty");
     for _ in 0..100 {
         let mut num = Vector3::zeros();
@@ -314,6 +402,44 @@ mod tests {
         // The paper's plain mean is dragged far off by the same outlier.
         let plain = mean_sign_aligned(&bad, None).unwrap();
         assert!(plain.angle_to(&clean.mean).to_degrees() > 1.0);
+    }
+
+    #[test]
+    fn robust_mean_and_median_in_reused_buffers_are_the_one_shot_ones() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+        let c = UnitQuaternion::from_euler_angles(0.2, -2.0, 0.3);
+        let mut scratch = AverageScratch::with_capacity(8);
+        let mut sorted = Vec::new();
+        // Sizes up and down, past the 512 values where a stable sort would allocate.
+        for n in [40, 3, 700, 1, 129, 2, 1000, 17] {
+            let mut qs = noisy_set(&mut rng, c, 0.02, n);
+            if n > 2 {
+                qs[n / 2] *= UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 3.0);
+            }
+            let one_shot = mean_robust(&qs, 3.0, 1e-6).unwrap();
+            let centre = mean_robust_in(&qs, 3.0, 1e-6, &mut scratch).unwrap();
+            assert_eq!(centre.mean.coords, one_shot.mean.coords, "{n}");
+            assert_eq!(centre.median.coords, one_shot.median.coords, "{n}");
+            assert_eq!(centre.threshold.to_bits(), one_shot.threshold.to_bits());
+            assert_eq!(scratch.inliers(), &one_shot.inliers[..]);
+            assert_eq!(scratch.residuals(), &one_shot.residuals[..]);
+            if n > 2 {
+                assert!(
+                    !one_shot.inliers[n / 2],
+                    "{n}: the flipped input is rejected"
+                );
+            }
+            let values = &one_shot.residuals;
+            let mut stable = values.clone();
+            stable.sort_by(|a, b| a.total_cmp(b));
+            let expected = if n % 2 == 1 {
+                stable[n / 2]
+            } else {
+                0.5 * (stable[n / 2 - 1] + stable[n / 2])
+            };
+            assert_eq!(median_in(values, &mut sorted).to_bits(), expected.to_bits());
+            assert_eq!(median_of(values).to_bits(), expected.to_bits());
+        }
     }
 
     #[test]

@@ -23,15 +23,25 @@ pub const STANDARD_GRAVITY: f64 = 9.806_65;
 /// readings, non-finite ones, or a mean whose magnitude is not within 20 % of
 /// standard gravity (the camera was moving or shaking).
 pub fn mean_up(readings: &[Vector3<f64>]) -> Result<Unit<Vector3<f64>>, GeometryError> {
-    if readings.is_empty() {
+    mean_up_of(readings.iter())
+}
+
+/// [`mean_up`] of readings given by an iterator (walked three times), e.g. a time
+/// window of a ring buffer, so they need not be collected first.
+pub fn mean_up_of<'a, I>(readings: I) -> Result<Unit<Vector3<f64>>, GeometryError>
+where
+    I: Iterator<Item = &'a Vector3<f64>> + Clone,
+{
+    let count = readings.clone().count();
+    if count == 0 {
         return Err(GeometryError::Empty);
     }
-    if readings.iter().any(|r| !r.iter().all(|v| v.is_finite())) {
+    if readings.clone().any(|r| !r.iter().all(|v| v.is_finite())) {
         return Err(GeometryError::Degenerate(
             "an accelerometer reading is not finite",
         ));
     }
-    let mean = readings.iter().sum::<Vector3<f64>>() / readings.len() as f64;
+    let mean = readings.sum::<Vector3<f64>>() / count as f64;
     let g = mean.norm();
     if !(0.8 * STANDARD_GRAVITY..=1.2 * STANDARD_GRAVITY).contains(&g) {
         return Err(GeometryError::Degenerate(

@@ -15,9 +15,10 @@ mod pose;
 mod restrict;
 
 pub use align::{align_yaw, YawAlignment};
+pub(crate) use average::reserve_total;
 pub use average::{
-    angle_between, mean_markley, mean_position, mean_robust, mean_sign_aligned, median_of,
-    RobustMean,
+    angle_between, mean_markley, mean_position, mean_robust, mean_robust_in, mean_sign_aligned,
+    median_in, median_of, AverageScratch, RobustCentre, RobustMean,
 };
 pub use camera_model::CameraIntrinsics;
 pub use convention::{cv_to_unity_vector, opencv_to_unity, unity_to_cv_vector, unity_to_opencv};
