@@ -198,17 +198,16 @@ impl GravityAccumulator {
             return Err(LevelFailure::NoSamples);
         };
         let window = first.saturating_sub(WINDOW_MARGIN_US)..=last.saturating_add(WINDOW_MARGIN_US);
-        let readings = self
+        let in_window = self
             .readings
             .iter()
             .filter(|(t, _)| window.contains(t))
             .map(|(_, r)| r);
-        let up = mean_up_of(readings.clone()).map_err(|e| {
-            match (self.readings.len(), readings.clone().next().is_none()) {
-                (0, _) => LevelFailure::NoReadings,
-                (_, true) => LevelFailure::NoReadingsInWindow,
-                _ => LevelFailure::Readings(e),
-            }
+        let (up, readings) = mean_up_of(in_window).map_err(|e| match e {
+            _ if self.readings.is_empty() => LevelFailure::NoReadings,
+            // Only an empty window gives `Empty`.
+            GeometryError::Empty => LevelFailure::NoReadingsInWindow,
+            e => LevelFailure::Readings(e),
         })?;
         let s = scratch;
         s.rotations.clear();
@@ -221,7 +220,7 @@ impl GravityAccumulator {
         let check = level_check(up, world_from_table_marker, &camera_from_table_marker);
         Ok(LevelSummary {
             check,
-            readings: readings.count(),
+            readings,
             tilted: check.angle_deg > LEVEL_WARNING_DEG,
         })
     }

@@ -23,32 +23,37 @@ pub const STANDARD_GRAVITY: f64 = 9.806_65;
 /// readings, non-finite ones, or a mean whose magnitude is not within 20 % of
 /// standard gravity (the camera was moving or shaking).
 pub fn mean_up(readings: &[Vector3<f64>]) -> Result<Unit<Vector3<f64>>, GeometryError> {
-    mean_up_of(readings.iter())
+    mean_up_of(readings).map(|(up, _)| up)
 }
 
-/// [`mean_up`] of readings given by an iterator (walked three times), e.g. a time
-/// window of a ring buffer, so they need not be collected first.
-pub fn mean_up_of<'a, I>(readings: I) -> Result<Unit<Vector3<f64>>, GeometryError>
-where
-    I: Iterator<Item = &'a Vector3<f64>> + Clone,
-{
-    let count = readings.clone().count();
+/// [`mean_up`] of readings given by an iterator (e.g. a time window of a ring
+/// buffer, so they need not be collected first), walked once; with the
+/// number of readings averaged.
+pub fn mean_up_of<'a>(
+    readings: impl IntoIterator<Item = &'a Vector3<f64>>,
+) -> Result<(Unit<Vector3<f64>>, usize), GeometryError> {
+    let (mut sum, mut count, mut finite) = (Vector3::zeros(), 0usize, true);
+    for r in readings {
+        finite &= r.iter().all(|v| v.is_finite());
+        sum += r;
+        count += 1;
+    }
     if count == 0 {
         return Err(GeometryError::Empty);
     }
-    if readings.clone().any(|r| !r.iter().all(|v| v.is_finite())) {
+    if !finite {
         return Err(GeometryError::Degenerate(
             "an accelerometer reading is not finite",
         ));
     }
-    let mean = readings.sum::<Vector3<f64>>() / count as f64;
+    let mean = sum / count as f64;
     let g = mean.norm();
     if !(0.8 * STANDARD_GRAVITY..=1.2 * STANDARD_GRAVITY).contains(&g) {
         return Err(GeometryError::Degenerate(
             "the mean acceleration is not gravity: the camera moved while it was measured",
         ));
     }
-    Ok(Unit::new_normalize(mean))
+    Ok((Unit::new_normalize(mean), count))
 }
 
 /// The comparison of measured and virtual up, in the camera frame (Unity convention).
