@@ -243,6 +243,8 @@ fn main() {
     // Allocations per processed frame in each window after the reference, outside recording.
     let mut main_per_frame = Vec::new();
     let mut others_per_frame = Vec::new();
+    // The same windows' worker (and other threads') allocations, in all.
+    let (mut others_total, mut others_frames) = (0u64, 0u64);
     for w in samples.windows(2) {
         let (a, b) = (w[0], w[1]);
         if a.frame < reference_frame || b.recording {
@@ -254,6 +256,9 @@ fn main() {
         let all = (b.all_allocations - a.all_allocations) as f64;
         main_per_frame.push(main / fed);
         others_per_frame.push((all - main) / processed);
+        others_total +=
+            (b.all_allocations - a.all_allocations) - (b.main_allocations - a.main_allocations);
+        others_frames += b.processed - a.processed;
     }
     let range = |v: &[f64]| {
         let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
@@ -340,8 +345,8 @@ fn main() {
     let (o_lo, o_hi) = range(&others_per_frame);
     println!(
         "Rust-heap allocations per frame after the reference ({} windows of {every} frames, recording windows left out): \
-         feeding thread mean {:.2} (range {m_lo:.2}–{m_hi:.2}); worker and other threads mean {:.1} (range {o_lo:.1}–{o_hi:.1}) per processed frame. \
-         Total Rust bytes allocated {:.1} MiB.",
+         feeding thread mean {:.2} (range {m_lo:.2}–{m_hi:.2}); worker and other threads mean {:.1} (range {o_lo:.1}–{o_hi:.1}) per processed frame, \
+         {others_total} in all over {others_frames} processed frames. Total Rust bytes allocated {:.1} MiB.",
         main_per_frame.len(),
         mean(&main_per_frame),
         mean(&others_per_frame),

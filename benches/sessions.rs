@@ -10,13 +10,20 @@
 //!
 //!     cargo bench --bench sessions            # full run, markdown tables on stdout
 //!
+//! A second table times the convergence checks alone: a session fed the
+//! (noisy) marker poses of a simulated rig directly, no rendering or
+//! detection, with targets of 0 so that every sample from `min_samples` on
+//! runs a check, to the sample limit.
+//!
 //! Without `--bench` (as `cargo test --all-targets` runs it) it does a one-seed
 //! smoke run of two scenarios and checks that the numbers are finite.
 
 use std::time::{Duration, Instant};
+use vrparity::calibration::{CalibrationSession, Method};
 use vrparity::camera::replay::Pipeline;
 use vrparity::camera::GrayImage;
 use vrparity::geometry::median_of;
+use vrparity::synth::rig::{PoseNoise, SimRig};
 use vrparity::synth::session::{Scenario, SimSession, LATENCY_SCENARIO_US, VR_INTERVAL_US};
 
 mod common;
@@ -126,6 +133,52 @@ fn run(scenario: Scenario, seed: u64, level_with_gravity: bool) -> Result<Run, S
     })
 }
 
+/// CPU time (µs, calling thread) of each of `reps` calibrations of `samples`
+/// exact-but-noisy samples, every one from the 10th on a convergence check.
+fn checks_alone(method: Method, samples: usize, levelled: bool, reps: usize) -> Vec<f64> {
+    let mut rig = SimRig::lab(5);
+    rig.noise = PoseNoise::typical();
+    rig.set_table_tilt_deg(1.0);
+    let frames: Vec<_> = (0..samples).map(|i| rig.frame(i, 0)).collect();
+    let span_us = frames.last().map_or(0, |f| f.timestamp_us);
+    let accel = rig.accel_samples(0, span_us);
+    let mut config = rig.config.clone();
+    config.sample_count = samples;
+    config.method = method;
+    config.level_with_gravity = levelled;
+    config.convergence.target_position_std_error_mm = 0.0;
+    config.convergence.target_yaw_std_error_deg = 0.0;
+    config.convergence.min_samples = 10;
+    let mut session = CalibrationSession::new(config);
+    (0..reps)
+        .map(|rep| {
+            // Each calibration on its own stretch of the clock, with its readings.
+            let offset_us = rep as i64 * 100_000_000;
+            if levelled {
+                let mut readings = accel.clone();
+                for r in &mut readings {
+                    r.timestamp_us += offset_us;
+                }
+                session.feed_accel(&readings).expect("finite readings");
+            }
+            session.begin().expect("valid configuration");
+            let before = procfs::this_thread_cpu_ns();
+            for f in &frames {
+                let t = f.timestamp_us + offset_us;
+                session
+                    .feed_vr_pose(t, f.world_from_rig, f.rig_from_center_eye)
+                    .expect("finite VR pose");
+                session
+                    .feed_observation(t, f.camera_from_table_marker, f.camera_from_head_marker)
+                    .expect("finite marker poses");
+            }
+            let us = (procfs::this_thread_cpu_ns() - before) as f64 * 1e-3;
+            assert_eq!(session.samples().len(), samples, "every sample taken");
+            us
+        })
+        .collect()
+}
+
 fn main() {
     let full = std::env::args().any(|a| a == "--bench");
     let (scenarios, seeds): (Vec<Scenario>, Vec<u64>) = if full {
@@ -190,6 +243,43 @@ fn main() {
             max(&yaw),
             tilt,
             runs.iter().map(|r| r.rejected_moving).sum::<u64>(),
+        );
+    }
+
+    println!(
+        "\nConvergence checks alone (exact-but-noisy poses of a simulated rig, no detection; \
+         targets 0, so samples 10 to the limit each run one). Load {}.\n",
+        procfs::loadavg()
+    );
+    println!(
+        "| calibration | checks | CPU µs per calibration (median / min) | µs per check (median) |"
+    );
+    println!("| --- | --- | --- | --- |");
+    let cases: &[(&str, Method, usize, bool, usize)] = if full {
+        &[
+            ("world-yaw, 30 samples", Method::WorldYaw, 30, false, 200),
+            (
+                "world-yaw, 30 samples, levelled with gravity",
+                Method::WorldYaw,
+                30,
+                true,
+                200,
+            ),
+            ("paper, 30 samples", Method::Paper, 30, false, 200),
+            ("world-yaw, 300 samples", Method::WorldYaw, 300, false, 20),
+        ]
+    } else {
+        &[("world-yaw, 30 samples", Method::WorldYaw, 30, true, 5)]
+    };
+    for &(name, method, samples, levelled, reps) in cases {
+        let us = checks_alone(method, samples, levelled, reps);
+        assert!(us.iter().all(|v| v.is_finite() && *v > 0.0));
+        let checks = samples - 10 + 1;
+        let min = us.iter().copied().fold(f64::INFINITY, f64::min);
+        println!(
+            "| {name} | {checks} | {:.0} / {min:.0} | {:.1} |",
+            median_of(&us),
+            median_of(&us) / checks as f64
         );
     }
 }
