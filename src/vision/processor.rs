@@ -120,8 +120,14 @@ impl FrameProcessor {
         } else {
             (5, 15)
         };
-        // Tracked regions: one window fitted to each marker's cells.
-        detector.set_region_windows_from_cells(true);
+        // Below that width, tracked regions get one window fitted to each
+        // marker's cells instead of two passes: 17 % fewer instructions, and
+        // the small head marker decodes in more frames. Wider frames already
+        // search with one window, and keep a tracked frame bit-identical to a
+        // whole-frame search: there the fitted windows' corner differences
+        // (up to 0.008 px) flipped ambiguous head poses of still-head
+        // sessions and cost accuracy (docs/performance.md, "Session 3").
+        detector.set_region_windows_from_cells(intrinsics.width < WIDE_FRAME_PX);
         let params = detector.opencv_parameters_mut();
         params.set_adaptive_thresh_win_size_min(min);
         params.set_adaptive_thresh_win_size_max(max);

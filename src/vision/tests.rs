@@ -1023,8 +1023,8 @@ fn tracking_reports_what_a_whole_frame_search_reports_on_a_moving_sequence() {
 /// Two markers side by side; `second` false hides the second one.
 #[test]
 fn region_windows_fitted_to_the_cells_find_the_markers_of_a_whole_frame_search() {
-    // The processor's regions use one threshold window fitted to each
-    // tracked marker's cells: at 640x480 and 1280x720 every table and head
+    // Regions with one threshold window fitted to each tracked marker's
+    // cells: at 640x480 and 1280x720 every table and head
     // marker a whole-frame search finds is found too, with refined corners
     // within 0.02 px of the whole-frame search's (OpenCV's starting corners
     // may differ by a fraction of a pixel; the refinement all but removes it).
@@ -1042,6 +1042,8 @@ fn region_windows_fitted_to_the_cells_find_the_markers_of_a_whole_frame_search()
             .unwrap()
         };
         let mut tracked = new();
+        // On in the processor below 1000 px width only; tested at both.
+        tracked.detector_mut().set_region_windows_from_cells(true);
         let mut whole = new();
         whole.detector_mut().set_tracking(false);
         let mut image = GrayImage::new(w, h);
