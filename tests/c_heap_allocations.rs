@@ -20,7 +20,7 @@
 //!   tracked frames and whole-frame searches, with the parts measured alone;
 //! * per frame on the plugin's detection worker, through the C ABI;
 //! * the game's threads: `vrp_feed_frame` + 3 × `vrp_get_transform`
-//!   (asserted: 0 C-level allocations).
+//!   (asserted: 0 C-level allocations); `estimate_pose` (asserted: 0).
 //!
 //!     cargo test --test c_heap_allocations -- --nocapture
 //!
@@ -350,6 +350,14 @@ mod run {
                     t.pose_calls += calls;
                 }
             }
+        }
+        // Our own pose code is on the stack (geometry::ippe_square + LM).
+        for (label, t) in [("tracked", &tracked), ("whole-frame", &full)] {
+            assert_eq!(
+                t.poses.allocations, 0,
+                "{width}x{height} {label}: estimate_pose made {} C-level heap allocations in {} calls",
+                t.poses.allocations, t.pose_calls
+            );
         }
         assert!(
             seen[0] > 0 && seen[1] > 0,

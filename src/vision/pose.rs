@@ -1,13 +1,13 @@
-//! Marker pose from its 4 corners: IPPE square (both planar solutions),
-//! each refined by Levenberg–Marquardt ([`refine_pose_reprojection`]), and an
-//! ambiguity flag.
+//! Marker pose from its 4 corners: IPPE square (both planar solutions,
+//! [`ippe_square`]), each refined by Levenberg–Marquardt
+//! ([`refine_pose_reprojection`]), and an ambiguity flag. All on the stack:
+//! no OpenCV call, no heap allocation.
 
 use super::VisionError;
-use crate::geometry::{opencv_to_unity, refine_pose_reprojection, CameraIntrinsics, Pose};
+use crate::geometry::{
+    ippe_square, opencv_to_unity, refine_pose_reprojection, square_corners, CameraIntrinsics, Pose,
+};
 use nalgebra::{Matrix3, Vector2, Vector3};
-use opencv::calib3d;
-use opencv::core::{Mat, Point2d, Point3d, Vector};
-use opencv::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// Two-solution ambiguity test: the pose is flagged ambiguous when
@@ -34,17 +34,6 @@ pub struct MarkerPose {
     pub ambiguous: bool,
     /// Edge length of the black square used, metres.
     pub size_m: f64,
-}
-
-/// Object points of the square in OpenCV's marker frame (+Z out of the face).
-fn object_points(size_m: f64) -> [Vector3<f64>; 4] {
-    let h = size_m / 2.0;
-    [
-        Vector3::new(-h, h, 0.0),
-        Vector3::new(h, h, 0.0),
-        Vector3::new(h, -h, 0.0),
-        Vector3::new(-h, -h, 0.0),
-    ]
 }
 
 /// Estimates `camera_from_marker` from corners in OpenCV order and pixel
@@ -86,58 +75,18 @@ pub fn estimate_pose(
         )));
     }
 
-    let object = object_points(size_m);
-    let object_cv: Vector<Point3d> = object.iter().map(|p| Point3d::new(p.x, p.y, p.z)).collect();
-    let image_cv: Vector<Point2d> = corners_px.iter().map(|p| Point2d::new(p.x, p.y)).collect();
-    let cam = Mat::from_slice_2d(&[
-        [intrinsics.fx, 0.0, intrinsics.cx],
-        [0.0, intrinsics.fy, intrinsics.cy],
-        [0.0, 0.0, 1.0],
-    ])
-    .map_err(|e| VisionError::opencv("Mat::from_slice_2d", e))?;
-    let dist = Mat::from_slice(&intrinsics.distortion)
-        .map_err(|e| VisionError::opencv("Mat::from_slice", e))?;
+    let object = square_corners(size_m);
+    // IPPE works on undistorted normalised coordinates; the refinement
+    // below on the pixels, through the full camera model.
+    let normalized = corners_px.map(|c| intrinsics.unproject_cv(&c).xy());
+    let planar = ippe_square(&normalized, size_m)
+        .ok_or_else(|| VisionError::Degenerate("IPPE found no pose for these corners".into()))?;
 
-    let mut rvecs: Vector<Mat> = Vector::new();
-    let mut tvecs: Vector<Mat> = Vector::new();
-    let mut errors = Mat::default();
-    let n = calib3d::solve_pnp_generic(
-        &object_cv,
-        &image_cv,
-        &cam,
-        &dist,
-        &mut rvecs,
-        &mut tvecs,
-        false,
-        calib3d::SolvePnPMethod::SOLVEPNP_IPPE_SQUARE,
-        &Mat::default(),
-        &Mat::default(),
-        &mut errors,
-    )
-    .map_err(|e| VisionError::opencv("solvePnPGeneric(IPPE_SQUARE)", e))?;
-    if n < 1 {
-        return Err(VisionError::Degenerate(
-            "IPPE found no pose for these corners".into(),
-        ));
-    }
-
-    // IPPE gives at most two solutions; a fixed array keeps this allocation-free.
     let mut solutions = [(Matrix3::zeros(), Vector3::zeros(), f64::INFINITY); 2];
     let mut found = 0;
-    for i in 0..(n as usize).min(2) {
-        let rvec = rvecs
-            .get(i)
-            .map_err(|e| VisionError::opencv("rvecs.get", e))?;
-        let tvec = tvecs
-            .get(i)
-            .map_err(|e| VisionError::opencv("tvecs.get", e))?;
-        let (r, t) = refine_pose_reprojection(
-            &object,
-            corners_px,
-            rotation_from_rvec(&rvec)?,
-            vec3_from_mat(&tvec)?,
-            intrinsics,
-        );
+    for p in &planar {
+        let (r, t) =
+            refine_pose_reprojection(&object, corners_px, p.rotation, p.translation, intrinsics);
         let err = rms_reprojection(&object, corners_px, &r, &t, intrinsics);
         if err.is_finite() && r.iter().all(|v| v.is_finite()) {
             solutions[found] = (r, t, err);
@@ -173,36 +122,6 @@ pub fn estimate_pose(
         ambiguous,
         size_m,
     })
-}
-
-fn vec3_from_mat(m: &Mat) -> Result<Vector3<f64>, VisionError> {
-    let mut v = [0.0; 3];
-    let data = m
-        .data_typed::<f64>()
-        .map_err(|e| VisionError::opencv("reading a pose vector", e))?;
-    if data.len() != 3 {
-        return Err(VisionError::OpenCv(format!(
-            "OpenCV returned a pose vector of {} values",
-            data.len()
-        )));
-    }
-    v.copy_from_slice(data);
-    Ok(Vector3::from(v))
-}
-
-fn rotation_from_rvec(rvec: &Mat) -> Result<Matrix3<f64>, VisionError> {
-    let mut r = Mat::default();
-    calib3d::rodrigues_def(rvec, &mut r).map_err(|e| VisionError::opencv("Rodrigues", e))?;
-    let data = r
-        .data_typed::<f64>()
-        .map_err(|e| VisionError::opencv("reading a rotation", e))?;
-    if data.len() != 9 {
-        return Err(VisionError::OpenCv(format!(
-            "OpenCV Rodrigues returned {} values",
-            data.len()
-        )));
-    }
-    Ok(Matrix3::from_row_slice(data))
 }
 
 fn rms_reprojection(

@@ -411,6 +411,107 @@ fn opencv_ippe_lm(
         .collect()
 }
 
+/// OpenCV's unrefined `SOLVEPNP_IPPE_SQUARE` solutions, in its order.
+fn opencv_ippe(
+    corners: &[V2; 4],
+    size_m: f64,
+    cam: &CameraIntrinsics,
+) -> Vec<(Matrix3<f64>, Vector3<f64>)> {
+    use opencv::calib3d;
+    use opencv::core::{Mat, Point2d, Point3d, Vector};
+    use opencv::prelude::*;
+    let object: Vector<Point3d> = crate::geometry::square_corners(size_m)
+        .iter()
+        .map(|p| Point3d::new(p.x, p.y, p.z))
+        .collect();
+    let image: Vector<Point2d> = corners.iter().map(|c| Point2d::new(c.x, c.y)).collect();
+    let k = Mat::from_slice_2d(&[
+        [cam.fx, 0.0, cam.cx],
+        [0.0, cam.fy, cam.cy],
+        [0.0, 0.0, 1.0],
+    ])
+    .unwrap();
+    let dist = Mat::from_slice(&cam.distortion).unwrap();
+    let (mut rvecs, mut tvecs) = (Vector::<Mat>::new(), Vector::<Mat>::new());
+    let n = calib3d::solve_pnp_generic(
+        &object,
+        &image,
+        &k,
+        &dist,
+        &mut rvecs,
+        &mut tvecs,
+        false,
+        calib3d::SolvePnPMethod::SOLVEPNP_IPPE_SQUARE,
+        &Mat::default(),
+        &Mat::default(),
+        &mut Mat::default(),
+    )
+    .unwrap();
+    (0..n as usize)
+        .map(|i| {
+            let mut r = Mat::default();
+            calib3d::rodrigues_def(&rvecs.get(i).unwrap(), &mut r).unwrap();
+            let r = Matrix3::from_row_slice(r.data_typed::<f64>().unwrap());
+            let t = Vector3::from_row_slice(tvecs.get(i).unwrap().data_typed::<f64>().unwrap());
+            (r, t)
+        })
+        .collect()
+}
+
+#[test]
+fn ippe_square_gives_opencvs_two_solutions() {
+    // geometry::ippe_square replaced OpenCV's SOLVEPNP_IPPE_SQUARE: on noisy
+    // corners, near and far, both solutions and their order are OpenCV's.
+    // With distortion OpenCV is given our undistorted pixels (its own
+    // undistortPoints stops after a few iterations): the same problem.
+    let mut rng = rand::rngs::StdRng::seed_from_u64(34);
+    let noise = Normal::new(0.0, 0.3).unwrap();
+    let mut distorted = CameraIntrinsics::d435i_like(1280, 720);
+    distorted.distortion = [0.08, -0.2, 0.001, -0.0005, 0.05];
+    let mut compared = 0;
+    for cam in [CameraIntrinsics::d435i_like(640, 480), distorted] {
+        let pinhole = CameraIntrinsics {
+            distortion: [0.0; 5],
+            ..cam
+        };
+        for i in 0..60 {
+            let (size, z) = if i % 2 == 0 { (0.15, 1.0) } else { (0.08, 2.5) };
+            let pose_cv = marker_pose_cv(
+                rng.gen_range(-0.6..0.6),
+                rng.gen_range(-0.7..0.7),
+                rng.gen_range(-3.0..3.0),
+                Vector3::new(rng.gen_range(-0.3..0.3), rng.gen_range(-0.2..0.2), z),
+            );
+            let mut corners = project_corners(&cam, &pose_cv, size);
+            for c in corners.iter_mut() {
+                *c += V2::new(noise.sample(&mut rng), noise.sample(&mut rng));
+            }
+            let normalized = corners.map(|c| cam.unproject_cv(&c).xy());
+            let ours = crate::geometry::ippe_square(&normalized, size).expect("IPPE pose");
+            let undistorted = corners.map(|c| cam.undistort_pixel(&c));
+            let theirs = opencv_ippe(&undistorted, size, &pinhole);
+            assert_eq!(theirs.len(), 2);
+            // OpenCV orders them by error; with equal errors (both behind
+            // the camera, as on a noisy grazing view) the order is moot.
+            let tie = ours[0].rms_normalized == ours[1].rms_normalized;
+            let close = |o: &crate::geometry::PlanarPose, t: &(Matrix3<f64>, Vector3<f64>)| {
+                (o.rotation - t.0).norm() < 1e-7 && (o.translation - t.1).norm() < 1e-7 * z
+            };
+            for k in 0..2 {
+                let (o, t) = (&ours[k], &theirs[k]);
+                assert!(
+                    close(o, t) || (tie && close(o, &theirs[1 - k])),
+                    "view {i}, solution {k}: rotation matrices differ by {}, translations by {} m",
+                    (o.rotation - t.0).norm(),
+                    (o.translation - t.1).norm()
+                );
+            }
+            compared += 1;
+        }
+    }
+    assert_eq!(compared, 120);
+}
+
 #[test]
 fn pose_refinement_matches_opencv_levenberg_marquardt() {
     // Our refinement replaced OpenCV's solvePnPRefineLM (same objective): on
