@@ -397,7 +397,7 @@ mod run {
                     &dictionary,
                     &mut corners,
                     &mut ids,
-                    &params,
+                    params,
                     &mut rejected,
                 )
             });

@@ -2,8 +2,8 @@
 //! 2014, "Infinitesimal Plane-Based Pose Estimation", IJCV): the two planar
 //! pose solutions of a square marker from its four corners in normalised,
 //! undistorted image coordinates, on the stack and without OpenCV (its
-//! `SOLVEPNP_IPPE_SQUARE` spent ~50 µs per marker mostly on `Mat` overhead
-//! and made a dozen heap allocations).
+//! `SOLVEPNP_IPPE_SQUARE` through `solvePnPGeneric` took 13–19 µs per marker,
+//! this 0.6 µs, and made 119 C++ heap allocations; docs/performance.md).
 //!
 //! Method: the homography of the square's plane to the image, its Jacobian
 //! at the square's centre, and the two rotations that give that Jacobian
