@@ -348,22 +348,21 @@ fn pose_matches_truth_in_unity_convention() {
     );
 }
 
-/// OpenCV's IPPE + `solvePnPRefineLM`, the pose `estimate_pose` computed
-/// before it refined on its own: (rotation, translation, reprojection RMS px)
-/// of each solution.
-fn opencv_ippe_lm(
+/// OpenCV's `SOLVEPNP_IPPE_SQUARE` solutions in its order, each refined by
+/// `solvePnPRefineLM` (the pose `estimate_pose` computed before it used its
+/// own IPPE and refinement) when `refine_lm`: (rotation, translation,
+/// reprojection RMS px).
+fn opencv_ippe(
     corners: &[V2; 4],
     size_m: f64,
     cam: &CameraIntrinsics,
+    refine_lm: bool,
 ) -> Vec<(Matrix3<f64>, Vector3<f64>, f64)> {
     use opencv::calib3d;
     use opencv::core::{Mat, Point2d, Point3d, TermCriteria, TermCriteria_Type, Vector};
     use opencv::prelude::*;
-    let h = size_m / 2.0;
-    let object: Vector<Point3d> = [(-h, h), (h, h), (h, -h), (-h, -h)]
-        .iter()
-        .map(|&(x, y)| Point3d::new(x, y, 0.0))
-        .collect();
+    let square = crate::geometry::square_corners(size_m);
+    let object: Vector<Point3d> = square.iter().map(|p| Point3d::new(p.x, p.y, p.z)).collect();
     let image: Vector<Point2d> = corners.iter().map(|c| Point2d::new(c.x, c.y)).collect();
     let k = Mat::from_slice_2d(&[
         [cam.fx, 0.0, cam.cx],
@@ -396,64 +395,19 @@ fn opencv_ippe_lm(
     (0..n as usize)
         .map(|i| {
             let (mut rvec, mut tvec) = (rvecs.get(i).unwrap(), tvecs.get(i).unwrap());
-            calib3d::solve_pnp_refine_lm(
-                &object, &image, &k, &dist, &mut rvec, &mut tvec, criteria,
-            )
-            .unwrap();
+            if refine_lm {
+                calib3d::solve_pnp_refine_lm(
+                    &object, &image, &k, &dist, &mut rvec, &mut tvec, criteria,
+                )
+                .unwrap();
+            }
             let mut r = Mat::default();
             calib3d::rodrigues_def(&rvec, &mut r).unwrap();
             let r = Matrix3::from_row_slice(r.data_typed::<f64>().unwrap());
             let t = Vector3::from_row_slice(tvec.data_typed::<f64>().unwrap());
-            let obj = [(-h, h), (h, h), (h, -h), (-h, -h)].map(|(x, y)| Vector3::new(x, y, 0.0));
-            let cost = crate::geometry::reprojection_cost(&obj, corners, &r, &t, cam).unwrap();
+            let cost = crate::geometry::reprojection_cost(&square, corners, &r, &t, cam)
+                .unwrap_or(f64::INFINITY);
             (r, t, (cost / 4.0).sqrt())
-        })
-        .collect()
-}
-
-/// OpenCV's unrefined `SOLVEPNP_IPPE_SQUARE` solutions, in its order.
-fn opencv_ippe(
-    corners: &[V2; 4],
-    size_m: f64,
-    cam: &CameraIntrinsics,
-) -> Vec<(Matrix3<f64>, Vector3<f64>)> {
-    use opencv::calib3d;
-    use opencv::core::{Mat, Point2d, Point3d, Vector};
-    use opencv::prelude::*;
-    let object: Vector<Point3d> = crate::geometry::square_corners(size_m)
-        .iter()
-        .map(|p| Point3d::new(p.x, p.y, p.z))
-        .collect();
-    let image: Vector<Point2d> = corners.iter().map(|c| Point2d::new(c.x, c.y)).collect();
-    let k = Mat::from_slice_2d(&[
-        [cam.fx, 0.0, cam.cx],
-        [0.0, cam.fy, cam.cy],
-        [0.0, 0.0, 1.0],
-    ])
-    .unwrap();
-    let dist = Mat::from_slice(&cam.distortion).unwrap();
-    let (mut rvecs, mut tvecs) = (Vector::<Mat>::new(), Vector::<Mat>::new());
-    let n = calib3d::solve_pnp_generic(
-        &object,
-        &image,
-        &k,
-        &dist,
-        &mut rvecs,
-        &mut tvecs,
-        false,
-        calib3d::SolvePnPMethod::SOLVEPNP_IPPE_SQUARE,
-        &Mat::default(),
-        &Mat::default(),
-        &mut Mat::default(),
-    )
-    .unwrap();
-    (0..n as usize)
-        .map(|i| {
-            let mut r = Mat::default();
-            calib3d::rodrigues_def(&rvecs.get(i).unwrap(), &mut r).unwrap();
-            let r = Matrix3::from_row_slice(r.data_typed::<f64>().unwrap());
-            let t = Vector3::from_row_slice(tvecs.get(i).unwrap().data_typed::<f64>().unwrap());
-            (r, t)
         })
         .collect()
 }
@@ -489,12 +443,12 @@ fn ippe_square_gives_opencvs_two_solutions() {
             let normalized = corners.map(|c| cam.unproject_cv(&c).xy());
             let ours = crate::geometry::ippe_square(&normalized, size).expect("IPPE pose");
             let undistorted = corners.map(|c| cam.undistort_pixel(&c));
-            let theirs = opencv_ippe(&undistorted, size, &pinhole);
+            let theirs = opencv_ippe(&undistorted, size, &pinhole, false);
             assert_eq!(theirs.len(), 2);
             // OpenCV orders them by error; with equal errors (both behind
             // the camera, as on a noisy grazing view) the order is moot.
             let tie = ours[0].rms_normalized == ours[1].rms_normalized;
-            let close = |o: &crate::geometry::PlanarPose, t: &(Matrix3<f64>, Vector3<f64>)| {
+            let close = |o: &crate::geometry::PlanarPose, t: &(Matrix3<f64>, Vector3<f64>, f64)| {
                 (o.rotation - t.0).norm() < 1e-7 && (o.translation - t.1).norm() < 1e-7 * z
             };
             for k in 0..2 {
@@ -536,7 +490,7 @@ fn pose_refinement_matches_opencv_levenberg_marquardt() {
                 *c += V2::new(noise.sample(&mut rng), noise.sample(&mut rng));
             }
             let ours = estimate_pose(&corners, size, &cam).unwrap();
-            let theirs = opencv_ippe_lm(&corners, size, &cam);
+            let theirs = opencv_ippe(&corners, size, &cam, true);
             let best = theirs
                 .iter()
                 .min_by(|a, b| a.2.total_cmp(&b.2))
