@@ -1028,11 +1028,13 @@ fn refinement_rejects_unusable_input() {
 
 // ---- Tracking (regions of interest) ------------------------------------------
 
-#[test]
-fn tracking_reports_what_a_whole_frame_search_reports_on_a_moving_sequence() {
-    use crate::synth::session::{Scenario, SimSession};
-    let mut sim = SimSession::new(Scenario::Distractors, 1280, 720, 11).unwrap();
-    let c = sim.rig.config.clone();
+/// Two processors for `sim`'s rig: one tracking (region windows fitted to
+/// the cells or not), one searching every frame whole.
+fn tracked_and_whole(
+    sim: &crate::synth::session::SimSession,
+    region_windows: bool,
+) -> (FrameProcessor, FrameProcessor) {
+    let c = &sim.rig.config;
     let new = || {
         FrameProcessor::new(
             sim.dictionary,
@@ -1043,12 +1045,22 @@ fn tracking_reports_what_a_whole_frame_search_reports_on_a_moving_sequence() {
         .unwrap()
     };
     let mut tracked = new();
-    // The regions keep the whole frame's threshold windows: then a tracked
-    // frame finds exactly what a whole-frame search finds (the processor's
-    // own windows per region are tested below).
-    tracked.detector_mut().set_region_windows_from_cells(false);
+    tracked
+        .detector_mut()
+        .set_region_windows_from_cells(region_windows);
     let mut whole = new();
     whole.detector_mut().set_tracking(false);
+    (tracked, whole)
+}
+
+#[test]
+fn tracking_reports_what_a_whole_frame_search_reports_on_a_moving_sequence() {
+    use crate::synth::session::{Scenario, SimSession};
+    let mut sim = SimSession::new(Scenario::Distractors, 1280, 720, 11).unwrap();
+    // The regions keep the whole frame's threshold windows: then a tracked
+    // frame finds exactly what a whole-frame search finds (windows fitted to
+    // the cells are tested below).
+    let (mut tracked, mut whole) = tracked_and_whole(&sim, false);
     let mut image = GrayImage::new(1280, 720);
     let frames = 2 * DEFAULT_FULL_SEARCH_INTERVAL as usize;
     for i in 0..frames {
@@ -1087,20 +1099,8 @@ fn region_windows_fitted_to_the_cells_find_the_markers_of_a_whole_frame_search()
     for (w, h) in [(640, 480), (1280, 720)] {
         let mut sim = SimSession::new(Scenario::Distractors, w, h, 11).unwrap();
         let c = sim.rig.config.clone();
-        let new = || {
-            FrameProcessor::new(
-                sim.dictionary,
-                sim.scene.intrinsics,
-                c.table_marker,
-                c.head_marker,
-            )
-            .unwrap()
-        };
-        let mut tracked = new();
         // On in the processor below 1000 px width only; tested at both.
-        tracked.detector_mut().set_region_windows_from_cells(true);
-        let mut whole = new();
-        whole.detector_mut().set_tracking(false);
+        let (mut tracked, mut whole) = tracked_and_whole(&sim, true);
         let mut image = GrayImage::new(w, h);
         let (mut compared, mut worst, mut heads) = (0, 0.0f64, [0, 0]);
         for i in 0..2 * DEFAULT_FULL_SEARCH_INTERVAL as usize {
