@@ -21,7 +21,10 @@ use vrparity::vision::{estimate_pose, CornerRefinement, Detector, Dictionary, Ma
 
 #[path = "common/apriltag.rs"]
 mod apriltag;
+#[path = "common/stats.rs"]
+mod stats;
 use apriltag::{AprilTag3, CornerMap, Corners};
+use stats::percentile;
 
 /// The Cramér–Rao bound of a straight edge's position in the rendered image
 /// model: a step of contrast `contrast` blurred by a Gaussian of σ `blur_px`,
@@ -465,17 +468,6 @@ fn run_case(
         }
     }
     ms.into_iter().map(|m| m.name).zip(results).collect()
-}
-
-/// Nearest-rank percentile of `v` (p in [0, 1]); NaN for an empty list.
-fn percentile(v: &[f64], p: f64) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    let mut s = v.to_vec();
-    s.sort_by(|a, b| a.total_cmp(b));
-    let rank = ((p * s.len() as f64).ceil() as usize).clamp(1, s.len());
-    s[rank - 1]
 }
 
 fn median_p95(v: &[f64]) -> (f64, f64) {

@@ -46,6 +46,9 @@ use vrparity::vision::{estimate_pose, FrameProcessor, MarkerPose};
 
 #[path = "common/apriltag.rs"]
 mod apriltag;
+#[path = "common/stats.rs"]
+mod stats;
+use stats::percentile;
 mod common;
 use apriltag::{AprilTag3, CornerMap, Corners};
 use common::procfs::this_thread_cpu_ns;
@@ -266,17 +269,6 @@ impl Stats {
     fn rms_px(&self) -> f64 {
         (self.sq_sum / self.corners.max(1) as f64).sqrt()
     }
-}
-
-/// Nearest-rank percentile (p in [0, 1]); NaN for an empty list.
-fn percentile(v: &[f64], p: f64) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    let mut s = v.to_vec();
-    s.sort_by(|a, b| a.total_cmp(b));
-    let rank = ((p * s.len() as f64).ceil() as usize).clamp(1, s.len());
-    s[rank - 1]
 }
 
 /// AprilTag's corner order against OpenCV's, fitted on the first frame.

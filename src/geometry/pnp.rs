@@ -135,17 +135,8 @@ pub fn refine_pose_reprojection<const N: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::square_corners;
     use rand::{Rng, SeedableRng};
-
-    fn square(size_m: f64) -> [Vector3<f64>; 4] {
-        let h = size_m / 2.0;
-        [
-            Vector3::new(-h, h, 0.0),
-            Vector3::new(h, h, 0.0),
-            Vector3::new(h, -h, 0.0),
-            Vector3::new(-h, -h, 0.0),
-        ]
-    }
 
     fn project(
         object: &[Vector3<f64>; 4],
@@ -201,7 +192,7 @@ mod tests {
                     rng.gen_range(-0.2..0.2),
                     rng.gen_range(0.8..2.5),
                 );
-                let object = square(0.1);
+                let object = square_corners(0.1);
                 let image = project(&object, &r, &t, &k);
                 let start_r = Rotation3::new(Vector3::new(0.02, -0.015, 0.01)).into_inner() * r;
                 let start_t = t + Vector3::new(0.004, -0.003, 0.02);
@@ -226,7 +217,7 @@ mod tests {
         // At a least-squares minimum no small change of the pose lowers the cost.
         let mut rng = rand::rngs::StdRng::seed_from_u64(9);
         let k = distorted_camera();
-        let object = square(0.08);
+        let object = square_corners(0.08);
         let r = Rotation3::new(Vector3::new(0.3, -0.4, 0.1)).into_inner();
         let t = Vector3::new(0.1, -0.05, 1.6);
         let mut image = project(&object, &r, &t, &k);
@@ -251,7 +242,7 @@ mod tests {
     #[test]
     fn a_start_behind_the_camera_is_returned_unchanged() {
         let k = CameraIntrinsics::ideal(640, 480, 600.0);
-        let object = square(0.1);
+        let object = square_corners(0.1);
         let image = [Vector2::new(300.0, 200.0); 4];
         let t = Vector3::new(0.0, 0.0, -1.0);
         let (rr, tt) = refine_pose_reprojection(&object, &image, Matrix3::identity(), t, &k);

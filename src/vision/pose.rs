@@ -5,7 +5,8 @@
 
 use super::VisionError;
 use crate::geometry::{
-    ippe_square, opencv_to_unity, refine_pose_reprojection, square_corners, CameraIntrinsics, Pose,
+    ippe_square, opencv_to_unity, refine_pose_reprojection, reprojection_cost, square_corners,
+    CameraIntrinsics, Pose,
 };
 use nalgebra::{Matrix3, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
@@ -87,7 +88,9 @@ pub fn estimate_pose(
     for p in &planar {
         let (r, t) =
             refine_pose_reprojection(&object, corners_px, p.rotation, p.translation, intrinsics);
-        let err = rms_reprojection(&object, corners_px, &r, &t, intrinsics);
+        // RMS over the 4 corners; ∞ when a corner falls behind the camera.
+        let err = reprojection_cost(&object, corners_px, &r, &t, intrinsics)
+            .map_or(f64::INFINITY, |sum| (sum / 4.0).sqrt());
         if err.is_finite() && r.iter().all(|v| v.is_finite()) {
             solutions[found] = (r, t, err);
             found += 1;
@@ -122,21 +125,4 @@ pub fn estimate_pose(
         ambiguous,
         size_m,
     })
-}
-
-fn rms_reprojection(
-    object: &[Vector3<f64>; 4],
-    corners_px: &[Vector2<f64>; 4],
-    r: &Matrix3<f64>,
-    t: &Vector3<f64>,
-    intrinsics: &CameraIntrinsics,
-) -> f64 {
-    let mut sum = 0.0;
-    for (p, c) in object.iter().zip(corners_px) {
-        match intrinsics.project_cv(&(r * p + t)) {
-            Some(q) => sum += (q - c).norm_squared(),
-            None => return f64::INFINITY,
-        }
-    }
-    (sum / 4.0).sqrt()
 }
