@@ -278,6 +278,29 @@ fn fill<T>(v: &mut Vec<T>, items: impl Iterator<Item = T>) {
     v.extend(items);
 }
 
+/// The real and virtual branches' head-marker poses of every sample into
+/// `w.real` / `w.virt`; the virtual one through the rig `world_from_rig_of`
+/// gives for that sample.
+fn fill_head_markers(
+    w: &mut Work,
+    config: &CalibrationConfig,
+    samples: &[Sample],
+    world_from_rig_of: impl Fn(&Sample) -> Pose,
+) {
+    fill(
+        &mut w.real,
+        samples
+            .iter()
+            .map(|s| s.world_from_real_head_marker(config)),
+    );
+    fill(
+        &mut w.virt,
+        samples
+            .iter()
+            .map(|s| s.world_from_virtual_head_marker(config, &world_from_rig_of(s))),
+    );
+}
+
 /// Picks, in each sample, the planar solution of each marker that agrees with
 /// everything else, and returns the samples with the alternatives consumed.
 ///
@@ -411,20 +434,9 @@ fn world_yaw(
 ) -> Result<CalibrationResult, CalibrationError> {
     let n = samples.len();
     let world_from_rig_ref = samples[n - 1].world_from_rig;
-    fill(
-        &mut w.real,
-        samples
-            .iter()
-            .map(|s| s.world_from_real_head_marker(config)),
-    );
     // With the reference rig, so that `C_i = real_i · virtual_i⁻¹` is one constant
     // correction of the reference rig even if the rig moved between samples.
-    fill(
-        &mut w.virt,
-        samples
-            .iter()
-            .map(|s| s.world_from_virtual_head_marker(config, &world_from_rig_ref)),
-    );
+    fill_head_markers(w, config, samples, |_| world_from_rig_ref);
     fill(
         &mut w.rotations,
         w.real
@@ -557,18 +569,7 @@ fn paper(
 ) -> Result<CalibrationResult, CalibrationError> {
     let n = samples.len();
     let reference = &samples[n - 1];
-    fill(
-        &mut w.real,
-        samples
-            .iter()
-            .map(|s| s.world_from_real_head_marker(config)),
-    );
-    fill(
-        &mut w.virt,
-        samples
-            .iter()
-            .map(|s| s.world_from_virtual_head_marker(config, &s.world_from_rig)),
-    );
+    fill_head_markers(w, config, samples, |s| s.world_from_rig);
     // D_i, as its rotations and its translations.
     w.rotations.clear();
     w.p_real.clear();
