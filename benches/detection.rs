@@ -34,8 +34,8 @@
 //! Without `--bench` (as `cargo test --all-targets` runs it) it does a short
 //! smoke run at 640x480 and checks that every method saw both markers.
 
-use opencv::aruco;
-use opencv::core::{Mat, Point2f, Ptr, Vector};
+use opencv::core::{Mat, Point2f, Vector};
+use opencv::objdetect::{self, ArucoDetector};
 use opencv::prelude::*;
 use std::time::Instant;
 use vrparity::calibration::MarkerSpec;
@@ -102,8 +102,7 @@ fn unique<'a>(mut it: impl Iterator<Item = &'a Corners>) -> Option<Corners> {
 enum Method {
     Ours(FrameProcessor),
     OpenCv {
-        dictionary: Ptr<aruco::Dictionary>,
-        params: Ptr<aruco::DetectorParameters>,
+        detector: ArucoDetector,
         corners: Vector<Vector<Point2f>>,
         ids: Vector<i32>,
         rejected: Vector<Vector<Point2f>>,
@@ -138,15 +137,18 @@ impl Method {
                 .expect("frame processor"),
             ),
             OPENCV => {
-                let dictionary = aruco::get_predefined_dictionary(
-                    aruco::PREDEFINED_DICTIONARY_NAME::DICT_APRILTAG_36h11,
+                let dictionary = objdetect::get_predefined_dictionary(
+                    objdetect::PredefinedDictionaryType::DICT_APRILTAG_36h11,
                 )
                 .expect("OpenCV dictionary");
-                let mut params = aruco::DetectorParameters::create().expect("OpenCV parameters");
-                params.set_corner_refinement_method(aruco::CORNER_REFINE_SUBPIX);
+                let mut params = objdetect::DetectorParameters::default().expect("OpenCV parameters");
+                params.set_corner_refinement_method(
+                    objdetect::CornerRefineMethod::CORNER_REFINE_SUBPIX as i32,
+                );
+                let refine = objdetect::RefineParameters::new_def().expect("OpenCV parameters");
                 Method::OpenCv {
-                    dictionary,
-                    params,
+                    detector: ArucoDetector::new(&dictionary, &params, refine)
+                        .expect("OpenCV ArucoDetector"),
                     corners: Vector::new(),
                     ids: Vector::new(),
                     rejected: Vector::new(),
@@ -184,8 +186,7 @@ impl Method {
                 out
             }
             Method::OpenCv {
-                dictionary,
-                params,
+                detector,
                 corners,
                 ids: found_ids,
                 rejected,
@@ -196,8 +197,9 @@ impl Method {
                     &image.pixels,
                 )
                 .expect("Mat over the frame");
-                aruco::detect_markers(&mat, dictionary, corners, found_ids, params, rejected)
-                    .expect("aruco::detect_markers");
+                detector
+                    .detect_markers(&mat, corners, found_ids, rejected)
+                    .expect("ArucoDetector::detectMarkers");
                 let quads: Vec<(i32, Corners)> = found_ids
                     .iter()
                     .zip(corners.iter())

@@ -2,7 +2,7 @@
 //! processing time from the first frame to a converged calibration, and the
 //! accuracy reached, per scenario.
 //!
-//! The processing (VR poses and frames into `camera::replay::Pipeline`, which
+//! The processing (VR poses and frames into `pipeline::Pipeline`, which
 //! detects on the calling thread) is timed three ways: wall time, the CPU time
 //! of the calling thread, and the CPU time of all the process's threads
 //! (OpenCV's pool threads work for it too), both from the scheduler's
@@ -20,7 +20,7 @@
 
 use std::time::{Duration, Instant};
 use vrparity::calibration::{CalibrationSession, Method};
-use vrparity::camera::replay::Pipeline;
+use vrparity::pipeline::Pipeline;
 use vrparity::camera::GrayImage;
 use vrparity::geometry::median_of;
 use vrparity::synth::rig::{PoseNoise, SimRig};

@@ -7,7 +7,8 @@ use nalgebra::{UnitQuaternion, Vector3};
 use std::time::Instant;
 use vrparity::camera::GrayImage;
 use vrparity::geometry::Pose;
-use vrparity::synth::{write_png, MarkerPattern, Scene, SceneMarker};
+use vrparity::camera::write_png;
+use vrparity::synth::{MarkerPattern, Scene, SceneMarker};
 
 fn pattern(seed: usize) -> MarkerPattern {
     // An 8×8 grid with a black border and pseudo-random interior bits.

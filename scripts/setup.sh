@@ -1,11 +1,14 @@
 #!/usr/bin/env bash
-# Installs the system packages vrparity builds and tests against (Debian 12).
+# Installs the system packages vrparity builds and tests against (Debian 12),
+# then OpenCV 5.1 from source (scripts/build-opencv.sh: about 12 minutes on
+# 2 cores the first time, cached outside the checkout after that).
 # Safe to run repeatedly: it only calls apt-get when something is missing.
 set -euo pipefail
 
 packages=(
   build-essential pkg-config clang libclang-dev   # C harness; clang for the opencv crate's binding generator
-  libopencv-dev libopencv-contrib-dev             # OpenCV 4.6 with the contrib aruco module
+  cmake ninja-build                               # OpenCV 5.1 from source (scripts/build-opencv.sh)
+  binutils                                        # readelf/objdump: the plugin's dependency check
   libapriltag-dev                                 # AprilTag 3: reference detector in the accuracy benchmark
   libusb-1.0-0 libpython3.11                      # librealsense runtime of the RealSense tests (scripts/realsense-runtime.sh)
   mono-mcs mono-runtime                           # C# compiler and runtime: the Unity package's tests (scripts/test-csharp.sh)
@@ -27,3 +30,6 @@ if [ ${#missing[@]} -gt 0 ]; then
 fi
 
 command -v cargo >/dev/null || { echo "setup: cargo not found; install Rust stable (rustup)" >&2; exit 1; }
+
+# The one OpenCV of the project, static, linked into the checkout as .opencv/.
+"$(dirname "$0")/build-opencv.sh" >/dev/null

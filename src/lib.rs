@@ -13,6 +13,7 @@ pub mod calibration;
 pub mod camera;
 pub mod ffi;
 pub mod geometry;
+pub mod pipeline;
 pub mod report;
 pub mod synth;
 pub mod vision;

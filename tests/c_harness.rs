@@ -17,7 +17,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use vrparity::calibration::{MarkerSpec, Method, VrPose};
-use vrparity::camera::replay::{replay, ReplayOptions};
+use vrparity::pipeline::{replay, ReplayOptions};
 use vrparity::camera::{GrayImage, RecordedSession, SessionInfo, SessionWriter};
 use vrparity::geometry::Pose;
 use vrparity::synth::session::{Scenario, SimSession};

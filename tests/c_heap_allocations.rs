@@ -229,8 +229,9 @@ fn main() {
 mod run {
     use super::common;
     use super::counted::{all_threads, rust, this_thread, Counts};
-    use opencv::aruco;
     use opencv::core::{Mat, Point2f, Rect, Vector};
+    use opencv::objdetect::{self, ArucoDetector};
+    use opencv::prelude::*;
     use vrparity::camera::GrayImage;
     use vrparity::ffi::*;
     use vrparity::synth::session::{Scenario, SimSession};
@@ -381,25 +382,20 @@ mod run {
             let r = Mat::roi(&mat, Rect::new(10, 10, 100, 100)).expect("roi");
             drop(r);
         });
-        let dictionary = aruco::get_predefined_dictionary(
-            aruco::PREDEFINED_DICTIONARY_NAME::DICT_APRILTAG_36h11,
+        let dictionary = objdetect::get_predefined_dictionary(
+            objdetect::PredefinedDictionaryType::DICT_APRILTAG_36h11,
         )
         .expect("dictionary");
         let mut corners: Vector<Vector<Point2f>> = Vector::new();
         let mut ids: Vector<i32> = Vector::new();
         let mut rejected: Vector<Vector<Point2f>> = Vector::new();
-        let params = processor.detector_mut().opencv_parameters_mut();
+        let params = processor.detector_mut().opencv_parameters_mut().clone();
+        let refine = objdetect::RefineParameters::new_def().expect("refine parameters");
+        let detector = ArucoDetector::new(&dictionary, &params, refine).expect("detector");
         let mut detect_markers = Counts::default();
         for k in 0..2 {
             let (r, c) = counted(|| {
-                aruco::detect_markers(
-                    &mat,
-                    &dictionary,
-                    &mut corners,
-                    &mut ids,
-                    params,
-                    &mut rejected,
-                )
+                detector.detect_markers(&mat, &mut corners, &mut ids, &mut rejected)
             });
             r.expect("detect_markers");
             if k == 1 {
@@ -408,7 +404,7 @@ mod run {
         }
         let parts = format!(
             "{width}x{height} parts: Mat::new_rows_cols_with_data + drop {} allocations ({} B); \
-             Mat::roi + drop {} ({} B); aruco::detect_markers alone on the whole frame \
+             Mat::roi + drop {} ({} B); ArucoDetector::detectMarkers alone on the whole frame \
              (the processor's parameters, warm) {} allocations ({:.1} KiB), {} frees; \
              {} markers, {} rejected",
             header.allocations,

@@ -8,7 +8,7 @@ use std::ptr::{null, null_mut};
 use vrparity::calibration::{
     CalibrationConfig, CalibrationResult, Method, Quality, QualityWarnings, SavedCalibration,
 };
-use vrparity::camera::replay::{replay, ReplayOptions};
+use vrparity::pipeline::{replay, ReplayOptions};
 use vrparity::camera::RecordedSession;
 use vrparity::ffi::*;
 use vrparity::geometry::Pose;

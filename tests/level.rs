@@ -6,7 +6,7 @@
 
 use std::fs;
 use vrparity::calibration::{CalibrationResult, CalibrationSession, SessionState};
-use vrparity::camera::replay::{replay, ReplayOptions};
+use vrparity::pipeline::{replay, ReplayOptions};
 use vrparity::camera::RecordedSession;
 use vrparity::synth::rig::SimRig;
 use vrparity::synth::session::{Scenario, SimSession, TILTED_TABLE_DEG};

@@ -15,7 +15,7 @@ use std::sync::mpsc;
 use vrparity::calibration::{
     AccelSample, CalibrationConfig, CalibrationResult, GravityAccumulator,
 };
-use vrparity::camera::replay::{Pipeline, ReplayReport};
+use vrparity::pipeline::{Pipeline, ReplayReport};
 use vrparity::camera::{
     open_source, CaptureThread, GrayImage, SinkControl, SourceSpec, SourceState, SourceStatus,
 };

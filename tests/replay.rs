@@ -5,7 +5,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use vrparity::calibration::Method;
-use vrparity::camera::replay::{replay, ReplayOptions};
+use vrparity::pipeline::{replay, ReplayOptions};
 use vrparity::camera::RecordedSession;
 use vrparity::synth::session::{Scenario, SimSession};
 

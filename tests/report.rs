@@ -4,7 +4,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use vrparity::calibration::{CalibrationConfig, RejectionCounts};
-use vrparity::camera::replay::FrameCounts;
+use vrparity::pipeline::FrameCounts;
 use vrparity::report::{render_report, CalibrationTrace, REPORT_HEIGHT, REPORT_WIDTH};
 use vrparity::synth::session::{Scenario, SimSession};
 

@@ -5,7 +5,7 @@ use std::collections::BTreeSet;
 use std::fs;
 use std::path::PathBuf;
 use vrparity::calibration::Rejection;
-use vrparity::camera::replay::{replay, ReplayOptions};
+use vrparity::pipeline::{replay, ReplayOptions};
 use vrparity::camera::RecordedSession;
 use vrparity::geometry::{yaw_of, Pose};
 use vrparity::synth::session::{

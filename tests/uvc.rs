@@ -8,7 +8,7 @@ use opencv::videoio::{VideoWriter, VideoWriterTrait, VideoWriterTraitConst};
 use std::path::{Path, PathBuf};
 use std::sync::{mpsc, Arc, Mutex};
 use vrparity::calibration::{CalibrationConfig, VrPose};
-use vrparity::camera::replay::Pipeline;
+use vrparity::pipeline::Pipeline;
 use vrparity::camera::{
     open_source, CaptureThread, GrayImage, SinkControl, SourceError, SourceSpec, SourceState,
 };

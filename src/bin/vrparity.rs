@@ -5,7 +5,7 @@ use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use vrparity::calibration::{CalibrationResult, CalibrationSession, MarkerSpec, Method};
-use vrparity::camera::replay::{replay, ReplayOptions, ReplayReport};
+use vrparity::pipeline::{replay, ReplayOptions, ReplayReport};
 use vrparity::camera::RecordedSession;
 use vrparity::geometry::{yaw_of, CameraIntrinsics, Pose};
 use vrparity::synth::rig::{PoseNoise, SimRig};
@@ -348,7 +348,7 @@ fn print_report(all: &[(&str, Vec<Row>)]) {
 /// The demo on rendered frames: every frame goes through detection, our corner
 /// refinement, IPPE pose and the calibration session, as in the plugin.
 fn demo_rendered(seed: u64, samples: usize, width: u32, height: u32) -> Result<(), String> {
-    use vrparity::camera::replay::Pipeline;
+    use vrparity::pipeline::Pipeline;
     use vrparity::camera::GrayImage;
     use vrparity::synth::session::VR_INTERVAL_US;
     println!(
@@ -679,7 +679,7 @@ fn detect_command(
     camera
         .validate()
         .map_err(|e| format!("{}: {e}", camera_path.display()))?;
-    let image = vrparity::synth::read_png(image_path)
+    let image = vrparity::camera::read_image(image_path)
         .map_err(|e| format!("{}: {e}", image_path.display()))?;
     let specs = parse_sizes(sizes)?;
     let mut poses_out = Vec::new();

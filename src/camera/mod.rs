@@ -2,19 +2,22 @@
 
 pub mod clock;
 mod frame;
+pub mod image_io;
 pub mod intrinsics_file;
+mod open;
 #[cfg(feature = "realsense")]
 pub mod realsense;
 pub mod recorded;
-pub mod replay;
 pub mod source;
 #[cfg(feature = "uvc")]
 pub mod uvc;
 
 pub use frame::{luma_bt601, FrameLayout, GrayImage, PixelFormat};
+pub use image_io::{jpeg_roundtrip, read_image, write_png};
 pub use recorded::{RecordedSession, SessionInfo, SessionWriter};
+pub use open::{open_source, realsense_devices};
 pub use source::{
-    open_source, realsense_devices, AccelSample, CaptureThread, ColorMode, FileClock, Frame,
+    AccelSample, CaptureThread, ColorMode, FileClock, Frame,
     FrameSource, Pace, RealSenseDevice, RealSenseMode, SinkControl, SourceError, SourceKind,
     SourceOptions, SourceSpec, SourceState, SourceStatus,
 };

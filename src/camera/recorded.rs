@@ -6,7 +6,7 @@ pub use crate::calibration::write_atomic;
 use crate::calibration::{AccelSample, CalibrationConfig, MarkerSpec, VrPose};
 use crate::camera::GrayImage;
 use crate::geometry::{CameraIntrinsics, Pose};
-use crate::synth::{read_png, write_png};
+use super::image_io::{read_image, write_png};
 use crate::vision::Dictionary;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
@@ -265,7 +265,7 @@ impl RecordedSession {
             .get(i)
             .ok_or_else(|| format!("frame {i} is out of range"))?;
         let path = self.folder.join(&entry.file);
-        let image = read_png(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let image = read_image(&path).map_err(|e| format!("{}: {e}", path.display()))?;
         if image.width != self.info.camera.width || image.height != self.info.camera.height {
             return Err(format!(
                 "{}: image is {}x{}, but session.json says the camera is {}x{}",

@@ -2,7 +2,7 @@
 //! RealSense device or recording, a UVC webcam and a video file; a source
 //! string names one ([`SourceSpec::parse`]); [`CaptureThread`] runs a source on
 //! a thread its owner holds and hands every frame to a sink (the detection
-//! path that `vrp_feed_frame` feeds, or a [`super::replay::Pipeline`]).
+//! path that `vrp_feed_frame` feeds, or a [`crate::pipeline::Pipeline`]).
 //!
 //! Source strings: `kind[:argument][?key=value&key=value…]`
 //!
@@ -284,49 +284,6 @@ pub trait FrameSource: Send {
     }
 }
 
-/// Opens the source a spec names. Sources whose feature is not compiled in
-/// give [`SourceError::NotCompiled`] naming the feature.
-pub fn open_source(spec: &SourceSpec) -> Result<Box<dyn FrameSource>, SourceError> {
-    match &spec.kind {
-        SourceKind::RealSense { .. } | SourceKind::Recording { .. } => open_realsense(spec),
-        SourceKind::Uvc { .. } | SourceKind::Video { .. } => open_uvc(spec),
-    }
-}
-
-#[cfg(feature = "realsense")]
-fn open_realsense(spec: &SourceSpec) -> Result<Box<dyn FrameSource>, SourceError> {
-    Ok(Box::new(super::realsense::RealSenseSource::open(spec)?))
-}
-
-#[cfg(not(feature = "realsense"))]
-fn open_realsense(_spec: &SourceSpec) -> Result<Box<dyn FrameSource>, SourceError> {
-    Err(not_compiled_realsense())
-}
-
-#[cfg(not(feature = "realsense"))]
-fn not_compiled_realsense() -> SourceError {
-    SourceError::NotCompiled(
-        "RealSense support is not compiled in: this build of vrparity was made without the \
-         `realsense` cargo feature (see docs/cameras.md); a D435i can still be opened as a \
-         webcam with uvc:<index>"
-            .into(),
-    )
-}
-
-#[cfg(feature = "uvc")]
-fn open_uvc(spec: &SourceSpec) -> Result<Box<dyn FrameSource>, SourceError> {
-    Ok(Box::new(super::uvc::UvcSource::open(spec)?))
-}
-
-#[cfg(not(feature = "uvc"))]
-fn open_uvc(_spec: &SourceSpec) -> Result<Box<dyn FrameSource>, SourceError> {
-    Err(SourceError::NotCompiled(
-        "UVC camera and video file support is not compiled in: this build of vrparity was \
-         made without the `uvc` cargo feature (see docs/cameras.md)"
-            .into(),
-    ))
-}
-
 /// A colour mode a RealSense device offers, with its factory intrinsics.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RealSenseMode {
@@ -345,15 +302,6 @@ pub struct RealSenseDevice {
     /// Whether it has an accelerometer (D435i, D455…) for the level check.
     pub has_accelerometer: bool,
     pub color_modes: Vec<RealSenseMode>,
-}
-
-/// The connected RealSense devices, or [`SourceError::NotCompiled`] in a
-/// build without the `realsense` feature.
-pub fn realsense_devices() -> Result<Vec<RealSenseDevice>, SourceError> {
-    #[cfg(feature = "realsense")]
-    return super::realsense::list_devices();
-    #[cfg(not(feature = "realsense"))]
-    Err(not_compiled_realsense())
 }
 
 /// Where a capture thread is.
@@ -635,7 +583,7 @@ mod tests {
     fn sources_without_their_feature_say_so() {
         #[cfg(not(feature = "realsense"))]
         {
-            let e = open_source(&SourceSpec::parse("realsense").unwrap())
+            let e = crate::camera::open_source(&SourceSpec::parse("realsense").unwrap())
                 .err()
                 .unwrap();
             assert!(
@@ -645,7 +593,7 @@ mod tests {
         }
         #[cfg(not(feature = "uvc"))]
         {
-            let e = open_source(&SourceSpec::parse("uvc:0").unwrap())
+            let e = crate::camera::open_source(&SourceSpec::parse("uvc:0").unwrap())
                 .err()
                 .unwrap();
             assert!(

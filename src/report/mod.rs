@@ -12,7 +12,7 @@ pub use canvas::Canvas;
 use crate::calibration::{
     resolve_ambiguities, CalibrationConfig, CalibrationResult, RejectionCounts, Sample,
 };
-use crate::camera::replay::{replay, FrameCounts, ReplayOptions};
+use crate::pipeline::{replay, FrameCounts, ReplayOptions};
 use crate::camera::RecordedSession;
 use crate::geometry::yaw_of;
 use canvas::{Rgb, BLACK, GREY, WHITE};

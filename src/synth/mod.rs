@@ -6,13 +6,11 @@
 //! edge lies where the analytic projection puts it. Blur, noise and exposure
 //! are applied after that, in that order.
 
-mod pattern;
-mod png_io;
 mod raster;
 mod render;
+pub mod recall;
 pub mod rig;
 pub mod session;
 
-pub use pattern::MarkerPattern;
-pub use png_io::{read_png, write_png};
-pub use render::{Clutter, Exposure, Occluder, Scene, SceneMarker};
+pub use crate::vision::MarkerPattern;
+pub use render::{Clutter, Exposure, Lighting, Occluder, Scene, SceneMarker};

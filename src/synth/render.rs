@@ -10,7 +10,7 @@
 //! pixels (two markers, a horizon) fall back to supersampling. Tiny markers
 //! (cells under 2 px) skip the one-cell shortcut: every pixel gets its coverage.
 
-use super::pattern::MarkerPattern;
+use crate::vision::MarkerPattern;
 use super::raster::{
     apply_h, area, clip_rect, fill_polygon, gaussian_blur, is_convex_quad, square_to_quad, Paint,
     Scratch, P2,
@@ -93,8 +93,15 @@ pub struct SceneMarker {
     /// Unity marker frame (DESIGN §1): origin at the centre, +X to the right
     /// edge, +Y to the top edge, +Z into the printed face.
     pub world_from_marker: Pose,
-    /// Width of the white quiet zone around the black square, in cells.
+    /// Width of the white quiet zone around the black square, in cells. The
+    /// standard printed layout (the official tag images) has exactly 1.
     pub quiet_zone_cells: f64,
+    /// Width (cells) of a surround beyond the quiet zone, touching it: the
+    /// headset's black plastic, a dark table edge, a coloured mount. 0 = none
+    /// (the background or clutter touches the quiet zone directly).
+    pub surround_cells: f64,
+    /// Reflectance of the surround (0 = black).
+    pub surround_level: f64,
 }
 
 impl SceneMarker {
@@ -105,6 +112,8 @@ impl SceneMarker {
             size_m,
             world_from_marker,
             quiet_zone_cells: 1.0,
+            surround_cells: 0.0,
+            surround_level: 0.05,
         }
     }
 }
@@ -179,7 +188,23 @@ pub struct Scene {
     /// Gaussian sensor noise σ in grey levels (0 = none).
     pub noise_sigma: f64,
     pub exposure: Exposure,
+    /// Uneven light over the image (gradient, glare); none by default.
+    pub lighting: Lighting,
     pub seed: u64,
+}
+
+/// Light that is not uniform: a linear gradient of the illumination across
+/// the image and a glare spot (specular reflection off the print), applied
+/// to reflectance before exposure, blur and noise.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Lighting {
+    /// Illumination falls linearly from 1 at one image edge to
+    /// `1 − gradient` at the opposite one (0 = even light).
+    pub gradient: f64,
+    /// Direction of the fall, radians (0 = towards +u, the right edge).
+    pub gradient_angle: f64,
+    /// A glare spot: centre (px), Gaussian radius σ (px) and added reflectance at its peak.
+    pub glare: Option<(Vector2<f64>, f64, f64)>,
 }
 
 impl Scene {
@@ -195,6 +220,7 @@ impl Scene {
             blur_sigma_px: 0.0,
             noise_sigma: 0.0,
             exposure: Exposure::default(),
+            lighting: Lighting::default(),
             seed: 0,
         }
     }
@@ -224,6 +250,15 @@ impl Scene {
                 return Err(format!(
                     "marker {i}: quiet_zone_cells = {} must be >= 0",
                     m.quiet_zone_cells
+                ));
+            }
+            if !(m.surround_cells.is_finite()
+                && m.surround_cells >= 0.0
+                && m.surround_level.is_finite())
+            {
+                return Err(format!(
+                    "marker {i}: surround_cells = {} must be >= 0 and surround_level = {} finite",
+                    m.surround_cells, m.surround_level
                 ));
             }
             if !m.world_from_marker.is_finite() {
@@ -343,6 +378,7 @@ impl Scene {
                 fill_polygon(buf, w, h, &poly, Paint::Solid(o.level), &mut scratch);
             }
         }
+        self.apply_lighting(buf, w, h);
         // Exposure is linear, so it commutes with the blur; clipping comes last.
         let e = &self.exposure;
         let (g0, g1) = (e.grey(BLACK) as f32, e.grey(WHITE) as f32);
@@ -351,6 +387,37 @@ impl Scene {
         }
         if self.blur_sigma_px.is_finite() {
             gaussian_blur(buf, tmp, w, h, self.blur_sigma_px);
+        }
+    }
+
+    fn apply_lighting(&self, buf: &mut [f32], w: usize, h: usize) {
+        let l = &self.lighting;
+        let gradient = if l.gradient.is_finite() { l.gradient.clamp(0.0, 1.0) } else { 0.0 };
+        let glare = l
+            .glare
+            .filter(|(c, r, a)| c.x.is_finite() && c.y.is_finite() && *r > 0.0 && r.is_finite() && a.is_finite());
+        if gradient == 0.0 && glare.is_none() {
+            return;
+        }
+        let (dx, dy) = (l.gradient_angle.cos(), l.gradient_angle.sin());
+        // Projection of the image corners on the direction: the fall spans it.
+        let proj: Vec<f64> = [(0.0, 0.0), (w as f64, 0.0), (0.0, h as f64), (w as f64, h as f64)]
+            .iter()
+            .map(|&(x, y)| x * dx + y * dy)
+            .collect();
+        let lo = proj.iter().copied().fold(f64::MAX, f64::min);
+        let span = (proj.iter().copied().fold(f64::MIN, f64::max) - lo).max(1.0);
+        for y in 0..h {
+            for x in 0..w {
+                let (fx, fy) = (x as f64, y as f64);
+                let mut v = buf[y * w + x] as f64;
+                v *= 1.0 - gradient * ((fx * dx + fy * dy - lo) / span);
+                if let Some((c, r, a)) = glare {
+                    let d2 = (fx - c.x).powi(2) + (fy - c.y).powi(2);
+                    v += a * (-0.5 * d2 / (r * r)).exp();
+                }
+                buf[y * w + x] = v as f32;
+            }
         }
     }
 
@@ -454,9 +521,10 @@ impl Scene {
                             match q.uniform(u, v) {
                                 Some(r) => r,
                                 None => match q.coverage(u, v, scratch) {
-                                    Some((region, black)) => {
+                                    Some((region, quiet, black)) => {
                                         (1.0 - region) * base
-                                            + (region - black) * WHITE
+                                            + (region - quiet) * q.surround_level
+                                            + (quiet - black) * WHITE
                                             + black * BLACK
                                     }
                                     None => self.supersample(&preps, u, v, base),
@@ -532,7 +600,11 @@ const MISS: Hit = Hit {
 struct Prep<'a> {
     pattern: &'a MarkerPattern,
     cells: f64,
+    /// Quiet zone, cells.
     q: f64,
+    /// Quiet zone plus surround, cells: the region's half-width beyond the grid.
+    outer: f64,
+    surround_level: f64,
     size: f64,
     marker_from_camera_r: Matrix3<f64>,
     camera_in_marker: Vector3<f64>,
@@ -561,6 +633,9 @@ impl<'a> Prep<'a> {
             && m.size_m > 0.0
             && m.quiet_zone_cells.is_finite()
             && m.quiet_zone_cells >= 0.0
+            && m.surround_cells.is_finite()
+            && m.surround_cells >= 0.0
+            && m.surround_level.is_finite()
             && m.world_from_marker.is_finite();
         if !valid {
             return None;
@@ -575,7 +650,8 @@ impl<'a> Prep<'a> {
         }
         let cells = m.pattern.cells as f64;
         let q = m.quiet_zone_cells;
-        let half = m.size_m / 2.0 * (1.0 + 2.0 * q / cells);
+        let outer_cells = q + m.surround_cells;
+        let half = m.size_m / 2.0 * (1.0 + 2.0 * outer_cells / cells);
         let to_cam = |x: f64, y: f64| camera_from_marker.transform_point(&Vector3::new(x, y, 0.0));
         let outer = [(-half, half), (half, half), (half, -half), (-half, -half)];
         let depths: Vec<f64> = outer.iter().map(|&(x, y)| to_cam(x, y).z).collect();
@@ -652,6 +728,8 @@ impl<'a> Prep<'a> {
             pattern: &m.pattern,
             cells,
             q,
+            outer: outer_cells,
+            surround_level: m.surround_level,
             size: m.size_m,
             marker_from_camera_r: marker_from_camera.rotation_matrix(),
             camera_in_marker,
@@ -714,12 +792,21 @@ impl<'a> Prep<'a> {
 
     #[inline]
     fn in_region(&self, s: f64, t: f64) -> bool {
+        let (lo, hi) = (-self.outer, self.cells + self.outer);
+        s >= lo && s <= hi && t >= lo && t <= hi
+    }
+
+    #[inline]
+    fn in_quiet_square(&self, s: f64, t: f64) -> bool {
         let (lo, hi) = (-self.q, self.cells + self.q);
         s >= lo && s <= hi && t >= lo && t <= hi
     }
 
     #[inline]
     fn colour_at(&self, s: f64, t: f64) -> f64 {
+        if !self.in_quiet_square(s, t) {
+            return self.surround_level;
+        }
         let (i, j) = (s.floor(), t.floor());
         if i >= 0.0 && j >= 0.0 && i < self.cells && j < self.cells {
             if self.pattern.is_white(i as usize, j as usize) {
@@ -763,8 +850,24 @@ impl<'a> Prep<'a> {
     /// The convex piece of the region a hit lies in: a cell (quiet-zone cells
     /// included), or `None` outside the region.
     fn key(&self, c: &Hit) -> Option<(i64, i64)> {
-        (c.depth.is_finite() && self.in_region(c.s, c.t))
-            .then(|| (c.s.floor() as i64, c.t.floor() as i64))
+        if !(c.depth.is_finite() && self.in_region(c.s, c.t)) {
+            return None;
+        }
+        if self.in_quiet_square(c.s, c.t) {
+            return Some((c.s.floor() as i64, c.t.floor() as i64));
+        }
+        // The surround: one of eight rectangles around the quiet square
+        // (each convex, so a pixel with all corners in one lies inside it).
+        let band = |x: f64| {
+            if x < -self.q {
+                -1
+            } else if x > self.cells + self.q {
+                1
+            } else {
+                0
+            }
+        };
+        Some((i64::MIN / 2 + band(c.s), i64::MIN / 2 + band(c.t)))
     }
 
     /// The reflectance when the whole pixel lies in one cell.
@@ -780,9 +883,9 @@ impl<'a> Prep<'a> {
             .then(|| self.colour_at(c[0].s, c[0].t))
     }
 
-    /// Exact (region, black) area fractions of pixel (u, v); `None` when the
-    /// footprint is degenerate (horizon, edge-on plane).
-    fn coverage(&self, u: usize, v: usize, scratch: &mut Scratch) -> Option<(f64, f64)> {
+    /// Exact (region, quiet square, black) area fractions of pixel (u, v);
+    /// `None` when the footprint is degenerate (horizon, edge-on plane).
+    fn coverage(&self, u: usize, v: usize, scratch: &mut Scratch) -> Option<(f64, f64, f64)> {
         let c = self.corner_hits(u, v);
         if c.iter().any(|h| !h.depth.is_finite()) {
             return None;
@@ -804,9 +907,15 @@ impl<'a> Prep<'a> {
             }
             area(&s.a)
         };
-        let (lo, hi) = (-self.q, self.cells + self.q);
+        let (lo, hi) = (-self.outer, self.cells + self.outer);
         let region = area_in(lo, hi, lo, hi, scratch).min(1.0);
-        if !region.is_finite() {
+        let quiet = if self.outer > self.q {
+            let (lo, hi) = (-self.q, self.cells + self.q);
+            area_in(lo, hi, lo, hi, scratch).min(region)
+        } else {
+            region
+        };
+        if !(region.is_finite() && quiet.is_finite()) {
             return None;
         }
         let smin = quad
@@ -854,7 +963,7 @@ impl<'a> Prep<'a> {
         if !black.is_finite() {
             return None;
         }
-        Some((region, black.min(region)))
+        Some((region, quiet, black.min(quiet)))
     }
 }
 

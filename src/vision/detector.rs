@@ -6,8 +6,8 @@ use super::{Dictionary, VisionError};
 use crate::camera::GrayImage;
 use crate::geometry::CameraIntrinsics;
 use nalgebra::Vector2;
-use opencv::aruco;
-use opencv::core::{Mat, Point2f, Ptr, Rect, Vector};
+use opencv::core::{Mat, Point2f, Rect, Vector};
+use opencv::objdetect::{self, ArucoDetector, CornerRefineMethod, DetectorParameters};
 use opencv::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -49,13 +49,15 @@ impl CornerRefinement {
     }
 
     fn opencv_method(self) -> i32 {
-        match self {
+        (match self {
             // Ours starts from OpenCV's unrefined corners.
-            CornerRefinement::Edge | CornerRefinement::OpenCvNone => aruco::CORNER_REFINE_NONE,
-            CornerRefinement::OpenCvSubpix => aruco::CORNER_REFINE_SUBPIX,
-            CornerRefinement::OpenCvContour => aruco::CORNER_REFINE_CONTOUR,
-            CornerRefinement::OpenCvAprilTag => aruco::CORNER_REFINE_APRILTAG,
-        }
+            CornerRefinement::Edge | CornerRefinement::OpenCvNone => {
+                CornerRefineMethod::CORNER_REFINE_NONE
+            }
+            CornerRefinement::OpenCvSubpix => CornerRefineMethod::CORNER_REFINE_SUBPIX,
+            CornerRefinement::OpenCvContour => CornerRefineMethod::CORNER_REFINE_CONTOUR,
+            CornerRefinement::OpenCvAprilTag => CornerRefineMethod::CORNER_REFINE_APRILTAG,
+        }) as i32
     }
 }
 
@@ -119,8 +121,10 @@ pub struct Detector {
     dictionary: Dictionary,
     refinement: CornerRefinement,
     intrinsics: Option<CameraIntrinsics>,
-    cv_dictionary: Ptr<aruco::Dictionary>,
-    cv_params: Ptr<aruco::DetectorParameters>,
+    cv_detector: ArucoDetector,
+    /// The parameters of the next OpenCV search; handed to `cv_detector`
+    /// before each one (a plain struct copy), since region searches change them.
+    cv_params: DetectorParameters,
     corners: Vector<Vector<Point2f>>,
     ids: Vector<i32>,
     rejected: Vector<Vector<Point2f>>,
@@ -173,13 +177,17 @@ impl Detector {
         refinement: CornerRefinement,
     ) -> Result<Self, VisionError> {
         let cv_dictionary = dictionary.opencv()?;
-        let cv_params = aruco::DetectorParameters::create()
-            .map_err(|e| VisionError::opencv("DetectorParameters::create", e))?;
+        let cv_params = DetectorParameters::default()
+            .map_err(|e| VisionError::opencv("DetectorParameters()", e))?;
+        let refine_params = objdetect::RefineParameters::new_def()
+            .map_err(|e| VisionError::opencv("RefineParameters()", e))?;
+        let cv_detector = ArucoDetector::new(&cv_dictionary, &cv_params, refine_params)
+            .map_err(|e| VisionError::opencv("ArucoDetector()", e))?;
         let mut detector = Detector {
             dictionary,
             refinement,
             intrinsics: None,
-            cv_dictionary,
+            cv_detector,
             cv_params,
             corners: Vector::new(),
             ids: Vector::new(),
@@ -223,7 +231,7 @@ impl Detector {
 
     /// OpenCV's detector parameters, for tuning (thresholds, minimum size, …).
     /// The corner refinement method is managed by [`Self::set_refinement`].
-    pub fn opencv_parameters_mut(&mut self) -> &mut Ptr<aruco::DetectorParameters> {
+    pub fn opencv_parameters_mut(&mut self) -> &mut DetectorParameters {
         &mut self.cv_params
     }
 
@@ -441,15 +449,12 @@ impl Detector {
     }
 
     fn run_opencv(&mut self, image: &impl opencv::core::ToInputArray) -> Result<(), VisionError> {
-        aruco::detect_markers(
-            image,
-            &self.cv_dictionary,
-            &mut self.corners,
-            &mut self.ids,
-            &self.cv_params,
-            &mut self.rejected,
-        )
-        .map_err(|e| VisionError::opencv("aruco::detect_markers", e))
+        self.cv_detector
+            .set_detector_parameters(&self.cv_params)
+            .map_err(|e| VisionError::opencv("ArucoDetector::setDetectorParameters", e))?;
+        self.cv_detector
+            .detect_markers(image, &mut self.corners, &mut self.ids, &mut self.rejected)
+            .map_err(|e| VisionError::opencv("ArucoDetector::detectMarkers", e))
     }
 
     /// OpenCV's last output, shifted by the region's origin, into `candidates`.

@@ -3,8 +3,8 @@
 
 use super::MarkerPattern;
 use super::VisionError;
-use opencv::aruco::{self, PREDEFINED_DICTIONARY_NAME as Cv};
-use opencv::core::{Mat, Ptr};
+use opencv::core::Mat;
+use opencv::objdetect::{self, PredefinedDictionaryType as Cv};
 use opencv::prelude::*;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::fmt;
@@ -155,8 +155,8 @@ impl Dictionary {
     }
 
     /// The OpenCV dictionary object.
-    pub(crate) fn opencv(self) -> Result<Ptr<aruco::Dictionary>, VisionError> {
-        aruco::get_predefined_dictionary(self.opencv_name())
+    pub(crate) fn opencv(self) -> Result<objdetect::Dictionary, VisionError> {
+        objdetect::get_predefined_dictionary(self.opencv_name())
             .map_err(|e| VisionError::opencv("get_predefined_dictionary", e))
     }
 
@@ -223,8 +223,8 @@ pub fn marker_pattern(dict: Dictionary, id: i32) -> Result<MarkerPattern, String
     let mut img = Mat::default();
     // One pixel per cell: OpenCV copies its tiny marker image unscaled.
     cv_dict
-        .draw_marker(id, cells as i32, &mut img, 1)
-        .map_err(|e| format!("OpenCV draw_marker({dict}, {id}) failed: {e}"))?;
+        .generate_image_marker(id, cells as i32, &mut img, 1)
+        .map_err(|e| format!("OpenCV generate_image_marker({dict}, {id}) failed: {e}"))?;
     if img.rows() != cells as i32 || img.cols() != cells as i32 {
         return Err(format!(
             "OpenCV drew a {}x{} marker for {dict}, expected {cells}x{cells}",

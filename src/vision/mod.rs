@@ -8,6 +8,7 @@
 mod detector;
 mod dictionary;
 mod draw;
+mod pattern;
 mod pose;
 mod processor;
 mod refine;
@@ -24,7 +25,7 @@ pub use processor::{
 };
 pub use refine::refine_corners_edge;
 
-pub use crate::synth::MarkerPattern;
+pub use pattern::MarkerPattern;
 
 use std::fmt;
 

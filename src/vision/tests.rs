@@ -358,12 +358,15 @@ fn opencv_ippe(
     cam: &CameraIntrinsics,
     refine_lm: bool,
 ) -> Vec<(Matrix3<f64>, Vector3<f64>, f64)> {
-    use opencv::calib3d;
-    use opencv::core::{Mat, Point2d, Point3d, TermCriteria, TermCriteria_Type, Vector};
+    use opencv::geometry as calib3d;
+    use opencv::core::{Mat, TermCriteria, TermCriteria_Type, Vector};
     use opencv::prelude::*;
     let square = crate::geometry::square_corners(size_m);
-    let object: Vector<Point3d> = square.iter().map(|p| Point3d::new(p.x, p.y, p.z)).collect();
-    let image: Vector<Point2d> = corners.iter().map(|c| Point2d::new(c.x, c.y)).collect();
+    // N×3 and N×2 CV_64F matrices (OpenCV 5 binds no vector of Point3d).
+    let object_rows: Vec<[f64; 3]> = square.iter().map(|p| [p.x, p.y, p.z]).collect();
+    let image_rows: Vec<[f64; 2]> = corners.iter().map(|c| [c.x, c.y]).collect();
+    let object = Mat::from_slice_2d(&object_rows).unwrap();
+    let image = Mat::from_slice_2d(&image_rows).unwrap();
     let k = Mat::from_slice_2d(&[
         [cam.fx, 0.0, cam.cx],
         [0.0, cam.fy, cam.cy],
@@ -380,7 +383,7 @@ fn opencv_ippe(
         &mut rvecs,
         &mut tvecs,
         false,
-        calib3d::SolvePnPMethod::SOLVEPNP_IPPE_SQUARE,
+        calib3d::SolvePnPMethod::SOLVEPNP_IPPE_SQUARE as i32,
         &Mat::default(),
         &Mat::default(),
         &mut Mat::default(),

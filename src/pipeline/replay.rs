@@ -2,7 +2,7 @@
 //! the plugin. [`Pipeline`] takes them one by one; [`replay`] feeds a recorded
 //! session to it in timestamp order.
 
-use super::{GrayImage, RecordedSession};
+use crate::camera::{GrayImage, RecordedSession};
 use crate::calibration::{
     AccelSample, CalibrationConfig, CalibrationResult, CalibrationSession, Method, Sample,
     SessionStatus, VrPose, MAX_SAMPLE_COUNT,

@@ -1,0 +1,175 @@
+//! Recall per condition and resolution on the recall set (`synth::recall`,
+//! issue 12): standard-layout tags (1-cell quiet zone) under dark and
+//! cluttered surroundings, blur, noise, JPEG, uneven light and glare, small
+//! tags and a hidden corner. Three detectors side by side on the same views:
+//!
+//! * ours: the plugin's detection path (`FrameProcessor`'s detector: OpenCV 5.1
+//!   candidates, our edge refinement, our second pass);
+//! * stock OpenCV 5.1 `ArucoDetector`, default parameters;
+//! * AprilTag 3 (libapriltag, decimate 1, refine_edges).
+//!
+//! A marker counts as found with the right id and every corner within 1 px of
+//! the truth; "wrong" is the right id with a corner further off.
+//!
+//! `cargo bench --bench recall` (RECALL_VIEWS=n views per cell, default 20;
+//! two markers per view). Prints a Markdown table for docs/accuracy.md.
+
+#[path = "common/apriltag.rs"]
+mod apriltag;
+
+use apriltag::{AprilTag3, CornerMap};
+use nalgebra::Vector2;
+use opencv::core::{Mat, Point2f, Vector};
+use opencv::objdetect::{self, ArucoDetector};
+use opencv::prelude::*;
+use vrparity::calibration::MarkerSpec;
+use vrparity::camera::GrayImage;
+use vrparity::geometry::CameraIntrinsics;
+use vrparity::synth::recall::{
+    recall_view, score, RecallCondition, RecallOutcome, RECALL_DICTIONARY, RECALL_IDS,
+};
+use vrparity::vision::FrameProcessor;
+
+type Found = Vec<(i32, [Vector2<f64>; 4])>;
+
+struct StockOpenCv {
+    detector: ArucoDetector,
+}
+
+impl StockOpenCv {
+    fn new() -> Self {
+        let dictionary = objdetect::get_predefined_dictionary(
+            objdetect::PredefinedDictionaryType::DICT_APRILTAG_36h11,
+        )
+        .expect("dictionary");
+        let params = objdetect::DetectorParameters::default().expect("parameters");
+        let refine = objdetect::RefineParameters::new_def().expect("refine parameters");
+        StockOpenCv {
+            detector: ArucoDetector::new(&dictionary, &params, refine).expect("ArucoDetector"),
+        }
+    }
+
+    fn detect(&mut self, image: &GrayImage) -> Found {
+        let mat = Mat::new_rows_cols_with_data::<u8>(
+            image.height as i32,
+            image.width as i32,
+            &image.pixels,
+        )
+        .expect("Mat");
+        let mut corners: Vector<Vector<Point2f>> = Vector::new();
+        let mut ids: Vector<i32> = Vector::new();
+        let mut rejected: Vector<Vector<Point2f>> = Vector::new();
+        self.detector
+            .detect_markers(&mat, &mut corners, &mut ids, &mut rejected)
+            .expect("detectMarkers");
+        ids.iter()
+            .zip(corners.iter())
+            .filter(|(_, q)| q.len() == 4)
+            .map(|(id, q)| {
+                (
+                    id,
+                    std::array::from_fn(|k| {
+                        let p = q.get(k).unwrap();
+                        Vector2::new(p.x as f64, p.y as f64)
+                    }),
+                )
+            })
+            .collect()
+    }
+}
+
+#[derive(Default, Clone, Copy)]
+struct Tally {
+    markers: usize,
+    found: [usize; 3],
+    wrong: [usize; 3],
+}
+
+fn main() {
+    if std::env::args().any(|a| a == "--list") {
+        return;
+    }
+    let views: u64 = std::env::var("RECALL_VIEWS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(20);
+    let mut stock = StockOpenCv::new();
+    let mut apriltag = AprilTag3::new(1.0);
+    println!("| resolution | condition | markers | ours | stock OpenCV 5.1 | AprilTag 3 |");
+    println!("|---|---|---|---|---|---|");
+    let mut totals = [Tally::default(); 2];
+    for (w, h) in [(640, 480), (1280, 720), (1920, 1080)] {
+        let mut ours = FrameProcessor::new(
+            RECALL_DICTIONARY,
+            CameraIntrinsics::d435i_like(w, h),
+            MarkerSpec { id: RECALL_IDS[0], size_m: 0.1 },
+            MarkerSpec { id: RECALL_IDS[1], size_m: 0.1 },
+        )
+        .expect("processor");
+        for condition in RecallCondition::ALL {
+            let mut t = Tally::default();
+            for seed in 0..views {
+                let view = recall_view(condition, w, h, 1000 + seed).expect("view");
+                ours.reset();
+                let found: [Found; 3] = [
+                    ours.detector_mut()
+                        .detect(&view.image)
+                        .expect("detect")
+                        .into_iter()
+                        .map(|d| (d.id, d.corners_px))
+                        .collect(),
+                    stock.detect(&view.image),
+                    Vec::new(),
+                ];
+                let raw = apriltag.detect_raw(&view.image);
+                for truth in &view.markers {
+                    t.markers += 1;
+                    let mapped: Found = raw
+                        .iter()
+                        .map(|(id, p)| (*id, CornerMap::fit(p, &truth.1).0.apply(p)))
+                        .collect();
+                    for (k, f) in found.iter().enumerate() {
+                        let f = if k == 2 { &mapped } else { f };
+                        match score(f, truth) {
+                            RecallOutcome::Found => t.found[k] += 1,
+                            RecallOutcome::WrongCorners => t.wrong[k] += 1,
+                            RecallOutcome::Missed => {}
+                        }
+                    }
+                }
+            }
+            let cell = |k: usize| {
+                let pct = 100.0 * t.found[k] as f64 / t.markers as f64;
+                if t.wrong[k] > 0 {
+                    format!("{pct:.1} % ({} wrong)", t.wrong[k])
+                } else {
+                    format!("{pct:.1} %")
+                }
+            };
+            println!(
+                "| {w}x{h} | {condition} | {} | {} | {} | {} |",
+                t.markers,
+                cell(0),
+                cell(1),
+                cell(2)
+            );
+            let slot = usize::from(condition == RecallCondition::Small);
+            if condition.fully_visible() {
+                totals[slot].markers += t.markers;
+                for k in 0..3 {
+                    totals[slot].found[k] += t.found[k];
+                    totals[slot].wrong[k] += t.wrong[k];
+                }
+            }
+        }
+    }
+    for (name, t) in ["fully visible, >= 20 px", "15-30 px"].iter().zip(totals) {
+        println!(
+            "| all | {name} | {} | {:.1} % | {:.1} % | {:.1} % |",
+            t.markers,
+            100.0 * t.found[0] as f64 / t.markers as f64,
+            100.0 * t.found[1] as f64 / t.markers as f64,
+            100.0 * t.found[2] as f64 / t.markers as f64
+        );
+    }
+}

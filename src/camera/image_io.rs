@@ -1,0 +1,188 @@
+//! Frame and photo files: PNG and JPEG in (the recorded-session format,
+//! DESIGN §7, and `vrparity detect`), 8-bit grey PNG out.
+
+use super::{luma_bt601, GrayImage};
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::Path;
+
+/// Writes an 8-bit greyscale PNG.
+pub fn write_png(image: &GrayImage, path: impl AsRef<Path>) -> Result<(), String> {
+    let path = path.as_ref();
+    let expected = image.width as usize * image.height as usize;
+    if image.pixels.len() != expected || expected == 0 {
+        return Err(format!(
+            "cannot write {}: image {}x{} has {} bytes",
+            path.display(),
+            image.width,
+            image.height,
+            image.pixels.len()
+        ));
+    }
+    let file = File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+    let mut enc = png::Encoder::new(BufWriter::new(file), image.width, image.height);
+    enc.set_color(png::ColorType::Grayscale);
+    enc.set_depth(png::BitDepth::Eight);
+    let mut writer = enc
+        .write_header()
+        .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    writer
+        .write_image_data(&image.pixels)
+        .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    writer
+        .finish()
+        .map_err(|e| format!("cannot write {}: {e}", path.display()))
+}
+
+/// The largest image side [`read_image`] decodes, px: above any camera's
+/// (the plugin's own frames are limited to `VRP_MAX_FRAME_SIDE`).
+pub const MAX_IMAGE_SIDE: u32 = 16_384;
+/// The most memory one decode may allocate (an 8-bit RGBA image of
+/// 8192x8192 px is 256 MiB).
+pub const MAX_DECODE_BYTES: u64 = 512 << 20;
+
+/// Reads a PNG or JPEG (decided by content, not by name; grey, grey+alpha,
+/// RGB, RGBA, palette; 8 or 16 bit) as 8-bit grey. Colour becomes ITU-R
+/// BT.601 luma ([`luma_bt601`], the plugin's conversion too); alpha is
+/// ignored. The size in the file's header is checked against
+/// [`MAX_IMAGE_SIDE`] and [`MAX_DECODE_BYTES`] before anything is decoded.
+pub fn read_image(path: impl AsRef<Path>) -> Result<GrayImage, String> {
+    let path = path.as_ref();
+    let file = File::open(path).map_err(|e| format!("cannot open {}: {e}", path.display()))?;
+    let mut reader = image::ImageReader::new(std::io::BufReader::new(file))
+        .with_guessed_format()
+        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    match reader.format() {
+        Some(image::ImageFormat::Png) | Some(image::ImageFormat::Jpeg) => {}
+        Some(other) => {
+            return Err(format!(
+                "{} is a {other:?} image; frames must be PNG or JPEG",
+                path.display()
+            ))
+        }
+        None => {
+            return Err(format!(
+                "{} is neither a PNG nor a JPEG image",
+                path.display()
+            ))
+        }
+    }
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(MAX_IMAGE_SIDE);
+    limits.max_image_height = Some(MAX_IMAGE_SIDE);
+    limits.max_alloc = Some(MAX_DECODE_BYTES);
+    reader.limits(limits);
+    let decoded = reader
+        .decode()
+        .map_err(|e| format!("cannot decode {}: {e}", path.display()))?;
+    let (w, h) = (decoded.width(), decoded.height());
+    let pixels = if decoded.color().has_color() {
+        decoded
+            .into_rgb8()
+            .pixels()
+            .map(|p| luma_bt601(p[0], p[1], p[2]))
+            .collect()
+    } else {
+        decoded.into_luma8().into_raw()
+    };
+    GrayImage::from_pixels(w, h, pixels).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// Encodes `image` as a baseline JPEG of `quality` (1–100) in memory and
+/// decodes it again: the compression a real camera or photo adds, for the
+/// recall tests.
+pub fn jpeg_roundtrip(image: &GrayImage, quality: u8) -> Result<GrayImage, String> {
+    let mut bytes = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, quality.clamp(1, 100))
+        .encode(
+            &image.pixels,
+            image.width,
+            image.height,
+            image::ExtendedColorType::L8,
+        )
+        .map_err(|e| format!("cannot encode JPEG: {e}"))?;
+    let decoded = image::load_from_memory_with_format(&bytes, image::ImageFormat::Jpeg)
+        .map_err(|e| format!("cannot decode JPEG: {e}"))?
+        .into_luma8();
+    GrayImage::from_pixels(decoded.width(), decoded.height(), decoded.into_raw())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn roundtrip_grey_and_rgb_luma() {
+        let dir = std::env::temp_dir().join(format!("vrparity_png_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let img = GrayImage::from_pixels(3, 2, vec![0, 10, 20, 200, 255, 7]).unwrap();
+        let p = dir.join("g.png");
+        write_png(&img, &p).unwrap();
+        assert_eq!(read_image(&p).unwrap(), img);
+
+        // An RGB file: pure red, green, blue, white.
+        let p = dir.join("rgb.png");
+        let file = File::create(&p).unwrap();
+        let mut enc = png::Encoder::new(BufWriter::new(file), 4, 1);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut w = enc.write_header().unwrap();
+        w.write_image_data(&[255, 0, 0, 0, 255, 0, 0, 0, 255, 255, 255, 255])
+            .unwrap();
+        w.finish().unwrap();
+        let g = read_image(&p).unwrap();
+        assert_eq!(g.pixels, vec![76, 150, 29, 255]);
+        assert!(read_image(dir.join("missing.png"))
+            .unwrap_err()
+            .contains("missing.png"));
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
+
+#[cfg(test)]
+mod jpeg_tests {
+    use super::*;
+
+    #[test]
+    fn jpeg_files_are_read_by_content_and_sizes_are_bounded() {
+        let dir = std::env::temp_dir().join(format!("vrparity_jpeg_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        // A grey ramp: JPEG keeps it within a few levels.
+        let pixels: Vec<u8> = (0..64 * 32).map(|i| ((i % 64) * 4) as u8).collect();
+        let img = GrayImage::from_pixels(64, 32, pixels).unwrap();
+        let back = jpeg_roundtrip(&img, 95).unwrap();
+        assert_eq!((back.width, back.height), (64, 32));
+        let worst = img
+            .pixels
+            .iter()
+            .zip(&back.pixels)
+            .map(|(a, b)| a.abs_diff(*b))
+            .max()
+            .unwrap();
+        assert!(worst <= 12, "JPEG q95 ramp differs by {worst} levels");
+        // Named .png but holding a JPEG: read by content.
+        let mut bytes = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, 90)
+            .encode(&img.pixels, 64, 32, image::ExtendedColorType::L8)
+            .unwrap();
+        let p = dir.join("actually-a-jpeg.png");
+        std::fs::write(&p, &bytes).unwrap();
+        assert_eq!(read_image(&p).unwrap().width, 64);
+        // A header that claims 100000x100000 is refused before decoding.
+        let mut png_bytes = Vec::new();
+        {
+            let mut enc = png::Encoder::new(&mut png_bytes, 100_000, 100_000);
+            enc.set_color(png::ColorType::Rgba);
+            enc.set_depth(png::BitDepth::Sixteen);
+            let _ = enc.write_header();
+        }
+        let p = dir.join("bomb.png");
+        std::fs::write(&p, &png_bytes).unwrap();
+        let err = read_image(&p).unwrap_err();
+        assert!(err.contains("bomb.png"), "{err}");
+        let p = dir.join("text.png");
+        std::fs::write(&p, b"not an image at all").unwrap();
+        assert!(read_image(&p).unwrap_err().contains("neither a PNG nor a JPEG"));
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

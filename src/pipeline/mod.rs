@@ -1,0 +1,7 @@
+//! Frames and VR poses through detection into calibration: the layer above
+//! `vision` (detection, poses) and `camera` (frame sources, recorded
+//! sessions) that orchestrates them, for replay, the CLI and the tests.
+
+mod replay;
+
+pub use replay::{replay, FrameCounts, Pipeline, ReplayOptions, ReplayReport};
