@@ -141,7 +141,8 @@ impl Method {
                     objdetect::PredefinedDictionaryType::DICT_APRILTAG_36h11,
                 )
                 .expect("OpenCV dictionary");
-                let mut params = objdetect::DetectorParameters::default().expect("OpenCV parameters");
+                let mut params =
+                    objdetect::DetectorParameters::default().expect("OpenCV parameters");
                 params.set_corner_refinement_method(
                     objdetect::CornerRefineMethod::CORNER_REFINE_SUBPIX as i32,
                 );

@@ -78,32 +78,61 @@ impl StockOpenCv {
     }
 }
 
-#[derive(Default, Clone, Copy)]
+#[derive(Default, Clone)]
 struct Tally {
     markers: usize,
     found: [usize; 3],
     wrong: [usize; 3],
+    /// Worst corner error of each found marker, px.
+    errors: [Vec<f64>; 3],
+}
+
+fn median(v: &[f64]) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() {
+        f64::NAN
+    } else {
+        v[v.len() / 2]
+    }
 }
 
 fn main() {
     if std::env::args().any(|a| a == "--list") {
         return;
     }
-    let views: u64 = std::env::var("RECALL_VIEWS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(20);
+    // Without --bench (`cargo test --all-targets`): one view per cell at 640x480.
+    let full = std::env::args().any(|a| a == "--bench");
+    let views: u64 = if full {
+        std::env::var("RECALL_VIEWS")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(20)
+    } else {
+        1
+    };
+    let resolutions: &[(u32, u32)] = if full {
+        &[(640, 480), (1280, 720), (1920, 1080)]
+    } else {
+        &[(640, 480)]
+    };
     let mut stock = StockOpenCv::new();
     let mut apriltag = AprilTag3::new(1.0);
     println!("| resolution | condition | markers | ours | stock OpenCV 5.1 | AprilTag 3 |");
     println!("|---|---|---|---|---|---|");
-    let mut totals = [Tally::default(); 2];
-    for (w, h) in [(640, 480), (1280, 720), (1920, 1080)] {
+    let mut totals = [Tally::default(), Tally::default()];
+    for &(w, h) in resolutions {
         let mut ours = FrameProcessor::new(
             RECALL_DICTIONARY,
             CameraIntrinsics::d435i_like(w, h),
-            MarkerSpec { id: RECALL_IDS[0], size_m: 0.1 },
-            MarkerSpec { id: RECALL_IDS[1], size_m: 0.1 },
+            MarkerSpec {
+                id: RECALL_IDS[0],
+                size_m: 0.1,
+            },
+            MarkerSpec {
+                id: RECALL_IDS[1],
+                size_m: 0.1,
+            },
         )
         .expect("processor");
         for condition in RecallCondition::ALL {
@@ -116,6 +145,7 @@ fn main() {
                         .detect(&view.image)
                         .expect("detect")
                         .into_iter()
+                        .filter(|d| d.edge_refined)
                         .map(|d| (d.id, d.corners_px))
                         .collect(),
                     stock.detect(&view.image),
@@ -131,21 +161,17 @@ fn main() {
                     for (k, f) in found.iter().enumerate() {
                         let f = if k == 2 { &mapped } else { f };
                         match score(f, truth) {
-                            RecallOutcome::Found => t.found[k] += 1,
-                            RecallOutcome::WrongCorners => t.wrong[k] += 1,
+                            RecallOutcome::Found(e) => {
+                                t.found[k] += 1;
+                                t.errors[k].push(e);
+                            }
+                            RecallOutcome::WrongCorners(_) => t.wrong[k] += 1,
                             RecallOutcome::Missed => {}
                         }
                     }
                 }
             }
-            let cell = |k: usize| {
-                let pct = 100.0 * t.found[k] as f64 / t.markers as f64;
-                if t.wrong[k] > 0 {
-                    format!("{pct:.1} % ({} wrong)", t.wrong[k])
-                } else {
-                    format!("{pct:.1} %")
-                }
-            };
+            let cell = |k: usize| cell(&t, k);
             println!(
                 "| {w}x{h} | {condition} | {} | {} | {} | {} |",
                 t.markers,
@@ -159,17 +185,41 @@ fn main() {
                 for k in 0..3 {
                     totals[slot].found[k] += t.found[k];
                     totals[slot].wrong[k] += t.wrong[k];
+                    totals[slot].errors[k].extend_from_slice(&t.errors[k]);
                 }
+            }
+            if !full && condition == RecallCondition::Standard {
+                assert_eq!(
+                    t.found[0], t.markers,
+                    "smoke run: ours must find the standard tags"
+                );
             }
         }
     }
-    for (name, t) in ["fully visible, >= 20 px", "15-30 px"].iter().zip(totals) {
+    for (name, t) in ["all fully visible, >= 20 px", "all 15-30 px"]
+        .iter()
+        .zip(&totals)
+    {
         println!(
-            "| all | {name} | {} | {:.1} % | {:.1} % | {:.1} % |",
+            "| all | {name} | {} | {} | {} | {} |",
             t.markers,
-            100.0 * t.found[0] as f64 / t.markers as f64,
-            100.0 * t.found[1] as f64 / t.markers as f64,
-            100.0 * t.found[2] as f64 / t.markers as f64
+            cell(t, 0),
+            cell(t, 1),
+            cell(t, 2)
         );
     }
+    println!(
+        "\nrecall = right id at the marker's place with every corner within 2 px; \
+         (n wrong) = right id with a corner further off; [x px] = median worst-corner error of the found"
+    );
+}
+
+fn cell(t: &Tally, k: usize) -> String {
+    let pct = 100.0 * t.found[k] as f64 / t.markers.max(1) as f64;
+    let wrong = if t.wrong[k] > 0 {
+        format!(" ({} wrong)", t.wrong[k])
+    } else {
+        String::new()
+    };
+    format!("{pct:.1} %{wrong} [{:.2} px]", median(&t.errors[k]))
 }

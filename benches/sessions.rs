@@ -20,9 +20,9 @@
 
 use std::time::{Duration, Instant};
 use vrparity::calibration::{CalibrationSession, Method};
-use vrparity::pipeline::Pipeline;
 use vrparity::camera::GrayImage;
 use vrparity::geometry::median_of;
+use vrparity::pipeline::Pipeline;
 use vrparity::synth::rig::{PoseNoise, SimRig};
 use vrparity::synth::session::{Scenario, SimSession, LATENCY_SCENARIO_US, VR_INTERVAL_US};
 

@@ -5,9 +5,9 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 use std::time::Instant;
+use vrparity::camera::write_png;
 use vrparity::camera::GrayImage;
 use vrparity::geometry::Pose;
-use vrparity::camera::write_png;
 use vrparity::synth::{MarkerPattern, Scene, SceneMarker};
 
 fn pattern(seed: usize) -> MarkerPattern {

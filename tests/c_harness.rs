@@ -17,9 +17,9 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use vrparity::calibration::{MarkerSpec, Method, VrPose};
-use vrparity::pipeline::{replay, ReplayOptions};
 use vrparity::camera::{GrayImage, RecordedSession, SessionInfo, SessionWriter};
 use vrparity::geometry::Pose;
+use vrparity::pipeline::{replay, ReplayOptions};
 use vrparity::synth::session::{Scenario, SimSession};
 use vrparity::vision::FrameProcessor;
 

@@ -394,9 +394,8 @@ mod run {
         let detector = ArucoDetector::new(&dictionary, &params, refine).expect("detector");
         let mut detect_markers = Counts::default();
         for k in 0..2 {
-            let (r, c) = counted(|| {
-                detector.detect_markers(&mat, &mut corners, &mut ids, &mut rejected)
-            });
+            let (r, c) =
+                counted(|| detector.detect_markers(&mat, &mut corners, &mut ids, &mut rejected));
             r.expect("detect_markers");
             if k == 1 {
                 detect_markers = c;

@@ -8,10 +8,10 @@ use std::ptr::{null, null_mut};
 use vrparity::calibration::{
     CalibrationConfig, CalibrationResult, Method, Quality, QualityWarnings, SavedCalibration,
 };
-use vrparity::pipeline::{replay, ReplayOptions};
 use vrparity::camera::RecordedSession;
 use vrparity::ffi::*;
 use vrparity::geometry::Pose;
+use vrparity::pipeline::{replay, ReplayOptions};
 use vrparity::synth::session::{Scenario, SimSession, TILTED_TABLE_DEG};
 
 const FLUSH_MS: u32 = 60_000;

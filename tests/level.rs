@@ -6,8 +6,8 @@
 
 use std::fs;
 use vrparity::calibration::{CalibrationResult, CalibrationSession, SessionState};
-use vrparity::pipeline::{replay, ReplayOptions};
 use vrparity::camera::RecordedSession;
+use vrparity::pipeline::{replay, ReplayOptions};
 use vrparity::synth::rig::SimRig;
 use vrparity::synth::session::{Scenario, SimSession, TILTED_TABLE_DEG};
 

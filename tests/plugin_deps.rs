@@ -32,10 +32,18 @@ fn check(file: &Path) -> std::process::Output {
 fn the_plugin_needs_only_the_c_runtime_and_old_enough_glibc() {
     let so = cdylib();
     let out = check(&so);
-    let text = String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    let text =
+        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
     println!("{text}");
-    assert!(out.status.success(), "{} is not self-contained:\n{text}", so.display());
-    assert!(!text.contains("opencv") && !text.contains("stdc++"), "{text}");
+    assert!(
+        out.status.success(),
+        "{} is not self-contained:\n{text}",
+        so.display()
+    );
+    assert!(
+        !text.contains("opencv") && !text.contains("stdc++"),
+        "{text}"
+    );
 }
 
 #[test]
@@ -45,7 +53,11 @@ fn the_check_catches_a_library_that_needs_libstdcxx() {
     let dir = std::env::temp_dir().join(format!("vrparity-deps-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let src = dir.join("x.cpp");
-    std::fs::write(&src, "#include <string>\nextern \"C\" int f(int n) { return (int)std::to_string(n).size(); }\n").unwrap();
+    std::fs::write(
+        &src,
+        "#include <string>\nextern \"C\" int f(int n) { return (int)std::to_string(n).size(); }\n",
+    )
+    .unwrap();
     let lib = dir.join("libx.so");
     let status = Command::new(std::env::var("CXX").unwrap_or_else(|_| "g++".into()))
         .args(["-shared", "-fPIC", "-o"])

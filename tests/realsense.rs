@@ -15,12 +15,12 @@ use std::sync::mpsc;
 use vrparity::calibration::{
     AccelSample, CalibrationConfig, CalibrationResult, GravityAccumulator,
 };
-use vrparity::pipeline::{Pipeline, ReplayReport};
 use vrparity::camera::{
     open_source, CaptureThread, GrayImage, SinkControl, SourceSpec, SourceState, SourceStatus,
 };
 use vrparity::geometry::level::cv_to_unity_vector;
 use vrparity::geometry::CameraIntrinsics;
+use vrparity::pipeline::{Pipeline, ReplayReport};
 use vrparity::synth::session::{Scenario, SimSession, VR_INTERVAL_US};
 
 const FRAMES: usize = 30;

@@ -5,8 +5,8 @@ use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use vrparity::calibration::Method;
-use vrparity::pipeline::{replay, ReplayOptions};
 use vrparity::camera::RecordedSession;
+use vrparity::pipeline::{replay, ReplayOptions};
 use vrparity::synth::session::{Scenario, SimSession};
 
 fn temp_dir(name: &str) -> PathBuf {

@@ -5,9 +5,9 @@ use std::collections::BTreeSet;
 use std::fs;
 use std::path::PathBuf;
 use vrparity::calibration::Rejection;
-use vrparity::pipeline::{replay, ReplayOptions};
 use vrparity::camera::RecordedSession;
 use vrparity::geometry::{yaw_of, Pose};
+use vrparity::pipeline::{replay, ReplayOptions};
 use vrparity::synth::session::{
     Scenario, SimSession, DISTRACTOR_IDS, FAST_DURATION_S, FAST_START_S, LATENCY_SCENARIO_US,
     STEP_DURATION_S, STEP_START_S, VR_INTERVAL_US,

@@ -8,10 +8,10 @@ use opencv::videoio::{VideoWriter, VideoWriterTrait, VideoWriterTraitConst};
 use std::path::{Path, PathBuf};
 use std::sync::{mpsc, Arc, Mutex};
 use vrparity::calibration::{CalibrationConfig, VrPose};
-use vrparity::pipeline::Pipeline;
 use vrparity::camera::{
     open_source, CaptureThread, GrayImage, SinkControl, SourceError, SourceSpec, SourceState,
 };
+use vrparity::pipeline::Pipeline;
 use vrparity::synth::session::{Scenario, SimSession, VR_INTERVAL_US};
 use vrparity::vision::FrameProcessor;
 

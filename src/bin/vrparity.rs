@@ -5,9 +5,9 @@ use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use vrparity::calibration::{CalibrationResult, CalibrationSession, MarkerSpec, Method};
-use vrparity::pipeline::{replay, ReplayOptions, ReplayReport};
 use vrparity::camera::RecordedSession;
 use vrparity::geometry::{yaw_of, CameraIntrinsics, Pose};
+use vrparity::pipeline::{replay, ReplayOptions, ReplayReport};
 use vrparity::synth::rig::{PoseNoise, SimRig};
 use vrparity::synth::session::{Scenario, SimSession};
 use vrparity::vision::{Dictionary, FrameProcessor};
@@ -348,8 +348,8 @@ fn print_report(all: &[(&str, Vec<Row>)]) {
 /// The demo on rendered frames: every frame goes through detection, our corner
 /// refinement, IPPE pose and the calibration session, as in the plugin.
 fn demo_rendered(seed: u64, samples: usize, width: u32, height: u32) -> Result<(), String> {
-    use vrparity::pipeline::Pipeline;
     use vrparity::camera::GrayImage;
+    use vrparity::pipeline::Pipeline;
     use vrparity::synth::session::VR_INTERVAL_US;
     println!(
         "vrparity demo — simulated rig, rendered {width}x{height} frames through the detector"
@@ -696,6 +696,11 @@ fn detect_command(
         }),
     )
     .map_err(|e| e.to_string())?;
+    // One image, not a stream: every marker refined, and the small-marker pass always.
+    processor.detector_mut().set_refine_only_expected(false);
+    processor
+        .detector_mut()
+        .set_small_marker_pass(vrparity::vision::SmallMarkerPass::Always);
     let observation = processor
         .process(&image)
         .map_err(|e| format!("{}: {e}", image_path.display()))?;
@@ -705,7 +710,8 @@ fn detect_command(
             .iter()
             .find(|s| s.id == m.detection.id)
             .map(|s| s.size_m);
-        let pose = size.and_then(|s| {
+        // No pose on corners our refinement could not place (a side hidden).
+        let pose = size.filter(|_| m.detection.edge_refined).and_then(|s| {
             vrparity::vision::estimate_pose(&m.detection.corners_px, s, &camera).ok()
         });
         poses_out.push(pose);
@@ -716,6 +722,7 @@ fn detect_command(
             serde_json::json!({
                 "id": m.detection.id,
                 "corners_px": corners,
+                "edge_refined": m.detection.edge_refined,
                 "camera_from_marker": pose.map(|p| p.camera_from_marker),
                 "reprojection_error_px": pose.map(|p| p.reprojection_error_px),
                 "ambiguous": pose.map(|p| p.ambiguous),

@@ -20,6 +20,9 @@ pub enum Rejection {
     Ambiguous,
     /// The head moved or turned faster than the gates allow.
     HeadMoving,
+    /// A marker was decoded but its sides could not be measured (partly
+    /// hidden, cut by the image border): its corners are not precise enough.
+    MarkerNotRefined,
 }
 
 /// Frames rejected, by reason.
@@ -33,6 +36,7 @@ pub struct RejectionCounts {
     pub marker_too_small: u64,
     pub ambiguous: u64,
     pub head_moving: u64,
+    pub marker_not_refined: u64,
 }
 
 impl RejectionCounts {
@@ -46,6 +50,7 @@ impl RejectionCounts {
             Rejection::MarkerTooSmall => &mut self.marker_too_small,
             Rejection::Ambiguous => &mut self.ambiguous,
             Rejection::HeadMoving => &mut self.head_moving,
+            Rejection::MarkerNotRefined => &mut self.marker_not_refined,
         } += 1;
     }
 
@@ -58,10 +63,14 @@ impl RejectionCounts {
             + self.marker_too_small
             + self.ambiguous
             + self.head_moving
+            + self.marker_not_refined
     }
 
     /// Frames that did not see both markers.
     pub fn markers_not_seen(&self) -> u64 {
-        self.table_marker_not_seen + self.head_marker_not_seen + self.duplicate_id
+        self.table_marker_not_seen
+            + self.head_marker_not_seen
+            + self.duplicate_id
+            + self.marker_not_refined
     }
 }

@@ -182,7 +182,9 @@ mod jpeg_tests {
         assert!(err.contains("bomb.png"), "{err}");
         let p = dir.join("text.png");
         std::fs::write(&p, b"not an image at all").unwrap();
-        assert!(read_image(&p).unwrap_err().contains("neither a PNG nor a JPEG"));
+        assert!(read_image(&p)
+            .unwrap_err()
+            .contains("neither a PNG nor a JPEG"));
         std::fs::remove_dir_all(&dir).ok();
     }
 }

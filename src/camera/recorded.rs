@@ -2,11 +2,11 @@
 //! PNG frames, `vr_poses.csv`, and — optional — `accel.csv` (the camera's
 //! accelerometer). What the plugin records and `replay` reads.
 
+use super::image_io::{read_image, write_png};
 pub use crate::calibration::write_atomic;
 use crate::calibration::{AccelSample, CalibrationConfig, MarkerSpec, VrPose};
 use crate::camera::GrayImage;
 use crate::geometry::{CameraIntrinsics, Pose};
-use super::image_io::{read_image, write_png};
 use crate::vision::Dictionary;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;

@@ -129,7 +129,7 @@ pub fn ippe_square(normalized: &[Vector2<f64>; 4], size_m: f64) -> Option<[Plana
 /// The homography (h₂₂ = 1) from the square's plane coordinates (x, y) of
 /// [`square_corners`] with half-side `half` to the image points: exact for
 /// four points. `None` when the points are degenerate.
-fn homography_of_square(image: &[Vector2<f64>; 4], half: f64) -> Option<Matrix3<f64>> {
+pub fn homography_of_square(image: &[Vector2<f64>; 4], half: f64) -> Option<Matrix3<f64>> {
     // Solved for the unit square (±1), then scaled: better conditioned.
     let unit = [(-1.0, 1.0), (1.0, 1.0), (1.0, -1.0), (-1.0, -1.0)];
     let mut m = SMatrix::<f64, 8, 8>::zeros();

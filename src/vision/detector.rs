@@ -1,6 +1,7 @@
 //! Marker detection: OpenCV ArUco finds and decodes the markers, then the
 //! chosen corner refinement places the corners.
 
+use super::decode::{decode_quad, CodeBook};
 use super::refine::{check_image, refine_corners_edge_with, RefineScratch};
 use super::{Dictionary, VisionError};
 use crate::camera::GrayImage;
@@ -86,6 +87,11 @@ pub struct MarkerDetection {
     /// bottom-right, bottom-left *as printed* — and OpenCV pixel convention
     /// (pixel (0, 0) is the centre of the top-left pixel).
     pub corners_px: [Vector2<f64>; 4],
+    /// Whether the corners are our edge refinement's. `false` with
+    /// [`CornerRefinement::Edge`] means its sides could not be measured
+    /// (a side partly hidden or cut by the image border): the corners are
+    /// the decoder's, about a pixel off, and no pose should rest on them.
+    pub edge_refined: bool,
 }
 
 /// A marker followed from frame to frame.
@@ -105,6 +111,10 @@ struct Track {
 /// search found (occluded, or at the edge of what OpenCV decodes) is still
 /// looked for in its region before it is forgotten.
 const MISSED_FRAMES_KEPT: u32 = 15;
+
+/// See [`Detector::with_refinement`]: keeps the black square and the quiet
+/// zone's outside as separate candidates.
+pub const MIN_MARKER_DISTANCE_RATE: f64 = 0.025;
 
 /// How often a tracking detector searches the whole frame: at most
 /// `DEFAULT_FULL_SEARCH_INTERVAL - 1` tracked frames between two full searches
@@ -144,6 +154,12 @@ pub struct Detector {
     /// OpenCV's unrefined quads of this frame, full-image coordinates.
     candidates: Vec<(i32, [Vector2<f64>; 4])>,
     scratch: RefineScratch,
+    /// Our decoder for the squares OpenCV did not decode.
+    codebook: CodeBook,
+    small_marker_pass: SmallMarkerPass,
+    frames_since_small_pass: u32,
+    /// The frame upscaled for the small-marker pass (kept: no allocation per pass).
+    upscaled: Mat,
     counts: SearchCounts,
     /// See [`Detector::set_region_windows_from_cells`].
     region_windows_from_cells: bool,
@@ -158,7 +174,37 @@ pub struct SearchCounts {
     pub lost_track_searches: u64,
     /// Frames where only the regions around the last markers were searched.
     pub tracked_frames: u64,
+    /// Markers OpenCV left undecoded that our decoder read ([`super::decode`]).
+    pub decoded_by_us: u64,
+    /// Markers whose edge refinement failed at first and succeeded from the
+    /// quad re-seated on the black square (OpenCV had the quiet zone's outside).
+    pub reseated: u64,
+    /// Markers whose sides could not be measured: returned with
+    /// `edge_refined = false` (see [`MarkerDetection::edge_refined`]).
+    pub not_refined: u64,
+    /// Whole-frame searches followed by the small-marker pass ([`SmallMarkerPass`]).
+    pub small_marker_passes: u64,
 }
+
+/// When a whole-frame search is followed by a second one of the frame
+/// upscaled 2×, which finds markers of 15–30 px and blurred cells that the
+/// first misses (about 4× the cost of a search of the frame).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SmallMarkerPass {
+    #[default]
+    Off,
+    /// After every whole-frame search (photos, `vrparity detect`).
+    Always,
+    /// After a whole-frame search that missed an expected id
+    /// ([`Detector::set_expected_ids`]), at most once every full-search
+    /// interval ([`Detector::set_full_search_interval`]): a marker that is
+    /// simply not in view costs one such pass every half second.
+    WhenExpectedMissing,
+}
+
+/// The smallest marker perimeter the small-marker pass looks for, frame px
+/// (a 10 px square; tags below 15 px are out of reach anyway).
+pub const SMALL_MARKER_MIN_PERIMETER_PX: f64 = 40.0;
 
 // Compile-time check: a detector may move to a worker thread.
 const _: fn() = || {
@@ -177,8 +223,15 @@ impl Detector {
         refinement: CornerRefinement,
     ) -> Result<Self, VisionError> {
         let cv_dictionary = dictionary.opencv()?;
-        let cv_params = DetectorParameters::default()
+        let mut cv_params = DetectorParameters::default()
             .map_err(|e| VisionError::opencv("DetectorParameters()", e))?;
+        // OpenCV groups candidates whose corners are within this rate of the
+        // perimeter and keeps one per group. The outside of a standard 1-cell
+        // quiet zone is about 0.044 perimeters from the black square: with
+        // OpenCV's default (0.125) the two are grouped and, where something
+        // darker touches the quiet zone, the black square is lost (measured
+        // on the recall set). Below 0.044 both are candidates.
+        cv_params.set_min_marker_distance_rate(MIN_MARKER_DISTANCE_RATE);
         let refine_params = objdetect::RefineParameters::new_def()
             .map_err(|e| VisionError::opencv("RefineParameters()", e))?;
         let cv_detector = ArucoDetector::new(&cv_dictionary, &cv_params, refine_params)
@@ -202,6 +255,10 @@ impl Detector {
             rois: Vec::new(),
             candidates: Vec::new(),
             scratch: RefineScratch::default(),
+            codebook: CodeBook::new(dictionary)?,
+            small_marker_pass: SmallMarkerPass::Off,
+            frames_since_small_pass: u32::MAX,
+            upscaled: Mat::default(),
             counts: SearchCounts::default(),
             region_windows_from_cells: false,
         };
@@ -295,6 +352,11 @@ impl Detector {
         self.region_windows_from_cells = on;
     }
 
+    /// Whether whole-frame searches are followed by the small-marker pass.
+    pub fn set_small_marker_pass(&mut self, pass: SmallMarkerPass) {
+        self.small_marker_pass = pass;
+    }
+
     /// Full search at least every `frames` frames while tracking (1 = always).
     pub fn set_full_search_interval(&mut self, frames: u32) {
         self.full_search_interval = frames.max(1);
@@ -305,6 +367,7 @@ impl Detector {
     pub fn reset(&mut self) {
         self.tracks.clear();
         self.tracked_since_full_search = 0;
+        self.frames_since_small_pass = u32::MAX;
     }
 
     /// How the frames so far were searched.
@@ -383,8 +446,9 @@ impl Detector {
                 if searched.is_err() {
                     break;
                 }
-                self.collect_candidates(r.x, r.y);
+                self.collect_candidates(r.x, r.y, 1.0);
                 self.note_undecoded_squares(r.x, r.y);
+                self.decode_rejected(image, r.x, r.y, 1.0);
             }
             self.cv_params.set_min_marker_perimeter_rate(min_rate);
             self.cv_params.set_max_marker_perimeter_rate(max_rate);
@@ -413,7 +477,27 @@ impl Detector {
             out.clear();
             self.run_opencv(&mat)?;
             self.candidates.clear();
-            self.collect_candidates(0, 0);
+            self.collect_candidates(0, 0, 1.0);
+            self.decode_rejected(image, 0, 0, 1.0);
+            self.frames_since_small_pass = self.frames_since_small_pass.saturating_add(1);
+            let missing = |d: &Self| {
+                d.expected_ids.is_empty()
+                    || d.expected_ids
+                        .iter()
+                        .any(|id| !d.candidates.iter().any(|c| c.0 == *id))
+            };
+            let run_small = match self.small_marker_pass {
+                SmallMarkerPass::Off => false,
+                SmallMarkerPass::Always => true,
+                SmallMarkerPass::WhenExpectedMissing => {
+                    !self.expected_ids.is_empty()
+                        && missing(self)
+                        && self.frames_since_small_pass >= self.full_search_interval
+                }
+            };
+            if run_small {
+                self.run_small_marker_pass(&mat, image)?;
+            }
             self.refine_candidates(image, out);
             self.tracked_since_full_search = 0;
             self.counts.full_searches += 1;
@@ -457,18 +541,70 @@ impl Detector {
             .map_err(|e| VisionError::opencv("ArucoDetector::detectMarkers", e))
     }
 
-    /// OpenCV's last output, shifted by the region's origin, into `candidates`.
-    fn collect_candidates(&mut self, x0: i32, y0: i32) {
+    /// OpenCV's last output on an image `scale` times the frame's size (1 or
+    /// 2), shifted by the region's origin, into `candidates` (unless already
+    /// there: the small-marker pass finds the large ones again).
+    fn collect_candidates(&mut self, x0: i32, y0: i32, scale: f64) {
         for (id, quad) in self.ids.iter().zip(self.corners.iter()) {
             if quad.len() != 4 {
                 continue;
             }
             let mut corners_px = [Vector2::zeros(); 4];
             for (c, p) in corners_px.iter_mut().zip(quad.iter()) {
-                *c = Vector2::new(p.x as f64 + x0 as f64, p.y as f64 + y0 as f64);
+                *c = to_frame(&p, x0, y0, scale);
+            }
+            if scale != 1.0 && is_known(&self.candidates, &corners_px) {
+                continue;
             }
             self.candidates.push((id, corners_px));
         }
+    }
+
+    /// A second search of the frame upscaled 2× (bilinear), for markers
+    /// too small or too blurred for OpenCV's contours at the frame's own
+    /// size (its contour and polygon limits are in whole pixels): 15–30 px
+    /// tags, 2–4 px cells. Smallest perimeter [`SMALL_MARKER_MIN_PERIMETER_PX`].
+    fn run_small_marker_pass(
+        &mut self,
+        mat: &impl opencv::core::ToInputArray,
+        image: &GrayImage,
+    ) -> Result<(), VisionError> {
+        opencv::imgproc::resize(
+            mat,
+            &mut self.upscaled,
+            opencv::core::Size::new(0, 0),
+            2.0,
+            2.0,
+            opencv::imgproc::INTER_LINEAR,
+        )
+        .map_err(|e| VisionError::opencv("imgproc::resize", e))?;
+        let saved = (
+            self.cv_params.min_marker_perimeter_rate(),
+            self.cv_params.adaptive_thresh_win_size_min(),
+            self.cv_params.adaptive_thresh_win_size_max(),
+            self.cv_params.adaptive_thresh_win_size_step(),
+        );
+        let side = 2.0 * f64::from(image.width.max(image.height));
+        self.cv_params
+            .set_min_marker_perimeter_rate(2.0 * SMALL_MARKER_MIN_PERIMETER_PX / side);
+        // OpenCV's own windows: tuning them (3–33 px, constants 4–7,
+        // polygon rates 3–5 %) moved recall by a marker or two in 120, noise.
+        self.cv_params.set_adaptive_thresh_win_size_min(3);
+        self.cv_params.set_adaptive_thresh_win_size_max(23);
+        self.cv_params.set_adaptive_thresh_win_size_step(10);
+        let upscaled = std::mem::take(&mut self.upscaled);
+        let searched = self.run_opencv(&upscaled);
+        self.upscaled = upscaled;
+        self.cv_params.set_min_marker_perimeter_rate(saved.0);
+        self.cv_params.set_adaptive_thresh_win_size_min(saved.1);
+        self.cv_params.set_adaptive_thresh_win_size_max(saved.2);
+        self.cv_params.set_adaptive_thresh_win_size_step(saved.3);
+        searched?;
+        self.frames_since_small_pass = 0;
+        self.counts.small_marker_passes += 1;
+        self.collect_candidates(0, 0, 2.0);
+        self.decode_rejected(image, 0, 0, 2.0);
+        Ok(())
     }
 
     /// Marks the tracks whose marker is still where it was as an undecoded
@@ -484,12 +620,20 @@ impl Detector {
             for (c, p) in corners_px.iter_mut().zip(quad.iter()) {
                 *c = Vector2::new(p.x as f64, p.y as f64) + offset;
             }
-            let square = MarkerDetection { id: -1, corners_px };
+            let square = MarkerDetection {
+                id: -1,
+                corners_px,
+                edge_refined: false,
+            };
             let (c, side) = (centre(&square), longest_side(&square));
+            // OpenCV's candidate filter may keep the outside of the quiet
+            // zone instead of the black square: one cell larger each side.
+            let outer = (self.dictionary.cells() + 2) as f64 / self.dictionary.cells() as f64;
             for t in self.tracks.iter_mut().filter(|t| t.missed == 0) {
                 let last_side = longest_side(&t.last);
                 if (c - centre(&t.last)).norm() <= 0.25 * last_side
-                    && (side - last_side).abs() <= 0.25 * last_side
+                    && ((side - last_side).abs() <= 0.25 * last_side
+                        || (side - outer * last_side).abs() <= 0.25 * last_side)
                 {
                     t.square_seen = true;
                 }
@@ -497,22 +641,74 @@ impl Detector {
         }
     }
 
+    /// Our decoder on OpenCV's undecoded squares (offset by the region's
+    /// origin) that are not already a candidate.
+    fn decode_rejected(&mut self, image: &GrayImage, x0: i32, y0: i32, scale: f64) {
+        for quad in self.rejected.iter() {
+            if quad.len() != 4 {
+                continue;
+            }
+            let q: [Vector2<f64>; 4] =
+                std::array::from_fn(|k| to_frame(&quad.get(k).unwrap_or_default(), x0, y0, scale));
+            if is_known(&self.candidates, &q) {
+                continue;
+            }
+            if let Some((id, corners)) = decode_quad(&self.codebook, image, &q) {
+                self.candidates.push((id, corners));
+                self.counts.decoded_by_us += 1;
+            }
+        }
+    }
+
     fn refine_candidates(&mut self, image: &GrayImage, out: &mut Vec<MarkerDetection>) {
         for &(id, mut corners_px) in &self.candidates {
             let refine = !self.refine_only_expected || self.expected_ids.contains(&id);
+            let mut edge_refined = false;
             if self.refinement == CornerRefinement::Edge && refine {
+                let cells = self.dictionary.cells();
+                let intrinsics = self.intrinsics.as_ref();
                 match refine_corners_edge_with(
                     &mut self.scratch,
                     image,
                     &corners_px,
-                    self.dictionary.cells(),
-                    self.intrinsics.as_ref(),
+                    cells,
+                    intrinsics,
                 ) {
-                    Ok(refined) => corners_px = refined,
-                    Err(_) => continue,
+                    Ok(refined) => {
+                        corners_px = refined;
+                        edge_refined = true;
+                    }
+                    Err(_) => {
+                        // OpenCV may have returned the quiet zone's outside:
+                        // re-seat the quad on the black square and try again.
+                        let reseated = decode_quad(&self.codebook, image, &corners_px)
+                            .filter(|(did, _)| *did == id)
+                            .and_then(|(_, seat)| {
+                                refine_corners_edge_with(
+                                    &mut self.scratch,
+                                    image,
+                                    &seat,
+                                    cells,
+                                    intrinsics,
+                                )
+                                .ok()
+                            });
+                        match reseated {
+                            Some(refined) => {
+                                corners_px = refined;
+                                edge_refined = true;
+                                self.counts.reseated += 1;
+                            }
+                            None => self.counts.not_refined += 1,
+                        }
+                    }
                 }
             }
-            out.push(MarkerDetection { id, corners_px });
+            out.push(MarkerDetection {
+                id,
+                corners_px,
+                edge_refined,
+            });
         }
     }
 
@@ -571,6 +767,25 @@ impl Track {
         let reach = roi_margin(&self.last) + 0.5 * longest_side(&self.last);
         d.id == self.last.id && (centre(d) - centre(&self.last)).norm() <= reach
     }
+}
+
+/// A point of OpenCV's output on an image `scale` times the frame's size
+/// (upscaled by `cv::resize`, which maps pixel centres: x' + ½ = s (x + ½)),
+/// plus the searched region's origin, in frame pixels.
+fn to_frame(p: &Point2f, x0: i32, y0: i32, scale: f64) -> Vector2<f64> {
+    Vector2::new(
+        (p.x as f64 + 0.5) / scale - 0.5 + x0 as f64,
+        (p.y as f64 + 0.5) / scale - 0.5 + y0 as f64,
+    )
+}
+
+/// Whether a candidate lies within half a side of `quad`'s centre.
+fn is_known(candidates: &[(i32, [Vector2<f64>; 4])], quad: &[Vector2<f64>; 4]) -> bool {
+    let c = quad.iter().sum::<Vector2<f64>>() / 4.0;
+    candidates.iter().any(|(_, k)| {
+        let kc = k.iter().sum::<Vector2<f64>>() / 4.0;
+        (kc - c).norm() < 0.5 * (k[1] - k[0]).norm()
+    })
 }
 
 fn centre(d: &MarkerDetection) -> Vector2<f64> {

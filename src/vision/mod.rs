@@ -5,6 +5,7 @@
 //! centre of the top-left pixel, camera +Y down); poses leave this module in
 //! Unity convention through [`crate::geometry::opencv_to_unity`] only.
 
+mod decode;
 mod detector;
 mod dictionary;
 mod draw;
@@ -14,8 +15,9 @@ mod processor;
 mod refine;
 
 pub use detector::{
-    CornerRefinement, Detector, MarkerDetection, SearchCounts, DEFAULT_FULL_SEARCH_INTERVAL,
-    REGION_WINDOW_PER_CELL,
+    CornerRefinement, Detector, MarkerDetection, SearchCounts, SmallMarkerPass,
+    DEFAULT_FULL_SEARCH_INTERVAL, MIN_MARKER_DISTANCE_RATE, REGION_WINDOW_PER_CELL,
+    SMALL_MARKER_MIN_PERIMETER_PX,
 };
 pub use dictionary::{marker_pattern, Dictionary};
 pub use draw::{draw_overlay, marker_sheet_png, marker_sheet_svg, RgbImage};

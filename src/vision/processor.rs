@@ -1,7 +1,10 @@
 //! One camera frame → the two marker poses a calibration sample needs.
 //! The same code runs in the plugin's detection worker and in `replay`.
 
-use super::{estimate_pose, Detector, Dictionary, MarkerDetection, MarkerPose, VisionError};
+use super::{
+    estimate_pose, CornerRefinement, Detector, Dictionary, MarkerDetection, MarkerPose,
+    SmallMarkerPass, VisionError,
+};
 use crate::calibration::{MarkerSpec, ObservedPose, Rejection};
 use crate::camera::GrayImage;
 use crate::geometry::CameraIntrinsics;
@@ -36,8 +39,21 @@ impl FrameObservation {
     /// both solutions: the calibration resolves them against the other samples.
     pub fn sample_poses(&self) -> Result<(ObservedPose, ObservedPose), Rejection> {
         let count = |id: i32| self.markers.iter().filter(|m| m.detection.id == id).count();
-        let table = self.table.ok_or(Rejection::TableMarkerNotSeen)?;
-        let head = self.head.ok_or(Rejection::HeadMarkerNotSeen)?;
+        let unrefined = |id: i32| {
+            self.markers
+                .iter()
+                .any(|m| m.detection.id == id && !m.detection.edge_refined && m.pose.is_none())
+        };
+        let table = self.table.ok_or(if unrefined(self.table_id) {
+            Rejection::MarkerNotRefined
+        } else {
+            Rejection::TableMarkerNotSeen
+        })?;
+        let head = self.head.ok_or(if unrefined(self.head_id) {
+            Rejection::MarkerNotRefined
+        } else {
+            Rejection::HeadMarkerNotSeen
+        })?;
         if self
             .markers
             .iter()
@@ -109,6 +125,7 @@ impl FrameProcessor {
         detector.set_tracking(true);
         detector.set_expected_ids(&[table.id, head.id]);
         detector.set_refine_only_expected(true);
+        detector.set_small_marker_pass(SmallMarkerPass::WhenExpectedMissing);
         // Fewer adaptive-threshold windows than OpenCV's three (3, 13, 23 px),
         // measured on the rendered lab (docs/performance.md): at 1280x720 and
         // above one 13 px window finds the same markers, about 4x faster;
@@ -120,14 +137,12 @@ impl FrameProcessor {
         } else {
             (5, 15)
         };
-        // Below that width, tracked regions get one window fitted to each
-        // marker's cells instead of two passes: 17 % fewer instructions, and
-        // the small head marker decodes in more frames. Wider frames already
-        // search with one window, and keep a tracked frame bit-identical to a
-        // whole-frame search: there the fitted windows' corner differences
-        // (up to 0.008 px) flipped ambiguous head poses of still-head
-        // sessions and cost accuracy (docs/performance.md, "Session 3").
-        detector.set_region_windows_from_cells(intrinsics.width < WIDE_FRAME_PX);
+        // Tracked regions search with the whole frame's windows, so that a
+        // tracked frame reports exactly what a whole-frame search does. (With
+        // OpenCV 4.6, windows fitted to each marker's cells helped below
+        // 1000 px; with 5.1 they moved the small head marker's refined
+        // corners by up to 0.37 px and decoded it less often: off.)
+        detector.set_region_windows_from_cells(false);
         let params = detector.opencv_parameters_mut();
         params.set_adaptive_thresh_win_size_min(min);
         params.set_adaptive_thresh_win_size_max(max);
@@ -203,9 +218,14 @@ impl FrameProcessor {
             } else {
                 None
             };
-            // A pose that cannot be solved (degenerate corners) is simply not a pose.
-            let pose =
-                size.and_then(|s| estimate_pose(&detection.corners_px, s, &self.intrinsics).ok());
+            // A pose that cannot be solved (degenerate corners) is simply not
+            // a pose; nor is one on corners our refinement could not place
+            // (about a pixel off: centimetres at the table's distance).
+            let precise =
+                detection.edge_refined || self.detector.refinement() != CornerRefinement::Edge;
+            let pose = size
+                .filter(|_| precise)
+                .and_then(|s| estimate_pose(&detection.corners_px, s, &self.intrinsics).ok());
             if detection.id == self.table.id && out.table.is_none() {
                 out.table = pose;
             } else if detection.id == self.head.id && out.head.is_none() {

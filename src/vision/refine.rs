@@ -32,6 +32,10 @@ const PLATEAU_STEP_PX: f64 = 0.05;
 const MIN_CONTRAST: f64 = 8.0;
 /// Refinement passes: each resamples the sides along the previous fit.
 const PASSES: usize = 2;
+/// Least fraction of a side's edge profiles that must end on its fitted
+/// line (measured: whole sides keep over 90 % even at noise σ 5 and blur
+/// σ 1.5; a hidden corner leaves less).
+const MIN_SIDE_ON_LINE: f64 = 0.6;
 
 /// Refines the 4 corners of a detected marker (OpenCV order and pixel
 /// convention) to the intersections of the fitted outer edges.
@@ -91,10 +95,21 @@ pub(crate) fn refine_corners_edge_with(
     let lens = Lens::new(intrinsics);
     let initial_u: [V2; 4] = corners_px.map(|c| lens.undistort(c));
     let mut corners_u = initial_u;
-    for _ in 0..PASSES {
+    for pass in 0..PASSES {
         let mut lines = [Line::default(); 4];
         for (k, line) in lines.iter_mut().enumerate() {
-            *line = fit_side(scratch, image, &lens, &corners_u, k, cells)?;
+            let (fitted, on_line) = fit_side(scratch, image, &lens, &corners_u, k, cells)?;
+            // On the last pass (sampled along the previous fit) most of each
+            // side must lie on its line: otherwise part of it is hidden or
+            // is something else, and the corners cannot be trusted.
+            if pass + 1 == PASSES && on_line < MIN_SIDE_ON_LINE {
+                return Err(VisionError::Degenerate(format!(
+                    "marker side {k}: only {:.0} % of its edge lies on the fitted line \
+                     (partly hidden?)",
+                    100.0 * on_line
+                )));
+            }
+            *line = fitted;
         }
         let mut next = corners_u;
         for (k, corner) in next.iter_mut().enumerate() {
@@ -223,7 +238,7 @@ fn fit_line(points: &[V2]) -> Option<Line> {
 
 /// Bilinear interpolation with OpenCV's convention (pixel (0,0) centre at (0,0)).
 /// `None` outside the area where all four neighbours exist.
-fn sample(image: &GrayImage, p: V2) -> Option<f64> {
+pub(crate) fn sample(image: &GrayImage, p: V2) -> Option<f64> {
     // floor(x) + 1 < width ⇔ x < width − 1; inside, a cast truncates, which
     // is `floor` for x ≥ 0 (exactly, and without the library call that
     // `floor` is on baseline x86-64: this is the refinement's inner loop).
@@ -369,7 +384,7 @@ fn fit_side(
     corners_u: &[V2; 4],
     k: usize,
     cells: usize,
-) -> Result<Line, VisionError> {
+) -> Result<(Line, f64), VisionError> {
     let a = corners_u[k];
     let b = corners_u[(k + 1) % 4];
     let length = (b - a).norm();
@@ -471,7 +486,7 @@ fn fit_side(
         line = fit_line(points)
             .ok_or_else(|| VisionError::Degenerate(format!("marker side {k}: line fit failed")))?;
     }
-    Ok(line)
+    Ok((line, points.len() as f64 / count as f64))
 }
 
 fn median(v: &mut [f64]) -> f64 {
