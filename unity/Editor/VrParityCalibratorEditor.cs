@@ -19,8 +19,12 @@ namespace VrParity.Editor
 
         public override void OnInspectorGUI()
         {
-            DrawDefaultInspector();
             var calibrator = (VrParityCalibrator)target;
+            DrawFieldsOfTheSource(calibrator.frameSource);
+            foreach (var problem in calibrator.Problems)
+            {
+                EditorGUILayout.HelpBox(problem, MessageType.Warning);
+            }
             EditorGUILayout.Space();
             EditorGUILayout.LabelField("Calibration", EditorStyles.boldLabel);
             if (!Application.isPlaying)
@@ -53,6 +57,10 @@ namespace VrParity.Editor
                 EditorGUILayout.HelpBox(calibrator.HintText, MessageType.Info);
             }
 
+            if (calibrator.IsStale)
+            {
+                EditorGUILayout.HelpBox(calibrator.StaleReason, MessageType.Warning);
+            }
             if (calibrator.LastFailure.Length > 0)
             {
                 string reason = calibrator.FailureReason == VrpFailureReason.None ? "" : " (" + calibrator.FailureReason + ")";
@@ -106,6 +114,24 @@ namespace VrParity.Editor
                 Rect r = GUILayoutUtility.GetAspectRect((float)calibrator.PreviewTexture.width / calibrator.PreviewTexture.height);
                 EditorGUI.DrawPreviewTexture(r, calibrator.PreviewTexture);
             }
+        }
+
+        /// <summary>The default inspector without the fields the chosen frame source does not use.</summary>
+        private void DrawFieldsOfTheSource(FrameSource source)
+        {
+            serializedObject.Update();
+            var property = serializedObject.GetIterator();
+            bool enterChildren = true;
+            while (property.NextVisible(enterChildren))
+            {
+                enterChildren = false;
+                if (property.name == "m_Script" || !FrameSourceFields.Shows(source, property.name))
+                {
+                    continue;
+                }
+                EditorGUILayout.PropertyField(property, true);
+            }
+            serializedObject.ApplyModifiedProperties();
         }
     }
 }

@@ -42,7 +42,22 @@ namespace VrParity
         /// <summary>ABI version of the loaded native library.</summary>
         public static uint LibraryAbiVersion
         {
-            get { return NativeMethods.vrp_abi_version(); }
+            get
+            {
+                try
+                {
+                    return NativeMethods.vrp_abi_version();
+                }
+                catch (DllNotFoundException e)
+                {
+                    // Mono's own message names neither the library nor the fix.
+                    throw new VrParityLibraryNotFoundException(e);
+                }
+                catch (EntryPointNotFoundException e)
+                {
+                    throw new VrParityLibraryNotFoundException(e);
+                }
+            }
         }
 
         /// <summary>For example "vrparity 0.1.0".</summary>
@@ -82,7 +97,7 @@ namespace VrParity
         /// <summary>Throws <see cref="InvalidOperationException"/> if the native library is of another ABI version.</summary>
         public static void CheckAbi()
         {
-            uint abi = NativeMethods.vrp_abi_version();
+            uint abi = LibraryAbiVersion;
             if (abi != VrpConstants.VRP_ABI_VERSION)
             {
                 throw new InvalidOperationException(string.Format(

@@ -5,26 +5,15 @@ using Unity.Collections;
 using Unity.Collections.LowLevel.Unsafe;
 using UnityEngine;
 using UnityEngine.Events;
+using UnityEngine.XR;
 using VrParity.Interop;
 
 namespace VrParity.Unity
 {
-    /// <summary>Where the camera frames come from.</summary>
-    public enum FrameSource
-    {
-        /// <summary>Unity's WebCamTexture (a UVC camera such as the D435i's colour stream).</summary>
-        WebCamTexture,
-        /// <summary>A recorded session folder (session.json, frames.csv, vr_poses.csv), with its own VR poses.</summary>
-        RecordedSession,
-        /// <summary>Your code calls FeedTexture / FeedPixels (for example from a RealSense SDK texture).</summary>
-        Manual,
-        /// <summary>A camera opened by the plugin itself: not in ABI v2, reported as a failure.</summary>
-        PluginCamera,
-    }
-
     [Serializable] public class CalibrationProgressEvent : UnityEvent<float> { }
     [Serializable] public class CalibrationSucceededEvent : UnityEvent<string> { }
     [Serializable] public class CalibrationFailedEvent : UnityEvent<string> { }
+    [Serializable] public class CalibrationStaleEvent : UnityEvent<string> { }
 
     /// <summary>
     /// Aligns the VR rig with the real world: feeds the centre-eye pose and the
@@ -32,6 +21,11 @@ namespace VrParity.Unity
     /// A thin layer over <see cref="VrParityContext"/>; the native context is made on
     /// first use and released in OnDisable / OnDestroy, on leaving play mode and
     /// before a domain reload, which also stops the plugin's worker thread.
+    ///
+    /// The head pose is sampled in <c>Application.onBeforeRender</c>, after the XR
+    /// pose update of the frame (the same point at which TrackedPoseDriver moves the
+    /// camera), and stamped with the plugin's clock; camera frames are fed in Update.
+    /// A recenter or tracking-origin change marks the calibration stale (onStale).
     /// </summary>
     [DisallowMultipleComponent]
     [AddComponentMenu("vrparity/VrParity Calibrator")]
@@ -56,8 +50,8 @@ namespace VrParity.Unity
         public float headMarkerSizeM = 0.08f;
 
         [Header("Calibration")]
-        [Tooltip("0 world-yaw (the floor never tilts), 1 paper, 2 full (diagnostics).")]
-        public uint method = VrpConstants.VRP_METHOD_WORLD_YAW;
+        [Tooltip("World Yaw: the floor never tilts (use this). Paper: the source paper's formula, for comparison. Full: no restriction, diagnostics only.")]
+        public CalibrationMethod method = CalibrationMethod.WorldYaw;
         [Tooltip("Samples to collect at most (the plugin stops earlier once precise enough).")]
         public uint sampleCount = 30;
 
@@ -67,13 +61,13 @@ namespace VrParity.Unity
         public CameraModel cameraModel = new CameraModel();
         [Tooltip("WebCamTexture device name (empty: the first camera).")]
         public string webCamDevice = "";
-        [Tooltip("Time from exposure to the frame reaching Unity, milliseconds (D435i colour: 60-140).")]
+        [Tooltip("Time from exposure to the frame reaching Unity (WebCamTexture) or the plugin (Plugin Camera), milliseconds (D435i colour: 60-140). Each frame is paired with the head pose of its exposure.")]
         public float cameraLatencyMs = 80f;
         [Tooltip("Folder of a recorded session, for FrameSource.RecordedSession.")]
         public string recordedSessionFolder = "";
 
-        [Tooltip("The plugin's own camera, for the PluginCamera source: realsense, realsense:SERIAL, uvc:0, video:PATH, recording:PATH.")]
-        public string pluginCameraSource = "realsense";
+        [Tooltip("The plugin's own camera, for the PluginCamera source: realsense, realsense:SERIAL (plugin built with the realsense feature), uvc:0, video:PATH (uvc feature), recording:PATH (realsense feature).")]
+        public string pluginCameraSource = "";
         [Tooltip("Level the real branch with the D435i's accelerometer (for a table marker mounted tilted relative to its twin). Off by default: the IMU's bias limits it to 0.1-0.3 degrees.")]
         public bool levelWithGravity = false;
 
@@ -86,21 +80,28 @@ namespace VrParity.Unity
         public string calibrationFile = "vrparity-calibration.json";
 
         [Header("Preview")]
+        [Tooltip("Editor only: the camera frame with the detections outlined, in the inspector. Never drawn in a build.")]
         public bool showPreview = true;
 
         [Header("Events")]
         public CalibrationProgressEvent onProgress = new CalibrationProgressEvent();
         public CalibrationSucceededEvent onSucceeded = new CalibrationSucceededEvent();
         public CalibrationFailedEvent onFailed = new CalibrationFailedEvent();
+        [Tooltip("The tracking origin changed (recenter, floor/device origin switch): the calibration no longer holds. Calibrate again.")]
+        public CalibrationStaleEvent onStale = new CalibrationStaleEvent();
 
         private VrParityContext context;
         private WebCamTexture webCam;
         private Color32[] webCamPixels;
         private SessionPlayer player;
         private Texture2D preview;
-        private Color32[] previewPixels;
+        private readonly PreviewCanvas canvas = new PreviewCanvas();
+        private int webCamFrames;
+        private FrameSizeCheck sizeCheck;
         private readonly VrpDetection[] detections = new VrpDetection[16];
-        private ulong appliedGeneration;
+        private readonly AppliedGeneration applied = new AppliedGeneration();
+        private readonly CalibrationStaleness staleness = new CalibrationStaleness();
+        private readonly List<XRInputSubsystem> inputSubsystems = new List<XRInputSubsystem>();
         private float progress;
         private bool hasResult;
         private VrpResult lastResult;
@@ -127,6 +128,14 @@ namespace VrParity.Unity
         /// <summary>Why the last calibration failed (<see cref="VrpFailureReason.None"/> unless it did).</summary>
         public VrpFailureReason FailureReason { get { return failureReason; } }
         public Texture2D PreviewTexture { get { return preview; } }
+        /// <summary>True after a recenter or tracking-origin change until the next calibration.</summary>
+        public bool IsStale { get { return staleness.IsStale; } }
+        public string StaleReason { get { return staleness.Reason; } }
+        /// <summary>What is missing before Calibrate can work (empty when ready).</summary>
+        public List<string> Problems
+        {
+            get { return CalibratorChecks.Problems(rig != null, centerEye != null, headMarker != null, tableMarker != null, frameSource, recordedSessionFolder, pluginCameraSource); }
+        }
 
         /// <summary>The plugin context, created on first use.</summary>
         public VrParityContext Context
@@ -174,6 +183,7 @@ namespace VrParity.Unity
                     lastResult = saved;
                     hasResult = true;
                     warnings = Quality.Warnings(saved);
+                    staleness.Calibrated();
                     Debug.Log("vrparity: rig placed from " + CalibrationPath + " (" + Quality.Summary(saved) + ")");
                 }
                 return true;
@@ -208,7 +218,7 @@ namespace VrParity.Unity
         {
             if (rig == null || centerEye == null || headMarker == null || tableMarker == null)
             {
-                throw new InvalidOperationException("VrParityCalibrator needs the rig, centre eye, head marker and table marker references");
+                throw new InvalidOperationException("VrParityCalibrator: " + string.Join(" ", Problems.ToArray()));
             }
             var c = VrParityContext.DefaultConfig;
             c.table_marker_id = tableMarkerId;
@@ -217,7 +227,7 @@ namespace VrParity.Unity
             c.head_marker_size_m = headMarkerSizeM;
             c.world_from_table_marker = UnityConversions.WorldPose(tableMarker);
             c.center_eye_from_head_marker = UnityConversions.Relative(centerEye, headMarker);
-            c.method = method;
+            c.method = (uint)method;
             c.sample_count = sampleCount;
             return c;
         }
@@ -225,6 +235,12 @@ namespace VrParity.Unity
         /// <summary>Starts a calibration; progress, success and failure arrive as events.</summary>
         public void Calibrate()
         {
+            var problems = Problems;
+            if (problems.Count > 0)
+            {
+                Fail(string.Join(" ", problems.ToArray()));
+                return;
+            }
             try
             {
                 var ctx = Context;
@@ -232,9 +248,10 @@ namespace VrParity.Unity
                 {
                     ctx.CancelCalibration();
                 }
-                var settings = ctx.SessionSettings;
+                var settings = LatencyPlan.For(frameSource, cameraLatencyMs).ApplyTo(ctx.SessionSettings);
                 settings.level_with_gravity = levelWithGravity ? 1u : 0u;
                 ctx.SessionSettings = settings;
+                canvas.Invalidate();
                 lastFailure = "";
                 failureReason = VrpFailureReason.None;
                 progress = 0f;
@@ -260,6 +277,7 @@ namespace VrParity.Unity
                 {
                     ctx.Config = BuildConfig();
                     ctx.SetCamera(cameraModel);
+                    sizeCheck = new FrameSizeCheck(cameraModel);
                     if (frameSource == FrameSource.WebCamTexture)
                     {
                         StartWebCam();
@@ -345,6 +363,58 @@ namespace VrParity.Unity
             }
         }
 
+        private void OnEnable()
+        {
+            // After the XR pose update of the frame: the head pose the renderer uses.
+            Application.onBeforeRender += OnBeforeRender;
+            WatchTrackingOrigin();
+        }
+
+        /// <summary>Listens to every running XR input subsystem's tracking-origin changes (recenter included).</summary>
+        private void WatchTrackingOrigin()
+        {
+            UnwatchTrackingOrigin();
+            SubsystemManager.GetSubsystems(inputSubsystems);
+            foreach (var s in inputSubsystems)
+            {
+                s.trackingOriginUpdated += OnTrackingOriginUpdated;
+            }
+        }
+
+        private void UnwatchTrackingOrigin()
+        {
+            foreach (var s in inputSubsystems)
+            {
+                s.trackingOriginUpdated -= OnTrackingOriginUpdated;
+            }
+            inputSubsystems.Clear();
+        }
+
+        private void OnTrackingOriginUpdated(XRInputSubsystem subsystem)
+        {
+            if (staleness.TrackingOriginChanged(hasResult, "the tracking origin changed (recenter or origin mode)"))
+            {
+                Debug.LogWarning("vrparity: " + staleness.Reason);
+                onStale.Invoke(staleness.Reason);
+            }
+        }
+
+        private void OnBeforeRender()
+        {
+            if (context == null || context.IsDisposed || frameSource == FrameSource.RecordedSession)
+            {
+                return;
+            }
+            try
+            {
+                FeedVrPose(VrParityContext.ClockUs);
+            }
+            catch (Exception e)
+            {
+                Fail(e.Message);
+            }
+        }
+
         private void Update()
         {
             if (context == null || context.IsDisposed)
@@ -353,7 +423,6 @@ namespace VrParity.Unity
             }
             try
             {
-                long now = VrParityContext.ClockUs;
                 if (frameSource == FrameSource.RecordedSession)
                 {
                     // One frame at a time, when the worker is free: a recording drops no frame.
@@ -362,24 +431,19 @@ namespace VrParity.Unity
                         player = null;
                     }
                 }
-                else
+                else if (frameSource == FrameSource.WebCamTexture && webCam != null && webCam.isPlaying && webCam.didUpdateThisFrame)
                 {
-                    FeedVrPose(now);
-                    if (frameSource == FrameSource.WebCamTexture && webCam != null && webCam.isPlaying && webCam.didUpdateThisFrame)
-                    {
-                        FeedWebCam(now - (long)(cameraLatencyMs * 1000f));
-                    }
+                    FeedWebCam(VrParityContext.ClockUs - LatencyPlan.For(frameSource, cameraLatencyMs).SubtractUs);
                 }
                 context.Poll();
                 hint = context.IsCalibrating ? context.StatusDetails.hint : VrpHint.None;
                 VrpPose pose;
                 ulong generation;
-                if (context.TryGetTransform(out pose, out generation) && generation != appliedGeneration)
+                if (context.TryGetTransform(out pose, out generation) && applied.TryTake(generation))
                 {
-                    appliedGeneration = generation;
                     ApplyPose(pose);
                 }
-                if (showPreview)
+                if (showPreview && Application.isEditor)
                 {
                     UpdatePreview();
                 }
@@ -408,11 +472,38 @@ namespace VrParity.Unity
         private void FeedWebCam(long exposureUs)
         {
             int w = webCam.width, h = webCam.height;
+            if (sizeCheck == null)
+            {
+                sizeCheck = new FrameSizeCheck(cameraModel);
+            }
+            // WebCamTexture may deliver another size than requested: report it once, not per frame.
+            var verdict = sizeCheck.Check(w, h);
+            if (sizeCheck.ShouldReport)
+            {
+                if (verdict == FrameSizeVerdict.Mismatch)
+                {
+                    Debug.LogError("vrparity: " + sizeCheck.Message);
+                    onFailed.Invoke(sizeCheck.Message);
+                }
+                else
+                {
+                    Debug.LogWarning("vrparity: " + sizeCheck.Message);
+                }
+            }
+            if (sizeCheck.ModelChanged)
+            {
+                context.SetCamera(sizeCheck.Model);
+            }
+            if (verdict == FrameSizeVerdict.Mismatch)
+            {
+                return;
+            }
             if (webCamPixels == null || webCamPixels.Length != w * h)
             {
                 webCamPixels = new Color32[w * h];
             }
             webCam.GetPixels32(webCamPixels);
+            webCamFrames++;
             // Color32[] rows are bottom-up: negative stride.
             context.FeedFrameBottomUpRgba32(webCamPixels, w, h, exposureUs);
         }
@@ -459,6 +550,9 @@ namespace VrParity.Unity
         {
             progress = 1f;
             hasResult = true;
+            staleness.Calibrated();
+            // Subsystems started after OnEnable (XR initialised late) are watched from now on.
+            WatchTrackingOrigin();
             lastResult = result;
             warnings = Quality.Warnings(result);
             string summary = Quality.Summary(result);
@@ -487,76 +581,52 @@ namespace VrParity.Unity
             onFailed.Invoke(reason);
         }
 
-        private void UpdatePreview()
+        /// <summary>Redraws the preview only when a new frame or new detections arrived.</summary>
+        private unsafe void UpdatePreview()
         {
-            int w, h;
+            long ts;
+            int n = Math.Min(context.GetDetections(detections, out ts), detections.Length);
             if (frameSource == FrameSource.WebCamTexture && webCamPixels != null && webCam != null)
             {
-                w = webCam.width;
-                h = webCam.height;
-                EnsurePreview(w, h);
-                Array.Copy(webCamPixels, previewPixels, previewPixels.Length);
+                if (!canvas.NeedsRedraw(webCamFrames, ts))
+                {
+                    return;
+                }
+                fixed (Color32* p = webCamPixels)
+                {
+                    canvas.CopyBottomUpRgba((IntPtr)p, webCam.width, webCam.height);
+                }
             }
             else if (frameSource == FrameSource.RecordedSession && player != null && player.LastFrame != null)
             {
-                var f = player.LastFrame;
-                w = f.Width;
-                h = f.Height;
-                EnsurePreview(w, h);
-                for (int y = 0; y < h; y++)
+                if (!canvas.NeedsRedraw(player.FramesFed, ts))
                 {
-                    for (int x = 0; x < w; x++)
-                    {
-                        int s = (y * w + x) * f.Channels;
-                        byte g = f.Pixels[s];
-                        // Top-down image into a bottom-up texture.
-                        previewPixels[(h - 1 - y) * w + x] = f.Channels == 1 ? new Color32(g, g, g, 255) : new Color32(g, f.Pixels[s + 1], f.Pixels[s + 2], 255);
-                    }
+                    return;
                 }
+                var f = player.LastFrame;
+                canvas.CopyTopDown(f.Pixels, f.Width, f.Height, f.Channels);
             }
             else
             {
                 return;
             }
-            long ts;
-            int n = Math.Min(context.GetDetections(detections, out ts), detections.Length);
-            for (int i = 0; i < n; i++)
-            {
-                var d = detections[i];
-                var color = d.id == tableMarkerId ? new Color32(0, 255, 0, 255) : d.id == headMarkerId ? new Color32(0, 160, 255, 255) : new Color32(255, 64, 64, 255);
-                for (int c = 0; c < 4; c++)
-                {
-                    var a = d.Corner(c);
-                    var b = d.Corner((c + 1) % 4);
-                    var line = new LinePixels((int)Math.Round(a.x), h - 1 - (int)Math.Round(a.y), (int)Math.Round(b.x), h - 1 - (int)Math.Round(b.y));
-                    while (line.MoveNext())
-                    {
-                        if (line.X >= 0 && line.X < w && line.Y >= 0 && line.Y < h)
-                        {
-                            previewPixels[line.Y * w + line.X] = color;
-                        }
-                    }
-                }
-            }
-            preview.SetPixels32(previewPixels);
-            preview.Apply(false);
-        }
-
-        private void EnsurePreview(int w, int h)
-        {
-            if (preview == null || preview.width != w || preview.height != h)
+            canvas.DrawDetections(detections, n, tableMarkerId, headMarkerId);
+            if (preview == null || preview.width != canvas.Width || preview.height != canvas.Height)
             {
                 if (preview != null)
                 {
                     Destroy(preview);
                 }
-                preview = new Texture2D(w, h, TextureFormat.RGBA32, false);
-                previewPixels = new Color32[w * h];
+                preview = new Texture2D(canvas.Width, canvas.Height, TextureFormat.RGBA32, false);
             }
+            preview.SetPixelData(canvas.Pixels, 0);
+            preview.Apply(false);
         }
 
         private void OnDisable()
         {
+            Application.onBeforeRender -= OnBeforeRender;
+            UnwatchTrackingOrigin();
             Release();
         }
 
@@ -580,11 +650,14 @@ namespace VrParity.Unity
                 webCam = null;
             }
             player = null;
+            sizeCheck = null;
             if (context != null)
             {
                 context.Dispose();
                 context = null;
             }
+            // The next context numbers its transforms from the start again.
+            applied.Reset();
             live.Remove(this);
         }
 

@@ -230,4 +230,43 @@ namespace VrParity
             return new string((sbyte*)b, 0, n, Encoding.UTF8);
         }
     }
+
+    /// <summary>
+    /// The native library could not be loaded (or is too old to have the ABI check):
+    /// one message naming the file, where it goes and what it needs, instead of the
+    /// runtime's "&lt;unknown assembly&gt;" text.
+    /// </summary>
+    public sealed class VrParityLibraryNotFoundException : DllNotFoundException
+    {
+        public VrParityLibraryNotFoundException(Exception inner) : base(MessageFor(inner), inner)
+        {
+        }
+
+        public static string MessageFor(Exception inner)
+        {
+            bool windows = Environment.OSVersion.Platform == PlatformID.Win32NT;
+            string file = windows ? Config.DllName + ".dll" : "lib" + Config.DllName + ".so";
+            var m = new StringBuilder();
+            if (inner is EntryPointNotFoundException)
+            {
+                m.Append("the native library ").Append(file).Append(" was loaded but has no vrp_abi_version: it is older than this package; ");
+            }
+            else
+            {
+                m.Append("the native library ").Append(file).Append(" could not be loaded; ");
+            }
+            if (windows)
+            {
+                m.Append("it belongs in the package's Plugins/Windows/x86_64 (built by scripts/build-unity-plugin.sh), with realsense2.dll beside it " +
+                         "for a RealSense build. After replacing it, restart the Editor: Windows keeps a loaded DLL locked and Unity never unloads it.");
+            }
+            else
+            {
+                m.Append("it belongs in the package's Plugins/Linux/x86_64 (the .tgz from scripts/package-unity.sh ships it); it needs only glibc 2.35 or newer, " +
+                         "and librealsense2.so beside it for a RealSense build. After replacing it, restart the Editor: Unity never unloads a native plugin.");
+            }
+            m.Append(" (").Append(inner.GetType().Name).Append(": ").Append(inner.Message).Append(")");
+            return m.ToString();
+        }
+    }
 }

@@ -11,6 +11,20 @@ namespace UnityEditor
         public virtual void OnInspectorGUI() { }
         public virtual bool RequiresConstantRepaint() { return false; }
         public bool DrawDefaultInspector() { return false; }
+        public SerializedObject serializedObject { get { return null; } }
+    }
+
+    public sealed class SerializedObject
+    {
+        public SerializedProperty GetIterator() { return null; }
+        public void Update() { }
+        public bool ApplyModifiedProperties() { return false; }
+    }
+
+    public sealed class SerializedProperty
+    {
+        public string name { get { return ""; } }
+        public bool NextVisible(bool enterChildren) { return false; }
     }
 
     [AttributeUsage(AttributeTargets.Class)]
@@ -26,6 +40,7 @@ namespace UnityEditor
 
     public static class EditorApplication
     {
+        public static bool ExecuteMenuItem(string menuItemPath) { return false; }
         public static event Action<PlayModeStateChange> playModeStateChanged;
     }
 
@@ -54,6 +69,7 @@ namespace UnityEditor
         public static void BeginHorizontal(params GUILayoutOption[] options) { }
         public static void EndHorizontal() { }
         public static string TextField(string label, string text, params GUILayoutOption[] options) { return text; }
+        public static bool PropertyField(SerializedProperty property, bool includeChildren, params GUILayoutOption[] options) { return false; }
     }
 
     public static class EditorGUI
@@ -72,10 +88,41 @@ namespace UnityEditor
     {
         public static T AddComponent<T>(GameObject gameObject) where T : Component { return null; }
         public static void RegisterCreatedObjectUndo(UnityEngine.Object objectToUndo, string name) { }
+        public static void RecordObject(UnityEngine.Object objectToUndo, string name) { }
+        public static void SetTransformParent(Transform transform, Transform newParent, string name) { }
+        public static void SetCurrentGroupName(string name) { }
+        public static int GetCurrentGroup() { return 0; }
+        public static void CollapseUndoOperations(int groupIndex) { }
     }
 
     public static class Selection
     {
         public static GameObject activeGameObject { get; set; }
+    }
+}
+
+namespace UnityEditor
+{
+    public static class AssetDatabase
+    {
+        public static string[] FindAssets(string filter) { return null; }
+        public static string GUIDToAssetPath(string guid) { return null; }
+        public static T LoadAssetAtPath<T>(string assetPath) where T : UnityEngine.Object { return null; }
+        public static void CreateAsset(UnityEngine.Object asset, string path) { }
+    }
+}
+
+namespace UnityEditor.SceneManagement
+{
+    public enum NewSceneSetup { EmptyScene = 0, DefaultGameObjects = 1 }
+
+    public enum NewSceneMode { Single = 0, Additive = 1 }
+
+    public static class EditorSceneManager
+    {
+        public static UnityEngine.SceneManagement.Scene NewScene(NewSceneSetup setup, NewSceneMode mode) { return default(UnityEngine.SceneManagement.Scene); }
+        public static UnityEngine.SceneManagement.Scene GetActiveScene() { return default(UnityEngine.SceneManagement.Scene); }
+        public static bool SaveScene(UnityEngine.SceneManagement.Scene scene, string dstScenePath) { return true; }
+        public static bool SaveCurrentModifiedScenesIfUserWantsTo() { return true; }
     }
 }

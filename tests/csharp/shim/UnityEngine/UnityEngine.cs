@@ -12,6 +12,7 @@ namespace UnityEngine
         public string name { get; set; }
         public static void Destroy(Object obj) { }
         public static void DestroyImmediate(Object obj) { }
+        public static T FindObjectOfType<T>() where T : Object { return null; }
         public static implicit operator bool(Object exists) { return exists != null; }
     }
 
@@ -19,6 +20,8 @@ namespace UnityEngine
     {
         public Transform transform { get { return null; } }
         public GameObject gameObject { get { return null; } }
+        public Component[] GetComponents(Type type) { return null; }
+        public T GetComponent<T>() { return default(T); }
     }
 
     public class Behaviour : Component { }
@@ -27,14 +30,55 @@ namespace UnityEngine
 
     public sealed class GameObject : Object
     {
+        public GameObject(string name) { }
+        public GameObject(string name, params Type[] components) { }
         public Transform transform { get { return null; } }
+        public string tag { get; set; }
         public T GetComponent<T>() { return default(T); }
+        public T GetComponentInChildren<T>() { return default(T); }
+        public T AddComponent<T>() where T : Component { return null; }
         public static GameObject CreatePrimitive(PrimitiveType type) { return null; }
     }
 
     public enum PrimitiveType { Sphere = 0, Capsule = 1, Cylinder = 2, Cube = 3, Plane = 4, Quad = 5 }
 
     public class Collider : Component { }
+
+    public class Renderer : Component
+    {
+        public Material sharedMaterial { get; set; }
+    }
+
+    public sealed class Shader : Object
+    {
+        public static Shader Find(string name) { return null; }
+    }
+
+    public class Material : Object
+    {
+        public Material(Shader shader) { }
+        public Texture mainTexture { get; set; }
+    }
+
+    public sealed class RectTransform : Transform
+    {
+        public Vector2 sizeDelta { get; set; }
+        public Vector2 anchoredPosition { get; set; }
+    }
+
+    public enum RenderMode { ScreenSpaceOverlay = 0, ScreenSpaceCamera = 1, WorldSpace = 2 }
+
+    public sealed class Canvas : Behaviour
+    {
+        public RenderMode renderMode { get; set; }
+    }
+
+    public struct Vector2
+    {
+        public float x;
+        public float y;
+        public Vector2(float x, float y) { this.x = x; this.y = y; }
+    }
 
     public class Transform : Component
     {
@@ -122,6 +166,7 @@ namespace UnityEngine
         public Texture2D(int width, int height, TextureFormat textureFormat, bool mipChain) { }
         public TextureFormat format { get { return TextureFormat.RGBA32; } }
         public void SetPixels32(Color32[] colors) { }
+        public void SetPixelData<T>(T[] data, int mipLevel, int sourceDataStartIndex = 0) { }
         public void Apply(bool updateMipmaps) { }
         public Unity.Collections.NativeArray<T> GetRawTextureData<T>() where T : struct { return default(Unity.Collections.NativeArray<T>); }
     }
@@ -147,7 +192,9 @@ namespace UnityEngine
     {
         public static string persistentDataPath { get { return ""; } }
         public static bool isPlaying { get { return false; } }
+        public static bool isEditor { get { return false; } }
         public static event Action quitting;
+        public static event Events.UnityAction onBeforeRender;
     }
 
     public static class GUI
@@ -182,15 +229,43 @@ namespace UnityEngine
 
     [AttributeUsage(AttributeTargets.Method)]
     public sealed class RuntimeInitializeOnLoadMethodAttribute : Attribute { }
+
+    public interface ISubsystem { }
+
+    public static class SubsystemManager
+    {
+        public static void GetSubsystems<T>(System.Collections.Generic.List<T> subsystems) where T : ISubsystem { }
+    }
+}
+
+namespace UnityEngine.XR
+{
+    public class XRInputSubsystem : ISubsystem
+    {
+        public event Action<XRInputSubsystem> trackingOriginUpdated;
+    }
 }
 
 namespace UnityEngine.Events
 {
+    public delegate void UnityAction();
+
     public abstract class UnityEventBase { }
+
+    public delegate void UnityAction<T0>(T0 arg0);
+
+    public class UnityEvent : UnityEventBase
+    {
+        public void AddListener(UnityAction call) { }
+        public void RemoveListener(UnityAction call) { }
+        public void Invoke() { }
+    }
 
     public abstract class UnityEvent<T0> : UnityEventBase
     {
         public void Invoke(T0 arg0) { }
+        public void AddListener(UnityAction<T0> call) { }
+        public void RemoveListener(UnityAction<T0> call) { }
     }
 }
 
@@ -208,4 +283,61 @@ namespace Unity.Collections.LowLevel.Unsafe
     {
         public static unsafe void* GetUnsafeReadOnlyPtr<T>(Unity.Collections.NativeArray<T> nativeArray) where T : struct { return null; }
     }
+}
+
+namespace UnityEngine.UI
+{
+    public class Selectable : Behaviour
+    {
+        public bool interactable { get; set; }
+    }
+
+    public class Button : Selectable
+    {
+        public sealed class ButtonClickedEvent : Events.UnityEvent { }
+        public ButtonClickedEvent onClick { get { return null; } }
+    }
+
+    public class Slider : Selectable
+    {
+        public float value { get; set; }
+    }
+
+    public class Text : Behaviour
+    {
+        public string text { get; set; }
+        public RectTransform rectTransform { get { return null; } }
+    }
+
+    public sealed class CanvasScaler : Behaviour { }
+
+    public sealed class GraphicRaycaster : Behaviour { }
+
+    public static class DefaultControls
+    {
+        public struct Resources { }
+        public static GameObject CreateButton(Resources resources) { return null; }
+        public static GameObject CreateSlider(Resources resources) { return null; }
+        public static GameObject CreateText(Resources resources) { return null; }
+    }
+}
+
+namespace UnityEngine.InputSystem
+{
+    public sealed class InputAction
+    {
+        public struct CallbackContext { }
+        public event Action<CallbackContext> performed;
+        public void Enable() { }
+    }
+
+    public class InputActionReference : Object
+    {
+        public InputAction action { get { return null; } }
+    }
+}
+
+namespace UnityEngine.SceneManagement
+{
+    public struct Scene { }
 }

@@ -6,10 +6,10 @@ namespace VrParity.Samples
 {
     /// <summary>
     /// Tools > vrparity > Create Calibration Setup: adds the virtual head marker under
-    /// the main camera, a virtual table marker, and a VrParityCalibrator on the
-    /// camera's rig (its parent, the XR Origin or TrackingSpace), wired together.
-    /// Move the table marker onto the virtual table afterwards, where the printed
-    /// one lies on the real table.
+    /// the main camera, a virtual table marker, and a VrParityCalibrator on the rig
+    /// (the XR Origin, OVRCameraRig's TrackingSpace, or else the camera's parent),
+    /// wired together, as one undoable step. Move the table marker onto the virtual
+    /// table afterwards, where the printed one lies on the real table.
     /// </summary>
     public static class VrParitySetup
     {
@@ -17,17 +17,31 @@ namespace VrParity.Samples
         public static void Create()
         {
             Camera eye = Camera.main;
-            if (eye == null || eye.transform.parent == null)
+            if (eye == null)
             {
-                EditorUtility.DisplayDialog("vrparity", "Needs a Main Camera (the centre eye) under a rig (XR Origin / TrackingSpace).", "OK");
+                EditorUtility.DisplayDialog("vrparity", "Needs a Main Camera (the centre eye) under a rig (XR Origin / OVRCameraRig).", "OK");
                 return;
             }
-            Transform rig = eye.transform.parent;
+            RigKind kind;
+            Transform rig = RigFinder.Find(eye.transform, out kind);
+            string warning = RigChoice.Warning(kind, rig == null ? "" : rig.name);
+            if (rig == null)
+            {
+                EditorUtility.DisplayDialog("vrparity", warning, "OK");
+                return;
+            }
+            if (warning.Length > 0)
+            {
+                Debug.LogWarning("vrparity: " + warning);
+            }
+
+            Undo.SetCurrentGroupName("Create vrparity calibration setup");
+            int group = Undo.GetCurrentGroup();
 
             // DESIGN §1 default: 3 cm above and 7 cm in front of the eyes, printed face looking forward,
             // so +Z (into the printed face) points back at the eyes: 180° about +Y.
             GameObject head = Marker("VrParity Head Marker", 0.08f);
-            head.transform.SetParent(eye.transform, false);
+            Undo.SetTransformParent(head.transform, eye.transform, "Parent head marker");
             head.transform.localPosition = new Vector3(0f, 0.03f, 0.07f);
             head.transform.localRotation = Quaternion.Euler(0f, 180f, 0f);
 
@@ -41,6 +55,10 @@ namespace VrParity.Samples
             {
                 calibrator = Undo.AddComponent<VrParityCalibrator>(rig.gameObject);
             }
+            else
+            {
+                Undo.RecordObject(calibrator, "Wire vrparity calibrator");
+            }
             calibrator.rig = rig;
             calibrator.centerEye = eye.transform;
             calibrator.headMarker = head.transform;
@@ -48,6 +66,7 @@ namespace VrParity.Samples
             calibrator.headMarkerSizeM = 0.08f;
             calibrator.tableMarkerSizeM = 0.15f;
             EditorUtility.SetDirty(calibrator);
+            Undo.CollapseUndoOperations(group);
             Selection.activeGameObject = table;
         }
 
