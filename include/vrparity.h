@@ -1,5 +1,5 @@
 /*
- * vrparity: C ABI v2 of the vrparity Unity native plugin.
+ * vrparity: the C ABI of the vrparity Unity native plugin (version: VRP_ABI_VERSION below).
  *
  * Conventions: poses are Unity's (left-handed, +X right, +Y up, +Z forward,
  * metres, quaternions x, y, z, w); `a_from_b` is the pose of frame b in frame a.
