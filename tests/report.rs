@@ -93,7 +93,7 @@ fn a_failed_calibration_still_draws() {
         frames: FrameCounts::default(),
         rejected: RejectionCounts::default(),
     };
-    let picture = render_report(&trace);
+    let picture = render_report(&trace).unwrap();
     assert_eq!(
         (picture.width, picture.height),
         (REPORT_WIDTH, REPORT_HEIGHT)

@@ -1,7 +1,7 @@
 //! The vrparity command line: `demo` runs the simulated rig end to end.
 
 use clap::{Parser, Subcommand};
-use std::io::{IsTerminal, Write};
+use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use vrparity::calibration::{CalibrationResult, CalibrationSession, MarkerSpec, Method};
@@ -223,18 +223,30 @@ fn describe(p: &Pose) -> String {
     )
 }
 
+/// One bar on stderr at a time, per label. indicatif draws nothing when stderr
+/// is not a terminal, so logs and pipes get no `\r` frames.
 fn progress_bar(label: &str, fraction: f64) {
-    let width = 30;
-    let filled = (fraction.clamp(0.0, 1.0) * width as f64).round() as usize;
-    eprint!(
-        "\r  {label:<28} [{}{}] {:3.0}%",
-        "#".repeat(filled),
-        "-".repeat(width - filled),
-        fraction * 100.0
-    );
-    let _ = std::io::stderr().flush();
+    static BAR: std::sync::Mutex<Option<indicatif::ProgressBar>> = std::sync::Mutex::new(None);
+    let mut current = BAR.lock().unwrap_or_else(|e| e.into_inner());
+    if current.as_ref().is_some_and(|b| b.message() != label) {
+        if let Some(b) = current.take() {
+            b.abandon();
+        }
+    }
+    let bar = current.get_or_insert_with(|| {
+        let b = indicatif::ProgressBar::new(1000);
+        b.set_style(
+            indicatif::ProgressStyle::with_template("  {msg:<28} [{bar:30}] {percent:>3}%")
+                .expect("a valid template")
+                .progress_chars("#>-"),
+        );
+        b.set_message(label.to_string());
+        b
+    });
+    bar.set_position((fraction.clamp(0.0, 1.0) * 1000.0).round() as u64);
     if fraction >= 1.0 {
-        eprintln!();
+        bar.finish();
+        *current = None;
     }
 }
 
