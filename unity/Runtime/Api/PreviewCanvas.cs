@@ -5,7 +5,8 @@ namespace VrParity
 {
     /// <summary>
     /// The camera preview's pixels: RGBA32 rows bottom-up (Unity's texture layout),
-    /// with the detections outlined. Redrawn only when a new frame or new detections
+    /// the frame sampled down to at most <see cref="MaxWidth"/> pixels wide, with the
+    /// detections outlined. Redrawn only when a new frame or new detections
     /// arrived (<see cref="NeedsRedraw"/>); the buffer is reused, so a redraw allocates
     /// nothing unless the frame size changes.
     /// </summary>
@@ -41,8 +42,17 @@ namespace VrParity
             detectionStamp = long.MinValue;
         }
 
-        private void Ensure(int w, int h)
+        /// <summary>Widest preview, pixels: an inspector shows it at about this size, and a smaller
+        /// picture keeps the copy and the upload well under a millisecond.</summary>
+        public const int MaxWidth = 320;
+
+        /// <summary>Frame pixels per preview pixel along each axis.</summary>
+        public int Step { get; private set; }
+
+        private void Ensure(int frameWidth, int frameHeight)
         {
+            Step = Math.Max(1, (frameWidth + MaxWidth - 1) / MaxWidth);
+            int w = frameWidth / Step, h = frameHeight / Step;
             if (Pixels == null || Width != w || Height != h)
             {
                 Width = w;
@@ -51,36 +61,46 @@ namespace VrParity
             }
         }
 
-        /// <summary>Copies a top-down grey, RGB or RGBA image (a recorded frame) into the canvas.</summary>
-        public void CopyTopDown(byte[] src, int w, int h, int channels)
+        /// <summary>Samples a top-down grey, RGB or RGBA image (a recorded frame) into the canvas.</summary>
+        public unsafe void CopyTopDown(byte[] src, int frameWidth, int frameHeight, int channels)
         {
-            Ensure(w, h);
-            var dst = Pixels;
-            for (int y = 0; y < h; y++)
+            Ensure(frameWidth, frameHeight);
+            int step = Step * channels;
+            fixed (byte* from = src)
+            fixed (byte* to = Pixels)
             {
-                int s = y * w * channels;
-                int d = (h - 1 - y) * w * 4;
-                if (channels == 4)
+                for (int y = 0; y < Height; y++)
                 {
-                    Buffer.BlockCopy(src, s, dst, d, w * 4);
-                    continue;
-                }
-                for (int x = 0; x < w; x++, s += channels, d += 4)
-                {
-                    byte r = src[s];
-                    dst[d] = r;
-                    dst[d + 1] = channels == 1 ? r : src[s + 1];
-                    dst[d + 2] = channels == 1 ? r : src[s + 2];
-                    dst[d + 3] = 255;
+                    byte* s = from + (long)y * Step * frameWidth * channels;
+                    byte* d = to + (long)(Height - 1 - y) * Width * 4;
+                    for (int x = 0; x < Width; x++, s += step, d += 4)
+                    {
+                        d[0] = s[0];
+                        d[1] = channels == 1 ? s[0] : s[1];
+                        d[2] = channels == 1 ? s[0] : s[2];
+                        d[3] = 255;
+                    }
                 }
             }
         }
 
-        /// <summary>Copies RGBA32 rows that are already bottom-up (WebCamTexture.GetPixels32, as bytes).</summary>
-        public void CopyBottomUpRgba(IntPtr src, int w, int h)
+        /// <summary>Samples RGBA32 rows that are already bottom-up (WebCamTexture.GetPixels32, as bytes).</summary>
+        public unsafe void CopyBottomUpRgba(IntPtr src, int frameWidth, int frameHeight)
         {
-            Ensure(w, h);
-            System.Runtime.InteropServices.Marshal.Copy(src, Pixels, 0, w * h * 4);
+            Ensure(frameWidth, frameHeight);
+            uint* from = (uint*)src;
+            fixed (byte* to = Pixels)
+            {
+                uint* dst = (uint*)to;
+                for (int y = 0; y < Height; y++)
+                {
+                    uint* row = from + (long)y * Step * frameWidth;
+                    for (int x = 0; x < Width; x++)
+                    {
+                        *dst++ = row[x * Step];
+                    }
+                }
+            }
         }
 
         /// <summary>Outlines each detection: table marker green, head marker blue, any other red.</summary>
@@ -96,8 +116,8 @@ namespace VrParity
                 {
                     var p = d.Corner(c);
                     var q = d.Corner((c + 1) % 4);
-                    // Detections are in top-down pixels; the canvas is bottom-up.
-                    var line = new LinePixels((int)Math.Round(p.x), Height - 1 - (int)Math.Round(p.y), (int)Math.Round(q.x), Height - 1 - (int)Math.Round(q.y));
+                    // Detections are in top-down frame pixels; the canvas is bottom-up and sampled.
+                    var line = new LinePixels((int)Math.Round(p.x / Step), Height - 1 - (int)Math.Round(p.y / Step), (int)Math.Round(q.x / Step), Height - 1 - (int)Math.Round(q.y / Step));
                     while (line.MoveNext())
                     {
                         if (line.X >= 0 && line.X < Width && line.Y >= 0 && line.Y < Height)

@@ -257,6 +257,20 @@ namespace VrParity.Tests
         }
 
         [Test]
+        public void ThePreviewIsSampledDownToAnInspectorsWidth()
+        {
+            var canvas = new PreviewCanvas();
+            var frame = new byte[1280 * 720];
+            frame[(719 - 3) * 1280 + 8] = 77; // sampled: row 716, column 8 (step 4)
+            canvas.CopyTopDown(frame, 1280, 720, 1);
+            Assert.AreEqual(4, canvas.Step);
+            Assert.AreEqual(320, canvas.Width);
+            Assert.AreEqual(180, canvas.Height);
+            // Frame row 716 is preview row 179 top-down, row 0 of the bottom-up canvas.
+            Assert.AreEqual(77, canvas.Pixels[(0 * 320 + 2) * 4]);
+        }
+
+        [Test]
         public void ThePreviewFlipsTopDownFramesAndOutlinesDetections()
         {
             var canvas = new PreviewCanvas();
