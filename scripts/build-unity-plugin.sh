@@ -3,8 +3,11 @@
 #   unity/Plugins/Linux/x86_64/libvrparity.so     (on Linux)
 #   unity/Plugins/Windows/x86_64/vrparity.dll     (on Windows, or with
 #     VRPARITY_WINDOWS_TARGET=x86_64-pc-windows-msvc|gnu for a cross build)
-# The copies are stripped of debug info. They are build outputs (gitignored):
-# run this before installing the package from disk or tagging a release.
+# The copies are stripped of debug info, the Linux one is checked to be
+# self-contained (scripts/check-plugin-deps.sh), and their importer .meta files
+# are written (scripts/unity-meta.sh). They are build outputs (gitignored):
+# run this before installing the package from disk; scripts/package-unity.sh
+# runs it to make the installable .tgz.
 #
 # Options (docs/cameras.md, "Build variants"):
 #   --features realsense,uvc   cargo features of the plugin (default: none)
@@ -54,6 +57,10 @@ case "$(uname -s)" in
       install -m 0755 "$(readlink -f "$path")" "$dir/$soname"
       echo "$dir/$soname (from $path)"
     fi
+    # The one file must load on a lab machine without OpenCV or libstdc++.
+    deps_allow=()
+    [ "$bundle_realsense" = 1 ] && deps_allow=(--allow librealsense2)
+    scripts/check-plugin-deps.sh "${deps_allow[@]}" "$dir/libvrparity.so"
     ;;
   MINGW*|MSYS*|CYGWIN*)
     cargo build --release --lib "${cargo_features[@]}"
@@ -74,3 +81,6 @@ if [ -n "${VRPARITY_WINDOWS_TARGET:-}" ]; then
   install -D "target/$VRPARITY_WINDOWS_TARGET/release/vrparity.dll" unity/Plugins/Windows/x86_64/vrparity.dll
   echo "unity/Plugins/Windows/x86_64/vrparity.dll"
 fi
+
+# Importer settings per platform for every library just copied.
+scripts/unity-meta.sh unity

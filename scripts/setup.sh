@@ -31,5 +31,12 @@ fi
 
 command -v cargo >/dev/null || { echo "setup: cargo not found; install Rust stable (rustup)" >&2; exit 1; }
 
+# cargo-about writes the Unity package's "Third Party Notices.md" (scripts/package-unity.sh).
+cargo_about_version=0.9.3
+if [ "$(cargo about --version 2>/dev/null | awk '{print $2}')" != "$cargo_about_version" ]; then
+  echo "setup: installing cargo-about $cargo_about_version (a few minutes, once)" >&2
+  cargo install --locked --quiet cargo-about --version "$cargo_about_version" --features cli
+fi
+
 # The one OpenCV of the project, static, linked into the checkout as .opencv/.
 "$(dirname "$0")/build-opencv.sh" >/dev/null

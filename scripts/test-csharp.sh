@@ -2,7 +2,9 @@
 # Builds the release library, compiles the Unity package's C# (plain runtime,
 # the MonoBehaviour/Editor code against the UnityEngine/UnityEditor shim in
 # tests/csharp/shim, and the NUnit tests) with mcs and runs the tests with
-# nunit-console under mono, against the freshly built native library.
+# nunit-console under mono, against the freshly built native library; also
+# makes the installable tarball (scripts/package-unity.sh) that
+# PackageTarballTests unpacks and checks.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$(pwd)
@@ -35,7 +37,8 @@ compile_if_present tests/csharp/shim/UnityEditor -target:library -nowarn:0067,06
 unity_refs=(-r:"$out/VrParity.dll" -r:"$out/UnityEngine.dll" -r:"$out/UnityEditor.dll")
 compile_if_present unity/Runtime/Components -target:library -define:UNITY_EDITOR -out:"$out/VrParity.Components.dll" "${unity_refs[@]}"
 compile_if_present unity/Editor -target:library -define:UNITY_EDITOR -out:"$out/VrParity.Editor.dll" "${unity_refs[@]}" -r:"$out/VrParity.Components.dll"
-compile_if_present "unity/Samples~" -target:library -define:UNITY_EDITOR -out:"$out/VrParity.Samples.dll" "${unity_refs[@]}" -r:"$out/VrParity.Components.dll"
+# The sample: its runtime panel (with the Input System branch) and its editor scripts.
+compile_if_present "unity/Samples~" -target:library -define:UNITY_EDITOR -define:VRPARITY_INPUT_SYSTEM -out:"$out/VrParity.Samples.dll" "${unity_refs[@]}" -r:"$out/VrParity.Components.dll"
 
 echo "== mcs: VrParity.Tests.dll"
 $MCS -target:library -out:"$out/VrParity.Tests.dll" -r:"$out/VrParity.dll" -r:"$NUNIT_DIR/nunit.framework.dll" \
@@ -46,6 +49,12 @@ session="$out/session-still"
 target/release/vrparity synth --scenario still --out "$session" --frames 30 >/dev/null
 target/release/vrparity replay "$session" --samples 20 --json >"$out/replay-still.json"
 
+echo "== the installable package (scripts/package-unity.sh)"
+# The same release library, stripped and checked, then packaged.
+scripts/build-unity-plugin.sh >/dev/null
+tarball=$(scripts/package-unity.sh --skip-build --out "$out/unity-package" 2>/dev/null | tail -n1 | cut -d' ' -f1)
+[ -f "$tarball" ] || { echo "test-csharp: scripts/package-unity.sh wrote no tarball" >&2; exit 1; }
+
 echo "== nunit-console (mono)"
 cp "$NUNIT_DIR/nunit.framework.dll" "$out/"
 export LD_LIBRARY_PATH="$root/target/release${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
@@ -54,6 +63,7 @@ export VRPARITY_HEADER="$root/include/vrparity.h"
 export VRPARITY_TEST_SESSION="$session"
 export VRPARITY_REPLAY_JSON="$out/replay-still.json"
 export VRPARITY_UNITY_PACKAGE="$root/unity"
+export VRPARITY_UNITY_TARBALL="$tarball"
 export VRPARITY_CLI="$root/target/release/vrparity"
 set +e
 nunit-console -nologo -labels -xml="$out/TestResult.xml" "$out/VrParity.Tests.dll" >"$out/nunit.log" 2>&1

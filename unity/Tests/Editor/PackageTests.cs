@@ -34,22 +34,29 @@ namespace VrParity.Tests
         [Test]
         public void EveryAssetHasAMetaWithAUniqueGuidAndNoMetaIsOrphaned()
         {
-            string root = PackageRoot();
+            var errors = MetaProblems(PackageRoot());
+            Assert.IsEmpty(errors, string.Join("\n", errors.ToArray()));
+        }
+
+        /// <summary>Assets without a .meta, .meta files without an asset or a valid guid, and repeated guids under <paramref name="root"/>.</summary>
+        internal static List<string> MetaProblems(string root)
+        {
             var errors = new List<string>();
             var guids = new Dictionary<string, string>();
             foreach (string path in Directory.GetFileSystemEntries(root, "*", SearchOption.AllDirectories).OrderBy(p => p))
             {
                 string rel = path.Substring(root.Length).TrimStart('/', '\\');
-                // Unity does not import folders ending in ~ (Samples~, Documentation~).
-                if (rel.Split('/', '\\').Any(part => part.EndsWith("~")))
+                // Unity does not import folders ending in ~ (Samples~, Documentation~); the
+                // contents of Samples~ are copied into Assets/ with their .meta files.
+                var parts = rel.Split('/', '\\');
+                if (parts[parts.Length - 1].EndsWith("~") || parts.Any(part => part.EndsWith("~") && part != "Samples~"))
                 {
                     continue;
                 }
                 if (path.EndsWith(".meta"))
                 {
                     string asset = path.Substring(0, path.Length - 5);
-                    bool built = asset.EndsWith(".so") || asset.EndsWith(".dll"); // native libraries are build outputs
-                    if (!built && !File.Exists(asset) && !Directory.Exists(asset))
+                    if (!File.Exists(asset) && !Directory.Exists(asset))
                     {
                         errors.Add(rel + ": .meta without its asset");
                     }
@@ -71,21 +78,7 @@ namespace VrParity.Tests
                     errors.Add(rel + ": no .meta (run scripts/unity-meta.sh)");
                 }
             }
-            Assert.IsEmpty(errors, string.Join("\n", errors.ToArray()));
-        }
-
-        [Test]
-        public void NativeLibraryImportersTargetEditorAndStandaloneOfTheirPlatform()
-        {
-            string linux = File.ReadAllText(Path.Combine(PackageRoot(), "Plugins/Linux/x86_64/libvrparity.so.meta"));
-            string windows = File.ReadAllText(Path.Combine(PackageRoot(), "Plugins/Windows/x86_64/vrparity.dll.meta"));
-            StringAssert.Contains("PluginImporter:", linux);
-            StringAssert.Contains("OS: Linux", linux);
-            StringAssert.Contains("Exclude Linux64: 0", linux);
-            StringAssert.Contains("Exclude Win64: 1", linux);
-            StringAssert.Contains("OS: Windows", windows);
-            StringAssert.Contains("Exclude Win64: 0", windows);
-            StringAssert.Contains("Exclude Linux64: 1", windows);
+            return errors;
         }
 
         [Test]
