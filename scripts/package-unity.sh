@@ -73,6 +73,9 @@ fi
 } >"$pkg/LICENSE.md"
 
 notices="$pkg/Third Party Notices.md"
+# cargo-about reads every locked crate (all targets); fetch them from crates.io
+# first, then run it offline (--frozen: no other network access).
+cargo fetch --locked --quiet
 cargo about generate --frozen --config scripts/notices/about.toml --output-file "$notices" scripts/notices/about.hbs
 opencv_prefix=$(cat .opencv/prefix)
 {

@@ -52,7 +52,7 @@ target/release/vrparity replay "$session" --samples 20 --json >"$out/replay-stil
 echo "== the installable package (scripts/package-unity.sh)"
 # The same release library, stripped and checked, then packaged.
 scripts/build-unity-plugin.sh >/dev/null
-tarball=$(scripts/package-unity.sh --skip-build --out "$out/unity-package" 2>/dev/null | tail -n1 | cut -d' ' -f1)
+tarball=$(scripts/package-unity.sh --skip-build --out "$out/unity-package" | tail -n1 | cut -d' ' -f1)
 [ -f "$tarball" ] || { echo "test-csharp: scripts/package-unity.sh wrote no tarball" >&2; exit 1; }
 
 echo "== nunit-console (mono)"
