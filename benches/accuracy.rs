@@ -371,6 +371,10 @@ fn make_sample(timestamp_us: i64, table: &MarkerPose, head: &MarkerPose, s: &Sim
         camera_from_head_marker_alt: alternative(head),
         world_from_rig: vr.world_from_rig,
         rig_from_center_eye: vr.rig_from_center_eye,
+        table_noise: table.noise,
+        head_noise: head.noise,
+        table_noise_alt: alternative(table).and(table.alternative_noise),
+        head_noise_alt: alternative(head).and(head.alternative_noise),
     }
 }
 

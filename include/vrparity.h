@@ -23,7 +23,7 @@
  * signature, a struct layout or a constant's meaning. Compare it with
  * `vrp_abi_version()` at load time.
  */
-#define VRP_ABI_VERSION 3
+#define VRP_ABI_VERSION 4
 
 /**
  * Most readings one `vrp_feed_accel` call takes (a minute at 250 Hz).
@@ -192,6 +192,13 @@ enum VrpSessionState
    * The last calibration was cancelled.
    */
   VRP_SESSION_STATE_CANCELLED = 4,
+  /**
+   * The last calibration ended with a result whose standard errors did not
+   * reach the targets (or that had too few samples for any): it is
+   * published, `VRP_WARNING_PRECISION_NOT_REACHED` is set, and
+   * `VrpStatusDetails.finish_reason` says why it ended. Not converged.
+   */
+  VRP_SESSION_STATE_FINISHED = 5,
 };
 #ifndef __cplusplus
 #if __STDC_VERSION__ >= 202311L
@@ -275,6 +282,36 @@ enum VrpHint
 typedef enum VrpHint VrpHint;
 #else
 typedef uint32_t VrpHint;
+#endif // __STDC_VERSION__ >= 202311L
+#endif // __cplusplus
+
+/**
+ * Why a calibration ended `VRP_SESSION_STATE_FINISHED`, in `VrpStatusDetails.finish_reason`.
+ */
+enum VrpFinishReason
+#if defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+  : uint32_t
+#endif // defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+ {
+  /**
+   * The state is not `VRP_SESSION_STATE_FINISHED`.
+   */
+  VRP_FINISH_REASON_NONE = 0,
+  /**
+   * `sample_count` samples were collected before the precision was reached.
+   */
+  VRP_FINISH_REASON_SAMPLE_LIMIT = 1,
+  /**
+   * The recording ended (or `vrp_calibration_finish` was called) before the
+   * precision was reached.
+   */
+  VRP_FINISH_REASON_ENDED_WITH_RECORDING = 2,
+};
+#ifndef __cplusplus
+#if __STDC_VERSION__ >= 202311L
+typedef enum VrpFinishReason VrpFinishReason;
+#else
+typedef uint32_t VrpFinishReason;
 #endif // __STDC_VERSION__ >= 202311L
 #endif // __cplusplus
 
@@ -554,6 +591,20 @@ typedef struct VrpStatusDetails {
    * Always 0 (padding made explicit, so C# and C agree on the size).
    */
   uint32_t reserved;
+  /**
+   * Why the last calibration ended `VRP_SESSION_STATE_FINISHED` (ABI 4).
+   */
+  VrpFinishReason finish_reason;
+  /**
+   * Half-widths of the 95 % intervals of the latest standard errors,
+   * degrees and mm; NaN while `has_std_errors` is 0.
+   */
+  float yaw_ci95_deg;
+  float position_ci95_mm;
+  /**
+   * Always 0.
+   */
+  uint32_t reserved2;
 } VrpStatusDetails;
 
 /**
@@ -650,6 +701,26 @@ typedef struct VrpResult {
    * Always 0 (padding made explicit, so C# and C agree on the size).
    */
   uint32_t reserved;
+  /**
+   * 1 if `position_std_error_mm`, `yaw_std_error_deg` and the fields below
+   * are valid; 0 when the samples were too few for a standard error: then
+   * they are NaN (ABI 4).
+   */
+  uint32_t has_std_errors;
+  /**
+   * Half-widths of the 95 % intervals (Student-t), degrees and mm: "±x (95 %)".
+   */
+  float yaw_ci95_deg;
+  float position_ci95_mm;
+  /**
+   * Effective degrees of freedom of the standard errors.
+   */
+  float yaw_dof;
+  float position_dof;
+  /**
+   * Always 0.
+   */
+  uint32_t reserved2;
 } VrpResult;
 
 /**

@@ -21,6 +21,10 @@ fn samples(rig: &mut SimRig, n: usize) -> Vec<Sample> {
                 camera_from_head_marker_alt: None,
                 world_from_rig: f.world_from_rig,
                 rig_from_center_eye: f.rig_from_center_eye,
+                table_noise: None,
+                head_noise: None,
+                table_noise_alt: None,
+                head_noise_alt: None,
             }
         })
         .collect()

@@ -8,10 +8,10 @@ use std::ptr::{null, null_mut};
 use vrparity::calibration::{
     CalibrationConfig, CalibrationResult, Method, Quality, QualityWarnings, SavedCalibration,
 };
-use vrparity::pipeline::{replay, ReplayOptions};
 use vrparity::camera::RecordedSession;
 use vrparity::ffi::*;
 use vrparity::geometry::Pose;
+use vrparity::pipeline::{replay, ReplayOptions};
 use vrparity::synth::session::{Scenario, SimSession, TILTED_TABLE_DEG};
 
 const FLUSH_MS: u32 = 60_000;
@@ -223,8 +223,8 @@ fn saved_with_result(world_from_rig: Pose) -> SavedCalibration {
         quality: Quality {
             samples_used: 20,
             samples_rejected: 1,
-            position_std_error_mm: 0.31,
-            yaw_std_error_deg: 0.04,
+            position_std_error_mm: Some(0.31),
+            yaw_std_error_deg: Some(0.04),
             level_angle_deg: Some(1.25),
             level_readings: 312,
             levelled_with_gravity: true,
@@ -633,7 +633,7 @@ fn a_live_run_recorded_through_the_abi_replays_to_the_same_bits() {
     assert_eq!(r.samples_used as usize, replayed.quality.samples_used);
     assert_eq!(
         r.position_std_error_mm.to_bits(),
-        (replayed.quality.position_std_error_mm as f32).to_bits()
+        (replayed.quality.position_std_error_mm.unwrap() as f32).to_bits()
     );
     // And it is a calibration, not just a repeatable number.
     let estimate = Pose::from_unity(

@@ -3,7 +3,7 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 use vrparity::calibration::{
-    CalibrationSession, FailureReason, Hint, ObservedPose, Rejection, SessionState,
+    CalibrationSession, FailureReason, FinishReason, Hint, ObservedPose, Rejection, SessionState,
 };
 use vrparity::geometry::{yaw_rotation, Pose};
 use vrparity::synth::rig::{PoseNoise, SimRig};
@@ -72,8 +72,9 @@ fn noisy_data_runs_until_the_standard_errors_meet_the_targets() {
     let mut converged_at = None;
     for i in 0..400 {
         if let Some(r) = feed(&mut s, &mut rig, i) {
-            assert!(r.quality.position_std_error_mm <= 2.0);
-            assert!(r.quality.yaw_std_error_deg <= 0.2);
+            assert!(r.quality.position_std_error_mm.unwrap() <= 2.0);
+            assert!(r.quality.yaw_std_error_deg.unwrap() <= 0.2);
+            assert_eq!(s.state(), SessionState::Converged);
             assert!(!r.quality.warnings.precision_not_reached);
             converged_at = Some(i + 1);
             break;
@@ -157,6 +158,8 @@ fn every_gate_counts_its_reason() {
         reprojection_error_px: 0.1,
         width_px: 60.0,
         ambiguous: false,
+        noise: None,
+        alternative_noise: None,
     };
     let (table, head) = (
         good(f.camera_from_table_marker),
@@ -404,4 +407,79 @@ fn a_still_head_with_an_imprecise_yaw_is_asked_to_step() {
     // 1.5° of rotation noise: the yaw standard error stays far above 0.05°.
     assert!(hints[..10].iter().all(|h| h.is_none()), "{hints:?}");
     assert_eq!(hints[30], Some(Hint::StepTowardsCamera), "{hints:?}");
+}
+
+#[test]
+fn a_one_sample_recording_has_no_standard_error_and_is_not_converged() {
+    let mut rig = SimRig::lab(31);
+    rig.noise = PoseNoise::typical();
+    let mut s = CalibrationSession::new(rig.config.clone());
+    s.begin().unwrap();
+    assert_eq!(feed(&mut s, &mut rig, 0), None);
+    // The recording ends after its only usable frame.
+    let r = s.finish_now().expect("a result from one sample");
+    let q = r.quality;
+    assert_eq!(q.samples_used, 1);
+    assert_eq!(q.yaw_std_error_deg, None);
+    assert_eq!(q.position_std_error_mm, None);
+    assert_eq!((q.yaw_ci95_deg, q.position_ci95_mm), (None, None));
+    assert!(q.warnings.precision_not_reached);
+    let st = s.status();
+    assert_eq!(st.state, SessionState::Finished);
+    assert_eq!(st.finish_reason, Some(FinishReason::EndedWithRecording));
+    assert_eq!(
+        (st.yaw_std_error_deg, st.position_std_error_mm),
+        (None, None)
+    );
+    // In the JSON a missing standard error is null, not 0.
+    let json = serde_json::to_value(q).unwrap();
+    assert!(json["yaw_std_error_deg"].is_null(), "{json}");
+    // Two samples fed from outside (no error model): still none (3 needed).
+    s.begin().unwrap();
+    for i in 1..3 {
+        feed(&mut s, &mut rig, i);
+    }
+    let r = s.finish_now().unwrap();
+    assert_eq!(r.quality.yaw_std_error_deg, None);
+    assert_eq!(s.state(), SessionState::Finished);
+}
+
+#[test]
+fn the_sample_limit_without_the_precision_is_finished_not_converged() {
+    let mut rig = SimRig::lab(32);
+    rig.noise = PoseNoise {
+        flip_probability: 0.0,
+        ..PoseNoise::typical()
+    };
+    rig.config.sample_count = 12;
+    // Targets a noisy dozen samples cannot meet, within the acceptance factor.
+    let probe = {
+        let mut config = rig.config.clone();
+        config.convergence.target_position_std_error_mm = 1e9;
+        config.convergence.target_yaw_std_error_deg = 1e9;
+        config.convergence.min_samples = 12;
+        let mut p = CalibrationSession::new(config);
+        p.begin().unwrap();
+        let mut r = rig.clone();
+        for i in 0..12 {
+            feed(&mut p, &mut r, i);
+        }
+        p.finish_now().or(p.result().copied()).unwrap().quality
+    };
+    rig.config.convergence.target_yaw_std_error_deg = probe.yaw_std_error_deg.unwrap() / 2.0;
+    rig.config.convergence.target_position_std_error_mm =
+        probe.position_std_error_mm.unwrap() / 2.0;
+    let mut s = CalibrationSession::new(rig.config.clone());
+    s.begin().unwrap();
+    let mut done = None;
+    for i in 0..12 {
+        done = done.or(feed(&mut s, &mut rig, i));
+    }
+    let r = done.expect("decided at the sample limit");
+    assert!(r.quality.warnings.precision_not_reached);
+    let st = s.status();
+    assert_eq!(st.state, SessionState::Finished);
+    assert_eq!(st.finish_reason, Some(FinishReason::SampleLimit));
+    // Converged never comes with precision_not_reached.
+    assert_ne!(st.state, SessionState::Converged);
 }

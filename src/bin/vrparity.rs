@@ -5,9 +5,9 @@ use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use vrparity::calibration::{CalibrationResult, CalibrationSession, MarkerSpec, Method};
-use vrparity::pipeline::{replay, ReplayOptions, ReplayReport};
 use vrparity::camera::RecordedSession;
 use vrparity::geometry::{yaw_of, CameraIntrinsics, Pose};
+use vrparity::pipeline::{replay, ReplayOptions, ReplayReport};
 use vrparity::synth::rig::{PoseNoise, SimRig};
 use vrparity::synth::session::{Scenario, SimSession};
 use vrparity::vision::{Dictionary, FrameProcessor};
@@ -348,8 +348,8 @@ fn print_report(all: &[(&str, Vec<Row>)]) {
 /// The demo on rendered frames: every frame goes through detection, our corner
 /// refinement, IPPE pose and the calibration session, as in the plugin.
 fn demo_rendered(seed: u64, samples: usize, width: u32, height: u32) -> Result<(), String> {
-    use vrparity::pipeline::Pipeline;
     use vrparity::camera::GrayImage;
+    use vrparity::pipeline::Pipeline;
     use vrparity::synth::session::VR_INTERVAL_US;
     println!(
         "vrparity demo — simulated rig, rendered {width}x{height} frames through the detector"
@@ -488,6 +488,12 @@ fn replay_json(report: &ReplayReport) -> String {
     let value = serde_json::json!({
         "state": report.status.state,
         "failure_reason": report.status.failure_reason,
+        "finish_reason": report.status.finish_reason,
+        "precision_not_reached": q.map(|q| q.warnings.precision_not_reached),
+        "yaw_std_error_deg": q.and_then(|q| q.yaw_std_error_deg),
+        "yaw_ci95_deg": q.and_then(|q| q.yaw_ci95_deg),
+        "position_std_error_mm": q.and_then(|q| q.position_std_error_mm),
+        "position_ci95_mm": q.and_then(|q| q.position_ci95_mm),
         "rejected": report.status.rejected,
         "method": report.method,
         "world_from_rig": report.result.map(|r| r.world_from_rig),
@@ -532,13 +538,22 @@ fn print_replay(folder: &std::path::Path, report: &ReplayReport) {
                 "  samples       {} used, {} rejected as outliers",
                 q.samples_used, q.samples_rejected
             );
+            println!("  state         {}", state_sentence(&report.status));
             println!(
-                "  residual      {:.2} mm RMS (position standard error {:.2} mm)",
-                q.position_residual_rms_mm, q.position_std_error_mm
+                "  position      {} (residual {:.2} mm RMS)",
+                plus_minus(
+                    q.position_std_error_mm,
+                    q.position_ci95_mm,
+                    q.position_dof,
+                    "mm",
+                    2
+                ),
+                q.position_residual_rms_mm
             );
             println!(
-                "  yaw           spread {:.3}°, standard error {:.3}°",
-                q.yaw_spread_deg, q.yaw_std_error_deg
+                "  yaw           {} (spread {:.3}°)",
+                plus_minus(q.yaw_std_error_deg, q.yaw_ci95_deg, q.yaw_dof, "°", 3),
+                q.yaw_spread_deg
             );
             println!(
                 "  tilt          discarded {:.3}°, floor tilt {:.1e}°",
@@ -823,4 +838,37 @@ fn cameras_command(json: bool) -> Result<(), String> {
         }
     }
     Ok(())
+}
+
+/// "±x unit (95 %), standard error y, ν dof" from the quality report's own
+/// numbers, or why there is none.
+fn plus_minus(
+    std_error: Option<f64>,
+    ci95: Option<f64>,
+    dof: Option<f64>,
+    unit: &str,
+    decimals: usize,
+) -> String {
+    match (std_error, ci95) {
+        (Some(se), Some(ci)) => format!(
+            "±{ci:.decimals$}{unit} (95 %), standard error {se:.decimals$}{unit}, {:.0} degrees of freedom",
+            dof.unwrap_or(f64::NAN)
+        ),
+        _ => "no standard error: too few samples".to_string(),
+    }
+}
+
+/// The session's end state in words that do not overstate it.
+fn state_sentence(status: &vrparity::calibration::SessionStatus) -> String {
+    use vrparity::calibration::{FinishReason, SessionState};
+    match (status.state, status.finish_reason) {
+        (SessionState::Converged, _) => "converged: the standard errors met the targets".into(),
+        (SessionState::Finished, Some(FinishReason::SampleLimit)) => {
+            "finished at the sample limit: precision not reached".into()
+        }
+        (SessionState::Finished, _) => {
+            "finished: ended with the recording, precision not reached".into()
+        }
+        (s, _) => format!("{s:?}").to_lowercase(),
+    }
 }

@@ -270,6 +270,10 @@ mod tests {
             camera_from_head_marker_alt: None,
             world_from_rig: Pose::IDENTITY,
             rig_from_center_eye: Pose::IDENTITY,
+            table_noise: None,
+            head_noise: None,
+            table_noise_alt: None,
+            head_noise_alt: None,
         }
     }
 
@@ -377,6 +381,10 @@ mod tests {
                     camera_from_head_marker_alt: None,
                     world_from_rig: world_from_rig_current,
                     rig_from_center_eye,
+                    table_noise: None,
+                    head_noise: None,
+                    table_noise_alt: None,
+                    head_noise_alt: None,
                 }
             })
             .collect();

@@ -1,13 +1,16 @@
 //! The rig correction from a set of samples (DESIGN §5).
 
 use super::level::level_in_place;
+use super::uncertainty::{
+    student_t_quantile, world_from_real_head_marker_covariance, yaw_gradient, CornerNoise,
+};
 use super::{CalibrationConfig, CalibrationError, Method, Sample};
 use crate::geometry::{
     align_yaw, mean_markley, mean_position, mean_robust_in, mean_sign_aligned, median_in,
     reserve_total, restrict_y, tilt_of, up_axis_tilt_deg, yaw_of, yaw_rotation, AverageScratch,
     Pose,
 };
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Matrix2, Matrix3, Matrix6, UnitQuaternion, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// Outliers are inputs further than `K_MAD · 1.4826 · MAD` from the robust centre.
@@ -60,10 +63,13 @@ pub struct Quality {
     pub position_residual_rms_mm: f64,
     /// Standard deviation of the per-sample yaw corrections (deg).
     pub yaw_spread_deg: f64,
-    /// Standard error of the final yaw (deg).
-    pub yaw_std_error_deg: f64,
-    /// Standard error of the final position (mm).
-    pub position_std_error_mm: f64,
+    /// Standard error of the final yaw (deg); `None` when the samples do not
+    /// support one (see [`MIN_SAMPLES_FOR_STD_ERROR`]).
+    pub yaw_std_error_deg: Option<f64>,
+    /// Standard error of the head-marker position the correction puts the
+    /// virtual head at (mm): along the worst direction (the largest
+    /// eigenvalue of its covariance). `None` as for the yaw.
+    pub position_std_error_mm: Option<f64>,
     /// Pitch/roll of the mean correction that the restriction threw away (deg).
     /// Large values mean the physical table marker is not level, or the head-marker offset is wrong.
     pub discarded_tilt_deg: f64,
@@ -90,7 +96,43 @@ pub struct Quality {
     #[serde(default)]
     pub levelled_with_gravity: bool,
     pub warnings: QualityWarnings,
+    /// Effective degrees of freedom of the yaw's and the position's standard
+    /// errors (Student-t): small means the standard error is itself uncertain.
+    #[serde(default)]
+    pub yaw_dof: Option<f64>,
+    #[serde(default)]
+    pub position_dof: Option<f64>,
+    /// Half-widths of the 95 % intervals (Student-t with those degrees of
+    /// freedom): what "±x° (95 %)" shows.
+    #[serde(default)]
+    pub yaw_ci95_deg: Option<f64>,
+    #[serde(default)]
+    pub position_ci95_mm: Option<f64>,
+    /// Standard errors of the head-marker position along the world axes (mm).
+    #[serde(default)]
+    pub position_std_error_world_mm: Option<[f64; 3]>,
+    /// Pooled corner noise of the table and the head marker (px), when the
+    /// poses came with a noise model; `None`: standard errors from the spread alone.
+    #[serde(default)]
+    pub corner_noise_px: Option<[f64; 2]>,
 }
+
+/// Fewest samples with a standard error: with the corner-noise model 2 (one
+/// degree of freedom of spread to check the model against), from the spread
+/// alone 3 (a Student-t with fewer than 2 degrees of freedom has no variance).
+pub const MIN_SAMPLES_FOR_STD_ERROR: usize = 2;
+pub const MIN_SAMPLES_FOR_STD_ERROR_WITHOUT_MODEL: usize = 3;
+/// Weight of the corner-noise model against the samples' spread, in degrees
+/// of freedom: the model scale is `(ν₀ + χ²) / (ν₀ + dof)`, so with few
+/// samples the model speaks, with many the spread.
+pub const MODEL_PRIOR_DOF: f64 = 4.0;
+/// The part of one frame's marker-pose error that does not average out over
+/// frames, as a fraction of that frame's standard deviation: the renderer
+/// shows the small head marker's pose biased (its out-of-plane rotation and
+/// its range) by about this much, the same in every frame of a session, and
+/// no spread can see it. Added to the variances as fully correlated across
+/// samples; measured with the coverage test (tests/coverage.rs).
+pub const SYSTEMATIC_FRACTION: f64 = 1.0;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CalibrationResult {
@@ -169,6 +211,12 @@ struct Work {
     deviations: Vec<f64>,
     sorted: Vec<f64>,
     per_sample_yaw: Vec<f64>,
+    /// Per kept sample: covariance of the real head marker (world), the
+    /// gradient of its correction's yaw, and that yaw's variance.
+    covariances: Vec<Matrix6<f64>>,
+    yaw_gradients: Vec<Vector3<f64>>,
+    yaw_variances: Vec<f64>,
+    kept_samples: Vec<Sample>,
     average: AverageScratch,
 }
 
@@ -200,6 +248,10 @@ impl CalibrationScratch {
         reserve_total(&mut w.deviations, n);
         reserve_total(&mut w.sorted, n);
         reserve_total(&mut w.per_sample_yaw, n);
+        reserve_total(&mut w.covariances, n);
+        reserve_total(&mut w.yaw_gradients, n);
+        reserve_total(&mut w.yaw_variances, n);
+        reserve_total(&mut w.kept_samples, n);
         w.average.reserve(n);
     }
 
@@ -342,17 +394,20 @@ fn resolve_in_place(
         );
         let centre = mean_robust_in(rotations, K_MAD, ROTATION_FLOOR_RAD, average)?.median;
         for s in samples.iter_mut() {
+            let alt_noise = s.table_noise_alt.take();
             if let Some(alt) = s.camera_from_table_marker_alt.take() {
                 if alt.rotation.angle_to(&centre)
                     < s.camera_from_table_marker.rotation.angle_to(&centre)
                 {
                     s.camera_from_table_marker = alt;
+                    s.table_noise = alt_noise;
                 }
             }
         }
     }
     let up_in = |world_from_marker: &Pose| world_from_marker.rotation.inverse() * Vector3::y();
     for s in samples.iter_mut() {
+        let alt_noise = s.head_noise_alt.take();
         if let Some(alt) = s.camera_from_head_marker_alt.take() {
             let up_virtual = up_in(&s.world_from_virtual_head_marker(config, &s.world_from_rig));
             let up_best = up_in(&s.world_from_real_head_marker(config));
@@ -363,6 +418,7 @@ fn resolve_in_place(
             let up_alt = up_in(&alternative.world_from_real_head_marker(config));
             if up_alt.angle(&up_virtual) < up_best.angle(&up_virtual) {
                 s.camera_from_head_marker = alt;
+                s.head_noise = alt_noise;
             }
         }
     }
@@ -468,49 +524,40 @@ fn world_yaw(
     select_into(&mut w.kept_real, &w.p_real, &w.inliers);
     select_into(&mut w.kept_virt, &w.p_virt, &w.inliers);
 
-    // Per-sample yaw of each correction, relative to the mean's yaw, for the spread.
+    // Per-sample yaw of each correction, relative to the mean's yaw.
     let yaw_rot = yaw_of(&mean_rotation)?;
     w.per_sample_yaw.clear();
     for q in &w.kept_rotations {
         w.per_sample_yaw.push(wrap(yaw_of(q)? - yaw_rot));
     }
-    let per_sample = &w.per_sample_yaw;
-    let spread = if per_sample.len() > 1 {
-        let m = per_sample.iter().sum::<f64>() / per_sample.len() as f64;
-        (per_sample.iter().map(|d| (d - m).powi(2)).sum::<f64>() / (per_sample.len() - 1) as f64)
-            .sqrt()
-    } else {
-        0.0
-    };
-    let var_rot = spread * spread / used as f64;
+    let spread = sample_std_dev(&w.per_sample_yaw);
 
-    // 3. Yaw from the head trajectory, combined by inverse variance.
-    let mut yaw_from_positions = None;
-    let mut head_motion = 0.0;
-    let (yaw, yaw_se) = match align_yaw(&w.kept_virt, &w.kept_real, None) {
-        Ok(fit) => {
-            head_motion = fit.horizontal_spread;
-            if restrict
-                && fit.horizontal_spread >= MIN_HEAD_SPREAD_M
-                && fit.yaw_std_error.is_finite()
-            {
-                yaw_from_positions = Some(fit.yaw);
-                let var_pos = fit.yaw_std_error.powi(2);
-                let d = wrap(fit.yaw - yaw_rot);
-                if var_rot + var_pos > 0.0 {
-                    let w_pos = var_rot / (var_rot + var_pos);
-                    let var = var_rot * var_pos / (var_rot + var_pos);
-                    (wrap(yaw_rot + w_pos * d), var.sqrt())
-                } else {
-                    (yaw_rot, 0.0)
-                }
-            } else {
-                (yaw_rot, var_rot.sqrt())
-            }
-        }
-        Err(_) => (yaw_rot, var_rot.sqrt()),
-    };
-
+    // The error model of every kept sample: the covariance of its real head
+    // marker in the world (from the corner noise pooled over the samples), or,
+    // for poses fed without one, unit covariances (the spread alone then sets
+    // the scale, classically).
+    select_into(&mut w.kept_samples, samples, &w.inliers);
+    let noise = CornerNoise::pooled(&w.kept_samples);
+    w.covariances.clear();
+    for s in &w.kept_samples {
+        let c = noise
+            .as_ref()
+            .and_then(|n| world_from_real_head_marker_covariance(config, s, n));
+        w.covariances.push(c.unwrap_or_else(Matrix6::identity));
+    }
+    let model = noise.is_some();
+    let prior_dof = if model { MODEL_PRIOR_DOF } else { 0.0 };
+    let fit = align_yaw(&w.kept_virt, &w.kept_real, None).ok();
+    let head_motion = fit.as_ref().map_or(0.0, |f| f.horizontal_spread);
+    let use_positions = restrict && head_motion >= MIN_HEAD_SPREAD_M;
+    let est = estimate_yaw(
+        w,
+        yaw_rot,
+        fit.filter(|_| use_positions).map(|f| f.yaw),
+        prior_dof,
+    );
+    let yaw = est.yaw;
+    let yaw_from_positions = est.yaw_from_positions;
     let rotation = if restrict {
         yaw_rotation(yaw)
     } else {
@@ -526,6 +573,15 @@ fn world_yaw(
         .iter()
         .zip(&w.kept_virt)
         .map(|(r, v)| (r - correction.transform_point(v)).norm()));
+    let position = position_uncertainty(w, &correction, prior_dof, model);
+    let min_samples = if model {
+        MIN_SAMPLES_FOR_STD_ERROR
+    } else {
+        MIN_SAMPLES_FOR_STD_ERROR_WITHOUT_MODEL
+    };
+    let enough = used >= min_samples;
+    let yaw_se = est.std_error.filter(|v| enough && v.is_finite());
+    let position_se = position.filter(|_| enough);
     Ok(CalibrationResult {
         world_from_rig,
         quality: Quality {
@@ -533,8 +589,15 @@ fn world_yaw(
             samples_rejected: n - used,
             position_residual_rms_mm: residual_rms * 1e3,
             yaw_spread_deg: spread.to_degrees(),
-            yaw_std_error_deg: yaw_se.to_degrees(),
-            position_std_error_mm: residual_rms / (used as f64).sqrt() * 1e3,
+            yaw_std_error_deg: yaw_se.map(f64::to_degrees),
+            position_std_error_mm: position_se.map(|p| p.std_error_m * 1e3),
+            yaw_dof: yaw_se.map(|_| est.dof),
+            position_dof: position_se.map(|p| p.dof),
+            yaw_ci95_deg: yaw_se.map(|se| (se * student_t_quantile(0.95, est.dof)).to_degrees()),
+            position_ci95_mm: position_se
+                .map(|p| p.std_error_m * student_t_quantile(0.95, p.dof) * 1e3),
+            position_std_error_world_mm: position_se.map(|p| p.axes_m.map(|v| v * 1e3)),
+            corner_noise_px: noise.map(|n| [n.table_sigma_px, n.head_sigma_px]),
             discarded_tilt_deg: if restrict { discarded_tilt_deg } else { 0.0 },
             floor_tilt_deg: up_axis_tilt_deg(
                 &world_from_rig_ref.rotation,
@@ -596,13 +659,10 @@ fn paper(
     for q in d_rotations {
         w.per_sample_yaw.push(wrap(yaw_of(q)? - mean_yaw));
     }
-    let per_sample = &w.per_sample_yaw;
-    let spread = if n > 1 {
-        let m = per_sample.iter().sum::<f64>() / n as f64;
-        (per_sample.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt()
-    } else {
-        0.0
-    };
+    let spread = sample_std_dev(&w.per_sample_yaw);
+    // The paper's formula has no error model: the spread alone, Student-t.
+    let enough = n >= MIN_SAMPLES_FOR_STD_ERROR_WITHOUT_MODEL;
+    let dof = (n as f64 - 1.0).max(1.0);
     let residual_rms = rms(samples.iter().zip(&w.real).map(|(s, r)| {
         (s.world_from_virtual_head_marker(config, &world_from_rig)
             .translation
@@ -616,8 +676,16 @@ fn paper(
             samples_rejected: 0,
             position_residual_rms_mm: residual_rms * 1e3,
             yaw_spread_deg: spread.to_degrees(),
-            yaw_std_error_deg: spread.to_degrees() / (n as f64).sqrt(),
-            position_std_error_mm: residual_rms / (n as f64).sqrt() * 1e3,
+            yaw_std_error_deg: enough.then(|| spread.to_degrees() / (n as f64).sqrt()),
+            position_std_error_mm: enough.then(|| residual_rms / (n as f64).sqrt() * 1e3),
+            yaw_dof: enough.then_some(dof),
+            position_dof: enough.then_some(dof),
+            yaw_ci95_deg: enough
+                .then(|| spread.to_degrees() / (n as f64).sqrt() * student_t_quantile(0.95, dof)),
+            position_ci95_mm: enough
+                .then(|| residual_rms / (n as f64).sqrt() * 1e3 * student_t_quantile(0.95, dof)),
+            position_std_error_world_mm: None,
+            corner_noise_px: None,
             discarded_tilt_deg: tilt_of(&d_mean_rotation)?.to_degrees(),
             floor_tilt_deg: up_axis_tilt_deg(
                 &reference.world_from_rig.rotation,
@@ -635,5 +703,266 @@ fn paper(
             },
         },
         method: Method::Paper,
+    })
+}
+
+/// Sample standard deviation (n − 1); 0 for fewer than 2 values.
+fn sample_std_dev(values: &[f64]) -> f64 {
+    let n = values.len();
+    if n < 2 {
+        return 0.0;
+    }
+    let m = values.iter().sum::<f64>() / n as f64;
+    (values.iter().map(|d| (d - m).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt()
+}
+
+/// The fused yaw and its uncertainty.
+struct YawEstimate {
+    yaw: f64,
+    yaw_from_positions: Option<f64>,
+    /// Radians; `None` when no degree of freedom is left to scale the model.
+    std_error: Option<f64>,
+    dof: f64,
+}
+
+/// The yaw of the correction from the rotations (weighted by the model's
+/// per-sample yaw variances) and, when `yaw_positions_start` is given, from
+/// the head trajectory (generalised least squares with the model's horizontal
+/// position covariances), fused with their joint covariance: both are linear
+/// in the same per-sample pose errors, so the covariance between them (the
+/// head marker's rotation and position errors are correlated, and the table
+/// marker moves both) is known. Each part's model scale is checked against its
+/// residuals, `(ν₀ + χ²) / (ν₀ + dof)`.
+fn estimate_yaw(
+    w: &mut Work,
+    yaw_rot_mean: f64,
+    yaw_positions_start: Option<f64>,
+    prior_dof: f64,
+) -> YawEstimate {
+    let n = w.kept_rotations.len();
+    // Rotation part: ψ_i − ψ̄ and its model variance g_iᵀ Σ_ωω g_i.
+    w.yaw_gradients.clear();
+    w.yaw_variances.clear();
+    for (q, c) in w.kept_rotations.iter().zip(&w.covariances) {
+        let g = yaw_gradient(q.to_rotation_matrix().matrix());
+        let cov: Matrix3<f64> = c.fixed_view::<3, 3>(0, 0).into();
+        // A sample without a model has unit covariance; its gradient then is ≈ e_y.
+        w.yaw_gradients.push(g);
+        w.yaw_variances.push(g.dot(&(cov * g)).max(1e-18));
+    }
+    let weight_sum: f64 = w.yaw_variances.iter().map(|v| 1.0 / v).sum();
+    let offset = w
+        .per_sample_yaw
+        .iter()
+        .zip(&w.yaw_variances)
+        .map(|(d, v)| d / v)
+        .sum::<f64>()
+        / weight_sum;
+    let yaw_rot = wrap(yaw_rot_mean + offset);
+    let chi2_rot: f64 = w
+        .per_sample_yaw
+        .iter()
+        .zip(&w.yaw_variances)
+        .map(|(d, v)| (d - offset).powi(2) / v)
+        .sum();
+    let dof_rot = prior_dof + n as f64 - 1.0;
+    let scale_rot = if dof_rot > 0.0 {
+        (prior_dof + chi2_rot) / dof_rot
+    } else {
+        f64::NAN
+    };
+    // A bias common to all samples: a fraction of one sample's error.
+    let var_sys_rot = if prior_dof > 0.0 {
+        SYSTEMATIC_FRACTION.powi(2) * n as f64 / weight_sum
+    } else {
+        0.0
+    };
+    let var_rot = scale_rot / weight_sum + var_sys_rot;
+    let spread_only = |std_error: f64| YawEstimate {
+        yaw: yaw_rot,
+        yaw_from_positions: None,
+        std_error: (dof_rot > 0.0).then_some(std_error),
+        dof: dof_rot,
+    };
+    let Some(start) = yaw_positions_start else {
+        return spread_only(var_rot.sqrt());
+    };
+    let Some(pos) = yaw_from_positions_gls(w, start) else {
+        return spread_only(var_rot.sqrt());
+    };
+    let dof_pos = prior_dof + 2.0 * n as f64 - 3.0;
+    if !(dof_pos > 0.0 && dof_rot > 0.0) {
+        return YawEstimate {
+            yaw_from_positions: Some(pos.yaw),
+            ..spread_only(f64::NAN)
+        };
+    }
+    let scale_pos = (prior_dof + pos.chi2) / dof_pos;
+    // Model covariance between the two estimates: Σ_i a_iᵀ Σ_i b_i with a_i
+    // the rotation estimate's sensitivity (on ω) and b_i the trajectory's (on p).
+    let mut cov_rp = 0.0;
+    for i in 0..n {
+        let a = w.yaw_gradients[i] / (w.yaw_variances[i] * weight_sum);
+        let b = pos.sensitivity(w, i);
+        let c = &w.covariances[i];
+        let c_wp: Matrix3<f64> = c.fixed_view::<3, 3>(0, 3).into();
+        cov_rp += a.dot(&(c_wp * b));
+    }
+    let v_rr = var_rot;
+    let v_pp = scale_pos * pos.variance;
+    let v_rp = (scale_rot * scale_pos).sqrt() * cov_rp;
+    let den = v_rr + v_pp - 2.0 * v_rp;
+    if !(den > 0.0) {
+        return spread_only(var_rot.sqrt());
+    }
+    let k = (v_rr - v_rp) / den;
+    let var = ((v_rr * v_pp - v_rp * v_rp) / den).max(0.0);
+    // Welch–Satterthwaite for the degrees of freedom of the combination.
+    let (part_r, part_p) = ((1.0 - k).powi(2) * v_rr, k.powi(2) * v_pp);
+    let dof = ((part_r + part_p).powi(2)
+        / (part_r.powi(2) / dof_rot + part_p.powi(2) / dof_pos).max(1e-300))
+    .clamp(dof_rot.min(dof_pos), dof_rot + dof_pos);
+    YawEstimate {
+        yaw: wrap(yaw_rot + k * wrap(pos.yaw - yaw_rot)),
+        yaw_from_positions: Some(pos.yaw),
+        std_error: Some(var.sqrt()),
+        dof,
+    }
+}
+
+/// The trajectory yaw by generalised least squares in the horizontal plane.
+struct PositionYaw {
+    yaw: f64,
+    /// Model variance of `yaw` (rad², before the scale).
+    variance: f64,
+    chi2: f64,
+    /// `(JᵀWJ)⁻¹` over (ψ, t_x, t_z).
+    inverse_information: Matrix3<f64>,
+}
+
+impl PositionYaw {
+    /// ∂ψ/∂p_real,i (world), a 3-vector with no y component.
+    fn sensitivity(&self, w: &Work, i: usize) -> Vector3<f64> {
+        let (j, weight) = gls_row(w, i, self.yaw);
+        let row = self.inverse_information.row(0) * (j.transpose() * weight);
+        Vector3::new(row[0], 0.0, row[1])
+    }
+}
+
+/// Residual Jacobian (∂r/∂(ψ, t_x, t_z), 2×3) and weight (2×2) of sample i at ψ.
+fn gls_row(w: &Work, i: usize, yaw: f64) -> (nalgebra::Matrix2x3<f64>, Matrix2<f64>) {
+    let ra = yaw_rotation(yaw) * w.kept_virt[i];
+    let j = nalgebra::Matrix2x3::new(-ra.z, -1.0, 0.0, ra.x, 0.0, -1.0);
+    let c = &w.covariances[i];
+    let horizontal = Matrix2::new(c[(3, 3)], c[(3, 5)], c[(5, 3)], c[(5, 5)]);
+    let weight = horizontal.try_inverse().unwrap_or_else(Matrix2::identity);
+    (j, weight)
+}
+
+fn yaw_from_positions_gls(w: &Work, start: f64) -> Option<PositionYaw> {
+    let n = w.kept_virt.len();
+    let residual = |i: usize, yaw: f64, t: &Vector2<f64>| {
+        let d = w.kept_real[i] - yaw_rotation(yaw) * w.kept_virt[i];
+        Vector2::new(d.x - t.x, d.z - t.y)
+    };
+    let mut yaw = start;
+    let mut t = {
+        let d = (0..n)
+            .map(|i| w.kept_real[i] - yaw_rotation(yaw) * w.kept_virt[i])
+            .sum::<Vector3<f64>>()
+            / n as f64;
+        Vector2::new(d.x, d.z)
+    };
+    let mut inverse = Matrix3::zeros();
+    for _ in 0..10 {
+        let (mut h, mut g) = (Matrix3::zeros(), Vector3::zeros());
+        for i in 0..n {
+            let (j, weight) = gls_row(w, i, yaw);
+            let r = residual(i, yaw, &t);
+            h += j.transpose() * weight * j;
+            g += j.transpose() * weight * r;
+        }
+        inverse = h.try_inverse()?;
+        let step = -(inverse * g);
+        yaw = wrap(yaw + step[0]);
+        t += Vector2::new(step[1], step[2]);
+        if step.norm() < 1e-13 {
+            break;
+        }
+    }
+    let chi2: f64 = (0..n)
+        .map(|i| {
+            let (_, weight) = gls_row(w, i, yaw);
+            let r = residual(i, yaw, &t);
+            r.dot(&(weight * r))
+        })
+        .sum();
+    let variance = inverse[(0, 0)];
+    (variance.is_finite() && variance > 0.0).then_some(PositionYaw {
+        yaw,
+        variance,
+        chi2,
+        inverse_information: inverse,
+    })
+}
+
+/// Uncertainty of the head-marker position the correction gives.
+#[derive(Clone, Copy)]
+struct PositionUncertainty {
+    std_error_m: f64,
+    axes_m: [f64; 3],
+    dof: f64,
+}
+
+/// The correction maps the mean virtual head marker onto the mean real one
+/// exactly (`t = p̄_real − R·p̄_virtual`), so its position error there is the
+/// error of `p̄_real`: `Σ Σ_i / n²`, its model scale checked against the
+/// 3-D residuals (3n − 4 degrees of freedom: ψ and t). Without a model: the
+/// residuals' own covariance over n, with n − 1 degrees of freedom.
+fn position_uncertainty(
+    w: &Work,
+    correction: &Pose,
+    prior_dof: f64,
+    model: bool,
+) -> Option<PositionUncertainty> {
+    let n = w.kept_real.len();
+    let nf = n as f64;
+    let residual = |i: usize| w.kept_real[i] - correction.transform_point(&w.kept_virt[i]);
+    let (covariance, dof) = if model {
+        let mut sum = Matrix3::zeros();
+        let mut chi2 = 0.0;
+        for i in 0..n {
+            let c: Matrix3<f64> = w.covariances[i].fixed_view::<3, 3>(3, 3).into();
+            sum += c;
+            let r = residual(i);
+            chi2 += c.try_inverse().map_or(0.0, |inv| r.dot(&(inv * r)));
+        }
+        let dof = prior_dof + 3.0 * nf - 4.0;
+        // Plus the bias common to all samples (see SYSTEMATIC_FRACTION).
+        let systematic = sum / nf * SYSTEMATIC_FRACTION.powi(2);
+        (
+            (sum / (nf * nf)) * ((prior_dof + chi2) / dof) + systematic,
+            dof,
+        )
+    } else {
+        if n < 2 {
+            return None;
+        }
+        let mut sum = Matrix3::zeros();
+        for i in 0..n {
+            let r = residual(i);
+            sum += r * r.transpose();
+        }
+        (sum / (nf * (nf - 1.0)), nf - 1.0)
+    };
+    if !(dof > 0.0) {
+        return None;
+    }
+    let largest = covariance.symmetric_eigenvalues().max();
+    let d = covariance.diagonal();
+    Some(PositionUncertainty {
+        std_error_m: largest.max(0.0).sqrt(),
+        axes_m: [d.x.sqrt(), d.y.sqrt(), d.z.sqrt()],
+        dof,
     })
 }

@@ -11,6 +11,7 @@ mod method;
 pub mod persist;
 mod sample;
 mod session;
+pub mod uncertainty;
 
 pub use config::{CalibrationConfig, Convergence, Gates, MarkerSpec, Method, MAX_SAMPLE_COUNT};
 pub use gating::{Rejection, RejectionCounts};
@@ -20,11 +21,18 @@ pub use level::{
 };
 pub use method::{
     calibrate, resolve_ambiguities, CalibrationResult, CalibrationScratch, Quality,
-    QualityWarnings, TILT_WARNING_DEG,
+    QualityWarnings, MIN_SAMPLES_FOR_STD_ERROR, MIN_SAMPLES_FOR_STD_ERROR_WITHOUT_MODEL,
+    MODEL_PRIOR_DOF, TILT_WARNING_DEG,
 };
 pub use persist::{write_atomic, SavedCalibration};
 pub use sample::{ObservedPose, Sample};
-pub use session::{CalibrationSession, FailureReason, Hint, SessionState, SessionStatus, VrPose};
+pub use session::{
+    CalibrationSession, FailureReason, FinishReason, Hint, SessionState, SessionStatus, VrPose,
+};
+pub use uncertainty::{
+    head_marker_residual, world_from_real_head_marker_covariance, CornerNoise, HeadMarkerResidual,
+    MarkerPoseNoise, PoseCovariance,
+};
 
 use crate::geometry::GeometryError;
 use std::fmt;

@@ -1,3 +1,4 @@
+use super::uncertainty::MarkerPoseNoise;
 use super::CalibrationConfig;
 use crate::geometry::Pose;
 
@@ -16,6 +17,13 @@ pub struct Sample {
     /// VR tracking at the frame's timestamp.
     pub world_from_rig: Pose,
     pub rig_from_center_eye: Pose,
+    /// The noise of each marker pose (and of its alternative), when the
+    /// detector gave one: the error model of the standard errors. Without
+    /// it the standard errors come from the samples' spread alone.
+    pub table_noise: Option<MarkerPoseNoise>,
+    pub head_noise: Option<MarkerPoseNoise>,
+    pub table_noise_alt: Option<MarkerPoseNoise>,
+    pub head_noise_alt: Option<MarkerPoseNoise>,
 }
 
 /// A marker pose as a planar detector reports it: the best solution and, when
@@ -30,6 +38,9 @@ pub struct ObservedPose {
     pub width_px: f64,
     /// The two planar solutions explain the corners about equally well.
     pub ambiguous: bool,
+    /// The noise of `best` and of `alternative` (see [`MarkerPoseNoise`]).
+    pub noise: Option<MarkerPoseNoise>,
+    pub alternative_noise: Option<MarkerPoseNoise>,
 }
 
 impl From<Pose> for ObservedPose {
@@ -41,6 +52,8 @@ impl From<Pose> for ObservedPose {
             reprojection_error_px: 0.0,
             width_px: f64::INFINITY,
             ambiguous: false,
+            noise: None,
+            alternative_noise: None,
         }
     }
 }

@@ -2,9 +2,12 @@
 //! observation with the VR pose interpolated at its capture time, gates the
 //! samples, and stops once the estimate has converged.
 //!
-//! States: `Idle → Collecting → Converged | Failed | Cancelled`. The last
-//! converged result stays available while a new calibration runs and is replaced
-//! only by a newer converged one.
+//! States: `Idle → Collecting → Converged | Finished | Failed | Cancelled`.
+//! `Converged` only when the standard errors met the targets; `Finished`
+//! when a result exists without that precision (at the sample limit, or the
+//! recording ended), with the reason in [`SessionStatus::finish_reason`].
+//! The last result stays available while a new calibration runs and is
+//! replaced only by a newer one.
 
 use super::gating::{Rejection, RejectionCounts};
 use super::level::{AccelSample, GravityAccumulator, LevelReport, LevelScratch};
@@ -36,6 +39,19 @@ pub enum SessionState {
     Converged,
     Failed,
     Cancelled,
+    /// A result, but its standard errors did not reach the targets (or there
+    /// were too few samples to have any): see [`FinishReason`].
+    Finished,
+}
+
+/// Why a calibration ended with a result that is not `Converged`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FinishReason {
+    /// `sample_count` samples were collected before the precision was reached.
+    SampleLimit,
+    /// The recording (or the caller) ended collection before the precision was reached.
+    EndedWithRecording,
 }
 
 /// Why a calibration failed.
@@ -79,11 +95,16 @@ pub struct SessionStatus {
     /// Frames rejected, by reason (the VR-span case is `samples_without_vr_pose`).
     pub rejected: RejectionCounts,
     pub failure_reason: Option<FailureReason>,
+    /// Set when the state is `Finished`.
+    pub finish_reason: Option<FinishReason>,
     /// A sentence for people, naming the reason.
     pub failure: Option<String>,
     /// Latest standard errors while collecting (mm, deg), once computable.
     pub position_std_error_mm: Option<f64>,
     pub yaw_std_error_deg: Option<f64>,
+    /// Their 95 % half-widths (Student-t with the effective degrees of freedom).
+    pub position_ci95_mm: Option<f64>,
+    pub yaw_ci95_deg: Option<f64>,
     /// While collecting: the most useful thing the user could do now, if any.
     pub hint: Option<Hint>,
 }
@@ -141,6 +162,7 @@ pub struct CalibrationSession {
     latest: Option<CalibrationResult>,
     result: Option<CalibrationResult>,
     failure_reason: Option<FailureReason>,
+    finish_reason: Option<FinishReason>,
     failure: Option<String>,
     /// Accelerometer readings (camera frame) for the level check.
     gravity: GravityAccumulator,
@@ -165,6 +187,7 @@ impl CalibrationSession {
             latest: None,
             result: None,
             failure_reason: None,
+            finish_reason: None,
             failure: None,
             gravity: GravityAccumulator::new(),
             scratch: CalibrationScratch::default(),
@@ -444,6 +467,10 @@ impl CalibrationSession {
                 camera_from_head_marker_alt: obs.head.alternative,
                 world_from_rig: vr.world_from_rig,
                 rig_from_center_eye: vr.rig_from_center_eye,
+                table_noise: obs.table.noise,
+                head_noise: obs.head.noise,
+                table_noise_alt: obs.table.alternative_noise,
+                head_noise_alt: obs.head.alternative_noise,
             });
             if let Some(r) = self.check_convergence() {
                 completed = Some(r);
@@ -469,17 +496,17 @@ impl CalibrationSession {
                     Some(self.converge(r))
                 } else if at_limit && ratio <= ACCEPT_FACTOR {
                     r.quality.warnings.precision_not_reached = true;
-                    Some(self.converge(r))
+                    Some(self.finish(r, FinishReason::SampleLimit))
                 } else if at_limit {
                     let q = &r.quality;
                     self.fail(
                         FailureReason::SpreadTooLarge,
                         format!(
-                            "the samples disagree: position standard error {:.2} mm and yaw {:.3}° after {n} samples \
+                            "the samples disagree: position standard error {} mm and yaw {}° after {n} samples \
                              (targets {:.2} mm, {:.3}°); residual {:.1} mm RMS — check the marker sizes, the \
                              head-marker offset and that the table did not move",
-                            q.position_std_error_mm,
-                            q.yaw_std_error_deg,
+                            fmt_se(q.position_std_error_mm, 2),
+                            fmt_se(q.yaw_std_error_deg, 3),
                             c.target_position_std_error_mm,
                             c.target_yaw_std_error_deg,
                             q.position_residual_rms_mm
@@ -504,6 +531,15 @@ impl CalibrationSession {
         self.result = Some(r);
         self.failure = None;
         self.failure_reason = None;
+        self.finish_reason = None;
+        r
+    }
+
+    /// A result without the precision asked for: published, but not `Converged`.
+    fn finish(&mut self, r: CalibrationResult, reason: FinishReason) -> CalibrationResult {
+        self.converge(r);
+        self.state = SessionState::Finished;
+        self.finish_reason = Some(reason);
         r
     }
 
@@ -572,8 +608,10 @@ impl CalibrationSession {
             Ok(mut r) => {
                 if precision_ratio(&self.config, &r) > 1.0 {
                     r.quality.warnings.precision_not_reached = true;
+                    Some(self.finish(r, FinishReason::EndedWithRecording))
+                } else {
+                    Some(self.converge(r))
                 }
-                Some(self.converge(r))
             }
             Err(e) => {
                 let reason = if self.samples.is_empty() && self.rejected.markers_not_seen() > 0 {
@@ -609,6 +647,7 @@ impl CalibrationSession {
         self.latest = None;
         self.failure = None;
         self.failure_reason = None;
+        self.finish_reason = None;
         self.state = SessionState::Collecting;
         Ok(())
     }
@@ -626,7 +665,7 @@ impl CalibrationSession {
             .latest
             .map_or(0.0, |r| 1.0 / precision_ratio(&self.config, &r).max(1.0));
         let progress = match self.state {
-            SessionState::Converged => 1.0,
+            SessionState::Converged | SessionState::Finished => 1.0,
             _ => by_count.max(by_precision).min(1.0),
         };
         SessionStatus {
@@ -637,9 +676,12 @@ impl CalibrationSession {
             samples_without_vr_pose: self.samples_without_vr_pose,
             rejected: self.rejected,
             failure_reason: self.failure_reason,
+            finish_reason: self.finish_reason,
             failure: self.failure.clone(),
-            position_std_error_mm: self.latest.map(|r| r.quality.position_std_error_mm),
-            yaw_std_error_deg: self.latest.map(|r| r.quality.yaw_std_error_deg),
+            position_std_error_mm: self.latest.and_then(|r| r.quality.position_std_error_mm),
+            yaw_std_error_deg: self.latest.and_then(|r| r.quality.yaw_std_error_deg),
+            position_ci95_mm: self.latest.and_then(|r| r.quality.position_ci95_mm),
+            yaw_ci95_deg: self.latest.and_then(|r| r.quality.yaw_ci95_deg),
             hint: self.hint(),
         }
     }
@@ -659,7 +701,8 @@ impl CalibrationSession {
         let c = &self.config.convergence;
         let latest = self.latest?;
         let q = &latest.quality;
-        let yaw_ratio = q.yaw_std_error_deg / c.target_yaw_std_error_deg.max(1e-12);
+        let yaw_ratio =
+            q.yaw_std_error_deg.unwrap_or(f64::INFINITY) / c.target_yaw_std_error_deg.max(1e-12);
         // Half the samples gone and the yaw still imprecise: motion will help it.
         let halfway = 2 * self.samples.len() >= self.config.sample_count;
         (halfway && yaw_ratio > 1.0 && q.head_motion_m < 0.05).then_some(Hint::StepTowardsCamera)
@@ -685,7 +728,14 @@ impl CalibrationSession {
         self.config = saved.config.clone();
         if let Some(r) = saved.result {
             self.result = Some(r);
-            self.state = SessionState::Converged;
+            // A saved result keeps saying whether it met its targets.
+            if r.quality.warnings.precision_not_reached {
+                self.state = SessionState::Finished;
+                self.finish_reason = Some(FinishReason::EndedWithRecording);
+            } else {
+                self.state = SessionState::Converged;
+                self.finish_reason = None;
+            }
         }
         Ok(())
     }
@@ -696,13 +746,25 @@ impl CalibrationSession {
     }
 }
 
-/// How far the standard errors are from the targets: ≤ 1 means both are met.
+/// How far the standard errors are from the targets: ≤ 1 means both are
+/// met; ∞ when there is no standard error yet (too few samples).
 fn precision_ratio(config: &CalibrationConfig, r: &CalibrationResult) -> f64 {
     let c = &config.convergence;
     let q = &r.quality;
-    let pos = q.position_std_error_mm / c.target_position_std_error_mm.max(1e-12);
-    let yaw = q.yaw_std_error_deg / c.target_yaw_std_error_deg.max(1e-12);
+    let (Some(pos), Some(yaw)) = (q.position_std_error_mm, q.yaw_std_error_deg) else {
+        return f64::INFINITY;
+    };
+    let pos = pos / c.target_position_std_error_mm.max(1e-12);
+    let yaw = yaw / c.target_yaw_std_error_deg.max(1e-12);
     pos.max(yaw)
+}
+
+/// A standard error for a sentence: the number, or "(none: too few samples)".
+fn fmt_se(v: Option<f64>, decimals: usize) -> String {
+    v.map_or_else(
+        || "(none: too few samples)".to_string(),
+        |v| format!("{v:.decimals$}"),
+    )
 }
 
 #[cfg(test)]
@@ -772,6 +834,8 @@ mod tests {
             reprojection_error_px: 0.0,
             width_px: f64::INFINITY,
             ambiguous: alternative.is_some(),
+            noise: None,
+            alternative_noise: None,
         }
     }
 

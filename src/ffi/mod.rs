@@ -39,4 +39,4 @@ pub use types::*;
 /// Version of this C ABI. Bumped on any incompatible change to a function
 /// signature, a struct layout or a constant's meaning. Compare it with
 /// `vrp_abi_version()` at load time.
-pub const VRP_ABI_VERSION: u32 = 3;
+pub const VRP_ABI_VERSION: u32 = 4;

@@ -5,8 +5,8 @@
 
 use super::status::{FfiError, VrpStatus};
 use crate::calibration::{
-    CalibrationConfig, CalibrationResult, Convergence, FailureReason, Gates, Hint, MarkerSpec,
-    Method, QualityWarnings, RejectionCounts, SessionState, SessionStatus,
+    CalibrationConfig, CalibrationResult, Convergence, FailureReason, FinishReason, Gates, Hint,
+    MarkerSpec, Method, QualityWarnings, RejectionCounts, SessionState, SessionStatus,
 };
 use crate::camera::PixelFormat;
 use crate::geometry::{opencv_to_unity, CameraIntrinsics, Pose};
@@ -82,6 +82,24 @@ pub enum VrpSessionState {
     Failed = 3,
     /// The last calibration was cancelled.
     Cancelled = 4,
+    /// The last calibration ended with a result whose standard errors did not
+    /// reach the targets (or that had too few samples for any): it is
+    /// published, `VRP_WARNING_PRECISION_NOT_REACHED` is set, and
+    /// `VrpStatusDetails.finish_reason` says why it ended. Not converged.
+    Finished = 5,
+}
+
+/// Why a calibration ended `VRP_SESSION_STATE_FINISHED`, in `VrpStatusDetails.finish_reason`.
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VrpFinishReason {
+    /// The state is not `VRP_SESSION_STATE_FINISHED`.
+    None = 0,
+    /// `sample_count` samples were collected before the precision was reached.
+    SampleLimit = 1,
+    /// The recording ended (or `vrp_calibration_finish` was called) before the
+    /// precision was reached.
+    EndedWithRecording = 2,
 }
 
 /// The calibration configuration. Get a valid starting point from
@@ -177,6 +195,18 @@ pub struct VrpResult {
     pub levelled_with_gravity: u32,
     /// Always 0 (padding made explicit, so C# and C agree on the size).
     pub reserved: u32,
+    /// 1 if `position_std_error_mm`, `yaw_std_error_deg` and the fields below
+    /// are valid; 0 when the samples were too few for a standard error: then
+    /// they are NaN (ABI 4).
+    pub has_std_errors: u32,
+    /// Half-widths of the 95 % intervals (Student-t), degrees and mm: "±x (95 %)".
+    pub yaw_ci95_deg: f32,
+    pub position_ci95_mm: f32,
+    /// Effective degrees of freedom of the standard errors.
+    pub yaw_dof: f32,
+    pub position_dof: f32,
+    /// Always 0.
+    pub reserved2: u32,
 }
 
 /// Bit flags of `VrpResult.warnings`.
@@ -317,6 +347,14 @@ pub struct VrpStatusDetails {
     pub hint: VrpHint,
     /// Always 0 (padding made explicit, so C# and C agree on the size).
     pub reserved: u32,
+    /// Why the last calibration ended `VRP_SESSION_STATE_FINISHED` (ABI 4).
+    pub finish_reason: VrpFinishReason,
+    /// Half-widths of the 95 % intervals of the latest standard errors,
+    /// degrees and mm; NaN while `has_std_errors` is 0.
+    pub yaw_ci95_deg: f32,
+    pub position_ci95_mm: f32,
+    /// Always 0.
+    pub reserved2: u32,
 }
 
 /// What the user could do to help a collecting calibration along, in
@@ -523,7 +561,9 @@ const _: () = {
     assert!(size_of::<VrpStatusInfo>() == 32);
     assert!(offset_of!(VrpStatusInfo, state) == 24);
     assert!(offset_of!(VrpStatusInfo, progress) == 28);
-    assert!(size_of::<VrpResult>() == 112);
+    assert!(size_of::<VrpResult>() == 136);
+    assert!(offset_of!(VrpResult, has_std_errors) == 112);
+    assert!(offset_of!(VrpResult, position_dof) == 128);
     assert!(offset_of!(VrpResult, warnings) == 88);
     assert!(offset_of!(VrpResult, level_angle_deg) == 92);
     assert!(offset_of!(VrpResult, has_level_check) == 96);
@@ -556,7 +596,10 @@ const _: () = {
     assert!(size_of::<VrpRecordStats>() == 64);
     assert!(offset_of!(VrpRecordStats, frames_pending) == 56);
     assert!(size_of::<VrpRejectionCounts>() == 64);
-    assert!(size_of::<VrpStatusDetails>() == 88);
+    assert!(size_of::<VrpStatusDetails>() == 104);
+    assert!(offset_of!(VrpStatusDetails, finish_reason) == 88);
+    assert!(offset_of!(VrpStatusDetails, position_ci95_mm) == 96);
+    assert!(size_of::<VrpFinishReason>() == 4);
     assert!(offset_of!(VrpStatusDetails, hint) == 80);
     assert!(offset_of!(VrpStatusDetails, position_std_error_mm) == 64);
     assert!(offset_of!(VrpStatusDetails, failure_reason) == 76);
@@ -704,6 +747,7 @@ impl VrpSessionState {
             SessionState::Converged => VrpSessionState::Converged,
             SessionState::Failed => VrpSessionState::Failed,
             SessionState::Cancelled => VrpSessionState::Cancelled,
+            SessionState::Finished => VrpSessionState::Finished,
         }
     }
 }
@@ -735,9 +779,9 @@ impl VrpResult {
             samples_used: saturate_u32(q.samples_used),
             samples_rejected: saturate_u32(q.samples_rejected),
             position_residual_rms_mm: q.position_residual_rms_mm as f32,
-            position_std_error_mm: q.position_std_error_mm as f32,
+            position_std_error_mm: nan_if_none(q.position_std_error_mm),
             yaw_spread_deg: q.yaw_spread_deg as f32,
-            yaw_std_error_deg: q.yaw_std_error_deg as f32,
+            yaw_std_error_deg: nan_if_none(q.yaw_std_error_deg),
             discarded_tilt_deg: q.discarded_tilt_deg as f32,
             floor_tilt_deg: q.floor_tilt_deg as f32,
             yaw_from_rotation_deg: q.yaw_from_rotation_deg as f32,
@@ -750,8 +794,21 @@ impl VrpResult {
             level_readings: saturate_u32(q.level_readings),
             levelled_with_gravity: u32::from(q.levelled_with_gravity),
             reserved: 0,
+            has_std_errors: u32::from(
+                q.position_std_error_mm.is_some() && q.yaw_std_error_deg.is_some(),
+            ),
+            yaw_ci95_deg: nan_if_none(q.yaw_ci95_deg),
+            position_ci95_mm: nan_if_none(q.position_ci95_mm),
+            yaw_dof: nan_if_none(q.yaw_dof),
+            position_dof: nan_if_none(q.position_dof),
+            reserved2: 0,
         }
     }
+}
+
+/// A number that may not exist, as the ABI carries it: NaN for none.
+fn nan_if_none(v: Option<f64>) -> f32 {
+    v.map_or(f32::NAN, |v| v as f32)
 }
 
 pub(crate) fn warnings_to_raw(w: &QualityWarnings) -> VrpWarnings {
@@ -897,6 +954,22 @@ impl VrpStatusDetails {
                 Some(Hint::StepTowardsCamera) => VrpHint::StepTowardsCamera,
             },
             reserved: 0,
+            finish_reason: match s.finish_reason {
+                None => VrpFinishReason::None,
+                Some(FinishReason::SampleLimit) => VrpFinishReason::SampleLimit,
+                Some(FinishReason::EndedWithRecording) => VrpFinishReason::EndedWithRecording,
+            },
+            yaw_ci95_deg: if has == 1 {
+                nan_if_none(s.yaw_ci95_deg)
+            } else {
+                f32::NAN
+            },
+            position_ci95_mm: if has == 1 {
+                nan_if_none(s.position_ci95_mm)
+            } else {
+                f32::NAN
+            },
+            reserved2: 0,
         }
     }
 }

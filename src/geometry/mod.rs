@@ -25,7 +25,7 @@ pub use average::{
 pub use camera_model::CameraIntrinsics;
 pub use convention::{cv_to_unity_vector, opencv_to_unity, unity_to_cv_vector, unity_to_opencv};
 pub use ippe::{ippe_square, square_corners, PlanarPose};
-pub use pnp::{refine_pose_reprojection, reprojection_cost};
+pub use pnp::{refine_pose_reprojection, reprojection_cost, reprojection_information};
 pub use pose::Pose;
 pub use restrict::{restrict_y, tilt_of, up_axis_tilt_deg, yaw_of, yaw_rotation};
 

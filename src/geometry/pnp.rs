@@ -132,6 +132,44 @@ pub fn refine_pose_reprojection<const N: usize>(
     (rotation.into_inner(), t)
 }
 
+/// `JᵀJ` of the reprojection residuals at `camera_from_object = (r, t)`, in
+/// the parameters of [`refine_pose_reprojection`] (a left rotation increment
+/// ω, then a translation step, both in the OpenCV camera frame). At the
+/// least-squares solution, `σ² (JᵀJ)⁻¹` is the pose covariance for i.i.d.
+/// corner noise of σ px per coordinate. `None` when a point is behind the camera.
+pub fn reprojection_information<const N: usize>(
+    object: &[Vector3<f64>; N],
+    r: &Matrix3<f64>,
+    t: &Vector3<f64>,
+    intrinsics: &CameraIntrinsics,
+) -> Option<Matrix6<f64>> {
+    let focal = Matrix2x3::new(intrinsics.fx, 0.0, 0.0, 0.0, intrinsics.fy, 0.0);
+    let mut jtj = Matrix6::<f64>::zeros();
+    for p in object {
+        let rotated = r * p;
+        let c = rotated + t;
+        if !(c.z > 1e-9) {
+            return None;
+        }
+        let n = Vector2::new(c.x / c.z, c.y / c.z);
+        let dn_dc = Matrix2x3::new(
+            1.0 / c.z,
+            0.0,
+            -c.x / (c.z * c.z),
+            0.0,
+            1.0 / c.z,
+            -c.y / (c.z * c.z),
+        );
+        let du_dc = focal.fixed_view::<2, 2>(0, 0) * intrinsics.distortion_jacobian(n) * dn_dc;
+        let mut j = SMatrix::<f64, 2, 6>::zeros();
+        j.fixed_view_mut::<2, 3>(0, 0)
+            .copy_from(&(du_dc * -rotated.cross_matrix()));
+        j.fixed_view_mut::<2, 3>(0, 3).copy_from(&du_dc);
+        jtj += j.transpose() * j;
+    }
+    Some(jtj)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -12,9 +12,9 @@ pub use canvas::Canvas;
 use crate::calibration::{
     resolve_ambiguities, CalibrationConfig, CalibrationResult, RejectionCounts, Sample,
 };
-use crate::pipeline::{replay, FrameCounts, ReplayOptions};
 use crate::camera::RecordedSession;
 use crate::geometry::yaw_of;
+use crate::pipeline::{replay, FrameCounts, ReplayOptions};
 use canvas::{Rgb, BLACK, GREY, WHITE};
 use nalgebra::Vector3;
 use plot::{legend, Axes, Range};
@@ -274,11 +274,14 @@ fn key_numbers(trace: &CalibrationTrace, p: &Positions) -> Vec<String> {
                 q.samples_used, q.samples_rejected
             ));
             lines.push(format!("RESIDUAL {:.2} MM RMS", q.position_residual_rms_mm));
-            lines.push(format!("POSITION SE {:.2} MM", q.position_std_error_mm));
-            lines.push(format!(
-                "YAW SE {:.3}°  SPREAD {:.3}°",
-                q.yaw_std_error_deg, q.yaw_spread_deg
-            ));
+            lines.push(match q.position_ci95_mm {
+                Some(ci) => format!("POSITION ±{ci:.2} MM (95 %)"),
+                None => "POSITION: NO STANDARD ERROR (TOO FEW SAMPLES)".into(),
+            });
+            lines.push(match q.yaw_ci95_deg {
+                Some(ci) => format!("YAW ±{ci:.3}° (95 %)  SPREAD {:.3}°", q.yaw_spread_deg),
+                None => format!("YAW: NO STANDARD ERROR  SPREAD {:.3}°", q.yaw_spread_deg),
+            });
             lines.push(format!("HEAD MOTION {:.3} M", q.head_motion_m));
             let t = r.world_from_rig.translation;
             lines.push("CALIBRATED RIG:".into());

@@ -4,11 +4,12 @@
 //! no OpenCV call, no heap allocation.
 
 use super::VisionError;
+use crate::calibration::MarkerPoseNoise;
 use crate::geometry::{
-    ippe_square, opencv_to_unity, refine_pose_reprojection, reprojection_cost, square_corners,
-    CameraIntrinsics, Pose,
+    ippe_square, opencv_to_unity, refine_pose_reprojection, reprojection_cost,
+    reprojection_information, square_corners, CameraIntrinsics, Pose,
 };
-use nalgebra::{Matrix3, Vector2, Vector3};
+use nalgebra::{Matrix3, Matrix6, Vector2, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
 /// Two-solution ambiguity test: the pose is flagged ambiguous when
@@ -35,6 +36,37 @@ pub struct MarkerPose {
     pub ambiguous: bool,
     /// Edge length of the black square used, metres.
     pub size_m: f64,
+    /// The noise of `camera_from_marker` and of the alternative (Unity
+    /// convention): `(JᵀJ)⁻¹` of the refinement and its residuals.
+    #[serde(skip)]
+    pub noise: Option<MarkerPoseNoise>,
+    #[serde(skip)]
+    pub alternative_noise: Option<MarkerPoseNoise>,
+}
+
+/// The noise of a refined pose `(r, t)` (OpenCV) as the calibration's error
+/// model wants it: covariance per px² in the Unity convention. With
+/// `R_unity = S_y·R_cv·S_z`, a left rotation increment ω (OpenCV camera frame)
+/// becomes `−S_y·ω` (conjugation by a reflection flips the axis), a
+/// translation step δt becomes `S_y·δt`.
+fn pose_noise(
+    object: &[Vector3<f64>; 4],
+    r: &Matrix3<f64>,
+    t: &Vector3<f64>,
+    rms_px: f64,
+    intrinsics: &CameraIntrinsics,
+) -> Option<MarkerPoseNoise> {
+    let covariance_cv = reprojection_information(object, r, t, intrinsics)?.try_inverse()?;
+    let m = Matrix6::from_diagonal(&Vector6::new(-1.0, 1.0, -1.0, 1.0, -1.0, 1.0));
+    let covariance = m * covariance_cv * m;
+    covariance
+        .iter()
+        .all(|v| v.is_finite())
+        .then_some(MarkerPoseNoise {
+            covariance_per_px2: covariance,
+            residual_sum_sq_px2: rms_px * rms_px * 4.0,
+            residual_dof: 2.0,
+        })
 }
 
 /// Estimates `camera_from_marker` from corners in OpenCV order and pixel
@@ -124,5 +156,7 @@ pub fn estimate_pose(
         alternative_camera_from_marker: second.map(|s| opencv_to_unity(&s.0, &s.1)),
         ambiguous,
         size_m,
+        noise: pose_noise(&object, &r, &t, best, intrinsics),
+        alternative_noise: second.and_then(|s| pose_noise(&object, &s.0, &s.1, s.2, intrinsics)),
     })
 }

@@ -61,6 +61,12 @@ impl FrameObservation {
             reprojection_error_px: p.reprojection_error_px,
             width_px: width(id),
             ambiguous: p.ambiguous,
+            noise: p.noise,
+            alternative_noise: if p.ambiguous {
+                p.alternative_noise
+            } else {
+                None
+            },
         };
         Ok((
             observed(&table, self.table_id),

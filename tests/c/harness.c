@@ -31,9 +31,10 @@ _Static_assert(sizeof(VrpCvPose) == 48 && offsetof(VrpCvPose, tvec) == 24, "VrpC
 _Static_assert(sizeof(VrpConfig) == 80 && offsetof(VrpConfig, method) == 72, "VrpConfig layout");
 _Static_assert(sizeof(VrpStatusInfo) == 32 && offsetof(VrpStatusInfo, state) == 24,
                "VrpStatusInfo layout");
-_Static_assert(sizeof(VrpResult) == 112 && offsetof(VrpResult, world_from_rig) == 8 &&
+_Static_assert(sizeof(VrpResult) == 136 && offsetof(VrpResult, world_from_rig) == 8 &&
                    offsetof(VrpResult, warnings) == 88 && offsetof(VrpResult, level_angle_deg) == 92 &&
-                   offsetof(VrpResult, levelled_with_gravity) == 104,
+                   offsetof(VrpResult, levelled_with_gravity) == 104 &&
+                   offsetof(VrpResult, has_std_errors) == 112 && offsetof(VrpResult, position_dof) == 128,
                "VrpResult layout");
 _Static_assert(sizeof(VrpSessionSettings) == 80 && offsetof(VrpSessionSettings, timeout_us) == 48 &&
                    offsetof(VrpSessionSettings, min_samples) == 64 &&
@@ -41,8 +42,8 @@ _Static_assert(sizeof(VrpSessionSettings) == 80 && offsetof(VrpSessionSettings, 
                "VrpSessionSettings layout");
 _Static_assert(sizeof(VrpAccelSample) == 32 && offsetof(VrpAccelSample, x) == 8, "VrpAccelSample layout");
 _Static_assert(sizeof(VrpRejectionCounts) == 64, "VrpRejectionCounts layout");
-_Static_assert(sizeof(VrpStatusDetails) == 88 && offsetof(VrpStatusDetails, failure_reason) == 76 &&
-                   offsetof(VrpStatusDetails, hint) == 80,
+_Static_assert(sizeof(VrpStatusDetails) == 104 && offsetof(VrpStatusDetails, failure_reason) == 76 &&
+                   offsetof(VrpStatusDetails, hint) == 80 && offsetof(VrpStatusDetails, finish_reason) == 88,
                "VrpStatusDetails layout");
 _Static_assert(sizeof(VrpFailureReason) == 4, "VrpFailureReason is 32-bit");
 _Static_assert(sizeof(VrpRecordStats) == 64 && offsetof(VrpRecordStats, frames_pending) == 56,
@@ -359,6 +360,10 @@ static void test_calibration(void) {
     assert(result.generation == 1 && result.method == VRP_METHOD_WORLD_YAW);
     assert(memcmp(&result.world_from_rig, &pose, sizeof pose) == 0);
     assert(result.samples_used > 0 && result.samples_used <= samples);
+    /* Converged means the targets were met: standard errors exist, and the
+     * 95 % interval is wider than one standard error. */
+    assert(result.has_std_errors == 1 && (result.warnings & VRP_WARNING_PRECISION_NOT_REACHED) == 0);
+    assert(result.yaw_ci95_deg >= result.yaw_std_error_deg && result.yaw_dof >= 1.f);
     char failure[64];
     size_t needed = 0;
     OK(ctx, vrp_calibration_failure(ctx, failure, sizeof failure, &needed));

@@ -73,8 +73,9 @@ namespace VrParity.Editor
             {
                 var r = calibrator.LastResult;
                 EditorGUILayout.LabelField("Residual (RMS)", string.Format(CultureInfo.InvariantCulture, "{0:F2} mm", r.position_residual_rms_mm));
-                EditorGUILayout.LabelField("Position std. error", string.Format(CultureInfo.InvariantCulture, "±{0:F2} mm", r.position_std_error_mm));
-                EditorGUILayout.LabelField("Yaw std. error", string.Format(CultureInfo.InvariantCulture, "±{0:F3}° (spread {1:F3}°)", r.yaw_std_error_deg, r.yaw_spread_deg));
+                EditorGUILayout.LabelField("Head position", Quality.PositionInterval(r));
+                EditorGUILayout.LabelField("Yaw", string.Format(CultureInfo.InvariantCulture, "{0} (spread {1:F3}°)", Quality.YawInterval(r), r.yaw_spread_deg));
+                EditorGUILayout.LabelField("Precision", (r.warnings & VrpConstants.VRP_WARNING_PRECISION_NOT_REACHED) != 0 ? "not reached: finished without converging" : "targets met: converged");
                 EditorGUILayout.LabelField("Discarded tilt", string.Format(CultureInfo.InvariantCulture, "{0:F2}°", r.discarded_tilt_deg));
                 EditorGUILayout.LabelField("Floor tilt", string.Format(CultureInfo.InvariantCulture, "{0:F2}°", r.floor_tilt_deg));
                 EditorGUILayout.LabelField("Samples", string.Format(CultureInfo.InvariantCulture, "{0} used, {1} rejected", r.samples_used, r.samples_rejected));

@@ -29,8 +29,10 @@ namespace VrParity
             }
             if (Has(r, VrpConstants.VRP_WARNING_PRECISION_NOT_REACHED))
             {
-                w.Add(string.Format(CultureInfo.InvariantCulture,
-                    "precision target not reached (±{0:F2} mm, ±{1:F3}°): collect more samples or hold the head still", r.position_std_error_mm, r.yaw_std_error_deg));
+                w.Add(r.has_std_errors != 0
+                    ? string.Format(CultureInfo.InvariantCulture,
+                        "precision target not reached ({0}, yaw {1}): collect more samples or hold the head still", PositionInterval(r), YawInterval(r))
+                    : "too few samples for a standard error: the precision is unknown; calibrate again");
             }
             if (Has(r, VrpConstants.VRP_WARNING_TABLE_MARKER_TILTED))
             {
@@ -50,12 +52,28 @@ namespace VrParity
             return w;
         }
 
-        /// <summary>One line for a log or an inspector: residual, standard errors, samples.</summary>
+        /// <summary>One line for a log or an inspector: residual, 95 % intervals, samples.</summary>
         public static string Summary(VrpResult r)
         {
             return string.Format(CultureInfo.InvariantCulture,
-                "residual {0:F2} mm RMS, ±{1:F2} mm, yaw ±{2:F3}° (spread {3:F3}°), {4} samples ({5} rejected)",
-                r.position_residual_rms_mm, r.position_std_error_mm, r.yaw_std_error_deg, r.yaw_spread_deg, r.samples_used, r.samples_rejected);
+                "residual {0:F2} mm RMS, {1}, yaw {2} (spread {3:F3}°), {4} samples ({5} rejected)",
+                r.position_residual_rms_mm, PositionInterval(r), YawInterval(r), r.yaw_spread_deg, r.samples_used, r.samples_rejected);
+        }
+
+        /// <summary>"±x° (95 %)" of the yaw from the plugin's own interval, or that there is none.</summary>
+        public static string YawInterval(VrpResult r)
+        {
+            return r.has_std_errors != 0 && !float.IsNaN(r.yaw_ci95_deg)
+                ? string.Format(CultureInfo.InvariantCulture, "±{0:F3}° (95 %)", r.yaw_ci95_deg)
+                : "no standard error (too few samples)";
+        }
+
+        /// <summary>"±x mm (95 %)" of the head position, or that there is none.</summary>
+        public static string PositionInterval(VrpResult r)
+        {
+            return r.has_std_errors != 0 && !float.IsNaN(r.position_ci95_mm)
+                ? string.Format(CultureInfo.InvariantCulture, "±{0:F2} mm (95 %)", r.position_ci95_mm)
+                : "no standard error (too few samples)";
         }
 
         /// <summary>The accelerometer level check in one line ("not checked" without readings).</summary>

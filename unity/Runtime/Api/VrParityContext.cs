@@ -27,6 +27,10 @@ namespace VrParity
         /// <summary>Raised by <see cref="Poll"/> once a calibration begun here converged.</summary>
         public event Action<VrpResult> CalibrationSucceeded;
 
+        /// <summary>Raised by <see cref="Poll"/> once a calibration begun here ended with a result that did not
+        /// reach the precision targets (state <c>Finished</c>): the result is published, but it is not converged.</summary>
+        public event Action<VrpResult> CalibrationFinishedImprecise;
+
         /// <summary>Raised by <see cref="Poll"/> once a calibration begun here failed, with the plugin's reason.</summary>
         public event Action<string> CalibrationFailed;
 
@@ -570,6 +574,14 @@ namespace VrParity
                     if (succeeded != null)
                     {
                         succeeded(Result);
+                    }
+                    break;
+                case VrpSessionState.Finished:
+                    calibrating = false;
+                    var imprecise = CalibrationFinishedImprecise;
+                    if (imprecise != null)
+                    {
+                        imprecise(Result);
                     }
                     break;
                 case VrpSessionState.Failed:

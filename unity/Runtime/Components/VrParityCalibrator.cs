@@ -92,6 +92,8 @@ namespace VrParity.Unity
         public CalibrationProgressEvent onProgress = new CalibrationProgressEvent();
         public CalibrationSucceededEvent onSucceeded = new CalibrationSucceededEvent();
         public CalibrationFailedEvent onFailed = new CalibrationFailedEvent();
+        /// <summary>A result was published without reaching the precision targets (not converged), with its summary.</summary>
+        public CalibrationSucceededEvent onFinishedImprecise = new CalibrationSucceededEvent();
 
         private VrParityContext context;
         private WebCamTexture webCam;
@@ -139,6 +141,7 @@ namespace VrParity.Unity
                     context.CalibrationProgress += OnNativeProgress;
                     context.CalibrationSucceeded += OnNativeSucceeded;
                     context.CalibrationFailed += OnNativeFailed;
+                    context.CalibrationFinishedImprecise += OnNativeFinishedImprecise;
                     live.Add(this);
                 }
                 return context;
@@ -472,6 +475,21 @@ namespace VrParity.Unity
                 SaveCalibration();
             }
             onSucceeded.Invoke(summary);
+        }
+
+        private void OnNativeFinishedImprecise(VrpResult result)
+        {
+            progress = 1f;
+            hasResult = true;
+            lastResult = result;
+            warnings = Quality.Warnings(result);
+            string summary = Quality.Summary(result);
+            Debug.LogWarning("vrparity: finished without reaching the precision targets, " + summary);
+            foreach (var w in warnings)
+            {
+                Debug.LogWarning("vrparity: " + w);
+            }
+            onFinishedImprecise.Invoke(summary);
         }
 
         private void OnNativeFailed(string reason)

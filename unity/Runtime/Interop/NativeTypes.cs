@@ -9,7 +9,7 @@ namespace VrParity.Interop
     /// <summary>The <c>#define</c>d constants of the C ABI, under their C names.</summary>
     public static class VrpConstants
     {
-        public const uint VRP_ABI_VERSION = 3;
+        public const uint VRP_ABI_VERSION = 4;
         public const uint VRP_MAX_FRAME_SIDE = 16384;
 
         public const uint VRP_METHOD_WORLD_YAW = 0;
@@ -94,6 +94,16 @@ namespace VrParity.Interop
         Converged = 2,
         Failed = 3,
         Cancelled = 4,
+        /// <summary>A result without the precision asked for (see <c>VrpFinishReason</c>): not converged.</summary>
+        Finished = 5,
+    }
+
+    /// <summary>Why a calibration ended <c>Finished</c> (<c>VrpFinishReason</c>).</summary>
+    public enum VrpFinishReason : uint
+    {
+        None = 0,
+        SampleLimit = 1,
+        EndedWithRecording = 2,
     }
 
     /// <summary>Why the last calibration failed (<c>VrpFailureReason</c>).</summary>
@@ -305,6 +315,11 @@ namespace VrParity.Interop
         public VrpFailureReason failure_reason;
         public VrpHint hint;
         public uint reserved;
+        public VrpFinishReason finish_reason;
+        /// <summary>95 % half-widths of the standard errors; NaN while <c>has_std_errors</c> is 0.</summary>
+        public float yaw_ci95_deg;
+        public float position_ci95_mm;
+        public uint reserved2;
     }
 
     /// <summary>A converged calibration and its quality figures (<c>VrpResult</c>).</summary>
@@ -335,6 +350,14 @@ namespace VrParity.Interop
         /// <summary>1 if the real branch was levelled with gravity.</summary>
         public uint levelled_with_gravity;
         public uint reserved;
+        /// <summary>1 if the standard errors below and above are valid; 0: too few samples, they are NaN.</summary>
+        public uint has_std_errors;
+        /// <summary>95 % half-widths (Student-t), degrees and mm: what "±x (95 %)" shows.</summary>
+        public float yaw_ci95_deg;
+        public float position_ci95_mm;
+        public float yaw_dof;
+        public float position_dof;
+        public uint reserved2;
     }
 
     /// <summary>The camera behind <c>vrp_feed_frame</c> (<c>VrpCameraConfig</c>): OpenCV intrinsics, top-down pixel convention.</summary>

@@ -1,0 +1,301 @@
+//! The error model (issue 13): the covariance of each marker pose from its
+//! corner noise, carried through the transform tree (DESIGN §2) to the
+//! real head marker in the world, to the residual between the real and the
+//! virtual head marker under a rig, and (in `method.rs`) to the yaw and the
+//! translation of the correction.
+//!
+//! Pose covariances here are 6×6 over the perturbation `[ω; δt]` of a pose
+//! `a_from_b`: `R ← exp([ω]×)·R`, `t ← t + δt`, both vectors in frame `a`
+//! (radians, metres). The VR tracking is taken as exact: its jitter is far
+//! below the camera's noise (and whatever it adds shows in the spread, which
+//! the calibration combines with this model).
+
+use super::{CalibrationConfig, Sample};
+use crate::geometry::Pose;
+use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
+
+/// Covariance of a pose `a_from_b`, see the module documentation.
+pub type PoseCovariance = Matrix6<f64>;
+
+/// What the detector knows of the noise of one marker pose (Unity convention,
+/// camera frame): its covariance per px² of corner noise and the residuals
+/// that estimate that noise.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MarkerPoseNoise {
+    /// `(JᵀJ)⁻¹` at the least-squares pose: the covariance of
+    /// `camera_from_marker` for i.i.d. corner noise of 1 px per coordinate.
+    pub covariance_per_px2: PoseCovariance,
+    /// Sum of the squared reprojection residuals of the corners, px².
+    pub residual_sum_sq_px2: f64,
+    /// Degrees of freedom of that sum: 8 corner coordinates − 6 pose parameters.
+    pub residual_dof: f64,
+}
+
+/// Below this the corner noise is not believed (px): exactly reprojecting
+/// corners come from synthetic poses, not from a camera.
+pub const MIN_CORNER_SIGMA_PX: f64 = 0.01;
+
+/// Corner noise of the two markers, pooled over samples (px, per coordinate).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CornerNoise {
+    pub table_sigma_px: f64,
+    pub head_sigma_px: f64,
+    /// Degrees of freedom of the head marker's estimate (the smaller marker).
+    pub dof: f64,
+}
+
+impl CornerNoise {
+    /// σ² = Σ residuals² / Σ dof per marker over the samples that carry a
+    /// noise model; `None` when a sample lacks one (a pose fed from outside).
+    pub fn pooled<'a>(samples: impl IntoIterator<Item = &'a Sample>) -> Option<CornerNoise> {
+        let (mut st, mut dt, mut sh, mut dh, mut n) = (0.0, 0.0, 0.0, 0.0, 0);
+        for s in samples {
+            let (t, h) = (s.table_noise?, s.head_noise?);
+            st += t.residual_sum_sq_px2;
+            dt += t.residual_dof;
+            sh += h.residual_sum_sq_px2;
+            dh += h.residual_dof;
+            n += 1;
+        }
+        if n == 0 || !(dt > 0.0 && dh > 0.0) {
+            return None;
+        }
+        Some(CornerNoise {
+            table_sigma_px: (st / dt).sqrt().max(MIN_CORNER_SIGMA_PX),
+            head_sigma_px: (sh / dh).sqrt().max(MIN_CORNER_SIGMA_PX),
+            dof: dh,
+        })
+    }
+}
+
+/// The marker poses of one sample with their covariances (camera frame).
+pub fn observed_pose_covariances(
+    sample: &Sample,
+    noise: &CornerNoise,
+) -> Option<(PoseCovariance, PoseCovariance)> {
+    let t = sample.table_noise?.covariance_per_px2 * noise.table_sigma_px.powi(2);
+    let h = sample.head_noise?.covariance_per_px2 * noise.head_sigma_px.powi(2);
+    Some((t, h))
+}
+
+/// Covariance of `world_from_real_head_marker` (world frame) of a sample:
+/// `world_from_table_marker · camera_from_table_marker⁻¹ · camera_from_head_marker`,
+/// first order in both marker poses' errors (independent: different corners).
+pub fn world_from_real_head_marker_covariance(
+    config: &CalibrationConfig,
+    sample: &Sample,
+    noise: &CornerNoise,
+) -> Option<PoseCovariance> {
+    let (cov_table, cov_head) = observed_pose_covariances(sample, noise)?;
+    let (j_table, j_head) = real_branch_jacobians(config, sample);
+    Some(j_table * cov_table * j_table.transpose() + j_head * cov_head * j_head.transpose())
+}
+
+/// Jacobians of the real head marker's world pose perturbation with respect
+/// to the perturbations of `camera_from_table_marker` and `camera_from_head_marker`.
+fn real_branch_jacobians(config: &CalibrationConfig, s: &Sample) -> (Matrix6<f64>, Matrix6<f64>) {
+    let world_from_camera_rotation = config.world_from_table_marker.rotation.to_rotation_matrix()
+        * s.camera_from_table_marker
+            .rotation
+            .to_rotation_matrix()
+            .inverse();
+    let a: Matrix3<f64> = *world_from_camera_rotation.matrix();
+    // Head marker relative to the table marker, in the camera frame: the lever
+    // arm through which the table marker's rotation error moves the head.
+    let d = s.camera_from_head_marker.translation - s.camera_from_table_marker.translation;
+    let mut j_head = Matrix6::zeros();
+    j_head.fixed_view_mut::<3, 3>(0, 0).copy_from(&a);
+    j_head.fixed_view_mut::<3, 3>(3, 3).copy_from(&a);
+    let mut j_table = Matrix6::zeros();
+    j_table.fixed_view_mut::<3, 3>(0, 0).copy_from(&-a);
+    j_table
+        .fixed_view_mut::<3, 3>(3, 0)
+        .copy_from(&(a * d.cross_matrix()));
+    j_table.fixed_view_mut::<3, 3>(3, 3).copy_from(&-a);
+    (j_table, j_head)
+}
+
+/// The real head marker against the virtual one under a rig, in the world
+/// frame, with the covariance of that difference (the watch of issue 17
+/// tests it; a calibration's residuals are these under its own rig).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeadMarkerResidual {
+    /// `p_real − p_virtual`, world frame, metres.
+    pub position_m: Vector3<f64>,
+    /// Rotation vector of `R_real · R_virtual⁻¹`, world frame, radians.
+    pub rotation_rad: Vector3<f64>,
+    /// Covariance of `[rotation_rad; position_m]` (the virtual branch is exact).
+    pub covariance: PoseCovariance,
+}
+
+impl HeadMarkerResidual {
+    /// `[rotation; position]ᵀ Σ⁻¹ [rotation; position]`: χ² with 6 degrees of
+    /// freedom when the rig is right and the model holds.
+    pub fn mahalanobis_sq(&self) -> Option<f64> {
+        let v = Vector6::new(
+            self.rotation_rad.x,
+            self.rotation_rad.y,
+            self.rotation_rad.z,
+            self.position_m.x,
+            self.position_m.y,
+            self.position_m.z,
+        );
+        let inv = self.covariance.try_inverse()?;
+        Some(v.dot(&(inv * v)))
+    }
+
+    /// The position part alone: χ² with 3 degrees of freedom.
+    pub fn position_mahalanobis_sq(&self) -> Option<f64> {
+        let c: Matrix3<f64> = self.covariance.fixed_view::<3, 3>(3, 3).into();
+        let inv = c.try_inverse()?;
+        Some(self.position_m.dot(&(inv * self.position_m)))
+    }
+}
+
+/// The residual between the sample's real head marker and its virtual one
+/// under `world_from_rig`, with its covariance; `None` without a noise model.
+pub fn head_marker_residual(
+    config: &CalibrationConfig,
+    sample: &Sample,
+    world_from_rig: &Pose,
+    noise: &CornerNoise,
+) -> Option<HeadMarkerResidual> {
+    let covariance = world_from_real_head_marker_covariance(config, sample, noise)?;
+    let real = sample.world_from_real_head_marker(config);
+    let virt = sample.world_from_virtual_head_marker(config, world_from_rig);
+    Some(HeadMarkerResidual {
+        position_m: real.translation - virt.translation,
+        rotation_rad: (real.rotation * virt.rotation.inverse()).scaled_axis(),
+        covariance,
+    })
+}
+
+/// `∂ψ/∂ω` of the yaw `ψ = atan2(R₀₂ − R₂₀, R₀₀ + R₂₂)` of `exp([ω]×)·R` at ω = 0.
+pub fn yaw_gradient(rotation: &Matrix3<f64>) -> Vector3<f64> {
+    let r = rotation;
+    let a = r[(0, 2)] - r[(2, 0)];
+    let b = r[(0, 0)] + r[(2, 2)];
+    let den = a * a + b * b;
+    let mut g = Vector3::zeros();
+    if den <= 0.0 {
+        return g;
+    }
+    for k in 0..3 {
+        let dr = Vector3::ith(k, 1.0).cross_matrix() * r;
+        let da = dr[(0, 2)] - dr[(2, 0)];
+        let db = dr[(0, 0)] + dr[(2, 2)];
+        g[k] = (b * da - a * db) / den;
+    }
+    g
+}
+
+/// Two-sided quantile `t` with `P(|T_ν| ≤ t) = level` of Student's t with ν
+/// degrees of freedom (ν ≥ 1; ∞ gives the normal quantile).
+pub fn student_t_quantile(level: f64, dof: f64) -> f64 {
+    let p = 0.5 + level / 2.0;
+    if dof.is_infinite() {
+        return normal_quantile(p);
+    }
+    if dof < 1.5 {
+        return (std::f64::consts::PI * (p - 0.5)).tan();
+    }
+    if dof < 2.5 {
+        return (2.0 * p - 1.0) / (2.0 * p * (1.0 - p)).sqrt();
+    }
+    // Cornish–Fisher expansion (Abramowitz & Stegun 26.7.5): within 1e-3 from ν = 3.
+    let z = normal_quantile(p);
+    let (z3, z5, z7, z9) = (z.powi(3), z.powi(5), z.powi(7), z.powi(9));
+    let n = dof;
+    z + (z3 + z) / (4.0 * n)
+        + (5.0 * z5 + 16.0 * z3 + 3.0 * z) / (96.0 * n * n)
+        + (3.0 * z7 + 19.0 * z5 + 17.0 * z3 - 15.0 * z) / (384.0 * n.powi(3))
+        + (79.0 * z9 + 776.0 * z7 + 1482.0 * z5 - 1920.0 * z3 - 945.0 * z) / (92160.0 * n.powi(4))
+}
+
+/// Quantile of the standard normal: Acklam's rational approximation (relative
+/// error below 1.2e-9), plenty for an interval.
+#[allow(clippy::excessive_precision)] // the published coefficients, digit for digit
+pub fn normal_quantile(p: f64) -> f64 {
+    const A: [f64; 6] = [
+        -3.969683028665376e1,
+        2.209460984245205e2,
+        -2.759285104469687e2,
+        1.383577518672690e2,
+        -3.066479806614716e1,
+        2.506628277459239,
+    ];
+    const B: [f64; 5] = [
+        -5.447609879822406e1,
+        1.615858368580409e2,
+        -1.556989798598866e2,
+        6.680131188771972e1,
+        -1.328068155288572e1,
+    ];
+    const C: [f64; 6] = [
+        -7.784894002430293e-3,
+        -3.223964580411365e-1,
+        -2.400758277161838,
+        -2.549732539343734,
+        4.374664141464968,
+        2.938163982698783,
+    ];
+    const D: [f64; 4] = [
+        7.784695709041462e-3,
+        3.224671290700398e-1,
+        2.445134137142996,
+        3.754408661907416,
+    ];
+    let tail = |q: f64| {
+        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    };
+    if p < 0.02425 {
+        tail((-2.0 * p.ln()).sqrt())
+    } else if p > 1.0 - 0.02425 {
+        -tail((-2.0 * (1.0 - p).ln()).sqrt())
+    } else {
+        let q = p - 0.5;
+        let r = q * q;
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::yaw_of;
+    use nalgebra::{Rotation3, UnitQuaternion};
+
+    #[test]
+    fn quantiles_match_the_tables() {
+        assert!((normal_quantile(0.975) - 1.959964).abs() < 1e-5);
+        assert!((normal_quantile(0.8413447) - 1.0).abs() < 1e-5);
+        for (dof, t) in [
+            (1.0, 12.706),
+            (2.0, 4.303),
+            (3.0, 3.182),
+            (5.0, 2.571),
+            (10.0, 2.228),
+            (30.0, 2.042),
+        ] {
+            let q = student_t_quantile(0.95, dof);
+            assert!((q - t).abs() < 2e-3 * t, "ν = {dof}: {q} vs {t}");
+        }
+    }
+
+    #[test]
+    fn yaw_gradient_matches_finite_differences() {
+        let r = Rotation3::from_euler_angles(0.2, 0.7, -0.15);
+        let g = yaw_gradient(r.matrix());
+        let h = 1e-7;
+        for k in 0..3 {
+            let q = |s: f64| {
+                let rk = Rotation3::new(Vector3::ith(k, s * h)) * r;
+                yaw_of(&UnitQuaternion::from_rotation_matrix(&rk)).unwrap()
+            };
+            let fd = (q(1.0) - q(-1.0)) / (2.0 * h);
+            assert!((fd - g[k]).abs() < 1e-6, "{k}: {fd} vs {}", g[k]);
+        }
+    }
+}
