@@ -494,7 +494,12 @@ impl CalibrationSession {
                 self.latest = Some(r);
                 if ratio <= 1.0 {
                     Some(self.converge(r))
-                } else if at_limit && ratio <= ACCEPT_FACTOR {
+                } else if at_limit
+                    && (ratio <= ACCEPT_FACTOR || r.quality.corner_noise_px.is_some())
+                {
+                    // With the corner-noise model the standard errors include
+                    // what cannot average out: far from the targets they say
+                    // "imprecise", not "the samples disagree". Published, not converged.
                     r.quality.warnings.precision_not_reached = true;
                     Some(self.finish(r, FinishReason::SampleLimit))
                 } else if at_limit {
