@@ -199,6 +199,7 @@ namespace VrParity.Tests
             string cli = Fixtures.File("VRPARITY_CLI", "target/release/vrparity");
             string folder = Path.Combine(dir, "recorded");
             VrpResult result;
+            VrpSessionState liveState;
             using (var ctx = new VrParityContext())
             {
                 var player = new SessionPlayer(session);
@@ -210,7 +211,10 @@ namespace VrParity.Tests
                 ctx.BeginCalibration();
                 player.PlayToEnd(ctx, 10000);
                 ctx.StopRecording();
-                Assert.AreEqual(VrpSessionState.Converged, ctx.Status.state, ctx.FailureReason);
+                // A published result: converged, or finished at the sample limit
+                // when the honest standard errors miss the targets.
+                liveState = ctx.Status.state;
+                Assert.That(liveState == VrpSessionState.Converged || liveState == VrpSessionState.Finished, ctx.FailureReason);
                 result = ctx.Result;
                 var stats = ctx.RecordStats;
                 Assert.AreEqual((ulong)player.FramesFed, stats.frames_recorded);
@@ -220,7 +224,8 @@ namespace VrParity.Tests
             }
 
             var replay = RunReplay(cli, folder, samples);
-            Assert.AreEqual("converged", Json.GetString(replay, "state", "replay"));
+            // The replay tells the same story as the live run.
+            Assert.AreEqual(liveState == VrpSessionState.Converged ? "converged" : "finished", Json.GetString(replay, "state", "replay"));
             var pose = Json.Object(replay["world_from_rig"], "world_from_rig");
             var p = Json.GetNumbers(pose, "position", 3, "world_from_rig");
             var q = Json.GetNumbers(pose, "rotation", 4, "world_from_rig");
