@@ -500,6 +500,12 @@ fn replay_json(report: &ReplayReport) -> String {
     let value = serde_json::json!({
         "state": report.status.state,
         "failure_reason": report.status.failure_reason,
+        "finish_reason": report.status.finish_reason,
+        "precision_not_reached": q.map(|q| q.warnings.precision_not_reached),
+        "yaw_std_error_deg": q.and_then(|q| q.yaw_std_error_deg),
+        "yaw_ci95_deg": q.and_then(|q| q.yaw_ci95_deg),
+        "position_std_error_mm": q.and_then(|q| q.position_std_error_mm),
+        "position_ci95_mm": q.and_then(|q| q.position_ci95_mm),
         "rejected": report.status.rejected,
         "method": report.method,
         "world_from_rig": report.result.map(|r| r.world_from_rig),
@@ -544,13 +550,22 @@ fn print_replay(folder: &std::path::Path, report: &ReplayReport) {
                 "  samples       {} used, {} rejected as outliers",
                 q.samples_used, q.samples_rejected
             );
+            println!("  state         {}", state_sentence(&report.status));
             println!(
-                "  residual      {:.2} mm RMS (position standard error {:.2} mm)",
-                q.position_residual_rms_mm, q.position_std_error_mm
+                "  position      {} (residual {:.2} mm RMS)",
+                plus_minus(
+                    q.position_std_error_mm,
+                    q.position_ci95_mm,
+                    q.position_dof,
+                    "mm",
+                    2
+                ),
+                q.position_residual_rms_mm
             );
             println!(
-                "  yaw           spread {:.3}°, standard error {:.3}°",
-                q.yaw_spread_deg, q.yaw_std_error_deg
+                "  yaw           {} (spread {:.3}°)",
+                plus_minus(q.yaw_std_error_deg, q.yaw_ci95_deg, q.yaw_dof, "°", 3),
+                q.yaw_spread_deg
             );
             println!(
                 "  tilt          discarded {:.3}°, floor tilt {:.1e}°",
@@ -842,4 +857,37 @@ fn cameras_command(json: bool) -> Result<(), String> {
         }
     }
     Ok(())
+}
+
+/// "±x unit (95 %), standard error y, ν dof" from the quality report's own
+/// numbers, or why there is none.
+fn plus_minus(
+    std_error: Option<f64>,
+    ci95: Option<f64>,
+    dof: Option<f64>,
+    unit: &str,
+    decimals: usize,
+) -> String {
+    match (std_error, ci95) {
+        (Some(se), Some(ci)) => format!(
+            "±{ci:.decimals$}{unit} (95 %), standard error {se:.decimals$}{unit}, {:.0} degrees of freedom",
+            dof.unwrap_or(f64::NAN)
+        ),
+        _ => "no standard error: too few samples".to_string(),
+    }
+}
+
+/// The session's end state in words that do not overstate it.
+fn state_sentence(status: &vrparity::calibration::SessionStatus) -> String {
+    use vrparity::calibration::{FinishReason, SessionState};
+    match (status.state, status.finish_reason) {
+        (SessionState::Converged, _) => "converged: the standard errors met the targets".into(),
+        (SessionState::Finished, Some(FinishReason::SampleLimit)) => {
+            "finished at the sample limit: precision not reached".into()
+        }
+        (SessionState::Finished, _) => {
+            "finished: ended with the recording, precision not reached".into()
+        }
+        (s, _) => format!("{s:?}").to_lowercase(),
+    }
 }

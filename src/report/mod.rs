@@ -382,14 +382,14 @@ fn key_numbers(trace: &CalibrationTrace, p: &Positions) -> Vec<String> {
                 q.samples_used, q.samples_rejected
             ));
             lines.push(format!("Residual {:.2} mm RMS", q.position_residual_rms_mm));
-            lines.push(format!(
-                "Position std. error {:.2} mm",
-                q.position_std_error_mm
-            ));
-            lines.push(format!(
-                "Yaw std. error {:.3}°, spread {:.3}°",
-                q.yaw_std_error_deg, q.yaw_spread_deg
-            ));
+            lines.push(match q.position_ci95_mm {
+                Some(ci) => format!("Position ±{ci:.2} mm (95 %)"),
+                None => "Position: no standard error (too few samples)".into(),
+            });
+            lines.push(match q.yaw_ci95_deg {
+                Some(ci) => format!("Yaw ±{ci:.3}° (95 %), spread {:.3}°", q.yaw_spread_deg),
+                None => format!("Yaw: no standard error, spread {:.3}°", q.yaw_spread_deg),
+            });
             lines.push(format!("Head motion {:.3} m", q.head_motion_m));
             let t = r.world_from_rig.translation;
             lines.push("Calibrated rig:".into());

@@ -89,6 +89,8 @@ namespace VrParity.Unity
         public CalibrationFailedEvent onFailed = new CalibrationFailedEvent();
         [Tooltip("The tracking origin changed (recenter, floor/device origin switch): the calibration no longer holds. Calibrate again.")]
         public CalibrationStaleEvent onStale = new CalibrationStaleEvent();
+        /// <summary>A result was published without reaching the precision targets (not converged), with its summary.</summary>
+        public CalibrationSucceededEvent onFinishedImprecise = new CalibrationSucceededEvent();
 
         private VrParityContext context;
         private WebCamTexture webCam;
@@ -148,6 +150,7 @@ namespace VrParity.Unity
                     context.CalibrationProgress += OnNativeProgress;
                     context.CalibrationSucceeded += OnNativeSucceeded;
                     context.CalibrationFailed += OnNativeFailed;
+                    context.CalibrationFinishedImprecise += OnNativeFinishedImprecise;
                     live.Add(this);
                 }
                 return context;
@@ -566,6 +569,21 @@ namespace VrParity.Unity
                 SaveCalibration();
             }
             onSucceeded.Invoke(summary);
+        }
+
+        private void OnNativeFinishedImprecise(VrpResult result)
+        {
+            progress = 1f;
+            hasResult = true;
+            lastResult = result;
+            warnings = Quality.Warnings(result);
+            string summary = Quality.Summary(result);
+            Debug.LogWarning("vrparity: finished without reaching the precision targets, " + summary);
+            foreach (var w in warnings)
+            {
+                Debug.LogWarning("vrparity: " + w);
+            }
+            onFinishedImprecise.Invoke(summary);
         }
 
         private void OnNativeFailed(string reason)
