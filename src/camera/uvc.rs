@@ -143,10 +143,25 @@ impl FrameSource for UvcSource {
         let timestamp_us = match self.input {
             Input::Webcam { .. } => clock::instant_to_us(arrival),
             Input::File { .. } => {
-                let ms = self
+                // The frame just read is number POS_FRAMES − 1 ("the frame to
+                // be decoded next" is documented for every backend; POS_MSEC is
+                // the current frame's time with FFmpeg but the next one's with
+                // OpenCV's own MJPEG reader).
+                let next = self
                     .capture
-                    .get(videoio::CAP_PROP_POS_MSEC)
-                    .map_err(|e| stream_err(cv_err("CAP_PROP_POS_MSEC", e)))?;
+                    .get(videoio::CAP_PROP_POS_FRAMES)
+                    .map_err(|e| stream_err(cv_err("CAP_PROP_POS_FRAMES", e)))?;
+                let fps = self
+                    .capture
+                    .get(videoio::CAP_PROP_FPS)
+                    .map_err(|e| stream_err(cv_err("CAP_PROP_FPS", e)))?;
+                let ms = if next >= 1.0 && fps > 0.0 && fps.is_finite() {
+                    (next - 1.0) * 1000.0 / fps
+                } else {
+                    self.capture
+                        .get(videoio::CAP_PROP_POS_MSEC)
+                        .map_err(|e| stream_err(cv_err("CAP_PROP_POS_MSEC", e)))?
+                };
                 if !ms.is_finite() {
                     return Err(stream_err(format!("frame time {ms} ms is not finite")));
                 }
