@@ -422,7 +422,7 @@ typedef struct VrpSessionSettings {
    */
   uint32_t level_with_gravity;
   /**
-   * Always 0 (padding made explicit).
+   * Must be 0 (padding made explicit): anything else is INVALID_ARGUMENT.
    */
   uint32_t reserved;
 } VrpSessionSettings;
@@ -1008,7 +1008,10 @@ const char *vrp_status_name(uint32_t status);
 VrpStatus vrp_context_create(struct VrpContext **out);
 
 /**
- * Destroys a context. NULL is accepted and ignored.
+ * Destroys a context. NULL is accepted and ignored. Returns within about
+ * 50 ms whatever is in flight: a frame still in detection then finishes on
+ * the worker thread, which exits right after it (call `vrp_flush` first if
+ * the library is to be unloaded at once).
  *
  * # Safety
  * `ctx` must be NULL or a context from `vrp_context_create` that was not yet

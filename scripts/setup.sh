@@ -9,6 +9,7 @@ packages=(
   build-essential pkg-config clang libclang-dev   # C harness; clang for the opencv crate's binding generator
   cmake ninja-build                               # OpenCV 5.1 from source (scripts/build-opencv.sh)
   binutils                                        # readelf/objdump: the plugin's dependency check
+  valgrind                                        # scripts/sanitize.sh: the C harness under memcheck
   libapriltag-dev                                 # AprilTag 3: reference detector in the accuracy benchmark
   libusb-1.0-0 libpython3.11                      # librealsense runtime of the RealSense tests (scripts/realsense-runtime.sh)
   mono-mcs mono-runtime                           # C# compiler and runtime: the Unity package's tests (scripts/test-csharp.sh)

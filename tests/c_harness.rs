@@ -12,14 +12,18 @@
 //!
 //! The compiler is `$CC` (default `cc`) for C and `$CXX` (default `c++`) for
 //! C++. Unix-only (it links a `.so`/`.dylib` with `-Wl,-rpath`).
+//!
+//! For scripts/sanitize.sh: `$VRPARITY_C_FLAGS` adds compiler flags (e.g.
+//! `-fsanitize=address`) and `$VRPARITY_C_RUNNER` runs the C programs through
+//! a command (e.g. `valgrind --error-exitcode=1 …`).
 #![cfg(unix)]
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use vrparity::calibration::{MarkerSpec, Method, VrPose};
-use vrparity::pipeline::{replay, ReplayOptions};
 use vrparity::camera::{GrayImage, RecordedSession, SessionInfo, SessionWriter};
 use vrparity::geometry::Pose;
+use vrparity::pipeline::{replay, ReplayOptions};
 use vrparity::synth::session::{Scenario, SimSession};
 use vrparity::vision::FrameProcessor;
 
@@ -100,10 +104,25 @@ fn compile(source: &str, name: &str) -> PathBuf {
         .arg(format!("-Wl,-rpath,{}", lib_dir.display()))
         .arg("-lm")
         .arg("-pthread")
+        .args(tool("VRPARITY_C_FLAGS", "").split_whitespace())
         .arg("-o")
         .arg(&exe);
     run(cc);
     exe
+}
+
+/// The command running a compiled C program: itself, or through `$VRPARITY_C_RUNNER`.
+fn c_program(exe: &Path) -> Command {
+    let runner = tool("VRPARITY_C_RUNNER", "");
+    let mut words = runner.split_whitespace();
+    match words.next() {
+        Some(first) => {
+            let mut cmd = Command::new(first);
+            cmd.args(words).arg(exe);
+            cmd
+        }
+        None => Command::new(exe),
+    }
 }
 
 #[test]
@@ -125,7 +144,7 @@ fn c_harness_passes() {
     let frame = out_dir.join("frame.rgba");
     std::fs::write(&frame, &rgba).expect("write the harness frame");
     let k = sim.scene.intrinsics;
-    let mut cmd = Command::new(&exe);
+    let mut cmd = c_program(&exe);
     cmd.arg(&frame)
         .arg(k.width.to_string())
         .arg(k.height.to_string());
@@ -279,7 +298,7 @@ fn c_replay_of_a_recorded_session_matches_replay_bit_for_bit() {
     std::fs::write(&script, text).unwrap();
 
     let recorded = work.join("recorded");
-    let mut cmd = Command::new(&exe);
+    let mut cmd = c_program(&exe);
     cmd.arg(&script).arg(&recorded);
     let out = run(cmd);
     let stdout = String::from_utf8_lossy(&out.stdout);

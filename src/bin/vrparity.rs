@@ -5,9 +5,9 @@ use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use vrparity::calibration::{CalibrationResult, CalibrationSession, MarkerSpec, Method};
-use vrparity::pipeline::{replay, ReplayOptions, ReplayReport};
 use vrparity::camera::RecordedSession;
 use vrparity::geometry::{yaw_of, CameraIntrinsics, Pose};
+use vrparity::pipeline::{replay, ReplayOptions, ReplayReport};
 use vrparity::synth::rig::{PoseNoise, SimRig};
 use vrparity::synth::session::{Scenario, SimSession};
 use vrparity::vision::{Dictionary, FrameProcessor};
@@ -48,6 +48,12 @@ impl ReplayArgs {
                 "--latency-ms {} must be between 0 and 2000",
                 self.latency_ms
             ));
+        }
+        if let Some(n) = self.samples {
+            let max = vrparity::calibration::MAX_SAMPLE_COUNT;
+            if !(1..=max).contains(&n) {
+                return Err(format!("--samples {n} must be between 1 and {max}"));
+            }
         }
         Ok(ReplayOptions {
             method: self.method,
@@ -319,6 +325,7 @@ fn parse_resolution(s: &str) -> Result<(u32, u32), String> {
     let h: u32 = h
         .parse()
         .map_err(|_| format!("--resolution: bad height '{h}'"))?;
+    vrparity::synth::session::check_frame_size(w, h).map_err(|e| format!("--resolution: {e}"))?;
     Ok((w, h))
 }
 
@@ -348,8 +355,8 @@ fn print_report(all: &[(&str, Vec<Row>)]) {
 /// The demo on rendered frames: every frame goes through detection, our corner
 /// refinement, IPPE pose and the calibration session, as in the plugin.
 fn demo_rendered(seed: u64, samples: usize, width: u32, height: u32) -> Result<(), String> {
-    use vrparity::pipeline::Pipeline;
     use vrparity::camera::GrayImage;
+    use vrparity::pipeline::Pipeline;
     use vrparity::synth::session::VR_INTERVAL_US;
     println!(
         "vrparity demo — simulated rig, rendered {width}x{height} frames through the detector"
@@ -593,6 +600,14 @@ fn synth_command(
     seed: u64,
     latency_ms: Option<f64>,
 ) -> Result<(), String> {
+    vrparity::synth::session::check_frame_size(width, height).map_err(|e| format!("--{e}"))?;
+    // Into an existing session, the old frames beyond the new count would stay behind.
+    if std::fs::read_dir(out).is_ok_and(|mut d| d.next().is_some()) {
+        return Err(format!(
+            "{}: the folder exists and is not empty; synth writes a new session into a new or empty folder",
+            out.display()
+        ));
+    }
     let mut sim = SimSession::new(scenario, width, height, seed)?;
     if let Some(ms) = latency_ms {
         if !(ms.is_finite() && (0.0..=10_000.0).contains(&ms)) {
@@ -632,11 +647,14 @@ fn report_command(
             trace.samples.len(),
             r.quality.position_residual_rms_mm
         ),
-        None => println!(
-            "wrote {}: no calibration ({})",
-            out.display(),
-            trace.failure.as_deref().unwrap_or("no usable frames")
-        ),
+        // The plot is still written (it shows why), but the exit status is replay's.
+        None => {
+            return Err(format!(
+                "wrote {}, but the calibration failed: {}",
+                out.display(),
+                trace.failure.as_deref().unwrap_or("no usable frames")
+            ))
+        }
     }
     Ok(())
 }
@@ -657,12 +675,32 @@ fn parse_sizes(sizes: &str) -> Result<Vec<MarkerSpec>, String> {
                 .trim()
                 .parse()
                 .map_err(|_| format!("--sizes: bad size '{mm}'"))?;
+            if id < 0 {
+                return Err(format!("--sizes: id {id} must not be negative"));
+            }
+            // The calibration's own range for marker sizes: (0, 10) m.
+            if !(mm.is_finite() && mm > 0.0 && mm < 10_000.0) {
+                return Err(format!(
+                    "--sizes: marker {id} size {mm:?} mm must be a number in (0, 10000)"
+                ));
+            }
             Ok(MarkerSpec {
                 id,
                 size_m: mm / 1e3,
             })
         })
-        .collect()
+        .collect::<Result<Vec<MarkerSpec>, String>>()
+        .and_then(|specs| {
+            for (i, s) in specs.iter().enumerate() {
+                if specs[..i].iter().any(|o| o.id == s.id) {
+                    return Err(format!("--sizes: id {} is given twice", s.id));
+                }
+            }
+            if specs.is_empty() {
+                return Err("--sizes: no id:millimetres given".into());
+            }
+            Ok(specs)
+        })
 }
 
 fn detect_command(
@@ -672,16 +710,14 @@ fn detect_command(
     sizes: &str,
     overlay: Option<&std::path::Path>,
 ) -> Result<(), String> {
-    let text = std::fs::read_to_string(camera_path)
-        .map_err(|e| format!("{}: cannot read: {e}", camera_path.display()))?;
+    let text = vrparity::calibration::read_text_limited(camera_path, 1 << 20)?;
     let camera: CameraIntrinsics = serde_json::from_str(&text)
         .map_err(|e| format!("{}:{}: {e}", camera_path.display(), e.line()))?;
     camera
         .validate()
         .map_err(|e| format!("{}: {e}", camera_path.display()))?;
-    let image = vrparity::camera::read_image(image_path)
-        .map_err(|e| format!("{}: {e}", image_path.display()))?;
     let specs = parse_sizes(sizes)?;
+    let image = vrparity::camera::read_image(image_path)?;
     let mut poses_out = Vec::new();
     let mut processor = FrameProcessor::new(
         dictionary,
@@ -732,6 +768,11 @@ fn detect_command(
     Ok(())
 }
 
+/// The most markers one `markers` sheet holds.
+const MAX_SHEET_IDS: usize = 100;
+/// The largest PNG sheet, px (one byte each while drawn, about as much again encoded).
+const MAX_SHEET_PIXELS: f64 = 300e6;
+
 fn markers_command(
     dictionary: Dictionary,
     ids: &str,
@@ -747,12 +788,39 @@ fn markers_command(
                 .map_err(|_| format!("--ids: '{s}' is not an id"))
         })
         .collect::<Result<_, String>>()?;
+    if ids.len() > MAX_SHEET_IDS {
+        return Err(format!(
+            "--ids: {} markers are more than the {MAX_SHEET_IDS} one sheet holds",
+            ids.len()
+        ));
+    }
+    // An upper estimate of the 300 dpi raster: each tile is the marker, its
+    // quiet zone (at most a quarter of it, at least 5 mm) and the label.
+    if size_mm.is_finite() && size_mm > 0.0 {
+        let tile_mm = size_mm * 1.5 + 40.0;
+        let px = ids.len() as f64 * tile_mm * tile_mm * (300.0f64 / 25.4).powi(2);
+        if out.extension().is_some_and(|e| e == "png") && px > MAX_SHEET_PIXELS {
+            return Err(format!(
+                "{} markers of {size_mm:?} mm make a PNG of about {:.0} megapixels, more than \
+                 the {:.0} allowed: use fewer ids, smaller markers, or .svg",
+                ids.len(),
+                px / 1e6,
+                MAX_SHEET_PIXELS / 1e6
+            ));
+        }
+    }
+    // The vision error already says what is wrong; its "invalid input:" prefix is noise here.
+    let message = |e: vrparity::vision::VisionError| match e {
+        vrparity::vision::VisionError::InvalidInput(m) => m,
+        other => other.to_string(),
+    };
     let bytes = match out.extension().and_then(|e| e.to_str()) {
         Some("svg") => vrparity::vision::marker_sheet_svg(dictionary, &ids, size_mm)
-            .map_err(|e| e.to_string())?
+            .map_err(message)?
             .into_bytes(),
-        Some("png") => vrparity::vision::marker_sheet_png(dictionary, &ids, size_mm)
-            .map_err(|e| e.to_string())?,
+        Some("png") => {
+            vrparity::vision::marker_sheet_png(dictionary, &ids, size_mm).map_err(message)?
+        }
         _ => {
             return Err(format!(
                 "{}: the output must end in .svg or .png",

@@ -166,6 +166,10 @@ impl Default for CalibrationConfig {
 
 /// At most this many samples per calibration: ten seconds at 100 fps.
 pub const MAX_SAMPLE_COUNT: usize = 1000;
+/// The largest coordinate of a configured position, m: the table marker and
+/// the head marker's mount are within a room, and beyond this the f64 math
+/// loses the sub-millimetre (or overflows to infinity near 1e308).
+pub const MAX_POSITION_M: f64 = 1000.0;
 
 impl CalibrationConfig {
     pub fn validate(&self) -> Result<(), CalibrationError> {
@@ -179,7 +183,7 @@ impl CalibrationConfig {
             }
             if !(m.size_m.is_finite() && m.size_m > 0.0 && m.size_m < 10.0) {
                 return bad(format!(
-                    "{name}.size_m = {} must be in (0, 10) metres",
+                    "{name}.size_m = {:?} must be in (0, 10) metres",
                     m.size_m
                 ));
             }
@@ -199,6 +203,11 @@ impl CalibrationConfig {
         ] {
             if !p.is_finite() {
                 return bad(format!("{name} contains NaN or infinity"));
+            }
+            if let Some(v) = p.position_array().iter().find(|v| v.abs() > MAX_POSITION_M) {
+                return bad(format!(
+                    "{name}.position has {v:?}, beyond ±{MAX_POSITION_M} m"
+                ));
             }
         }
         if !(1..=MAX_SAMPLE_COUNT).contains(&self.sample_count) {
@@ -229,7 +238,7 @@ impl CalibrationConfig {
             ),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return bad(format!("{name} = {v} must be a non-negative number"));
+                return bad(format!("{name} = {v:?} must be a non-negative number"));
             }
         }
         if self.convergence.min_samples == 0 {

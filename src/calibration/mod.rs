@@ -12,7 +12,9 @@ pub mod persist;
 mod sample;
 mod session;
 
-pub use config::{CalibrationConfig, Convergence, Gates, MarkerSpec, Method, MAX_SAMPLE_COUNT};
+pub use config::{
+    CalibrationConfig, Convergence, Gates, MarkerSpec, Method, MAX_POSITION_M, MAX_SAMPLE_COUNT,
+};
 pub use gating::{Rejection, RejectionCounts};
 pub use level::{
     AccelSample, GravityAccumulator, LevelFailure, LevelReport, LevelScratch, LevelSummary,
@@ -22,7 +24,10 @@ pub use method::{
     calibrate, resolve_ambiguities, CalibrationResult, CalibrationScratch, Quality,
     QualityWarnings, TILT_WARNING_DEG,
 };
-pub use persist::{write_atomic, SavedCalibration};
+pub use persist::{
+    check_regular_file, read_limited, read_text_limited, write_atomic, SavedCalibration,
+    MAX_CALIBRATION_FILE_BYTES,
+};
 pub use sample::{ObservedPose, Sample};
 pub use session::{CalibrationSession, FailureReason, Hint, SessionState, SessionStatus, VrPose};
 

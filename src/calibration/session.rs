@@ -99,9 +99,10 @@ pub struct VrPose {
 impl VrPose {
     /// Lerp positions, slerp rotations, at `t` between `a` and `b`.
     fn interpolate(a: &VrPose, b: &VrPose, timestamp_us: i64) -> VrPose {
-        let span = (b.timestamp_us - a.timestamp_us) as f64;
+        // Widened: timestamps span the whole i64 range, their differences do not fit it.
+        let span = (i128::from(b.timestamp_us) - i128::from(a.timestamp_us)) as f64;
         let s = if span > 0.0 {
-            (timestamp_us - a.timestamp_us) as f64 / span
+            (i128::from(timestamp_us) - i128::from(a.timestamp_us)) as f64 / span
         } else {
             0.0
         };
@@ -373,7 +374,8 @@ impl CalibrationSession {
             return Some((b, b));
         }
         let a = &self.vr_poses[i - 1];
-        if b.timestamp_us - a.timestamp_us > MAX_VR_GAP_US {
+        // Saturating: a gap wider than i64 must not wrap into a small one.
+        if b.timestamp_us.saturating_sub(a.timestamp_us) > MAX_VR_GAP_US {
             return None;
         }
         Some((a, b))
@@ -386,7 +388,7 @@ impl CalibrationSession {
         let i = self.vr_poses.partition_point(|p| p.timestamp_us < t);
         let speed = |lo: usize| -> Option<(f64, f64)> {
             let (a, b) = (self.vr_poses.get(lo)?, self.vr_poses.get(lo + 1)?);
-            let dt_us = b.timestamp_us - a.timestamp_us;
+            let dt_us = b.timestamp_us.saturating_sub(a.timestamp_us);
             if dt_us <= 0 || dt_us > MAX_VR_GAP_US {
                 return None;
             }
@@ -414,7 +416,14 @@ impl CalibrationSession {
         let latency = self.config.camera_latency_us;
         let mut completed = None;
         while let Some(obs) = self.pending.front().copied() {
-            let captured = obs.timestamp_us - latency;
+            let Some(captured) = obs.timestamp_us.checked_sub(latency) else {
+                // Captured before the clock's first instant: no VR pose matches it.
+                self.pending.pop_front();
+                if self.state == SessionState::Collecting {
+                    self.samples_without_vr_pose += 1;
+                }
+                continue;
+            };
             if captured > latest {
                 break; // wait for a VR pose newer than the frame
             }
@@ -521,7 +530,7 @@ impl CalibrationSession {
         let Some(start) = self.started_us else {
             return;
         };
-        if now_us - start <= self.config.convergence.timeout_us {
+        if now_us.saturating_sub(start) <= self.config.convergence.timeout_us {
             return;
         }
         let r = &self.rejected;

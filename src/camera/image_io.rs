@@ -41,40 +41,82 @@ pub const MAX_IMAGE_SIDE: u32 = 16_384;
 /// 8192x8192 px is 256 MiB).
 pub const MAX_DECODE_BYTES: u64 = 512 << 20;
 
+/// The largest image file [`read_image`] opens (a 16384x16384 noise PNG is
+/// about 270 MB; camera frames are a few MB).
+pub const MAX_IMAGE_FILE_BYTES: u64 = 512 << 20;
+
 /// Reads a PNG or JPEG (decided by content, not by name; grey, grey+alpha,
 /// RGB, RGBA, palette; 8 or 16 bit) as 8-bit grey. Colour becomes ITU-R
 /// BT.601 luma ([`luma_bt601`], the plugin's conversion too); alpha is
 /// ignored. The size in the file's header is checked against
-/// [`MAX_IMAGE_SIDE`] and [`MAX_DECODE_BYTES`] before anything is decoded.
+/// [`MAX_IMAGE_SIDE`] and [`MAX_DECODE_BYTES`] before anything is decoded;
+/// only regular files of at most [`MAX_IMAGE_FILE_BYTES`] are opened.
 pub fn read_image(path: impl AsRef<Path>) -> Result<GrayImage, String> {
+    read_image_sized(path, None)
+}
+
+/// [`read_image`], refusing before decoding an image whose header does not
+/// declare `expected` (width, height): a session's frames must all have the
+/// camera's size, so a frame claiming more costs nothing to refuse.
+pub fn read_image_sized(
+    path: impl AsRef<Path>,
+    expected: Option<(u32, u32)>,
+) -> Result<GrayImage, String> {
     let path = path.as_ref();
+    crate::calibration::check_regular_file(path, MAX_IMAGE_FILE_BYTES)?;
     let file = File::open(path).map_err(|e| format!("cannot open {}: {e}", path.display()))?;
-    let mut reader = image::ImageReader::new(std::io::BufReader::new(file))
+    decode(
+        std::io::BufReader::new(file),
+        &path.display().to_string(),
+        expected,
+    )
+}
+
+/// [`read_image_sized`] of a file's bytes in memory (`name` for messages).
+pub fn decode_image(
+    bytes: &[u8],
+    name: &str,
+    expected: Option<(u32, u32)>,
+) -> Result<GrayImage, String> {
+    decode(std::io::Cursor::new(bytes), name, expected)
+}
+
+fn decode<R: std::io::BufRead + std::io::Seek>(
+    input: R,
+    shown: &str,
+    expected: Option<(u32, u32)>,
+) -> Result<GrayImage, String> {
+    use image::ImageDecoder;
+    let mut reader = image::ImageReader::new(input)
         .with_guessed_format()
-        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        .map_err(|e| format!("cannot read {shown}: {e}"))?;
     match reader.format() {
         Some(image::ImageFormat::Png) | Some(image::ImageFormat::Jpeg) => {}
         Some(other) => {
             return Err(format!(
-                "{} is a {other:?} image; frames must be PNG or JPEG",
-                path.display()
+                "{shown} is a {other:?} image; frames must be PNG or JPEG"
             ))
         }
-        None => {
-            return Err(format!(
-                "{} is neither a PNG nor a JPEG image",
-                path.display()
-            ))
-        }
+        None => return Err(format!("{shown} is neither a PNG nor a JPEG image")),
     }
     let mut limits = image::Limits::default();
     limits.max_image_width = Some(MAX_IMAGE_SIDE);
     limits.max_image_height = Some(MAX_IMAGE_SIDE);
     limits.max_alloc = Some(MAX_DECODE_BYTES);
     reader.limits(limits);
-    let decoded = reader
-        .decode()
-        .map_err(|e| format!("cannot decode {}: {e}", path.display()))?;
+    let decoder = reader
+        .into_decoder()
+        .map_err(|e| format!("cannot decode {shown}: {e}"))?;
+    if let Some((ew, eh)) = expected {
+        let (w, h) = decoder.dimensions();
+        if (w, h) != (ew, eh) {
+            return Err(format!(
+                "{shown}: image is {w}x{h}, but session.json says the camera is {ew}x{eh}"
+            ));
+        }
+    }
+    let decoded = image::DynamicImage::from_decoder(decoder)
+        .map_err(|e| format!("cannot decode {shown}: {e}"))?;
     let (w, h) = (decoded.width(), decoded.height());
     let pixels = if decoded.color().has_color() {
         decoded
@@ -85,7 +127,7 @@ pub fn read_image(path: impl AsRef<Path>) -> Result<GrayImage, String> {
     } else {
         decoded.into_luma8().into_raw()
     };
-    GrayImage::from_pixels(w, h, pixels).map_err(|e| format!("{}: {e}", path.display()))
+    GrayImage::from_pixels(w, h, pixels).map_err(|e| format!("{shown}: {e}"))
 }
 
 /// Encodes `image` as a baseline JPEG of `quality` (1–100) in memory and
@@ -182,7 +224,9 @@ mod jpeg_tests {
         assert!(err.contains("bomb.png"), "{err}");
         let p = dir.join("text.png");
         std::fs::write(&p, b"not an image at all").unwrap();
-        assert!(read_image(&p).unwrap_err().contains("neither a PNG nor a JPEG"));
+        assert!(read_image(&p)
+            .unwrap_err()
+            .contains("neither a PNG nor a JPEG"));
         std::fs::remove_dir_all(&dir).ok();
     }
 }

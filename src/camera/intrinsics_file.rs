@@ -13,11 +13,17 @@ use opencv::core::{FileNode, FileNodeTraitConst, FileStorage, FileStorageTraitCo
 use opencv::prelude::*;
 use std::path::Path;
 
+/// The largest intrinsics file read (an OpenCV calibration file is a few KiB).
+pub const MAX_INTRINSICS_FILE_BYTES: u64 = 1 << 20;
+
 /// Reads intrinsics from `path`; the error names the file and what is wrong.
 pub fn load_intrinsics(path: &Path) -> Result<CameraIntrinsics, String> {
     let shown = path.display();
-    let text = std::fs::read(path).map_err(|e| format!("{shown}: {e}"))?;
-    let intrinsics = match serde_json::from_slice::<serde_json::Value>(&text) {
+    // Bounded and regular: OpenCV's FileStorage below would read a FIFO or
+    // /dev/zero without end. A byte-order mark is skipped for the JSON parse.
+    let bytes = crate::calibration::read_limited(path, MAX_INTRINSICS_FILE_BYTES)?;
+    let text = bytes.strip_prefix(b"\xef\xbb\xbf").unwrap_or(&bytes);
+    let intrinsics = match serde_json::from_slice::<serde_json::Value>(text) {
         Ok(value) if value.get("fx").is_some() || value.get("camera").is_some() => {
             let camera = value.get("camera").cloned().unwrap_or(value);
             serde_json::from_value::<CameraIntrinsics>(camera)

@@ -13,11 +13,11 @@ pub mod source;
 pub mod uvc;
 
 pub use frame::{luma_bt601, FrameLayout, GrayImage, PixelFormat};
-pub use image_io::{jpeg_roundtrip, read_image, write_png};
-pub use recorded::{RecordedSession, SessionInfo, SessionWriter};
+pub use image_io::{decode_image, jpeg_roundtrip, read_image, read_image_sized, write_png};
 pub use open::{open_source, realsense_devices};
+pub use recorded::{RecordedSession, SessionInfo, SessionTexts, SessionWriter};
 pub use source::{
-    AccelSample, CaptureThread, ColorMode, FileClock, Frame,
-    FrameSource, Pace, RealSenseDevice, RealSenseMode, SinkControl, SourceError, SourceKind,
-    SourceOptions, SourceSpec, SourceState, SourceStatus,
+    AccelSample, CaptureThread, ColorMode, FileClock, Frame, FrameSource, Pace, RealSenseDevice,
+    RealSenseMode, SinkControl, SourceError, SourceKind, SourceOptions, SourceSpec, SourceState,
+    SourceStatus,
 };

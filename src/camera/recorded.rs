@@ -2,11 +2,11 @@
 //! PNG frames, `vr_poses.csv`, and — optional — `accel.csv` (the camera's
 //! accelerometer). What the plugin records and `replay` reads.
 
+use super::image_io::{read_image_sized, write_png};
 pub use crate::calibration::write_atomic;
 use crate::calibration::{AccelSample, CalibrationConfig, MarkerSpec, VrPose};
 use crate::camera::GrayImage;
 use crate::geometry::{CameraIntrinsics, Pose};
-use super::image_io::{read_image, write_png};
 use crate::vision::Dictionary;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
@@ -21,6 +21,17 @@ pub const FRAMES_HEADER: &str = "timestamp_us,file";
 /// the specific force in m/s² in the colour camera frame, OpenCV axes (+Y
 /// down: a level camera at rest reads about (0, −9.8, 0)), on the frames' clock.
 pub const ACCEL_HEADER: &str = "timestamp_us,ax,ay,az";
+
+/// The largest `session.json` read (one is under 1 KiB).
+pub const MAX_SESSION_JSON_BYTES: u64 = 1 << 20;
+/// The largest CSV read: `vr_poses.csv` of an hour at 90 Hz is about 65 MB.
+pub const MAX_CSV_BYTES: u64 = 128 << 20;
+/// The largest position read from a session, m: the rig, the head, the table
+/// marker and the head marker's mount are all within a room.
+pub const MAX_POSITION_M: f64 = crate::calibration::MAX_POSITION_M;
+
+/// The largest accelerometer reading accepted, m/s².
+pub const MAX_ACCEL_M_S2: f64 = 1000.0;
 
 /// `session.json`. Extra fields are ignored, so newer writers stay readable.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -84,8 +95,8 @@ pub struct RecordedSession {
     pub accel: Vec<AccelSample>,
 }
 
-fn read_text(path: &Path) -> Result<String, String> {
-    fs::read_to_string(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))
+fn read_text(path: &Path, max_bytes: u64) -> Result<String, String> {
+    crate::calibration::read_text_limited(path, max_bytes)
 }
 
 fn parse_i64(path: &Path, line: usize, name: &str, s: &str) -> Result<i64, String> {
@@ -111,11 +122,14 @@ fn csv_rows<'a>(
     text: &'a str,
     header: &str,
 ) -> Result<impl Iterator<Item = (usize, Vec<&'a str>)> + 'a, String> {
+    // A byte-order mark (spreadsheet exports) is not part of the header.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut lines = text.lines().enumerate();
     let first = lines.next().map(|(_, l)| l.trim()).unwrap_or("");
     if first != header {
+        // Printed escaped: an invisible character must show in the message.
         return Err(format!(
-            "{}:1: expected the header '{header}', found '{first}'",
+            "{}:1: expected the header '{header}', found {first:?}",
             path.display()
         ));
     }
@@ -124,12 +138,47 @@ fn csv_rows<'a>(
         .map(|(i, l)| (i + 1, l.split(',').collect())))
 }
 
+/// The text of a session folder's files, for [`RecordedSession::parse`].
+#[derive(Debug, Clone, Copy)]
+pub struct SessionTexts<'a> {
+    pub session_json: &'a str,
+    pub frames_csv: &'a str,
+    pub vr_poses_csv: &'a str,
+    /// None when the session has no `accel.csv`.
+    pub accel_csv: Option<&'a str>,
+}
+
 impl RecordedSession {
+    /// Reads and checks a session folder. Every file is read bounded
+    /// ([`MAX_SESSION_JSON_BYTES`], [`MAX_CSV_BYTES`]) and must be a regular
+    /// file; frames are only read by [`RecordedSession::load_frame`].
     pub fn load(folder: impl AsRef<Path>) -> Result<Self, String> {
+        let folder = folder.as_ref();
+        let session_json = read_text(&folder.join("session.json"), MAX_SESSION_JSON_BYTES)?;
+        let frames_csv = read_text(&folder.join("frames.csv"), MAX_CSV_BYTES)?;
+        let vr_poses_csv = read_text(&folder.join("vr_poses.csv"), MAX_CSV_BYTES)?;
+        let accel_path = folder.join("accel.csv");
+        // Absent means no file at all: a broken link or an unreadable file is an error.
+        let accel_csv = match fs::symlink_metadata(&accel_path) {
+            Ok(_) => Some(read_text(&accel_path, MAX_CSV_BYTES)?),
+            Err(_) => None,
+        };
+        let texts = SessionTexts {
+            session_json: &session_json,
+            frames_csv: &frames_csv,
+            vr_poses_csv: &vr_poses_csv,
+            accel_csv: accel_csv.as_deref(),
+        };
+        Self::parse(folder, texts)
+    }
+
+    /// Checks a session from its files' text (messages name the files in
+    /// `folder`); what [`RecordedSession::load`] does after reading.
+    pub fn parse(folder: impl AsRef<Path>, texts: SessionTexts<'_>) -> Result<Self, String> {
         let folder = folder.as_ref().to_path_buf();
         let info_path = folder.join("session.json");
-        let text = read_text(&info_path)?;
-        let info: SessionInfo = serde_json::from_str(&text)
+        let text = texts.session_json;
+        let info: SessionInfo = serde_json::from_str(text.strip_prefix('\u{feff}').unwrap_or(text))
             .map_err(|e| format!("{}:{}: {e}", info_path.display(), e.line()))?;
         if info.format != SESSION_FORMAT {
             return Err(format!(
@@ -153,9 +202,8 @@ impl RecordedSession {
             .map_err(|e| format!("{}: {e}", info_path.display()))?;
 
         let frames_path = folder.join("frames.csv");
-        let text = read_text(&frames_path)?;
         let mut frames = Vec::new();
-        for (line, f) in csv_rows(&frames_path, &text, FRAMES_HEADER)? {
+        for (line, f) in csv_rows(&frames_path, texts.frames_csv, FRAMES_HEADER)? {
             if f.len() != 2 {
                 return Err(format!(
                     "{}:{line}: expected 2 fields (timestamp_us,file), found {}",
@@ -165,6 +213,12 @@ impl RecordedSession {
             }
             let timestamp_us = parse_i64(&frames_path, line, "timestamp_us", f[0])?;
             let file = PathBuf::from(f[1].trim());
+            if file.as_os_str().is_empty() {
+                return Err(format!(
+                    "{}:{line}: the file field is empty",
+                    frames_path.display()
+                ));
+            }
             if file.is_absolute() || file.components().any(|c| c.as_os_str() == "..") {
                 return Err(format!(
                     "{}:{line}: file '{}' must be relative to the session folder",
@@ -184,9 +238,8 @@ impl RecordedSession {
         }
 
         let poses_path = folder.join("vr_poses.csv");
-        let text = read_text(&poses_path)?;
         let mut vr_poses: Vec<VrPose> = Vec::new();
-        for (line, f) in csv_rows(&poses_path, &text, VR_POSES_HEADER)? {
+        for (line, f) in csv_rows(&poses_path, texts.vr_poses_csv, VR_POSES_HEADER)? {
             if f.len() != 15 {
                 return Err(format!(
                     "{}:{line}: expected 15 fields, found {}",
@@ -199,6 +252,15 @@ impl RecordedSession {
             let mut v = [0.0; 14];
             for (k, slot) in v.iter_mut().enumerate() {
                 *slot = parse_f64(&poses_path, line, names[k + 1], f[k + 1])?;
+                // Positions (rig_p*, eye_p*) are within a room; rotations are normalised.
+                if k % 7 < 3 && slot.abs() > MAX_POSITION_M {
+                    return Err(format!(
+                        "{}:{line}: {} = {:?} is beyond ±{MAX_POSITION_M} m",
+                        poses_path.display(),
+                        names[k + 1],
+                        *slot
+                    ));
+                }
             }
             let pose = |o: usize, name: &str| {
                 Pose::from_unity(
@@ -226,10 +288,9 @@ impl RecordedSession {
         }
         let accel_path = folder.join("accel.csv");
         let mut accel = Vec::new();
-        if accel_path.exists() {
-            let text = read_text(&accel_path)?;
+        if let Some(text) = texts.accel_csv {
             let names: Vec<&str> = ACCEL_HEADER.split(',').collect();
-            for (line, f) in csv_rows(&accel_path, &text, ACCEL_HEADER)? {
+            for (line, f) in csv_rows(&accel_path, text, ACCEL_HEADER)? {
                 if f.len() != 4 {
                     return Err(format!(
                         "{}:{line}: expected 4 fields ({ACCEL_HEADER}), found {}",
@@ -241,6 +302,15 @@ impl RecordedSession {
                 let mut v = [0.0; 3];
                 for (k, slot) in v.iter_mut().enumerate() {
                     *slot = parse_f64(&accel_path, line, names[k + 1], f[k + 1])?;
+                    // An accelerometer at rest reads 9.8; ±16 g is the usual full scale.
+                    if slot.abs() > MAX_ACCEL_M_S2 {
+                        return Err(format!(
+                            "{}:{line}: {} = {:?} is beyond ±{MAX_ACCEL_M_S2} m/s²",
+                            accel_path.display(),
+                            names[k + 1],
+                            *slot
+                        ));
+                    }
                 }
                 accel.push(AccelSample {
                     timestamp_us,
@@ -265,7 +335,8 @@ impl RecordedSession {
             .get(i)
             .ok_or_else(|| format!("frame {i} is out of range"))?;
         let path = self.folder.join(&entry.file);
-        let image = read_image(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let camera = (self.info.camera.width, self.info.camera.height);
+        let image = read_image_sized(&path, Some(camera))?;
         if image.width != self.info.camera.width || image.height != self.info.camera.height {
             return Err(format!(
                 "{}: image is {}x{}, but session.json says the camera is {}x{}",

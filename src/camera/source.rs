@@ -195,9 +195,10 @@ impl SourceSpec {
             };
             match key {
                 "mode" => options.mode = Some(parse_mode(value).map_err(bad)?),
-                "intrinsics" if !value.is_empty() => {
-                    options.intrinsics_file = Some(PathBuf::from(value))
+                "intrinsics" if value.is_empty() => {
+                    return Err(bad("intrinsics= needs a file path".into()))
                 }
+                "intrinsics" => options.intrinsics_file = Some(PathBuf::from(value)),
                 "pace" => {
                     options.pace = match value {
                         "realtime" => Pace::Realtime,
@@ -569,6 +570,8 @@ mod tests {
             ("uvc:0?mode=1280x720", "mode \"1280x720\""),
             ("uvc:0?mode=0x720@30", "mode"),
             ("uvc:0?fps=30", "unknown option \"fps\""),
+            // Failed before: "unknown option \"intrinsics\"; expected … intrinsics".
+            ("uvc:0?intrinsics=", "intrinsics= needs a file path"),
             ("video:a.avi?pace=slow", "pace \"slow\""),
             ("video:a.avi?clock", "not key=value"),
         ] {

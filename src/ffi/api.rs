@@ -135,7 +135,10 @@ pub unsafe extern "C" fn vrp_context_create(out: *mut *mut VrpContext) -> VrpSta
     })
 }
 
-/// Destroys a context. NULL is accepted and ignored.
+/// Destroys a context. NULL is accepted and ignored. Returns within about
+/// 50 ms whatever is in flight: a frame still in detection then finishes on
+/// the worker thread, which exits right after it (call `vrp_flush` first if
+/// the library is to be unloaded at once).
 ///
 /// # Safety
 /// `ctx` must be NULL or a context from `vrp_context_create` that was not yet
@@ -656,8 +659,9 @@ pub unsafe extern "C" fn vrp_load(ctx: *mut VrpContext, path_utf8: *const c_char
     ffi_boundary!(ctx, "vrp_load", |c| {
         let path = unsafe { read_path(path_utf8, "path_utf8") }?;
         let shown = path.display();
-        let bytes = std::fs::read(&path)
-            .map_err(|e| FfiError::new(VrpStatus::IoError, format!("{shown}: cannot read: {e}")))?;
+        let bytes =
+            crate::calibration::read_limited(&path, crate::calibration::MAX_CALIBRATION_FILE_BYTES)
+                .map_err(|m| FfiError::new(VrpStatus::IoError, m))?;
         let text = String::from_utf8(bytes).map_err(|_| {
             FfiError::new(
                 VrpStatus::BadFile,

@@ -9,8 +9,8 @@
 //!
 //! Frames (`vrp_feed_frame`): the calling thread converts into a pooled grey
 //! buffer and pushes it into a bounded queue (the oldest frame is dropped and
-//! counted when full); a worker thread owned by `VrpContext` (joined in its
-//! `Drop`, so `vrp_context_destroy` stops it) detects, estimates the marker
+//! counted when full); a worker thread owned by `VrpContext` (stopped in its
+//! `Drop`; joined unless a long detection is in flight, see `DESTROY_WAIT`) detects, estimates the marker
 //! poses and feeds them through the same session path as
 //! `vrp_feed_observation`, publishing like it does. See `worker.rs`.
 //!
@@ -32,7 +32,9 @@ use std::thread::JoinHandle;
 pub struct VrpContext {
     pub(crate) shared: Arc<Shared>,
     /// The detection worker, started by the first accepted frame; stopped and
-    /// joined when the context is dropped, so it never outlives it.
+    /// joined when the context is dropped, unless it is inside a frame's
+    /// detection for longer than `DESTROY_WAIT`: then it finishes that frame
+    /// alone (holding only the shared state) and exits.
     pub(crate) worker: Mutex<Option<JoinHandle<()>>>,
     /// The recording writer while recording (`vrp_record_start`); joined by
     /// `vrp_record_stop` or, finishing the recording, when the context is dropped.
@@ -99,6 +101,9 @@ impl VrpContext {
     }
 }
 
+/// How long destroy waits for the detection of a frame in flight.
+const DESTROY_WAIT: std::time::Duration = std::time::Duration::from_millis(50);
+
 impl Drop for VrpContext {
     fn drop(&mut self) {
         // The capture thread feeds the queue: stop it before the worker.
@@ -117,8 +122,15 @@ impl Drop for VrpContext {
             .unwrap_or_else(|p| p.into_inner())
             .take();
         if let Some(handle) = handle {
-            // The worker catches its own panics; an Err here has nothing left to report to.
-            let _ = handle.join();
+            // Destroy runs on the Editor's main thread: it must not wait for a
+            // detection (about 1 s for a 16384² frame). A worker still inside
+            // a frame after DESTROY_WAIT is left to finish it on its own: it
+            // owns its `Arc<Shared>`, publishes nowhere anyone can read, and
+            // exits as soon as the frame is done (docs/reliability.md).
+            if self.shared.frames.wait_not_busy(DESTROY_WAIT) {
+                // The worker catches its own panics; an Err here has nothing left to report to.
+                let _ = handle.join();
+            }
         }
         // After the worker: every frame fed is in the recorder's queue by now.
         let recording = self

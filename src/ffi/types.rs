@@ -251,7 +251,7 @@ pub struct VrpSessionSettings {
     /// 0 (default): only report the tilt. Limited by the IMU's own bias
     /// (0.1-0.3 degrees on a D435i).
     pub level_with_gravity: u32,
-    /// Always 0 (padding made explicit).
+    /// Must be 0 (padding made explicit): anything else is INVALID_ARGUMENT.
     pub reserved: u32,
 }
 
@@ -576,6 +576,19 @@ fn check_finite(what: &str, values: &[f64]) -> Result<(), FfiError> {
     }
 }
 
+/// Every position at the ABI is within a room: beyond ±1 km the f32/f64
+/// math is meaningless (and near f32::MAX it overflows while solving).
+fn check_position(what: &str, position: &[f64; 3]) -> Result<(), FfiError> {
+    let max = crate::calibration::MAX_POSITION_M;
+    match position.iter().find(|v| v.abs() > max) {
+        None => Ok(()),
+        Some(v) => Err(FfiError::new(
+            VrpStatus::InvalidArgument,
+            format!("{what}.position has {v:?}, beyond ±{max} m"),
+        )),
+    }
+}
+
 impl VrpPose {
     pub(crate) fn to_core(self, what: &str) -> Result<Pose, FfiError> {
         let p = self.position;
@@ -584,6 +597,7 @@ impl VrpPose {
         let rotation = [q.x as f64, q.y as f64, q.z as f64, q.w as f64];
         check_finite(what, &position)?;
         check_finite(what, &rotation)?;
+        check_position(what, &position)?;
         let norm = rotation.iter().map(|v| v * v).sum::<f64>().sqrt();
         if (norm - 1.0).abs() > UNIT_TOLERANCE {
             return Err(FfiError::new(
@@ -620,6 +634,7 @@ impl VrpCvPose {
     pub(crate) fn to_core(self, what: &str) -> Result<Pose, FfiError> {
         check_finite(what, &self.rvec)?;
         check_finite(what, &self.tvec)?;
+        check_position(what, &self.tvec)?;
         let rotation_cv = Rotation3::from_scaled_axis(Vector3::from(self.rvec));
         Ok(opencv_to_unity(
             rotation_cv.matrix(),
@@ -820,6 +835,12 @@ impl VrpSessionSettings {
                 format!("settings.{name} {other} is not 0 or 1"),
             )),
         };
+        if self.reserved != 0 {
+            return Err(FfiError::new(
+                VrpStatus::InvalidArgument,
+                format!("settings.reserved is {}, must be 0", self.reserved),
+            ));
+        }
         let reject_ambiguous = flag("reject_ambiguous", self.reject_ambiguous)?;
         let level_with_gravity = flag("level_with_gravity", self.level_with_gravity)?;
         Ok(CalibrationConfig {

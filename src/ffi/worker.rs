@@ -155,6 +155,25 @@ impl FrameQueue {
         }
     }
 
+    /// After `stop`: waits until the worker is not inside a frame (it then
+    /// exits at once); false on timeout.
+    pub(crate) fn wait_not_busy(&self, timeout: Duration) -> bool {
+        let deadline = Instant::now() + timeout;
+        let mut s = self.lock();
+        while s.busy {
+            let now = Instant::now();
+            if now >= deadline {
+                return false;
+            }
+            s = self
+                .progress
+                .wait_timeout(s, deadline - now)
+                .unwrap_or_else(|p| p.into_inner())
+                .0;
+        }
+        true
+    }
+
     /// The next frame for the worker (marking it busy), or None once stopped.
     fn next(&self) -> Option<QueuedFrame> {
         let mut s = self.lock();

@@ -46,25 +46,48 @@ impl CameraIntrinsics {
     }
 
     /// Checks that the numbers describe a usable camera; the message names the field.
+    /// Physical ranges, so that nothing absurd but finite reaches the solvers:
+    /// a side of 1 to 16384 px, focal lengths in (0, 1e6] px, the principal
+    /// point within one image size of the image, distortion coefficients
+    /// within ±1000.
     pub fn validate(&self) -> Result<(), String> {
+        const MAX_SIDE: u32 = 16_384;
         if self.width == 0 || self.height == 0 {
             return Err(format!(
                 "camera size {}x{} is empty",
                 self.width, self.height
             ));
         }
+        if self.width > MAX_SIDE || self.height > MAX_SIDE {
+            return Err(format!(
+                "camera size {}x{} is larger than {MAX_SIDE} px a side",
+                self.width, self.height
+            ));
+        }
         for (name, v) in [("fx", self.fx), ("fy", self.fy)] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("camera {name} = {v} must be a positive number"));
+            if !(v.is_finite() && v > 0.0 && v <= 1e6) {
+                return Err(format!(
+                    "camera {name} = {v:?} must be a number in (0, 1e6] px"
+                ));
             }
         }
-        for (name, v) in [("cx", self.cx), ("cy", self.cy)] {
-            if !v.is_finite() {
-                return Err(format!("camera {name} = {v} must be finite"));
+        for (name, v, side) in [("cx", self.cx, self.width), ("cy", self.cy, self.height)] {
+            let side = f64::from(side);
+            if !(v.is_finite() && (-side..=2.0 * side).contains(&v)) {
+                return Err(format!(
+                    "camera {name} = {v:?} must be within one image size of the image ({} to {} px)",
+                    -side,
+                    2.0 * side
+                ));
             }
         }
         if self.distortion.iter().any(|v| !v.is_finite()) {
             return Err("camera distortion contains NaN or infinity".into());
+        }
+        if let Some(v) = self.distortion.iter().find(|v| v.abs() > 1e3) {
+            return Err(format!(
+                "camera distortion coefficient {v:?} is beyond ±1000"
+            ));
         }
         Ok(())
     }

@@ -7,8 +7,8 @@
 //! are applied after that, in that order.
 
 mod raster;
-mod render;
 pub mod recall;
+mod render;
 pub mod rig;
 pub mod session;
 

@@ -126,9 +126,10 @@ pub fn recall_view(
         let cam = &scene.intrinsics;
         let x = (u - cam.cx) / cam.fx * z;
         let y = -(v - cam.cy) / cam.fy * z;
-        let rotation = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rng.gen_range(-3.2..3.2))
-            * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), rng.gen_range(-0.8..0.8))
-            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), rng.gen_range(-0.8..0.8));
+        let rotation =
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rng.gen_range(-3.2..3.2))
+                * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), rng.gen_range(-0.8..0.8))
+                * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), rng.gen_range(-0.8..0.8));
         let mut m = SceneMarker::new(
             marker_pattern(RECALL_DICTIONARY, id)?,
             size_m,
@@ -209,7 +210,10 @@ pub enum RecallOutcome {
 pub const RECALL_CORNER_TOLERANCE_PX: f64 = 1.0;
 
 /// Scores `found` (id and corners per detection) against marker `truth`.
-pub fn score(found: &[(i32, [Vector2<f64>; 4])], truth: &(i32, [Vector2<f64>; 4])) -> RecallOutcome {
+pub fn score(
+    found: &[(i32, [Vector2<f64>; 4])],
+    truth: &(i32, [Vector2<f64>; 4]),
+) -> RecallOutcome {
     let centre = |c: &[Vector2<f64>; 4]| c.iter().sum::<Vector2<f64>>() / 4.0;
     let side = (truth.1[1] - truth.1[0]).norm();
     let near: Vec<_> = found

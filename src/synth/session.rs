@@ -160,6 +160,25 @@ impl Occlusion {
     }
 }
 
+/// The smallest simulated frame side, px.
+pub const MIN_SIM_SIDE: u32 = 120;
+/// The largest simulated frame side, px (4K; the cameras are at most 1920x1080).
+pub const MAX_SIM_SIDE: u32 = 4096;
+
+/// Checks a rendered frame size before anything is rendered or allocated:
+/// the renderer's clutter and marker placement need room, and a frame is
+/// rendered in f32 with scratch buffers (about 16 bytes a pixel).
+pub fn check_frame_size(width: u32, height: u32) -> Result<(), String> {
+    for (name, v) in [("width", width), ("height", height)] {
+        if !(MIN_SIM_SIDE..=MAX_SIM_SIDE).contains(&v) {
+            return Err(format!(
+                "{name} {v} px is not between {MIN_SIM_SIDE} and {MAX_SIM_SIDE}"
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// A rig, a camera and a renderer: everything a simulated session needs.
 pub struct SimSession {
     pub rig: SimRig,

@@ -155,7 +155,7 @@ impl FrameProcessor {
     /// evolves identically.
     pub fn begin_frame(&mut self, timestamp_us: i64) {
         if let Some(last) = self.last_timestamp_us {
-            if timestamp_us < last || timestamp_us - last > TRACKING_MAX_GAP_US {
+            if timestamp_us < last || timestamp_us.saturating_sub(last) > TRACKING_MAX_GAP_US {
                 self.detector.reset();
             }
         }

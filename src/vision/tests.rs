@@ -358,8 +358,8 @@ fn opencv_ippe(
     cam: &CameraIntrinsics,
     refine_lm: bool,
 ) -> Vec<(Matrix3<f64>, Vector3<f64>, f64)> {
-    use opencv::geometry as calib3d;
     use opencv::core::{Mat, TermCriteria, TermCriteria_Type, Vector};
+    use opencv::geometry as calib3d;
     use opencv::prelude::*;
     let square = crate::geometry::square_corners(size_m);
     // N×3 and N×2 CV_64F matrices (OpenCV 5 binds no vector of Point3d).
