@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Runs every check of the project: formatting, lints, Rust unit and integration
-# tests (including the C harness and the header drift check).
+# tests (including the C harness and the header drift check), and each fuzz
+# target for a few seconds.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
@@ -25,6 +26,8 @@ echo "== camera features (uvc, realsense)"
   # Sequential: recordings play in real time.
   cargo test --features uvc,realsense --test realsense -- --test-threads=1
 )
+echo "== fuzz targets, briefly (docs/reliability.md; longer: scripts/fuzz.sh SECONDS)"
+scripts/fuzz.sh 3
 echo "== C# (Unity package)"
 scripts/test-csharp.sh
 echo "== all checks passed"
