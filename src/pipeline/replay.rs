@@ -2,11 +2,11 @@
 //! the plugin. [`Pipeline`] takes them one by one; [`replay`] feeds a recorded
 //! session to it in timestamp order.
 
+use crate::camera::{GrayImage, RecordedSession};
 use crate::calibration::{
     AccelSample, CalibrationConfig, CalibrationResult, CalibrationSession, Method, Sample,
     SessionStatus, VrPose, MAX_SAMPLE_COUNT,
 };
-use crate::camera::{GrayImage, RecordedSession};
 use crate::geometry::CameraIntrinsics;
 use crate::vision::{Dictionary, FrameProcessor};
 use serde::Serialize;

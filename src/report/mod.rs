@@ -12,9 +12,9 @@ pub use canvas::Canvas;
 use crate::calibration::{
     resolve_ambiguities, CalibrationConfig, CalibrationResult, RejectionCounts, Sample,
 };
+use crate::pipeline::{replay, FrameCounts, ReplayOptions};
 use crate::camera::RecordedSession;
 use crate::geometry::yaw_of;
-use crate::pipeline::{replay, FrameCounts, ReplayOptions};
 use canvas::{Rgb, BLACK, GREY, WHITE};
 use nalgebra::Vector3;
 use plot::{legend, Axes, Range};

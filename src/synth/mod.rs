@@ -7,8 +7,8 @@
 //! are applied after that, in that order.
 
 mod raster;
-pub mod recall;
 mod render;
+pub mod recall;
 pub mod rig;
 pub mod session;
 

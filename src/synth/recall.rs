@@ -29,11 +29,9 @@ pub enum RecallCondition {
     Noise,
     /// JPEG quality 75 (after blur and noise, like a webcam or photo).
     Jpeg,
-    /// Illumination falling to 30 % across the image.
-    Gradient,
-    /// A glare spot (specular reflection off the print) on the first marker.
-    Glare,
-    /// Tags whose shortest side is 15–30 px.
+    /// Illumination falling to 30 % across the image, and a glare spot on a marker.
+    Lighting,
+    /// Tags 15–30 px wide.
     Small,
     /// One corner of each marker hidden by a blob: the marker must be
     /// dropped or given its true corners, never wrong ones.
@@ -41,15 +39,14 @@ pub enum RecallCondition {
 }
 
 impl RecallCondition {
-    pub const ALL: [RecallCondition; 10] = [
+    pub const ALL: [RecallCondition; 9] = [
         RecallCondition::Standard,
         RecallCondition::DarkSurround,
         RecallCondition::Clutter,
         RecallCondition::Blur,
         RecallCondition::Noise,
         RecallCondition::Jpeg,
-        RecallCondition::Gradient,
-        RecallCondition::Glare,
+        RecallCondition::Lighting,
         RecallCondition::Small,
         RecallCondition::OccludedCorner,
     ];
@@ -62,8 +59,7 @@ impl RecallCondition {
             RecallCondition::Blur => "blur-1.5",
             RecallCondition::Noise => "noise-5",
             RecallCondition::Jpeg => "jpeg-75",
-            RecallCondition::Gradient => "gradient",
-            RecallCondition::Glare => "glare",
+            RecallCondition::Lighting => "gradient+glare",
             RecallCondition::Small => "small-15-30px",
             RecallCondition::OccludedCorner => "occluded-corner",
         }
@@ -113,69 +109,36 @@ pub fn recall_view(
     let fx = scene.intrinsics.fx;
     let (w, h) = (width as f64, height as f64);
     let size_m = 0.1;
-    // Two markers side by side: left and right halves of the image, each
-    // fully inside its half with its quiet zone (drawn again until it is).
-    let cells = RECALL_DICTIONARY.cells() as f64;
+    // Two markers side by side: left and right halves of the image.
     for (k, &id) in RECALL_IDS.iter().enumerate() {
-        let mut placed = false;
-        for _ in 0..100 {
-            let width_px = if condition == RecallCondition::Small {
-                rng.gen_range(15.0..30.0)
-            } else {
-                // Shortest side ≥ 20 px, up to a tenth of the frame width (at least 60 px).
-                rng.gen_range(20.0..(w / 10.0).max(60.0))
-            };
-            let z = fx * size_m / width_px;
-            let half = w / 2.0;
-            let u = rng.gen_range(k as f64 * half..(k as f64 + 1.0) * half);
-            let v = rng.gen_range(0.0..h);
-            let cam = &scene.intrinsics;
-            let x = (u - cam.cx) / cam.fx * z;
-            let y = -(v - cam.cy) / cam.fy * z;
-            let rotation =
-                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rng.gen_range(-3.2..3.2))
-                    * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), rng.gen_range(-0.8..0.8))
-                    * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), rng.gen_range(-0.8..0.8));
-            let mut m = SceneMarker::new(
-                marker_pattern(RECALL_DICTIONARY, id)?,
-                size_m,
-                Pose::new(rotation, Vector3::new(x, y, z)),
-            );
-            if condition == RecallCondition::DarkSurround {
-                m.surround_cells = 4.0;
-                m.surround_level = 0.03;
-            }
-            scene.markers.push(m);
-            let i = scene.markers.len() - 1;
-            // The drawn width is the *shortest* side seen (tilt
-            // foreshortens): move the marker along its line of sight until it is.
-            if let Some(c) = scene.marker_corners_px(i) {
-                let shortest = (0..4)
-                    .map(|k| (c[(k + 1) % 4] - c[k]).norm())
-                    .fold(f64::MAX, f64::min);
-                scene.markers[i].world_from_marker.translation *= shortest / width_px;
-            }
-            let inside = scene.marker_corners_px(i).is_some_and(|c| {
-                let centre = c.iter().sum::<Vector2<f64>>() / 4.0;
-                c.iter().all(|p| {
-                    let q = centre + (p - centre) * (cells + 2.0) / cells;
-                    q.x >= k as f64 * half + 3.0
-                        && q.x <= (k as f64 + 1.0) * half - 3.0
-                        && q.y >= 3.0
-                        && q.y <= h - 4.0
-                })
-            });
-            if inside {
-                placed = true;
-                break;
-            }
-            scene.markers.pop();
+        let width_px = if condition == RecallCondition::Small {
+            rng.gen_range(15.0..30.0)
+        } else {
+            // ≥ 20 px, up to a tenth of the frame width (at least 60 px).
+            rng.gen_range(20.0..(w / 10.0).max(60.0))
+        };
+        let z = fx * size_m / width_px;
+        // Room for the rotated square and its quiet zone (√2 · 1.4 of a side).
+        let margin = 1.0 * width_px + 8.0;
+        let half = w / 2.0;
+        let u = rng.gen_range(k as f64 * half + margin..(k as f64 + 1.0) * half - margin);
+        let v = rng.gen_range(margin..h - margin);
+        let cam = &scene.intrinsics;
+        let x = (u - cam.cx) / cam.fx * z;
+        let y = -(v - cam.cy) / cam.fy * z;
+        let rotation = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rng.gen_range(-3.2..3.2))
+            * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), rng.gen_range(-0.8..0.8))
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), rng.gen_range(-0.8..0.8));
+        let mut m = SceneMarker::new(
+            marker_pattern(RECALL_DICTIONARY, id)?,
+            size_m,
+            Pose::new(rotation, Vector3::new(x, y, z)),
+        );
+        if condition == RecallCondition::DarkSurround {
+            m.surround_cells = 4.0;
+            m.surround_level = 0.03;
         }
-        if !placed {
-            return Err(format!(
-                "recall view {seed}: no room for marker {id} at {width}x{height}"
-            ));
-        }
+        scene.markers.push(m);
     }
     match condition {
         RecallCondition::Clutter => {
@@ -184,7 +147,7 @@ pub fn recall_view(
         }
         RecallCondition::Blur => scene.blur_sigma_px = 1.5,
         RecallCondition::Noise => scene.noise_sigma = 5.0,
-        RecallCondition::Gradient => {
+        RecallCondition::Lighting => {
             scene.lighting = Lighting {
                 gradient: 0.7,
                 gradient_angle: rng.gen_range(0.0..std::f64::consts::TAU),
@@ -200,15 +163,13 @@ pub fn recall_view(
             .ok_or_else(|| format!("recall view {seed}: marker {id} does not project"))?;
         markers.push((id, c));
     }
-    if condition == RecallCondition::Glare {
-        // Glare on the first marker, off its centre: up to 70 % of white
-        // added at its peak (a matte print under a lamp; a laminated one can
-        // saturate, which no detector reads).
+    if condition == RecallCondition::Lighting {
+        // Glare on the first marker, off its centre.
         let c = markers[0].1;
         let centre = c.iter().sum::<Vector2<f64>>() / 4.0;
         let side = (c[1] - c[0]).norm();
         let spot = centre + (c[rng.gen_range(0..4)] - centre) * rng.gen_range(0.0..0.8);
-        scene.lighting.glare = Some((spot, 0.25 * side, rng.gen_range(0.3..0.7)));
+        scene.lighting.glare = Some((spot, 0.25 * side, rng.gen_range(0.4..0.9)));
     }
     if condition == RecallCondition::OccludedCorner {
         for (_, c) in &markers {
@@ -235,47 +196,37 @@ pub fn recall_view(
 }
 
 /// How one detector did on one marker of a view.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RecallOutcome {
-    /// The right id at the marker's place, its corners within
-    /// [`WRONG_CORNERS_PX`] of the truth; the largest corner error, px.
-    Found(f64),
-    /// The right id at the marker's place, but a corner further off than
-    /// [`WRONG_CORNERS_PX`]: a wrong quad (part of the quiet zone, an
-    /// occluder's edge), worse than no detection.
-    WrongCorners(f64),
+    /// The right id with every corner within [`RECALL_CORNER_TOLERANCE_PX`].
+    Found,
+    /// The right id somewhere near, but a corner further off than that.
+    WrongCorners,
     Missed,
 }
 
-/// A detection whose worst corner is further than this from the truth has
-/// wrong corners, px (OpenCV's unrefined corners are within about a pixel).
-pub const WRONG_CORNERS_PX: f64 = 2.0;
+/// How close a found marker's corners must be to the truth, px.
+pub const RECALL_CORNER_TOLERANCE_PX: f64 = 1.0;
 
-/// Scores `found` (id and corners per detection) against marker `truth`: the
-/// detection of its id nearest to its centre (within half a side) counts.
-pub fn score(
-    found: &[(i32, [Vector2<f64>; 4])],
-    truth: &(i32, [Vector2<f64>; 4]),
-) -> RecallOutcome {
+/// Scores `found` (id and corners per detection) against marker `truth`.
+pub fn score(found: &[(i32, [Vector2<f64>; 4])], truth: &(i32, [Vector2<f64>; 4])) -> RecallOutcome {
     let centre = |c: &[Vector2<f64>; 4]| c.iter().sum::<Vector2<f64>>() / 4.0;
     let side = (truth.1[1] - truth.1[0]).norm();
-    let nearest = found
+    let near: Vec<_> = found
         .iter()
-        .filter(|(id, _)| *id == truth.0)
-        .map(|(_, c)| ((centre(c) - centre(&truth.1)).norm(), c))
-        .filter(|(d, _)| *d < 0.5 * side)
-        .min_by(|a, b| a.0.total_cmp(&b.0));
-    let Some((_, c)) = nearest else {
+        .filter(|(id, c)| *id == truth.0 && (centre(c) - centre(&truth.1)).norm() < side)
+        .collect();
+    if near.is_empty() {
         return RecallOutcome::Missed;
-    };
-    let worst = c
-        .iter()
-        .zip(&truth.1)
-        .map(|(a, b)| (a - b).norm())
-        .fold(0.0, f64::max);
-    if worst <= WRONG_CORNERS_PX {
-        RecallOutcome::Found(worst)
+    }
+    let ok = near.iter().any(|(_, c)| {
+        c.iter()
+            .zip(&truth.1)
+            .all(|(a, b)| (a - b).norm() <= RECALL_CORNER_TOLERANCE_PX)
+    });
+    if ok {
+        RecallOutcome::Found
     } else {
-        RecallOutcome::WrongCorners(worst)
+        RecallOutcome::WrongCorners
     }
 }

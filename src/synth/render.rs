@@ -10,13 +10,13 @@
 //! pixels (two markers, a horizon) fall back to supersampling. Tiny markers
 //! (cells under 2 px) skip the one-cell shortcut: every pixel gets its coverage.
 
+use crate::vision::MarkerPattern;
 use super::raster::{
     apply_h, area, clip_rect, fill_polygon, gaussian_blur, is_convex_quad, square_to_quad, Paint,
     Scratch, P2,
 };
 use crate::camera::GrayImage;
 use crate::geometry::{cv_to_unity_vector, unity_to_cv_vector, CameraIntrinsics, Pose};
-use crate::vision::MarkerPattern;
 use nalgebra::{Matrix3, Vector2, Vector3};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -392,28 +392,19 @@ impl Scene {
 
     fn apply_lighting(&self, buf: &mut [f32], w: usize, h: usize) {
         let l = &self.lighting;
-        let gradient = if l.gradient.is_finite() {
-            l.gradient.clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        let glare = l.glare.filter(|(c, r, a)| {
-            c.x.is_finite() && c.y.is_finite() && *r > 0.0 && r.is_finite() && a.is_finite()
-        });
+        let gradient = if l.gradient.is_finite() { l.gradient.clamp(0.0, 1.0) } else { 0.0 };
+        let glare = l
+            .glare
+            .filter(|(c, r, a)| c.x.is_finite() && c.y.is_finite() && *r > 0.0 && r.is_finite() && a.is_finite());
         if gradient == 0.0 && glare.is_none() {
             return;
         }
         let (dx, dy) = (l.gradient_angle.cos(), l.gradient_angle.sin());
         // Projection of the image corners on the direction: the fall spans it.
-        let proj: Vec<f64> = [
-            (0.0, 0.0),
-            (w as f64, 0.0),
-            (0.0, h as f64),
-            (w as f64, h as f64),
-        ]
-        .iter()
-        .map(|&(x, y)| x * dx + y * dy)
-        .collect();
+        let proj: Vec<f64> = [(0.0, 0.0), (w as f64, 0.0), (0.0, h as f64), (w as f64, h as f64)]
+            .iter()
+            .map(|&(x, y)| x * dx + y * dy)
+            .collect();
         let lo = proj.iter().copied().fold(f64::MAX, f64::min);
         let span = (proj.iter().copied().fold(f64::MIN, f64::max) - lo).max(1.0);
         for y in 0..h {

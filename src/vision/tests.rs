@@ -358,8 +358,8 @@ fn opencv_ippe(
     cam: &CameraIntrinsics,
     refine_lm: bool,
 ) -> Vec<(Matrix3<f64>, Vector3<f64>, f64)> {
-    use opencv::core::{Mat, TermCriteria, TermCriteria_Type, Vector};
     use opencv::geometry as calib3d;
+    use opencv::core::{Mat, TermCriteria, TermCriteria_Type, Vector};
     use opencv::prelude::*;
     let square = crate::geometry::square_corners(size_m);
     // N×3 and N×2 CV_64F matrices (OpenCV 5 binds no vector of Point3d).
@@ -506,10 +506,8 @@ fn pose_refinement_matches_opencv_levenberg_marquardt() {
                 ours.reprojection_error_px,
                 best.2
             );
-            // OpenCV 5.1's LM stops a little earlier than 4.6's did (by
-            // ~0.2 µm at 2.5 m); the error assertion above is the property.
             assert!(
-                (p.translation - truth.translation).norm() < 1e-6,
+                (p.translation - truth.translation).norm() < 1e-7,
                 "translation differs by {} m",
                 (p.translation - truth.translation).norm()
             );
@@ -1118,7 +1116,7 @@ fn region_windows_fitted_to_the_cells_find_the_markers_of_a_whole_frame_search()
                 let find = |o: &FrameObservation| {
                     o.markers
                         .iter()
-                        .find(|m| m.detection.id == id && m.detection.edge_refined)
+                        .find(|m| m.detection.id == id)
                         .map(|m| m.detection.corners_px)
                 };
                 match (find(&a), find(&b)) {
@@ -1137,18 +1135,13 @@ fn region_windows_fitted_to_the_cells_find_the_markers_of_a_whole_frame_search()
             "{w}x{h}: {compared} markers compared, worst {worst:.4} px, head in {heads:?} frames"
         );
         assert!(compared >= 35, "{w}x{h}: only {compared} markers compared");
-        // With OpenCV 4.6 the refined corners agreed within 0.0125 px and the
-        // head was decoded as often. With 5.1 the fitted windows' starting
-        // corners leave the 19 px head marker at 640x480 up to 0.37 px apart
-        // after the two refinement passes and decode it in one frame fewer
-        // of 30: the processor no longer uses them (`FrameProcessor::new`).
-        let limit = if w < 1000 { 0.5 } else { 0.02 };
         assert!(
-            worst < limit,
+            worst < 0.02,
             "{w}x{h}: refined corners differ by up to {worst:.4} px"
         );
+        // The head marker is decoded at least as often as by the whole-frame search.
         assert!(
-            heads[0] + 1 >= heads[1],
+            heads[0] >= heads[1],
             "{w}x{h}: head marker in {heads:?} frames"
         );
     }
