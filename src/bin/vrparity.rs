@@ -732,6 +732,11 @@ fn detect_command(
         }),
     )
     .map_err(|e| e.to_string())?;
+    // One image, not a stream: every marker refined, and the small-marker pass always.
+    processor.detector_mut().set_refine_only_expected(false);
+    processor
+        .detector_mut()
+        .set_small_marker_pass(vrparity::vision::SmallMarkerPass::Always);
     let observation = processor
         .process(&image)
         .map_err(|e| format!("{}: {e}", image_path.display()))?;
@@ -741,7 +746,8 @@ fn detect_command(
             .iter()
             .find(|s| s.id == m.detection.id)
             .map(|s| s.size_m);
-        let pose = size.and_then(|s| {
+        // No pose on corners our refinement could not place (a side hidden).
+        let pose = size.filter(|_| m.detection.edge_refined).and_then(|s| {
             vrparity::vision::estimate_pose(&m.detection.corners_px, s, &camera).ok()
         });
         poses_out.push(pose);
@@ -752,6 +758,7 @@ fn detect_command(
             serde_json::json!({
                 "id": m.detection.id,
                 "corners_px": corners,
+                "edge_refined": m.detection.edge_refined,
                 "camera_from_marker": pose.map(|p| p.camera_from_marker),
                 "reprojection_error_px": pose.map(|p| p.reprojection_error_px),
                 "ambiguous": pose.map(|p| p.ambiguous),
