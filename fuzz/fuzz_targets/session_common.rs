@@ -6,6 +6,8 @@ use vrparity::camera::{RecordedSession, SessionTexts};
 use vrparity::geometry::CameraIntrinsics;
 use vrparity::vision::Dictionary;
 
+// Each target uses one variant: the others are dead code in that binary.
+#[allow(dead_code)]
 pub enum Replace {
     SessionJson,
     FramesCsv,
