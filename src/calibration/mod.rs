@@ -13,7 +13,9 @@ mod sample;
 mod session;
 pub mod uncertainty;
 
-pub use config::{CalibrationConfig, Convergence, Gates, MarkerSpec, Method, MAX_SAMPLE_COUNT};
+pub use config::{
+    CalibrationConfig, Convergence, Gates, MarkerSpec, Method, MAX_POSITION_M, MAX_SAMPLE_COUNT,
+};
 pub use gating::{Rejection, RejectionCounts};
 pub use level::{
     AccelSample, GravityAccumulator, LevelFailure, LevelReport, LevelScratch, LevelSummary,
@@ -24,7 +26,10 @@ pub use method::{
     QualityWarnings, MIN_SAMPLES_FOR_STD_ERROR, MIN_SAMPLES_FOR_STD_ERROR_WITHOUT_MODEL,
     MODEL_PRIOR_DOF, TILT_WARNING_DEG,
 };
-pub use persist::{write_atomic, SavedCalibration};
+pub use persist::{
+    check_regular_file, read_limited, read_text_limited, write_atomic, SavedCalibration,
+    MAX_CALIBRATION_FILE_BYTES,
+};
 pub use sample::{ObservedPose, Sample};
 pub use session::{
     CalibrationSession, FailureReason, FinishReason, Hint, SessionState, SessionStatus, VrPose,

@@ -436,7 +436,8 @@ impl Scene {
             self.intrinsics.height as usize,
         );
         let mut rng = StdRng::seed_from_u64(self.seed ^ 0x636c_7574_7465_7200);
-        let max = self.clutter.max_size_px.max(4.0);
+        // At least 8: the ranges below (4..max, 10..1.5·max) must not be empty.
+        let max = self.clutter.max_size_px.max(8.0);
         for _ in 0..self.clutter.count {
             let c = (rng.gen_range(0.0..w as f64), rng.gen_range(0.0..h as f64));
             let angle: f64 = rng.gen_range(0.0..std::f64::consts::PI);
