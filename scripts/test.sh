@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Runs every check of the project: formatting, lints, Rust unit and integration
-# tests (including the C harness and the header drift check), and each fuzz
-# target for a few seconds.
+# tests (including the C harness and the header drift check), the camera
+# features and the Unity package. The fuzz targets are not run here: their
+# ASan build alone takes 25-55 minutes on 2 cores, more than CI's budget
+# allows; run scripts/fuzz.sh SECONDS (docs/reliability.md).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
@@ -26,8 +28,6 @@ echo "== camera features (uvc, realsense)"
   # Sequential: recordings play in real time.
   cargo test --features uvc,realsense --test realsense -- --test-threads=1
 )
-echo "== fuzz targets, briefly (docs/reliability.md; longer: scripts/fuzz.sh SECONDS)"
-scripts/fuzz.sh 3
 echo "== C# (Unity package)"
 scripts/test-csharp.sh
 echo "== all checks passed"

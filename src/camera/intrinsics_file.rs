@@ -56,6 +56,28 @@ fn load_opencv(path: &Path) -> Result<CameraIntrinsics, String> {
         let v = n.to_i32().map_err(|e| cv(name, e))?;
         u32::try_from(v).map_err(|_| format!("{name} = {v} is negative"))
     };
+    // A matrix node declares its rows and cols; OpenCV allocates what they
+    // say before reading the data (a mangled `rows:` asked for 48 GiB:
+    // fuzz/known-crashes). A camera file's matrices are at most 3x3 and 1x14.
+    let small = |name: &str| -> Result<(), String> {
+        let Some(n) = node(name)? else {
+            return Ok(());
+        };
+        for dim in ["rows", "cols"] {
+            let d = n.get(dim).map_err(|e| cv(name, e))?;
+            if !d.is_none().map_err(|e| cv(name, e))? {
+                let v = d.to_i32().map_err(|e| cv(name, e))?;
+                if !(0..=16).contains(&v) {
+                    return Err(format!(
+                        "{name}: {dim} = {v}; a camera file's matrices are at most 16 wide"
+                    ));
+                }
+            }
+        }
+        Ok(())
+    };
+    small("camera_matrix")?;
+    small("distortion_coefficients")?;
     let width = size("image_width")?;
     let height = size("image_height")?;
     let k = matrix_values(
@@ -205,5 +227,20 @@ mod tests {
         );
         let e = load_intrinsics(&rational).unwrap_err();
         assert!(e.contains("beyond k3"), "{e}");
+    }
+}
+
+#[cfg(test)]
+mod fuzz_regressions {
+    #[test]
+    fn a_mangled_matrix_size_is_refused_without_allocating_it() {
+        // fuzz/known-crashes: `rows: <` made cv::Mat::create ask for 48 GiB.
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("fuzz/known-crashes/camera_json-opencv-matrix-oom");
+        let err = super::load_intrinsics(&path).unwrap_err();
+        assert!(
+            err.contains("camera_matrix") || err.contains("rows"),
+            "{err}"
+        );
     }
 }
