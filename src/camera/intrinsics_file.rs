@@ -238,6 +238,7 @@ mod fuzz_regressions {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("fuzz/known-crashes/camera_json-opencv-matrix-oom");
         let err = super::load_intrinsics(&path).unwrap_err();
+        println!("{err}");
         assert!(
             err.contains("camera_matrix") || err.contains("rows"),
             "{err}"
