@@ -188,7 +188,8 @@ pub struct SearchCounts {
 
 /// When a whole-frame search is followed by a second one of the frame
 /// upscaled 2×, which finds markers of 15–30 px and blurred cells that the
-/// first misses (about 4× the cost of a search of the frame).
+/// first misses (about 4× the cost of a search of the frame). Never on
+/// frames above [`SMALL_MARKER_PASS_MAX_PIXELS`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum SmallMarkerPass {
     #[default]
@@ -201,6 +202,10 @@ pub enum SmallMarkerPass {
     /// simply not in view costs one such pass every half second.
     WhenExpectedMissing,
 }
+
+/// The largest frame the small-marker pass runs on, pixels (1920×1200):
+/// upscaled 2× it is 37 MB; beyond, tags are rarely 15–30 px anyway.
+pub const SMALL_MARKER_PASS_MAX_PIXELS: u64 = 1920 * 1200;
 
 /// The smallest marker perimeter the small-marker pass looks for, frame px
 /// (a 10 px square; tags below 15 px are out of reach anyway).
@@ -495,7 +500,10 @@ impl Detector {
                         && self.frames_since_small_pass >= self.full_search_interval
                 }
             };
-            if run_small {
+            // Only on camera-sized frames: upscaled, a huge frame would need
+            // gigabytes (a 16384² frame: 1 GiB for the copy alone).
+            let pixels = u64::from(image.width) * u64::from(image.height);
+            if run_small && pixels <= SMALL_MARKER_PASS_MAX_PIXELS {
                 self.run_small_marker_pass(&mat, image)?;
             }
             self.refine_candidates(image, out);
