@@ -64,6 +64,9 @@ namespace VrParity.Tests
                 VrpResult? succeeded = null;
                 int progressEvents = 0;
                 ctx.CalibrationSucceeded += r => succeeded = r;
+                // At the sample limit without the precision targets the same
+                // result is published as finished-imprecise (issue 13's honest states).
+                ctx.CalibrationFinishedImprecise += r => succeeded = r;
                 ctx.CalibrationProgress += s => progressEvents++;
                 ctx.CalibrationFailed += m => Assert.Fail("calibration failed: " + m);
                 ctx.BeginCalibration();
