@@ -137,30 +137,20 @@ impl FrameQueue {
 
     /// Waits until no frame is queued or being processed; false on timeout.
     pub(crate) fn flush(&self, timeout: Duration) -> bool {
-        let deadline = Instant::now() + timeout;
-        let mut s = self.lock();
-        loop {
-            if s.queued.is_empty() && !s.busy {
-                return true;
-            }
-            let now = Instant::now();
-            if now >= deadline {
-                return false;
-            }
-            s = self
-                .progress
-                .wait_timeout(s, deadline - now)
-                .unwrap_or_else(|p| p.into_inner())
-                .0;
-        }
+        self.wait_until(timeout, |s| s.queued.is_empty() && !s.busy)
     }
 
     /// After `stop`: waits until the worker is not inside a frame (it then
     /// exits at once); false on timeout.
     pub(crate) fn wait_not_busy(&self, timeout: Duration) -> bool {
+        self.wait_until(timeout, |s| !s.busy)
+    }
+
+    /// Waits on the progress condition until `done` holds; false on timeout.
+    fn wait_until(&self, timeout: Duration, done: impl Fn(&QueueState) -> bool) -> bool {
         let deadline = Instant::now() + timeout;
         let mut s = self.lock();
-        while s.busy {
+        while !done(&s) {
             let now = Instant::now();
             if now >= deadline {
                 return false;
