@@ -22,13 +22,10 @@ use nalgebra::Vector2;
 use opencv::core::{Mat, Point2f, Vector};
 use opencv::objdetect::{self, ArucoDetector};
 use opencv::prelude::*;
-use vrparity::calibration::MarkerSpec;
 use vrparity::camera::GrayImage;
-use vrparity::geometry::CameraIntrinsics;
 use vrparity::synth::recall::{
-    recall_view, score, RecallCondition, RecallOutcome, RECALL_DICTIONARY, RECALL_IDS,
+    recall_processor, recall_view, score, RecallCondition, RecallOutcome,
 };
-use vrparity::vision::FrameProcessor;
 
 type Found = Vec<(i32, [Vector2<f64>; 4])>;
 
@@ -122,19 +119,7 @@ fn main() {
     println!("|---|---|---|---|---|---|");
     let mut totals = [Tally::default(), Tally::default()];
     for &(w, h) in resolutions {
-        let mut ours = FrameProcessor::new(
-            RECALL_DICTIONARY,
-            CameraIntrinsics::d435i_like(w, h),
-            MarkerSpec {
-                id: RECALL_IDS[0],
-                size_m: 0.1,
-            },
-            MarkerSpec {
-                id: RECALL_IDS[1],
-                size_m: 0.1,
-            },
-        )
-        .expect("processor");
+        let mut ours = recall_processor(w, h).expect("processor");
         for condition in RecallCondition::ALL {
             let mut t = Tally::default();
             for seed in 0..views {

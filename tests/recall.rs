@@ -8,10 +8,8 @@
 mod apriltag;
 
 use apriltag::{AprilTag3, CornerMap};
-use vrparity::calibration::MarkerSpec;
-use vrparity::geometry::CameraIntrinsics;
 use vrparity::synth::recall::{
-    recall_view, score, RecallCondition, RecallOutcome, RECALL_DICTIONARY, RECALL_IDS,
+    recall_processor, recall_view, score, RecallCondition, RecallOutcome,
 };
 use vrparity::vision::FrameProcessor;
 
@@ -20,19 +18,7 @@ const RESOLUTIONS: [(u32, u32); 3] = [(640, 480), (1280, 720), (1920, 1080)];
 const VIEWS: u64 = 5;
 
 fn processor(width: u32, height: u32) -> FrameProcessor {
-    FrameProcessor::new(
-        RECALL_DICTIONARY,
-        CameraIntrinsics::d435i_like(width, height),
-        MarkerSpec {
-            id: RECALL_IDS[0],
-            size_m: 0.1,
-        },
-        MarkerSpec {
-            id: RECALL_IDS[1],
-            size_m: 0.1,
-        },
-    )
-    .unwrap()
+    recall_processor(width, height).unwrap()
 }
 
 #[test]

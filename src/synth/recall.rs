@@ -6,9 +6,11 @@
 //! truth corners come from the renderer.
 
 use super::{Lighting, Occluder, Scene, SceneMarker};
+use crate::calibration::MarkerSpec;
 use crate::camera::{jpeg_roundtrip, GrayImage};
+use crate::geometry::CameraIntrinsics;
 use crate::geometry::Pose;
-use crate::vision::{marker_pattern, Dictionary};
+use crate::vision::{marker_pattern, Dictionary, FrameProcessor, VisionError};
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
 use rand::{rngs::StdRng, Rng, SeedableRng};
 use std::fmt;
@@ -94,6 +96,18 @@ pub const RECALL_IDS: [i32; 2] = [0, 1];
 
 /// The dictionary of the recall set.
 pub const RECALL_DICTIONARY: Dictionary = Dictionary::AprilTag36h11;
+
+/// The plugin's detection path for the recall set at `width × height`: a
+/// frame processor with the set's two ids (10 cm) as table and head markers.
+pub fn recall_processor(width: u32, height: u32) -> Result<FrameProcessor, VisionError> {
+    let spec = |id| MarkerSpec { id, size_m: 0.1 };
+    FrameProcessor::new(
+        RECALL_DICTIONARY,
+        CameraIntrinsics::d435i_like(width, height),
+        spec(RECALL_IDS[0]),
+        spec(RECALL_IDS[1]),
+    )
+}
 
 /// Renders view `seed` of `condition` at `width × height` (D435i-like intrinsics).
 pub fn recall_view(
