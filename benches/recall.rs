@@ -4,7 +4,9 @@
 //! tags and a hidden corner. Three detectors side by side on the same views:
 //!
 //! * ours: the plugin's detection path (`FrameProcessor`'s detector: OpenCV 5.1
-//!   candidates, our edge refinement, our second pass);
+//!   candidates, our decoder, AprilTag 3's quads as a fallback, our edge
+//!   refinement, our second pass);
+//! * ours without the AprilTag 3 fallback (what it adds);
 //! * stock OpenCV 5.1 `ArucoDetector`, default parameters;
 //! * AprilTag 3 (libapriltag, decimate 1, refine_edges).
 //!
@@ -78,10 +80,10 @@ impl StockOpenCv {
 #[derive(Default, Clone)]
 struct Tally {
     markers: usize,
-    found: [usize; 3],
-    wrong: [usize; 3],
+    found: [usize; 4],
+    wrong: [usize; 4],
     /// Worst corner error of each found marker, px.
-    errors: [Vec<f64>; 3],
+    errors: [Vec<f64>; 4],
 }
 
 fn median(v: &[f64]) -> f64 {
@@ -115,24 +117,33 @@ fn main() {
     };
     let mut stock = StockOpenCv::new();
     let mut apriltag = AprilTag3::new(1.0);
-    println!("| resolution | condition | markers | ours | stock OpenCV 5.1 | AprilTag 3 |");
-    println!("|---|---|---|---|---|---|");
+    println!(
+        "| resolution | condition | markers | ours | ours without AprilTag 3 quads | stock OpenCV 5.1 | AprilTag 3 |"
+    );
+    println!("|---|---|---|---|---|---|---|");
     let mut totals = [Tally::default(), Tally::default()];
     for &(w, h) in resolutions {
         let mut ours = recall_processor(w, h).expect("processor");
+        let mut ours_plain = recall_processor(w, h).expect("processor");
+        ours_plain.detector_mut().set_apriltag_search(false);
         for condition in RecallCondition::ALL {
             let mut t = Tally::default();
             for seed in 0..views {
                 let view = recall_view(condition, w, h, 1000 + seed).expect("view");
                 ours.reset();
-                let found: [Found; 3] = [
-                    ours.detector_mut()
+                ours_plain.reset();
+                let refined = |p: &mut vrparity::vision::FrameProcessor| -> Found {
+                    p.detector_mut()
                         .detect(&view.image)
                         .expect("detect")
                         .into_iter()
                         .filter(|d| d.edge_refined)
                         .map(|d| (d.id, d.corners_px))
-                        .collect(),
+                        .collect()
+                };
+                let found: [Found; 4] = [
+                    refined(&mut ours),
+                    refined(&mut ours_plain),
                     stock.detect(&view.image),
                     Vec::new(),
                 ];
@@ -144,7 +155,7 @@ fn main() {
                         .map(|(id, p)| (*id, CornerMap::fit(p, &truth.1).0.apply(p)))
                         .collect();
                     for (k, f) in found.iter().enumerate() {
-                        let f = if k == 2 { &mapped } else { f };
+                        let f = if k == 3 { &mapped } else { f };
                         match score(f, truth) {
                             RecallOutcome::Found(e) => {
                                 t.found[k] += 1;
@@ -158,16 +169,17 @@ fn main() {
             }
             let cell = |k: usize| cell(&t, k);
             println!(
-                "| {w}x{h} | {condition} | {} | {} | {} | {} |",
+                "| {w}x{h} | {condition} | {} | {} | {} | {} | {} |",
                 t.markers,
                 cell(0),
                 cell(1),
-                cell(2)
+                cell(2),
+                cell(3)
             );
             let slot = usize::from(condition == RecallCondition::Small);
             if condition.fully_visible() {
                 totals[slot].markers += t.markers;
-                for k in 0..3 {
+                for k in 0..4 {
                     totals[slot].found[k] += t.found[k];
                     totals[slot].wrong[k] += t.wrong[k];
                     totals[slot].errors[k].extend_from_slice(&t.errors[k]);
@@ -186,11 +198,12 @@ fn main() {
         .zip(&totals)
     {
         println!(
-            "| all | {name} | {} | {} | {} | {} |",
+            "| all | {name} | {} | {} | {} | {} | {} |",
             t.markers,
             cell(t, 0),
             cell(t, 1),
-            cell(t, 2)
+            cell(t, 2),
+            cell(t, 3)
         );
     }
     println!(

@@ -70,6 +70,21 @@ $env:OPENCV_LINK_LIBS = ($sorted | ForEach-Object { "static=" + $_.BaseName }) -
 $env:OPENCV_MSVC_CRT = "static"
 $env:RUSTFLAGS = "-C target-feature=+crt-static"
 
+# AprilTag 3's C sources (the detector's fallback, compiled in by build.rs):
+# Debian's upstream tarball, as scripts/fetch-apriltag.sh fetches it on Linux.
+$atVersion = "3.3.0"
+$atSha256 = "68ef6640f55aac6566ba8d030a4e7d960446d5b9340dfb61e79b9f92a08b1032"
+$atSrc = Join-Path $cache "apriltag-$atVersion"
+if (-not (Test-Path (Join-Path $atSrc "apriltag_quad_thresh.c"))) {
+  $atArchive = Join-Path $cache "apriltag_$atVersion.orig.tar.gz"
+  Invoke-WebRequest -Uri "http://deb.debian.org/debian/pool/main/a/apriltag/apriltag_$atVersion.orig.tar.gz" -OutFile $atArchive
+  if ((Get-FileHash -Algorithm SHA256 $atArchive).Hash.ToLower() -ne $atSha256) { throw "apriltag source: wrong sha256" }
+  New-Item -ItemType Directory -Force -Path $atSrc | Out-Null
+  tar -xzf $atArchive -C $atSrc --strip-components=1
+  if ($LASTEXITCODE -ne 0) { throw "apriltag source: unpack failed" }
+}
+$env:VRPARITY_APRILTAG_SRC = $atSrc
+
 $cargoArgs = @("build", "--release", "--lib")
 if ($Features) { $cargoArgs += @("--features", $Features) }
 cargo @cargoArgs

@@ -94,6 +94,14 @@ opencv_prefix=$(cat .opencv/prefix)
     echo '```'
   done
   echo
+  echo "## AprilTag 3.3.0 (BSD-2-Clause)"
+  echo
+  echo "Compiled into the plugin (its quad detector is the marker detector's fallback)."
+  echo
+  echo '```'
+  cat .apriltag/LICENSE.md
+  echo '```'
+  echo
   echo "## Intel RealSense SDK 2.0, librealsense (Apache-2.0)"
   echo
   echo "Only in the RealSense build, where librealsense2.so (Linux) or realsense2.dll (Windows) is shipped beside the plugin."

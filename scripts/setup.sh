@@ -9,8 +9,9 @@ packages=(
   build-essential pkg-config clang libclang-dev   # C harness; clang for the opencv crate's binding generator
   cmake ninja-build                               # OpenCV 5.1 from source (scripts/build-opencv.sh)
   binutils                                        # readelf/objdump: the plugin's dependency check
+  curl ca-certificates                            # AprilTag 3's source (scripts/fetch-apriltag.sh)
   valgrind                                        # scripts/sanitize.sh: the C harness under memcheck
-  libapriltag-dev                                 # AprilTag 3: reference detector in the accuracy benchmark
+  libapriltag-dev                                 # AprilTag 3 as shipped: the benchmarks' reference detector
   libusb-1.0-0 libpython3.11                      # librealsense runtime of the RealSense tests (scripts/realsense-runtime.sh)
   mono-mcs mono-runtime                           # C# compiler and runtime: the Unity package's tests (scripts/test-csharp.sh)
   nunit-console libnunit-framework2.6.3-cil       # NUnit 2.6 runner and nunit.framework.dll
@@ -41,3 +42,6 @@ fi
 
 # The one OpenCV of the project, static, linked into the checkout as .opencv/.
 "$(dirname "$0")/build-opencv.sh" >/dev/null
+
+# AprilTag 3's C sources, compiled into the plugin by build.rs (.apriltag).
+"$(dirname "$0")/fetch-apriltag.sh" >/dev/null

@@ -2,6 +2,7 @@
 //! finds standard-layout tags (1-cell quiet zone) under every condition of
 //! the recall set (`synth::recall`), never gives a partly hidden marker wrong
 //! corners, and on 15–30 px tags finds at least what AprilTag 3 finds.
+//! (AprilTag 3 here: libapriltag 3.3.0 used as its authors ship it, the reference.)
 //! The full table (more views, stock OpenCV beside) is `cargo bench --bench recall`.
 
 #[path = "../benches/common/apriltag.rs"]
@@ -90,16 +91,15 @@ fn standard_layout_tags_are_found_under_every_condition_and_never_with_wrong_cor
     // Found markers carry our refined corners: within a pixel and a half
     // even for 15 px tags under blur σ 1.5.
     assert!(worst < 1.5, "a found marker's corner is {worst:.3} px off");
-    // The target is 99 % of fully visible markers of >= 20 px; we
-    // measure 98.5-99 % (docs/accuracy.md, "Recall"), so the test holds
-    // the line at 97 %: a regression below what is reached fails.
+    // The target: 99 % of fully visible markers of >= 20 px (this
+    // test's 240 find 239; the bench's 480: 99.0 %, docs/accuracy.md).
     assert!(
-        found as f64 >= 0.97 * visible as f64,
-        "recall {found}/{visible} below 97 %:\n{report}"
+        found as f64 >= 0.99 * visible as f64,
+        "recall {found}/{visible} below 99 %:\n{report}"
     );
-    // Target: at least what AprilTag 3 finds; reached within a tag or two.
+    // Target: at least what AprilTag 3 finds (its quads are our fallback).
     assert!(
-        small_ours as f64 >= 0.9 * small_apriltag as f64,
-        "15-30 px tags: ours {small_ours} < 90 % of AprilTag 3's {small_apriltag}:\n{report}"
+        small_ours >= small_apriltag,
+        "15-30 px tags: ours {small_ours} < AprilTag 3's {small_apriltag}:\n{report}"
     );
 }

@@ -196,6 +196,10 @@ pub struct SimSession {
 /// Indices of the table and head markers in `scene.markers`.
 const TABLE_MARKER: usize = 0;
 const HEAD_MARKER: usize = 1;
+/// The headset's black plastic around the head marker's quiet zone: how far
+/// it reaches, in marker cells, and its reflectance (0 black, 1 white).
+pub const HEADSET_SURROUND_CELLS: f64 = 3.0;
+pub const HEADSET_SURROUND_LEVEL: f64 = 0.05;
 
 impl SimSession {
     /// The lab of [`SimRig::lab`] seen by a D435i-like camera at the given resolution,
@@ -274,8 +278,6 @@ impl SimSession {
             c.head_marker.size_m,
             Pose::IDENTITY,
         ));
-        // A printed sheet leaves a white margin; with only one cell of it against a
-        // mid-grey background OpenCV 4.6 misses the marker.
         if scenario == Scenario::Distractors {
             for (id, size_m, position, yaw_deg) in [
                 // On the table beside the table marker, and on the wall behind the user.
@@ -295,9 +297,16 @@ impl SimSession {
                 Pose::new(yaw_rotation(0.0), Vector3::new(-0.45, 0.92, 0.05)),
             ));
         }
+        // Printed the standard way: a white quiet zone of exactly one cell
+        // (the official tag images). The head marker sits on the headset's
+        // black plastic, which touches its quiet zone; the table marker on
+        // the table, which the background stands for.
         for m in &mut scene.markers {
-            m.quiet_zone_cells = 2.0;
+            m.quiet_zone_cells = 1.0;
         }
+        let head = &mut scene.markers[HEAD_MARKER];
+        head.surround_cells = HEADSET_SURROUND_CELLS;
+        head.surround_level = HEADSET_SURROUND_LEVEL;
         Ok(SimSession {
             rig,
             dictionary,

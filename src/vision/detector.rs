@@ -1,6 +1,7 @@
 //! Marker detection: OpenCV ArUco finds and decodes the markers, then the
 //! chosen corner refinement places the corners.
 
+use super::apriltag::{AprilTagSearch, Region};
 use super::decode::{decode_quad, CodeBook};
 use super::refine::{check_image, refine_corners_edge_with, RefineScratch};
 use super::{Dictionary, VisionError};
@@ -163,6 +164,13 @@ pub struct Detector {
     counts: SearchCounts,
     /// See [`Detector::set_region_windows_from_cells`].
     region_windows_from_cells: bool,
+    /// AprilTag 3's search (AprilTag dictionaries only), see [`Detector::set_apriltag_search`].
+    apriltag: Option<AprilTagSearch>,
+    apriltag_on: bool,
+    /// Its detections of the last search (kept: no allocation per search).
+    apriltag_found: Vec<(i32, [Vector2<f64>; 4])>,
+    /// See [`Detector::set_upscaled_search`].
+    upscaled_on: bool,
 }
 
 /// How the frames a detector saw were searched (for benches and tests).
@@ -184,6 +192,11 @@ pub struct SearchCounts {
     pub not_refined: u64,
     /// Whole-frame searches followed by the small-marker pass ([`SmallMarkerPass`]).
     pub small_marker_passes: u64,
+    /// Searches by AprilTag 3 (whole frames in the small-marker pass, and
+    /// regions of tracked markers OpenCV lost).
+    pub apriltag_searches: u64,
+    /// Markers only AprilTag 3 proposed (OpenCV and our decoder missed them).
+    pub found_by_apriltag: u64,
 }
 
 /// When a whole-frame search is followed by a second one of the frame
@@ -266,6 +279,10 @@ impl Detector {
             upscaled: Mat::default(),
             counts: SearchCounts::default(),
             region_windows_from_cells: false,
+            apriltag: AprilTagSearch::new(dictionary),
+            apriltag_on: true,
+            apriltag_found: Vec::new(),
+            upscaled_on: true,
         };
         detector.set_refinement(refinement);
         Ok(detector)
@@ -358,6 +375,21 @@ impl Detector {
     }
 
     /// Whether whole-frame searches are followed by the small-marker pass.
+    /// Whether the small-marker pass ([`Self::set_small_marker_pass`]) and a
+    /// tracked marker lost in its region also ask AprilTag 3
+    /// ([`super::AprilTagSearch`]; on by default, AprilTag dictionaries
+    /// only). Its quads are candidates like OpenCV's: refined and checked
+    /// the same way.
+    pub fn set_apriltag_search(&mut self, on: bool) {
+        self.apriltag_on = on;
+    }
+
+    /// Whether the small-marker pass searches the frame upscaled 2× with
+    /// OpenCV (on by default).
+    pub fn set_upscaled_search(&mut self, on: bool) {
+        self.upscaled_on = on;
+    }
+
     pub fn set_small_marker_pass(&mut self, pass: SmallMarkerPass) {
         self.small_marker_pass = pass;
     }
@@ -460,7 +492,8 @@ impl Detector {
             self.cv_params.set_adaptive_thresh_win_size_min(win_min);
             self.cv_params.set_adaptive_thresh_win_size_max(win_max);
             searched?;
-            self.refine_candidates(image, out);
+            self.refine_candidates(image, out, 0);
+            self.search_lost_regions_with_apriltag(image, out);
             // An expected marker found last frame and missing from its region
             // now may have moved further than the margin: search the whole
             // frame. One already missed (also by a full search) does not
@@ -485,28 +518,44 @@ impl Detector {
             self.collect_candidates(0, 0, 1.0);
             self.decode_rejected(image, 0, 0, 1.0);
             self.frames_since_small_pass = self.frames_since_small_pass.saturating_add(1);
-            let missing = |d: &Self| {
+            self.refine_candidates(image, out, 0);
+            // Judged on the refined markers: a candidate whose sides could
+            // not be measured (often the quiet zone's outside, or a blurred
+            // square) is as good as missing.
+            let missing = |d: &Self, out: &[MarkerDetection]| {
                 d.expected_ids.is_empty()
-                    || d.expected_ids
-                        .iter()
-                        .any(|id| !d.candidates.iter().any(|c| c.0 == *id))
+                    || d.expected_ids.iter().any(|id| {
+                        !out.iter().any(|m| {
+                            m.id == *id
+                                && (m.edge_refined || d.refinement != CornerRefinement::Edge)
+                        })
+                    })
             };
             let run_small = match self.small_marker_pass {
                 SmallMarkerPass::Off => false,
                 SmallMarkerPass::Always => true,
                 SmallMarkerPass::WhenExpectedMissing => {
                     !self.expected_ids.is_empty()
-                        && missing(self)
+                        && missing(self, out)
                         && self.frames_since_small_pass >= self.full_search_interval
                 }
             };
             // Only on camera-sized frames: upscaled, a huge frame would need
-            // gigabytes (a 16384² frame: 1 GiB for the copy alone).
+            // gigabytes (a 16384² frame: 1 GiB for the copy alone), and
+            // AprilTag 3 seconds.
             let pixels = u64::from(image.width) * u64::from(image.height);
             if run_small && pixels <= SMALL_MARKER_PASS_MAX_PIXELS {
-                self.run_small_marker_pass(&mat, image)?;
+                let start = self.candidates.len();
+                if self.upscaled_on {
+                    self.run_small_marker_pass(&mat, image)?;
+                }
+                self.frames_since_small_pass = 0;
+                self.counts.small_marker_passes += 1;
+                self.refine_candidates(image, out, start);
+                let start = self.candidates.len();
+                self.run_apriltag(image, None, out);
+                self.refine_candidates(image, out, start);
             }
-            self.refine_candidates(image, out);
             self.tracked_since_full_search = 0;
             self.counts.full_searches += 1;
             self.counts.lost_track_searches += u64::from(lost);
@@ -608,8 +657,6 @@ impl Detector {
         self.cv_params.set_adaptive_thresh_win_size_max(saved.2);
         self.cv_params.set_adaptive_thresh_win_size_step(saved.3);
         searched?;
-        self.frames_since_small_pass = 0;
-        self.counts.small_marker_passes += 1;
         self.collect_candidates(0, 0, 2.0);
         self.decode_rejected(image, 0, 0, 2.0);
         Ok(())
@@ -668,8 +715,85 @@ impl Detector {
         }
     }
 
-    fn refine_candidates(&mut self, image: &GrayImage, out: &mut Vec<MarkerDetection>) {
-        for &(id, mut corners_px) in &self.candidates {
+    /// AprilTag 3 on `region` (the whole frame if `None`): its tags that are
+    /// not already in `found` with placed corners become candidates (one
+    /// OpenCV proposed but whose sides could not be measured gets a second
+    /// chance from AprilTag's quad).
+    fn run_apriltag(
+        &mut self,
+        image: &GrayImage,
+        region: Option<Region>,
+        found: &[MarkerDetection],
+    ) {
+        let Some(search) = self.apriltag.as_mut().filter(|_| self.apriltag_on) else {
+            return;
+        };
+        search.detect(image, region, &mut self.apriltag_found);
+        self.counts.apriltag_searches += 1;
+        let placed =
+            |d: &&MarkerDetection| d.edge_refined || self.refinement != CornerRefinement::Edge;
+        for &(id, quad) in &self.apriltag_found {
+            let c = quad.iter().sum::<Vector2<f64>>() / 4.0;
+            let known = found
+                .iter()
+                .filter(placed)
+                .any(|d| (centre(d) - c).norm() < 0.5 * longest_side(d));
+            if !known {
+                self.candidates.push((id, quad));
+                self.counts.found_by_apriltag += 1;
+            }
+        }
+    }
+
+    /// Each region whose expected, tracked marker OpenCV did not find this
+    /// frame is searched by AprilTag 3 before the marker counts as lost
+    /// (which costs a whole-frame search): a blurred or small marker OpenCV
+    /// proposes only now and then stays tracked.
+    fn search_lost_regions_with_apriltag(
+        &mut self,
+        image: &GrayImage,
+        out: &mut Vec<MarkerDetection>,
+    ) {
+        if self.apriltag.is_none() || !self.apriltag_on {
+            return;
+        }
+        let start = self.candidates.len();
+        for i in 0..self.rois.len() {
+            let (r, _) = self.rois[i];
+            let placed =
+                |d: &MarkerDetection| d.edge_refined || self.refinement != CornerRefinement::Edge;
+            let lost_here = self.tracks.iter().any(|t| {
+                let c = centre(&t.last);
+                t.missed == 0
+                    && self.expected_ids.contains(&t.last.id)
+                    && !out.iter().any(|d| t.matches(d) && placed(d))
+                    && c.x >= f64::from(r.x)
+                    && c.y >= f64::from(r.y)
+                    && c.x < f64::from(r.x + r.width)
+                    && c.y < f64::from(r.y + r.height)
+            });
+            if lost_here {
+                // Regions are clipped to the image: non-negative.
+                let region = Region {
+                    x: r.x as u32,
+                    y: r.y as u32,
+                    width: r.width as u32,
+                    height: r.height as u32,
+                };
+                self.run_apriltag(image, Some(region), out);
+            }
+        }
+        self.refine_candidates(image, out, start);
+    }
+
+    /// Refines the candidates from index `from` on into `out`.
+    fn refine_candidates(
+        &mut self,
+        image: &GrayImage,
+        out: &mut Vec<MarkerDetection>,
+        from: usize,
+    ) {
+        for &(id, mut corners_px) in &self.candidates[from.min(self.candidates.len())..] {
             let refine = !self.refine_only_expected || self.expected_ids.contains(&id);
             let mut edge_refined = false;
             if self.refinement == CornerRefinement::Edge && refine {
@@ -833,18 +957,24 @@ fn region_window_px(cell_px: f64) -> i32 {
 
 /// Drops a detection of the same id at (nearly) the same place as an earlier
 /// one; two printed markers with one id are never that close.
+/// Of several detections of one marker (same id, same place), keeps the
+/// first whose corners were placed by the edge refinement, else the first.
 fn remove_repeats(out: &mut Vec<MarkerDetection>) {
     let mut i = 0;
     while i < out.len() {
         let d = out[i];
         let near = 0.5 * longest_side(&d);
-        if out[..i]
+        let earlier = out[..i]
             .iter()
-            .any(|e| e.id == d.id && (centre(e) - centre(&d)).norm() < near)
-        {
-            out.remove(i);
-        } else {
-            i += 1;
+            .position(|e| e.id == d.id && (centre(e) - centre(&d)).norm() < near);
+        match earlier {
+            Some(j) => {
+                if d.edge_refined && !out[j].edge_refined {
+                    out[j] = d;
+                }
+                out.remove(i);
+            }
+            None => i += 1,
         }
     }
 }

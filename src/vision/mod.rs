@@ -5,6 +5,7 @@
 //! centre of the top-left pixel, camera +Y down); poses leave this module in
 //! Unity convention through [`crate::geometry::opencv_to_unity`] only.
 
+mod apriltag;
 mod decode;
 mod detector;
 mod dictionary;
@@ -14,6 +15,7 @@ mod pose;
 mod processor;
 mod refine;
 
+pub use apriltag::{AprilTagSearch, Region as SearchRegion};
 pub use detector::{
     CornerRefinement, Detector, MarkerDetection, SearchCounts, SmallMarkerPass,
     DEFAULT_FULL_SEARCH_INTERVAL, MIN_MARKER_DISTANCE_RATE, REGION_WINDOW_PER_CELL,
