@@ -1,5 +1,7 @@
 //! The vrparity command line: `demo` runs the simulated rig end to end.
 
+mod head_offset;
+
 use clap::{Parser, Subcommand};
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -90,9 +92,21 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Measure the head marker's mounting (center_eye_from_head_marker) and the
+    /// camera latency from a session of the head turning and nodding in front of the camera.
+    HeadOffset {
+        folder: PathBuf,
+        /// Largest camera latency searched, milliseconds.
+        #[arg(long, default_value_t = 300.0)]
+        max_latency_ms: f64,
+        /// Print one JSON object instead of the readable summary.
+        #[arg(long)]
+        json: bool,
+    },
     /// Write a simulated session (rendered frames and VR poses) to a folder.
     Synth {
-        /// still, sway, pitched, step, fast, occluded, distractors or latency.
+        /// still, sway, pitched, step, fast, occluded, distractors, latency,
+        /// tilted-table or head-offset.
         #[arg(long, default_value = "still")]
         scenario: Scenario,
         #[arg(long)]
@@ -179,6 +193,11 @@ fn main() -> ExitCode {
         } => options
             .options()
             .and_then(|o| replay_command(&folder, o, json)),
+        Command::HeadOffset {
+            folder,
+            max_latency_ms,
+            json,
+        } => head_offset::run(&folder, max_latency_ms, json),
         Command::Synth {
             scenario,
             out,
@@ -658,6 +677,14 @@ fn synth_command(
         "  current rig   {}",
         describe(&sim.rig.world_from_rig_current)
     );
+    if scenario == Scenario::HeadOffset {
+        println!(
+            "  head marker   really at {} (session.json has the nominal {}); latency {} ms",
+            describe(&sim.rig.center_eye_from_real_head_marker()),
+            describe(&sim.rig.config.center_eye_from_head_marker),
+            sim.latency_us as f64 / 1e3
+        );
+    }
     Ok(())
 }
 

@@ -6,6 +6,7 @@
 
 mod config;
 mod gating;
+pub mod head_offset;
 pub mod level;
 mod method;
 pub mod persist;

@@ -2,6 +2,9 @@
 //! `vision` (detection, poses) and `camera` (frame sources, recorded
 //! sessions) that orchestrates them, for replay, the CLI and the tests.
 
+mod head_offset;
 mod replay;
+
+pub use head_offset::{head_offset_from_session, HeadOffsetFrames, HeadOffsetReport};
 
 pub use replay::{replay, FrameCounts, Pipeline, ReplayOptions, ReplayReport};

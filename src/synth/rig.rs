@@ -79,6 +79,30 @@ pub struct HeadMotion {
     pub step: Option<HeadStep>,
     /// A burst of fast motion during the session.
     pub shake: Option<HeadShake>,
+    /// Turning and nodding (the head-offset procedure's motion).
+    pub turn_nod: Option<TurnNod>,
+}
+
+/// The head turning (about its vertical) and nodding (about its left-right
+/// axis) sinusoidally, with different periods so that the two are not locked.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TurnNod {
+    /// Amplitudes (±), radians, and periods, seconds.
+    pub turn_rad: f64,
+    pub nod_rad: f64,
+    pub turn_period_s: f64,
+    pub nod_period_s: f64,
+}
+
+impl TurnNod {
+    /// (yaw offset, pitch offset) at time `t`.
+    pub fn offset(&self, t: f64) -> (f64, f64) {
+        let tau = std::f64::consts::TAU;
+        (
+            self.turn_rad * (tau * t / self.turn_period_s).sin(),
+            self.nod_rad * (tau * t / self.nod_period_s + 0.5).sin(),
+        )
+    }
 }
 
 /// A smooth displacement of the head: a minimum-jerk profile (zero velocity and
@@ -139,6 +163,7 @@ impl HeadMotion {
             sway_rad: 0.0,
             step: None,
             shake: None,
+            turn_nod: None,
         }
     }
 }
@@ -169,6 +194,10 @@ pub struct SimRig {
     /// (a rotation about the marker's centre; identity = mounted exactly).
     pub table_mounting: UnitQuaternion<f64>,
     pub accel: AccelModel,
+    /// How the physical head marker is mounted relative to its configured pose:
+    /// `center_eye_from_real_head_marker = center_eye_from_head_marker · head_mounting`
+    /// (identity = mounted exactly as configured).
+    pub head_mounting: Pose,
     rng: rand::rngs::StdRng,
     accel_rng: rand::rngs::StdRng,
 }
@@ -232,6 +261,7 @@ impl SimRig {
             sway_rad: 1f64.to_radians(),
             step: None,
             shake: None,
+            turn_nod: None,
         };
         SimRig {
             config,
@@ -243,9 +273,37 @@ impl SimRig {
             frame_interval_us: 33_333,
             table_mounting: UnitQuaternion::identity(),
             accel: AccelModel::d435i(),
+            head_mounting: Pose::IDENTITY,
             rng,
             accel_rng: rand::rngs::StdRng::seed_from_u64(seed ^ 0xacce1),
         }
+    }
+
+    /// The head-offset procedure's motion: the user steps to `distance_m` from
+    /// the camera (along the line from the camera to the head), faces it, and
+    /// turns by ±`turn_rad` and nods by ±`nod_rad` (periods 2 s and 1.6 s),
+    /// without sway.
+    pub fn set_head_offset_motion(&mut self, turn_rad: f64, nod_rad: f64, distance_m: f64) {
+        let camera = self.world_from_camera.translation;
+        let head_world = self.world_from_rig_true * Pose::from_translation(self.head.position);
+        let towards = (head_world.translation - camera).normalize();
+        let position = camera + towards * distance_m;
+        let world_from_head = Pose::new(yaw_rotation(std::f64::consts::PI), position);
+        let rig_from_head = self.world_from_rig_true.inverse() * world_from_head;
+        self.head.position = rig_from_head.translation;
+        self.head.yaw = crate::geometry::yaw_of(&rig_from_head.rotation).unwrap_or(0.0);
+        self.head.pitch = 0.0;
+        self.head.roll = 0.0;
+        self.head.sway_m = 0.0;
+        self.head.sway_rad = 0.0;
+        self.head.step = None;
+        self.head.shake = None;
+        self.head.turn_nod = Some(TurnNod {
+            turn_rad,
+            nod_rad,
+            turn_period_s: 2.0,
+            nod_period_s: 1.6,
+        });
     }
 
     /// Mounts the physical table marker tilted by `tilt_deg` relative to its
@@ -318,10 +376,13 @@ impl SimRig {
             yaw += dyaw;
             position += dp;
         }
-        Pose::new(
-            head_rotation(yaw, h.pitch + h.sway_rad * s1, h.roll),
-            position,
-        )
+        let mut pitch = h.pitch + h.sway_rad * s1;
+        if let Some(m) = &h.turn_nod {
+            let (dyaw, dpitch) = m.offset(t);
+            yaw += dyaw;
+            pitch += dpitch;
+        }
+        Pose::new(head_rotation(yaw, pitch, h.roll), position)
     }
 
     /// A horizontal direction in the rig frame (unit): `world_direction` with its
@@ -376,12 +437,18 @@ impl SimRig {
         p
     }
 
+    /// Where the physical head marker is under the centre eye (the configured
+    /// pose with the mounting error).
+    pub fn center_eye_from_real_head_marker(&self) -> Pose {
+        self.config.center_eye_from_head_marker * self.head_mounting
+    }
+
     /// The exact (noise-free) `camera_from_head_marker` at time `t`.
     pub fn camera_from_head_marker_true(&self, t: f64) -> Pose {
         self.world_from_camera.inverse()
             * self.world_from_rig_true
             * self.rig_from_center_eye(t)
-            * self.config.center_eye_from_head_marker
+            * self.center_eye_from_real_head_marker()
     }
 
     pub fn camera_from_table_marker_true(&self) -> Pose {

@@ -49,6 +49,37 @@ pub enum Scenario {
     /// accelerometer is recorded: the level check sees the tilt, and
     /// levelling with gravity removes its error.
     TiltedTable,
+    /// The head-offset procedure: the head marker mounted
+    /// [`HEAD_OFFSET_MOUNTING_MM`] / [`HEAD_OFFSET_MOUNTING_DEG`] off its
+    /// configured pose, the head turning ±30° and nodding ±18° about
+    /// [`HEAD_OFFSET_DISTANCE_M`] from the camera (4 s at 30 fps by default).
+    HeadOffset,
+}
+
+/// The mounting error of [`Scenario::HeadOffset`]: a translation in the
+/// marker's frame (mm) and a rotation about the axis
+/// [`HEAD_OFFSET_MOUNTING_AXIS`] (deg).
+pub const HEAD_OFFSET_MOUNTING_MM: [f64; 3] = [8.0, -6.0, 5.0];
+pub const HEAD_OFFSET_MOUNTING_DEG: f64 = 2.0;
+pub const HEAD_OFFSET_MOUNTING_AXIS: [f64; 3] = [1.0, 1.0, 0.5];
+/// Turning and nodding amplitudes of [`Scenario::HeadOffset`] (±, deg).
+pub const HEAD_OFFSET_TURN_DEG: f64 = 30.0;
+pub const HEAD_OFFSET_NOD_DEG: f64 = 18.0;
+/// How far the user stands from the camera in [`Scenario::HeadOffset`] (m):
+/// close enough that the 8 cm head marker is about 60 px wide at 1280x720.
+pub const HEAD_OFFSET_DISTANCE_M: f64 = 1.2;
+
+/// The mounting error of [`Scenario::HeadOffset`] as a pose.
+pub fn head_offset_mounting() -> Pose {
+    let [x, y, z] = HEAD_OFFSET_MOUNTING_MM;
+    let [ax, ay, az] = HEAD_OFFSET_MOUNTING_AXIS;
+    Pose::new(
+        nalgebra::UnitQuaternion::from_axis_angle(
+            &nalgebra::Unit::new_normalize(Vector3::new(ax, ay, az)),
+            HEAD_OFFSET_MOUNTING_DEG.to_radians(),
+        ),
+        Vector3::new(x, y, z) * 1e-3,
+    )
 }
 
 /// When the step of [`Scenario::Step`] starts and how long it takes (s), and its length (m).
@@ -68,7 +99,7 @@ pub const DISTRACTOR_IDS: [i32; 3] = [2, 7, 23];
 pub const DISTRACTOR_OTHER_DICTIONARY: Dictionary = Dictionary::Aruco6x6_250;
 
 impl Scenario {
-    pub const ALL: [Scenario; 9] = [
+    pub const ALL: [Scenario; 10] = [
         Scenario::Still,
         Scenario::Sway,
         Scenario::Pitched,
@@ -78,6 +109,7 @@ impl Scenario {
         Scenario::Distractors,
         Scenario::Latency,
         Scenario::TiltedTable,
+        Scenario::HeadOffset,
     ];
 
     pub fn name(self) -> &'static str {
@@ -91,6 +123,7 @@ impl Scenario {
             Scenario::Distractors => "distractors",
             Scenario::Latency => "latency",
             Scenario::TiltedTable => "tilted-table",
+            Scenario::HeadOffset => "head-offset",
         }
     }
 
@@ -108,6 +141,9 @@ impl Scenario {
             Scenario::TiltedTable => {
                 "still head, table marker mounted 1.5° off its twin, accelerometer recorded"
             }
+            Scenario::HeadOffset => {
+                "head marker mounted ~11 mm / 2° off, head turning ±30° and nodding ±18° (head-offset procedure)"
+            }
         }
     }
 
@@ -117,6 +153,7 @@ impl Scenario {
         match self {
             Scenario::Step => 60,
             Scenario::Fast => 90,
+            Scenario::HeadOffset => 120,
             _ => 30,
         }
     }
@@ -252,6 +289,14 @@ impl SimSession {
                 rig.head.sway_rad = 0.0;
                 rig.set_table_tilt_deg(TILTED_TABLE_DEG);
             }
+            Scenario::HeadOffset => {
+                rig.set_head_offset_motion(
+                    HEAD_OFFSET_TURN_DEG.to_radians(),
+                    HEAD_OFFSET_NOD_DEG.to_radians(),
+                    HEAD_OFFSET_DISTANCE_M,
+                );
+                rig.head_mounting = head_offset_mounting();
+            }
         }
         let dictionary = Dictionary::default();
         let mut scene = Scene::new(CameraIntrinsics::d435i_like(width, height));
@@ -365,7 +410,7 @@ impl SimSession {
     pub fn world_from_head_marker(&self, t: f64) -> Pose {
         self.rig.world_from_rig_true
             * self.rig.rig_from_center_eye(t)
-            * self.rig.config.center_eye_from_head_marker
+            * self.rig.center_eye_from_real_head_marker()
     }
 
     /// Whether frame `i` has its head marker hidden.

@@ -5,6 +5,7 @@ use super::{
     estimate_pose, CornerRefinement, Detector, Dictionary, MarkerDetection, MarkerPose,
     SmallMarkerPass, VisionError,
 };
+use crate::calibration::head_offset::HeadMarkerView;
 use crate::calibration::{MarkerSpec, ObservedPose, Rejection};
 use crate::camera::GrayImage;
 use crate::geometry::CameraIntrinsics;
@@ -88,6 +89,29 @@ impl FrameObservation {
             observed(&table, self.table_id),
             observed(&head, self.head_id),
         ))
+    }
+}
+
+impl FrameObservation {
+    /// The head marker's corners and planar poses for the head-offset
+    /// procedure, when the frame has a head-marker pose (one marker of that
+    /// id: with two, which one is the headset's is unknown).
+    pub fn head_marker_view(&self, timestamp_us: i64) -> Option<HeadMarkerView> {
+        let pose = self.head?;
+        let mut seen = self
+            .markers
+            .iter()
+            .filter(|m| m.detection.id == self.head_id);
+        let marker = seen.next()?;
+        if seen.next().is_some() {
+            return None;
+        }
+        Some(HeadMarkerView {
+            timestamp_us,
+            corners_px: marker.detection.corners_px,
+            camera_from_head_marker: pose.camera_from_marker,
+            alternative: pose.alternative_camera_from_marker,
+        })
     }
 }
 
