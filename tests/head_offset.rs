@@ -33,7 +33,7 @@ fn mounting(mm: [f64; 3], axis: [f64; 3], deg: f64) -> Pose {
 
 /// Renders `frames` frames of `sim`, detects the head marker and runs the estimator.
 fn measure(sim: &mut SimSession, frames: usize) -> Result<HeadOffsetResult, HeadOffsetError> {
-    let c = &sim.rig.config;
+    let c = sim.rig.config.clone();
     let mut processor = FrameProcessor::new(
         sim.dictionary,
         sim.scene.intrinsics,

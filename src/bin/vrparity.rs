@@ -1,5 +1,7 @@
 //! The vrparity command line: `demo` runs the simulated rig end to end.
 
+// One file per subcommand (DESIGN §8); the older ones still live here.
+#[path = "vrparity/head_offset.rs"]
 mod head_offset;
 
 use clap::{Parser, Subcommand};

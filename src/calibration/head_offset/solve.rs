@@ -107,9 +107,16 @@ impl Problem<'_> {
             d[p] = -h;
             let minus = u.step(&d);
             for (row, &i) in used.iter().enumerate() {
-                let (a, b) = (self.residuals(&plus, i)?, self.residuals(&minus, i)?);
+                // At the VR track's ends only one side exists: a one-sided difference.
+                let centre = &r.as_slice()[8 * row..8 * row + 8];
+                let (a, b, span) = match (self.residuals(&plus, i), self.residuals(&minus, i)) {
+                    (Some(a), Some(b)) => (a, b, 2.0 * h),
+                    (Some(a), None) => (a, centre.try_into().ok()?, h),
+                    (None, Some(b)) => (centre.try_into().ok()?, b, h),
+                    (None, None) => return None,
+                };
                 for k in 0..8 {
-                    j[(8 * row + k, p)] = (a[k] - b[k]) / (2.0 * h);
+                    j[(8 * row + k, p)] = (a[k] - b[k]) / span;
                 }
             }
         }
