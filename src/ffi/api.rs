@@ -293,6 +293,15 @@ pub unsafe extern "C" fn vrp_feed_vr_pose(
         let rig_from_center_eye = unsafe { read_in(rig_from_center_eye, "rig_from_center_eye") }?;
         let world_from_rig = world_from_rig.to_core("world_from_rig")?;
         let rig_from_center_eye = rig_from_center_eye.to_core("rig_from_center_eye")?;
+        // The head-offset procedure takes the head in the tracking space (the rig
+        // may be moved by a calibration meanwhile; the room does not move).
+        c.shared
+            .head_offset()
+            .feed_head_pose(crate::calibration::head_offset::HeadPose {
+                timestamp_us,
+                rig_from_center_eye,
+            })
+            .map_err(|e| FfiError::new(VrpStatus::InvalidArgument, e.to_string()))?;
         let mut session = c.session();
         let before = session.state();
         let completed = session.feed_vr_pose(timestamp_us, world_from_rig, rig_from_center_eye)?;

@@ -53,6 +53,8 @@ pub(crate) struct Shared {
     pub(crate) detections: Mutex<DetectionSnapshot>,
     pub(crate) recorder: Recorder,
     pub(crate) source_rejections: Mutex<super::source::SourceRejections>,
+    /// The head-offset procedure (issue 15): fed by the VR poses and the worker.
+    head_offset: Mutex<crate::calibration::head_offset::HeadOffsetProcedure>,
     #[cfg(test)]
     pub(crate) hooks: test_hooks::WorkerHooks,
 }
@@ -69,6 +71,7 @@ impl VrpContext {
                 detections: Mutex::new(DetectionSnapshot::default()),
                 recorder: Recorder::default(),
                 source_rejections: Mutex::default(),
+                head_offset: Mutex::new(super::head_offset::new_procedure()),
                 #[cfg(test)]
                 hooks: test_hooks::WorkerHooks::default(),
             }),
@@ -158,6 +161,14 @@ impl Shared {
                 guard
             }
         }
+    }
+
+    /// Locks the head-offset procedure (a poisoned lock is taken over: the
+    /// procedure holds no invariant a caught panic could break beyond its buffers).
+    pub(crate) fn head_offset(
+        &self,
+    ) -> MutexGuard<'_, crate::calibration::head_offset::HeadOffsetProcedure> {
+        self.head_offset.lock().unwrap_or_else(|p| p.into_inner())
     }
 
     pub(crate) fn set_error(&self, message: &str) {

@@ -23,6 +23,7 @@ mod boundary;
 mod api;
 mod context;
 mod frames;
+mod head_offset;
 mod recorder;
 mod source;
 mod status;
@@ -32,6 +33,7 @@ mod worker;
 pub use api::*;
 pub use context::VrpContext;
 pub use frames::*;
+pub use head_offset::*;
 pub use source::*;
 pub use status::VrpStatus;
 pub use types::*;
@@ -39,4 +41,4 @@ pub use types::*;
 /// Version of this C ABI. Bumped on any incompatible change to a function
 /// signature, a struct layout or a constant's meaning. Compare it with
 /// `vrp_abi_version()` at load time.
-pub const VRP_ABI_VERSION: u32 = 4;
+pub const VRP_ABI_VERSION: u32 = 5;

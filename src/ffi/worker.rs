@@ -318,6 +318,8 @@ fn process(shared: &Shared, state: &mut WorkerState, frame: &QueuedFrame) -> Out
         snapshot.timestamp_us = Some(frame.timestamp_us);
     }
 
+    super::head_offset::after_frame(shared, observation, frame.timestamp_us);
+
     // As replay's Pipeline: ambiguous poses go on with both solutions; a frame
     // without a usable pair is counted by reason (and advances the timeout).
     let mut session = shared.session();

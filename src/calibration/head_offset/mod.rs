@@ -16,7 +16,7 @@ pub use model::{
     HeadMarkerView, HeadOffsetError, HeadOffsetOptions, HeadOffsetRejections, HeadOffsetResult,
     HeadPose, MotionCoverage,
 };
-pub use procedure::{HeadOffsetProcedure, HeadOffsetState, HeadOffsetStatus};
+pub use procedure::{HeadOffsetProblem, HeadOffsetProcedure, HeadOffsetState, HeadOffsetStatus};
 pub use track::motion_coverage;
 
 use solve::{median, Problem, PARAMETERS};

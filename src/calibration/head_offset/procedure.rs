@@ -50,6 +50,22 @@ pub struct HeadOffsetProcedure {
     coverage: MotionCoverage,
     result: Option<HeadOffsetResult>,
     failure: Option<String>,
+    /// Counts `begin`s: an outcome solved for an older one is dropped.
+    generation: u64,
+}
+
+/// Everything the estimator needs, detached from the procedure.
+#[derive(Debug, Clone)]
+pub struct HeadOffsetProblem {
+    pub views: Vec<HeadMarkerView>,
+    pub poses: Vec<HeadPose>,
+    pub options: HeadOffsetOptions,
+}
+
+impl HeadOffsetProblem {
+    pub fn solve(&self) -> Result<HeadOffsetResult, HeadOffsetError> {
+        super::estimate_head_offset(&self.views, &self.poses, &self.options)
+    }
 }
 
 impl HeadOffsetProcedure {
@@ -64,6 +80,7 @@ impl HeadOffsetProcedure {
             coverage: motion_coverage(&[], &options).0,
             result: None,
             failure: None,
+            generation: 0,
         }
     }
 
@@ -78,6 +95,7 @@ impl HeadOffsetProcedure {
         self.min_duration_us = min_duration_us.max(0);
         self.max_duration_us = max_duration_us.max(self.min_duration_us);
         self.state = HeadOffsetState::Collecting;
+        self.generation += 1;
         self.poses.clear();
         self.views.clear();
         self.coverage = motion_coverage(&[], &options).0;
@@ -180,35 +198,52 @@ impl HeadOffsetProcedure {
         {
             self.state = HeadOffsetState::Ready;
         } else if span >= self.max_duration_us {
-            // The estimator's own refusal names the missing motion.
-            match super::estimate_head_offset(&self.views, &self.poses, &self.options) {
-                Ok(r) => self.finish(r),
-                Err(e) => self.fail(e.to_string()),
-            }
+            // Out of time: solved anyway (on the caller's worker), and the
+            // estimator's own refusal names the missing motion.
+            self.state = HeadOffsetState::Ready;
         }
     }
 
-    /// Runs the estimate when the procedure is [`HeadOffsetState::Ready`]
-    /// (heavy: the caller's worker thread), or now when `force` (the caller ends collection).
-    pub fn solve_if_ready(&mut self, force: bool) -> Option<Result<HeadOffsetResult, String>> {
-        let run = self.state == HeadOffsetState::Ready
-            || (force && self.state == HeadOffsetState::Collecting);
-        if !run {
-            return None;
+    /// When [`HeadOffsetState::Ready`]: a copy of what the estimator needs and
+    /// the generation it belongs to, so that a worker can solve without
+    /// holding the procedure (whose status the host keeps reading).
+    pub fn take_problem(&self) -> Option<(u64, HeadOffsetProblem)> {
+        (self.state == HeadOffsetState::Ready).then(|| {
+            (
+                self.generation,
+                HeadOffsetProblem {
+                    views: self.views.clone(),
+                    poses: self.poses.clone(),
+                    options: self.options,
+                },
+            )
+        })
+    }
+
+    /// Stores the outcome of [`Self::take_problem`]'s problem, unless the
+    /// procedure was cancelled or restarted meanwhile.
+    pub fn complete(&mut self, generation: u64, outcome: Result<HeadOffsetResult, HeadOffsetError>) {
+        if generation != self.generation || self.state != HeadOffsetState::Ready {
+            return;
         }
-        Some(
-            match super::estimate_head_offset(&self.views, &self.poses, &self.options) {
-                Ok(r) => {
-                    self.finish(r);
-                    Ok(r)
-                }
-                Err(e) => {
-                    let m = e.to_string();
-                    self.fail(m.clone());
-                    Err(m)
-                }
-            },
-        )
+        match outcome {
+            Ok(r) => self.finish(r),
+            Err(e) => self.fail(e.to_string()),
+        }
+    }
+
+    /// Runs the estimate now when the procedure is [`HeadOffsetState::Ready`],
+    /// or also while collecting when `force` (the caller ends collection).
+    /// Heavy (tens of ms): for a worker thread or a command line.
+    pub fn solve_if_ready(&mut self, force: bool) -> Option<Result<HeadOffsetResult, String>> {
+        if force && self.state == HeadOffsetState::Collecting {
+            self.state = HeadOffsetState::Ready;
+        }
+        let (generation, problem) = self.take_problem()?;
+        let outcome = problem.solve();
+        let reply = outcome.clone().map_err(|e| e.to_string());
+        self.complete(generation, outcome);
+        Some(reply)
     }
 
     fn finish(&mut self, r: HeadOffsetResult) {
