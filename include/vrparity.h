@@ -23,7 +23,7 @@
  * signature, a struct layout or a constant's meaning. Compare it with
  * `vrp_abi_version()` at load time.
  */
-#define VRP_ABI_VERSION 4
+#define VRP_ABI_VERSION 5
 
 /**
  * Most readings one `vrp_feed_accel` call takes (a minute at 250 Hz).
@@ -312,6 +312,43 @@ enum VrpFinishReason
 typedef enum VrpFinishReason VrpFinishReason;
 #else
 typedef uint32_t VrpFinishReason;
+#endif // __STDC_VERSION__ >= 202311L
+#endif // __cplusplus
+
+/**
+ * State of the head-offset procedure.
+ */
+enum VrpHeadOffsetState
+#if defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+  : uint32_t
+#endif // defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+ {
+  /**
+   * Not started (or cancelled).
+   */
+  VRP_HEAD_OFFSET_STATE_IDLE = 0,
+  /**
+   * Collecting: the user turns and nods; see `VrpHeadOffsetStatus.coverage`.
+   */
+  VRP_HEAD_OFFSET_STATE_COLLECTING = 1,
+  /**
+   * Enough motion: the worker is solving.
+   */
+  VRP_HEAD_OFFSET_STATE_SOLVING = 2,
+  /**
+   * Measured: `vrp_head_offset_result` has the result.
+   */
+  VRP_HEAD_OFFSET_STATE_DONE = 3,
+  /**
+   * Failed: `vrp_head_offset_guidance` says why (for example the missing motion).
+   */
+  VRP_HEAD_OFFSET_STATE_FAILED = 4,
+};
+#ifndef __cplusplus
+#if __STDC_VERSION__ >= 202311L
+typedef enum VrpHeadOffsetState VrpHeadOffsetState;
+#else
+typedef uint32_t VrpHeadOffsetState;
 #endif // __STDC_VERSION__ >= 202311L
 #endif // __cplusplus
 
@@ -906,6 +943,59 @@ typedef struct VrpRecordStats {
 } VrpRecordStats;
 
 /**
+ * Progress of the head-offset procedure, from `vrp_head_offset_status`.
+ */
+typedef struct VrpHeadOffsetStatus {
+  VrpHeadOffsetState state;
+  /**
+   * 0 to 1: the smaller of the time collected and the motion covered.
+   */
+  float progress;
+  /**
+   * 0 to 1: how much of the needed rotation (about two axes) was covered.
+   */
+  float coverage;
+  /**
+   * Peak-to-peak turning (about the head's vertical) and nodding, degrees.
+   */
+  float turn_range_deg;
+  float nod_range_deg;
+  /**
+   * Frames with the head marker collected.
+   */
+  uint32_t views;
+} VrpHeadOffsetStatus;
+
+/**
+ * A measured head-marker mounting and camera latency, from `vrp_head_offset_result`.
+ */
+typedef struct VrpHeadOffsetResult {
+  /**
+   * The head marker's pose under the centre-eye camera (Unity convention,
+   * metres): the configuration's `center_eye_from_head_marker`.
+   */
+  struct VrpPose center_eye_from_head_marker;
+  /**
+   * The camera's latency against the VR clock, µs: the configuration's `camera_latency_us`.
+   */
+  int64_t camera_latency_us;
+  /**
+   * Standard errors: position along the centre eye's x, y, z (mm), rotation
+   * about them (degrees), latency (µs).
+   */
+  float position_std_error_mm[3];
+  float rotation_std_error_deg[3];
+  float latency_std_error_us;
+  /**
+   * RMS corner residual, px and mm on the marker.
+   */
+  float residual_rms_px;
+  float residual_rms_mm;
+  uint32_t samples_used;
+  uint32_t samples_rejected;
+} VrpHeadOffsetResult;
+
+/**
  * The state of the context's own camera, from `vrp_source_status`.
  */
 typedef struct VrpSourceStatus {
@@ -1489,6 +1579,68 @@ VrpStatus vrp_record_stop(struct VrpContext *ctx);
  * `ctx` must be NULL or a live context; `out` NULL or a writable `VrpRecordStats`.
  */
 VrpStatus vrp_record_stats(struct VrpContext *ctx, struct VrpRecordStats *out);
+
+/**
+ * Starts the head-offset procedure: the user stands about 1 m in front of
+ * the camera, faces it and for at least `duration_ms` (0: 4000) slowly turns
+ * the head left and right and nods it up and down; the rig must not move.
+ * Needs the camera (`vrp_set_camera`, CAMERA_NOT_SET otherwise); uses the
+ * configuration's head marker. Gives up after 30 s without enough motion
+ * (state FAILED, the guidance names the missing motion). The calibration
+ * session is independent of it.
+ *
+ * # Safety
+ * `ctx` must be NULL or a live context.
+ */
+VrpStatus vrp_head_offset_begin(struct VrpContext *ctx, uint32_t duration_ms);
+
+/**
+ * Stops a running head-offset procedure; the last result stays.
+ *
+ * # Safety
+ * `ctx` must be NULL or a live context.
+ */
+VrpStatus vrp_head_offset_cancel(struct VrpContext *ctx);
+
+/**
+ * The procedure's state, progress and motion coverage.
+ *
+ * # Safety
+ * `ctx` must be NULL or a live context; `out` NULL or a writable `VrpHeadOffsetStatus`.
+ */
+VrpStatus vrp_head_offset_status(struct VrpContext *ctx, struct VrpHeadOffsetStatus *out);
+
+/**
+ * What the user should do now ("nod as well as turn", …), or why the
+ * procedure failed; copied like `vrp_last_error`.
+ *
+ * # Safety
+ * As `vrp_last_error`.
+ */
+VrpStatus vrp_head_offset_guidance(struct VrpContext *ctx,
+                                   char *buf,
+                                   size_t len,
+                                   size_t *out_needed);
+
+/**
+ * The last measured mounting and latency; NO_RESULT before the first.
+ *
+ * # Safety
+ * `ctx` must be NULL or a live context; `out` NULL or a writable `VrpHeadOffsetResult`.
+ */
+VrpStatus vrp_head_offset_result(struct VrpContext *ctx, struct VrpHeadOffsetResult *out);
+
+/**
+ * Puts the last measured result into the configuration
+ * (`center_eye_from_head_marker`, and `camera_latency_us` when `apply_latency`
+ * is not 0; a latency measured below 0 — within its error of 0 — is set to
+ * 0), so that calibrations use it and `vrp_save` stores it. NO_RESULT before
+ * a measurement; BUSY while a calibration is collecting (or recording).
+ *
+ * # Safety
+ * `ctx` must be NULL or a live context.
+ */
+VrpStatus vrp_head_offset_apply(struct VrpContext *ctx, uint32_t apply_latency);
 
 /**
  * Opens the context's own camera from a source string and starts reading it

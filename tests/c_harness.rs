@@ -336,3 +336,51 @@ fn c_replay_of_a_recorded_session_matches_replay_bit_for_bit() {
     );
     let _ = std::fs::remove_dir_all(&work);
 }
+
+/// The head-offset procedure through the C ABI: a rendered head-offset session
+/// (mounting ~11 mm / 2° off, camera 45 ms late) fed as grey frames and VR
+/// poses; the result within 1 mm / 0.2° / 3 ms, applied, saved and loaded.
+#[test]
+fn c_head_offset_procedure_measures_applies_and_persists() {
+    let exe = compile("head_offset.c", "head_offset");
+    let work = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("c_head_offset");
+    let _ = std::fs::remove_dir_all(&work);
+    std::fs::create_dir_all(&work).unwrap();
+    let mut sim = SimSession::new(Scenario::HeadOffset, 1280, 720, 21).expect("simulated session");
+    sim.latency_us = 45_000;
+    let k = sim.scene.intrinsics;
+    let head = sim.rig.config.head_marker;
+    let mut text = format!(
+        "camera {} {} {:?} {:?} {:?} {:?}\nhead {} {:?}\n",
+        k.width, k.height, k.fx, k.fy, k.cx, k.cy, head.id, head.size_m as f32
+    );
+    let truth = sim.rig.center_eye_from_real_head_marker();
+    text += &format!("truth{} {}\n", fields(&as_f32(&truth)), sim.latency_us);
+    let frames = 96;
+    let end_us = frames as i64 * sim.rig.frame_interval_us + sim.latency_us + 20_000;
+    let mut t = 0;
+    while t <= end_us {
+        let p = sim.vr_pose(t);
+        text += &format!("pose {t}{}\n", fields(&as_f32(&p.rig_from_center_eye)));
+        t += vrparity::synth::session::VR_INTERVAL_US;
+    }
+    let mut image = GrayImage::new(k.width, k.height);
+    for i in 0..frames {
+        let ts = sim.render_frame(i, &mut image);
+        let raw = work.join(format!("frame_{i:03}.grey"));
+        std::fs::write(&raw, &image.pixels).unwrap();
+        text += &format!("frame {ts} {}\n", raw.display());
+    }
+    let script = work.join("head_offset.txt");
+    std::fs::write(&script, text).unwrap();
+    let mut cmd = c_program(&exe);
+    cmd.arg(&script).arg(work.join("saved.json"));
+    let out = run(cmd);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    print!("{stdout}");
+    assert!(
+        stdout.contains("C head-offset procedure passed"),
+        "{stdout}"
+    );
+    let _ = std::fs::remove_dir_all(&work);
+}

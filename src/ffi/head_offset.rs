@@ -103,7 +103,10 @@ fn state_of(s: HeadOffsetState) -> VrpHeadOffsetState {
 /// # Safety
 /// `ctx` must be NULL or a live context.
 #[no_mangle]
-pub unsafe extern "C" fn vrp_head_offset_begin(ctx: *mut VrpContext, duration_ms: u32) -> VrpStatus {
+pub unsafe extern "C" fn vrp_head_offset_begin(
+    ctx: *mut VrpContext,
+    duration_ms: u32,
+) -> VrpStatus {
     ffi_boundary!(ctx, "vrp_head_offset_begin", |c| {
         let camera = c
             .shared
@@ -219,7 +222,10 @@ pub unsafe extern "C" fn vrp_head_offset_result(
 /// # Safety
 /// `ctx` must be NULL or a live context.
 #[no_mangle]
-pub unsafe extern "C" fn vrp_head_offset_apply(ctx: *mut VrpContext, apply_latency: u32) -> VrpStatus {
+pub unsafe extern "C" fn vrp_head_offset_apply(
+    ctx: *mut VrpContext,
+    apply_latency: u32,
+) -> VrpStatus {
     ffi_boundary!(ctx, "vrp_head_offset_apply", |c| {
         let result = c.shared.head_offset().result().copied().ok_or_else(|| {
             FfiError::new(VrpStatus::NoResult, "no head offset has been measured yet")

@@ -222,7 +222,11 @@ impl HeadOffsetProcedure {
 
     /// Stores the outcome of [`Self::take_problem`]'s problem, unless the
     /// procedure was cancelled or restarted meanwhile.
-    pub fn complete(&mut self, generation: u64, outcome: Result<HeadOffsetResult, HeadOffsetError>) {
+    pub fn complete(
+        &mut self,
+        generation: u64,
+        outcome: Result<HeadOffsetResult, HeadOffsetError>,
+    ) {
         if generation != self.generation || self.state != HeadOffsetState::Ready {
             return;
         }
