@@ -48,6 +48,8 @@ echo "== fixtures: synthetic session and its Rust replay"
 session="$out/session-still"
 target/release/vrparity synth --scenario still --out "$session" --frames 30 >/dev/null
 target/release/vrparity replay "$session" --samples 20 --json >"$out/replay-still.json"
+target/release/vrparity synth --scenario head-offset --latency-ms 45 --out "$out/session-head-offset" >/dev/null
+target/release/vrparity head-offset "$out/session-head-offset" --json >"$out/head-offset.json"
 
 echo "== the installable package (scripts/package-unity.sh)"
 # The same release library, stripped and checked, then packaged.
@@ -62,6 +64,8 @@ export VRPARITY_REQUIRE_FIXTURES=1
 export VRPARITY_HEADER="$root/include/vrparity.h"
 export VRPARITY_TEST_SESSION="$session"
 export VRPARITY_REPLAY_JSON="$out/replay-still.json"
+export VRPARITY_HEAD_OFFSET_SESSION="$out/session-head-offset"
+export VRPARITY_HEAD_OFFSET_JSON="$out/head-offset.json"
 export VRPARITY_UNITY_PACKAGE="$root/unity"
 export VRPARITY_UNITY_TARBALL="$tarball"
 export VRPARITY_CLI="$root/target/release/vrparity"

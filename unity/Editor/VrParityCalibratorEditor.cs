@@ -67,6 +67,8 @@ namespace VrParity.Editor
                 EditorGUILayout.HelpBox(calibrator.LastFailure + reason, MessageType.Error);
             }
 
+            DrawHeadOffset(calibrator);
+
             EditorGUILayout.BeginHorizontal();
             if (GUILayout.Button("Save calibration"))
             {
@@ -133,6 +135,37 @@ namespace VrParity.Editor
                 EditorGUILayout.PropertyField(property, true);
             }
             serializedObject.ApplyModifiedProperties();
+        }
+
+        /// <summary>"Measure head-marker offset": guidance, button, progress and outcome.</summary>
+        private static void DrawHeadOffset(VrParityCalibrator calibrator)
+        {
+            EditorGUILayout.Space();
+            EditorGUILayout.LabelField("Head-marker offset", EditorStyles.boldLabel);
+            var procedure = calibrator.HeadOffset;
+            EditorGUILayout.HelpBox(VrParity.HeadOffsetMeasurement.Guidance, MessageType.None);
+            EditorGUILayout.BeginHorizontal();
+            GUI.enabled = !procedure.IsRunning && !calibrator.IsCalibrating;
+            if (GUILayout.Button("Measure head-marker offset"))
+            {
+                calibrator.MeasureHeadOffset();
+            }
+            GUI.enabled = procedure.IsRunning;
+            if (GUILayout.Button("Cancel"))
+            {
+                calibrator.CancelHeadOffset();
+            }
+            GUI.enabled = true;
+            EditorGUILayout.EndHorizontal();
+            if (procedure.IsRunning || procedure.Text.Length > 0)
+            {
+                Rect bar = GUILayoutUtility.GetRect(18f, 18f);
+                string label = procedure.IsRunning
+                    ? string.Format(CultureInfo.InvariantCulture, "Turning and nodding {0:P0}", procedure.Progress)
+                    : "Finished";
+                EditorGUI.ProgressBar(bar, procedure.Progress, label);
+                EditorGUILayout.HelpBox(procedure.Text, MessageType.Info);
+            }
         }
     }
 }

@@ -542,6 +542,79 @@ namespace VrParity
         }
 
         /// <summary>
+        /// Starts the head-offset procedure (measures the head marker's mounting and the
+        /// camera latency): the user faces the camera about 1 m away and slowly turns and
+        /// nods for <paramref name="durationMs"/> ms (0: 4000). Frames and VR poses are
+        /// fed as usual; the plugin's worker collects and solves. Needs <see cref="SetCamera"/>.
+        /// </summary>
+        public void BeginHeadOffset(uint durationMs = 0)
+        {
+            var h = Handle;
+            VrParityException.Check(NativeMethods.vrp_head_offset_begin(h, durationMs), h);
+        }
+
+        /// <summary>Stops a running head-offset procedure; the last result stays.</summary>
+        public void CancelHeadOffset()
+        {
+            var h = Handle;
+            VrParityException.Check(NativeMethods.vrp_head_offset_cancel(h), h);
+        }
+
+        /// <summary>State, progress and motion coverage of the head-offset procedure. Allocates nothing.</summary>
+        public VrpHeadOffsetStatus HeadOffsetStatus
+        {
+            get
+            {
+                var h = Handle;
+                VrpHeadOffsetStatus s;
+                VrParityException.Check(NativeMethods.vrp_head_offset_status(h, out s), h);
+                return s;
+            }
+        }
+
+        /// <summary>What the user should do now ("nod as well as turn", …), or why the procedure failed.</summary>
+        public string HeadOffsetGuidance
+        {
+            get
+            {
+                var h = Handle;
+                UIntPtr needed;
+                var s = NativeMethods.vrp_head_offset_guidance(h, null, UIntPtr.Zero, out needed);
+                if (s != VrpStatus.BufferTooSmall)
+                {
+                    VrParityException.Check(s, h);
+                }
+                var buf = new byte[(int)needed.ToUInt32()];
+                VrParityException.Check(NativeMethods.vrp_head_offset_guidance(h, buf, new UIntPtr((uint)buf.Length), out needed), h);
+                return Utf8.FromNulTerminated(buf);
+            }
+        }
+
+        /// <summary>The last measured mounting and latency, or false before the first.</summary>
+        public bool TryGetHeadOffsetResult(out VrpHeadOffsetResult result)
+        {
+            var h = Handle;
+            var s = NativeMethods.vrp_head_offset_result(h, out result);
+            if (s == VrpStatus.NoResult)
+            {
+                return false;
+            }
+            VrParityException.Check(s, h);
+            return true;
+        }
+
+        /// <summary>
+        /// Puts the last measured result into the configuration (its
+        /// <c>center_eye_from_head_marker</c> and, when <paramref name="applyLatency"/>,
+        /// <c>camera_latency_us</c>), so that calibrations use it and <see cref="Save"/> stores it.
+        /// </summary>
+        public void ApplyHeadOffset(bool applyLatency = true)
+        {
+            var h = Handle;
+            VrParityException.Check(NativeMethods.vrp_head_offset_apply(h, applyLatency ? 1u : 0u), h);
+        }
+
+        /// <summary>
         /// The published <c>world_from_rig</c> and its generation (apply it when the
         /// generation changes). False before any calibration converged, or when a
         /// publication was in progress (keep the previous pose this frame).

@@ -113,6 +113,7 @@ namespace VrParity.Unity
         private VrpFailureReason failureReason;
         private bool recording;
         private string recordingFolder = "";
+        private readonly HeadOffsetMeasurement headOffset = new HeadOffsetMeasurement();
 
         private static readonly HashSet<VrParityCalibrator> live = new HashSet<VrParityCalibrator>();
 
@@ -123,6 +124,8 @@ namespace VrParity.Unity
         public List<string> Warnings { get { return warnings; } }
         public string LastFailure { get { return lastFailure; } }
         public bool IsRecording { get { return recording; } }
+        /// <summary>The head-offset procedure: running, progress, guidance or outcome.</summary>
+        public HeadOffsetMeasurement HeadOffset { get { return headOffset; } }
         /// <summary>While collecting: what the user could do to help (the plugin's hint).</summary>
         public VrpHint Hint { get { return hint; } }
         /// <summary>The hint as a sentence for the user; empty for none.</summary>
@@ -258,40 +261,110 @@ namespace VrParity.Unity
                 lastFailure = "";
                 failureReason = VrpFailureReason.None;
                 progress = 0f;
-                if (frameSource == FrameSource.PluginCamera)
-                {
-                    // The plugin captures on its own thread; a source that knows its
-                    // intrinsics (RealSense) replaces the camera model given here.
-                    ctx.Config = BuildConfig();
-                    ctx.SetCamera(cameraModel);
-                    if (ctx.SourceStatus.state != VrpConstants.VRP_SOURCE_STATE_STREAMING)
-                    {
-                        ctx.OpenSource(pluginCameraSource);
-                    }
-                }
-                else if (frameSource == FrameSource.RecordedSession)
-                {
-                    player = new SessionPlayer(RecordedSession.Load(recordedSessionFolder));
-                    player.Configure(ctx);
-                    var config = player.Session.ApplyTo(BuildConfig());
-                    ctx.Config = config;
-                }
-                else
-                {
-                    ctx.Config = BuildConfig();
-                    ctx.SetCamera(cameraModel);
-                    sizeCheck = new FrameSizeCheck(cameraModel);
-                    if (frameSource == FrameSource.WebCamTexture)
-                    {
-                        StartWebCam();
-                    }
-                }
+                PrepareFrames(ctx);
                 ctx.BeginCalibration();
             }
             catch (Exception e)
             {
                 Fail(e.Message);
             }
+        }
+
+        /// <summary>The configuration, the camera and the frame source, as both procedures need them.</summary>
+        private void PrepareFrames(VrParityContext ctx)
+        {
+            if (frameSource == FrameSource.PluginCamera)
+            {
+                // The plugin captures on its own thread; a source that knows its
+                // intrinsics (RealSense) replaces the camera model given here.
+                ctx.Config = BuildConfig();
+                ctx.SetCamera(cameraModel);
+                if (ctx.SourceStatus.state != VrpConstants.VRP_SOURCE_STATE_STREAMING)
+                {
+                    ctx.OpenSource(pluginCameraSource);
+                }
+            }
+            else if (frameSource == FrameSource.RecordedSession)
+            {
+                player = new SessionPlayer(RecordedSession.Load(recordedSessionFolder));
+                player.Configure(ctx);
+                var config = player.Session.ApplyTo(BuildConfig());
+                ctx.Config = config;
+            }
+            else
+            {
+                ctx.Config = BuildConfig();
+                ctx.SetCamera(cameraModel);
+                sizeCheck = new FrameSizeCheck(cameraModel);
+                if (frameSource == FrameSource.WebCamTexture)
+                {
+                    StartWebCam();
+                }
+            }
+        }
+
+        /// <summary>
+        /// Starts measuring the head marker's mounting and the camera latency (the
+        /// head-offset procedure; see <see cref="HeadOffsetMeasurement.Guidance"/>). When it
+        /// succeeds the head-marker Transform moves to the measured pose under the centre eye
+        /// and the latency setting is updated (Undo-able in the Editor).
+        /// </summary>
+        public void MeasureHeadOffset()
+        {
+            var problems = Problems;
+            if (problems.Count > 0)
+            {
+                Fail(string.Join(" ", problems.ToArray()));
+                return;
+            }
+            try
+            {
+                var ctx = Context;
+                if (ctx.IsCalibrating)
+                {
+                    ctx.CancelCalibration();
+                }
+                lastFailure = "";
+                PrepareFrames(ctx);
+                headOffset.Begin(ctx, 0);
+            }
+            catch (Exception e)
+            {
+                Fail(e.Message);
+            }
+        }
+
+        public void CancelHeadOffset()
+        {
+            if (context != null && !context.IsDisposed)
+            {
+                headOffset.Cancel(context);
+            }
+        }
+
+        private void PollHeadOffset()
+        {
+            bool succeeded;
+            VrpHeadOffsetResult result;
+            if (!headOffset.Poll(context, out succeeded, out result))
+            {
+                return;
+            }
+            if (!succeeded)
+            {
+                Fail(headOffset.Text);
+                return;
+            }
+            // The plugin's own camera pairs frames with the configured latency; the others are stamped here.
+            context.ApplyHeadOffset(frameSource == FrameSource.PluginCamera);
+            var pose = result.center_eye_from_head_marker;
+#if UNITY_EDITOR
+            UnityEditor.Undo.RecordObject(headMarker, "Measure head-marker offset");
+            UnityEditor.Undo.RecordObject(this, "Measure head-marker offset");
+#endif
+            headMarker.position = centerEye.position + centerEye.rotation * UnityConversions.ToUnity(pose.position);
+            headMarker.rotation = centerEye.rotation * UnityConversions.ToUnity(pose.rotation);
+            cameraLatencyMs = HeadOffsetMeasurement.LatencySettingMs(frameSource, cameraLatencyMs, result.camera_latency_us);
         }
 
         public void Cancel()
@@ -429,7 +502,7 @@ namespace VrParity.Unity
                 if (frameSource == FrameSource.RecordedSession)
                 {
                     // One frame at a time, when the worker is free: a recording drops no frame.
-                    if (player != null && context.IsCalibrating && context.FrameStats.frames_pending == 0 && !player.Step(context))
+                    if (player != null && (context.IsCalibrating || headOffset.IsRunning) && context.FrameStats.frames_pending == 0 && !player.Step(context))
                     {
                         player = null;
                     }
@@ -439,6 +512,7 @@ namespace VrParity.Unity
                     FeedWebCam(VrParityContext.ClockUs - LatencyPlan.For(frameSource, cameraLatencyMs).SubtractUs);
                 }
                 context.Poll();
+                PollHeadOffset();
                 hint = context.IsCalibrating ? context.StatusDetails.hint : VrpHint.None;
                 VrpPose pose;
                 ulong generation;

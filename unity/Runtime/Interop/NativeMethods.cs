@@ -134,5 +134,24 @@ namespace VrParity.Interop
 
         [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
         public static extern VrpStatus vrp_record_stats(ContextHandle ctx, out VrpRecordStats @out);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_head_offset_begin(ContextHandle ctx, uint duration_ms);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_head_offset_cancel(ContextHandle ctx);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_head_offset_status(ContextHandle ctx, out VrpHeadOffsetStatus @out);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_head_offset_guidance(
+            ContextHandle ctx, [Out] byte[] buf, UIntPtr len, out UIntPtr out_needed);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_head_offset_result(ContextHandle ctx, out VrpHeadOffsetResult @out);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_head_offset_apply(ContextHandle ctx, uint apply_latency);
     }
 }

@@ -9,7 +9,7 @@ namespace VrParity.Interop
     /// <summary>The <c>#define</c>d constants of the C ABI, under their C names.</summary>
     public static class VrpConstants
     {
-        public const uint VRP_ABI_VERSION = 4;
+        public const uint VRP_ABI_VERSION = 5;
         public const uint VRP_MAX_FRAME_SIDE = 16384;
 
         public const uint VRP_METHOD_WORLD_YAW = 0;
@@ -453,5 +453,42 @@ namespace VrParity.Interop
         public ulong vr_poses_dropped;
         public uint frames_pending;
         public uint recording;
+    }
+
+    /// <summary>State of the head-offset procedure (<c>VrpHeadOffsetState</c>).</summary>
+    public enum VrpHeadOffsetState : uint
+    {
+        Idle = 0,
+        Collecting = 1,
+        Solving = 2,
+        Done = 3,
+        Failed = 4,
+    }
+
+    /// <summary>Progress and motion coverage of the head-offset procedure (<c>VrpHeadOffsetStatus</c>).</summary>
+    [StructLayout(LayoutKind.Sequential)]
+    public struct VrpHeadOffsetStatus
+    {
+        public VrpHeadOffsetState state;
+        public float progress;
+        public float coverage;
+        public float turn_range_deg;
+        public float nod_range_deg;
+        public uint views;
+    }
+
+    /// <summary>A measured head-marker mounting and camera latency (<c>VrpHeadOffsetResult</c>).</summary>
+    [StructLayout(LayoutKind.Sequential)]
+    public unsafe struct VrpHeadOffsetResult
+    {
+        public VrpPose center_eye_from_head_marker;
+        public long camera_latency_us;
+        public fixed float position_std_error_mm[3];
+        public fixed float rotation_std_error_deg[3];
+        public float latency_std_error_us;
+        public float residual_rms_px;
+        public float residual_rms_mm;
+        public uint samples_used;
+        public uint samples_rejected;
     }
 }
