@@ -11,6 +11,8 @@ use serde::Serialize;
 /// Most VR poses and views kept: 60 s at 120 Hz and 60 fps.
 const MAX_POSES: usize = 7200;
 const MAX_VIEWS: usize = 3600;
+/// Time slack of the minimum duration (µs): see `advance`.
+const DURATION_SLACK_US: i64 = 50_000;
 /// Coverage is recomputed every this many views (it walks all poses).
 const COVERAGE_EVERY: usize = 5;
 
@@ -192,7 +194,9 @@ impl HeadOffsetProcedure {
             return;
         }
         let span = self.span_us();
-        if span >= self.min_duration_us
+        // "4 s at 30 fps" is 120 frames, whose first-to-last span is one
+        // interval short: a little slack so that the count a user asks for is enough.
+        if span.saturating_add(DURATION_SLACK_US) >= self.min_duration_us
             && self.coverage.fraction >= 1.0
             && self.views.len() >= self.options.min_views
         {
