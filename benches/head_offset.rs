@@ -32,10 +32,21 @@ struct Row {
 /// A random mounting error: up to 2 cm and 5°.
 fn mounting(seed: u64) -> Pose {
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
-    let dir = Vector3::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0));
-    let axis = Vector3::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0));
+    let dir = Vector3::new(
+        rng.gen_range(-1.0..1.0),
+        rng.gen_range(-1.0..1.0),
+        rng.gen_range(-1.0..1.0),
+    );
+    let axis = Vector3::new(
+        rng.gen_range(-1.0..1.0),
+        rng.gen_range(-1.0..1.0),
+        rng.gen_range(-1.0..1.0),
+    );
     Pose::new(
-        UnitQuaternion::from_axis_angle(&Unit::new_normalize(axis), rng.gen_range(1.0f64..5.0).to_radians()),
+        UnitQuaternion::from_axis_angle(
+            &Unit::new_normalize(axis),
+            rng.gen_range(1.0f64..5.0).to_radians(),
+        ),
         dir.normalize() * rng.gen_range(0.005..0.02),
     )
 }
@@ -51,14 +62,22 @@ struct Outcome {
 
 fn run(row: &Row, seed: u64) -> Result<Outcome, String> {
     let mut sim = SimSession::new(Scenario::HeadOffset, row.width, row.height, seed)?;
-    sim.rig.set_head_offset_motion(row.turn_deg.to_radians(), row.nod_deg.to_radians(), row.distance_m);
+    sim.rig.set_head_offset_motion(
+        row.turn_deg.to_radians(),
+        row.nod_deg.to_radians(),
+        row.distance_m,
+    );
     sim.rig.head_mounting = mounting(seed);
     sim.latency_us = 45_000;
     let truth = sim.rig.center_eye_from_real_head_marker();
     let c = sim.rig.config.clone();
-    let mut processor =
-        FrameProcessor::new(sim.dictionary, sim.scene.intrinsics, c.table_marker, c.head_marker)
-            .map_err(|e| e.to_string())?;
+    let mut processor = FrameProcessor::new(
+        sim.dictionary,
+        sim.scene.intrinsics,
+        c.table_marker,
+        c.head_marker,
+    )
+    .map_err(|e| e.to_string())?;
     let frames = (row.seconds * 30.0).round() as usize;
     let mut image = GrayImage::new(row.width, row.height);
     let mut views = Vec::new();
@@ -104,18 +123,57 @@ fn main() {
     let rows: Vec<Row> = if full {
         vec![
             base("the procedure: ±30° / ±18°, 4 s, 1280×720, 1.2 m"),
-            Row { turn_deg: 10.0, nod_deg: 6.0, ..base("range ±10° / ±6°") },
-            Row { turn_deg: 20.0, nod_deg: 12.0, ..base("range ±20° / ±12°") },
-            Row { turn_deg: 45.0, nod_deg: 27.0, ..base("range ±45° / ±27°") },
-            Row { seconds: 2.0, ..base("duration 2 s") },
-            Row { seconds: 8.0, ..base("duration 8 s") },
-            Row { width: 640, height: 480, ..base("640×480") },
-            Row { width: 1920, height: 1080, ..base("1920×1080") },
-            Row { distance_m: 2.0, ..base("distance 2.0 m") },
-            Row { distance_m: 2.0, width: 640, height: 480, ..base("distance 2.0 m, 640×480") },
+            Row {
+                turn_deg: 10.0,
+                nod_deg: 6.0,
+                ..base("range ±10° / ±6°")
+            },
+            Row {
+                turn_deg: 20.0,
+                nod_deg: 12.0,
+                ..base("range ±20° / ±12°")
+            },
+            Row {
+                turn_deg: 45.0,
+                nod_deg: 27.0,
+                ..base("range ±45° / ±27°")
+            },
+            Row {
+                seconds: 2.0,
+                ..base("duration 2 s")
+            },
+            Row {
+                seconds: 8.0,
+                ..base("duration 8 s")
+            },
+            Row {
+                width: 640,
+                height: 480,
+                ..base("640×480")
+            },
+            Row {
+                width: 1920,
+                height: 1080,
+                ..base("1920×1080")
+            },
+            Row {
+                distance_m: 2.0,
+                ..base("distance 2.0 m")
+            },
+            Row {
+                distance_m: 2.0,
+                width: 640,
+                height: 480,
+                ..base("distance 2.0 m, 640×480")
+            },
         ]
     } else {
-        vec![Row { seconds: 2.0, width: 640, height: 480, ..base("smoke") }]
+        vec![Row {
+            seconds: 2.0,
+            width: 640,
+            height: 480,
+            ..base("smoke")
+        }]
     };
     let seeds: Vec<u64> = if full { (1..=4).collect() } else { vec![1] };
     println!("Head-offset procedure, camera 45 ms late, mounting errors of up to 2 cm / 5° (seeds {seeds:?}).\n");
@@ -133,7 +191,9 @@ fn main() {
         let mean = |f: &dyn Fn(&Outcome) -> f64| ok.iter().map(|o| f(o)).sum::<f64>() / n;
         let max = |f: &dyn Fn(&Outcome) -> f64| ok.iter().map(|o| f(o)).fold(0.0, f64::max);
         for o in &ok {
-            assert!(o.position_mm.is_finite() && o.rotation_deg.is_finite() && o.latency_ms.is_finite());
+            assert!(
+                o.position_mm.is_finite() && o.rotation_deg.is_finite() && o.latency_ms.is_finite()
+            );
         }
         println!(
             "| {} | {:.3} / {:.3} | {:.4} / {:.4} | {:.2} | {:.3} | {:.0} / {} |{}",
@@ -146,7 +206,16 @@ fn main() {
             mean(&|o| o.position_se_mm),
             mean(&|o| o.used as f64),
             ok[0].frames,
-            if failed.is_empty() { String::new() } else { format!(" {} of {} refused: {}", failed.len(), seeds.len(), failed[0]) }
+            if failed.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    " {} of {} refused: {}",
+                    failed.len(),
+                    seeds.len(),
+                    failed[0]
+                )
+            }
         );
     }
 }
