@@ -12,7 +12,7 @@ use nalgebra::{Vector2, Vector3};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
-use vrparity::calibration::{calibrate, CalibrationConfig, Method, Sample};
+use vrparity::calibration::{calibrate, CalibrationConfig, Method, Sample, SampleDetection};
 use vrparity::camera::GrayImage;
 use vrparity::geometry::{yaw_of, CameraIntrinsics, Pose};
 use vrparity::synth::rig::HeadMotion;
@@ -351,30 +351,33 @@ fn make_session(case: Case, width: u32, height: u32, seed: u64) -> SimSession {
     }
 }
 
-fn alternative(p: &MarkerPose) -> Option<Pose> {
-    if p.ambiguous {
-        p.alternative_camera_from_marker
-    } else {
-        None
-    }
-}
-
 fn make_sample(timestamp_us: i64, table: &MarkerPose, head: &MarkerPose, s: &SimSession) -> Sample {
     let vr = s.vr_pose(timestamp_us);
     Sample {
         timestamp_us,
         camera_from_table_marker: table.camera_from_marker,
         camera_from_head_marker: head.camera_from_marker,
-        // As `FrameObservation::sample_poses`: ambiguous poses carry their
+        // As `FrameObservation::sample_poses`: every pose carries its
         // alternative, which `calibrate` resolves.
-        camera_from_table_marker_alt: alternative(table),
-        camera_from_head_marker_alt: alternative(head),
+        camera_from_table_marker_alt: table.alternative_camera_from_marker,
+        camera_from_head_marker_alt: head.alternative_camera_from_marker,
         world_from_rig: vr.world_from_rig,
         rig_from_center_eye: vr.rig_from_center_eye,
         table_noise: table.noise,
         head_noise: head.noise,
-        table_noise_alt: alternative(table).and(table.alternative_noise),
-        head_noise_alt: alternative(head).and(head.alternative_noise),
+        table_noise_alt: table.alternative_noise,
+        head_noise_alt: head.alternative_noise,
+        detection: SampleDetection {
+            table_reprojection_px: [
+                table.reprojection_error_px,
+                table.alternative_reprojection_error_px,
+            ],
+            head_reprojection_px: [
+                head.reprojection_error_px,
+                head.alternative_reprojection_error_px,
+            ],
+            head_width_px: 0.0,
+        },
     }
 }
 

@@ -25,6 +25,7 @@ fn samples(rig: &mut SimRig, n: usize) -> Vec<Sample> {
                 head_noise: None,
                 table_noise_alt: None,
                 head_noise_alt: None,
+                detection: Default::default(),
             }
         })
         .collect()

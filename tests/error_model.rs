@@ -141,6 +141,7 @@ fn the_real_head_markers_covariance_follows_the_transform_tree() {
         head_noise: Some(hn),
         table_noise_alt: None,
         head_noise_alt: None,
+        detection: Default::default(),
     };
     let truth = sample(
         camera_from_table,

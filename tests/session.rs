@@ -156,6 +156,7 @@ fn every_gate_counts_its_reason() {
         best: p,
         alternative: None,
         reprojection_error_px: 0.1,
+        alternative_reprojection_error_px: f64::INFINITY,
         width_px: 60.0,
         ambiguous: false,
         noise: None,

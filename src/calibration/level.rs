@@ -274,6 +274,7 @@ mod tests {
             head_noise: None,
             table_noise_alt: None,
             head_noise_alt: None,
+            detection: Default::default(),
         }
     }
 
@@ -385,6 +386,7 @@ mod tests {
                     head_noise: None,
                     table_noise_alt: None,
                     head_noise_alt: None,
+                    detection: Default::default(),
                 }
             })
             .collect();

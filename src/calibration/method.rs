@@ -1,8 +1,10 @@
 //! The rig correction from a set of samples (DESIGN §5).
 
+use super::ambiguity::{resolve_in_place, AmbiguityScratch};
 use super::level::level_in_place;
 use super::uncertainty::{
-    student_t_quantile, world_from_real_head_marker_covariance, yaw_gradient, CornerNoise,
+    cross_sample_covariance, head_systematic_correlation, student_t_quantile, yaw_gradient,
+    CornerNoise, RealBranchTerms,
 };
 use super::{CalibrationConfig, CalibrationError, Method, Sample};
 use crate::geometry::{
@@ -126,14 +128,6 @@ pub const MIN_SAMPLES_FOR_STD_ERROR_WITHOUT_MODEL: usize = 3;
 /// of freedom: the model scale is `(ν₀ + χ²) / (ν₀ + dof)`, so with few
 /// samples the model speaks, with many the spread.
 pub const MODEL_PRIOR_DOF: f64 = 4.0;
-/// The part of one frame's marker-pose error that does not average out over
-/// frames, as a fraction of that frame's standard deviation: the renderer
-/// shows the small head marker's pose biased (its out-of-plane rotation and
-/// its range) by about this much, the same in every frame of a session, and
-/// no spread can see it. Added to the variances as fully correlated across
-/// samples; measured with the coverage test (tests/coverage.rs).
-pub const SYSTEMATIC_FRACTION: f64 = 1.0;
-
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CalibrationResult {
     /// Where to put the rig so the virtual world sits on the real one.
@@ -214,10 +208,14 @@ struct Work {
     /// Per kept sample: covariance of the real head marker (world), the
     /// gradient of its correction's yaw, and that yaw's variance.
     covariances: Vec<Matrix6<f64>>,
+    /// The linear error model of each kept sample (`None` without a
+    /// model): the error model's correlations across samples.
+    terms: Vec<Option<RealBranchTerms>>,
     yaw_gradients: Vec<Vector3<f64>>,
     yaw_variances: Vec<f64>,
     kept_samples: Vec<Sample>,
     average: AverageScratch,
+    ambiguity: AmbiguityScratch,
 }
 
 impl CalibrationScratch {
@@ -249,10 +247,12 @@ impl CalibrationScratch {
         reserve_total(&mut w.sorted, n);
         reserve_total(&mut w.per_sample_yaw, n);
         reserve_total(&mut w.covariances, n);
+        reserve_total(&mut w.terms, n);
         reserve_total(&mut w.yaw_gradients, n);
         reserve_total(&mut w.yaw_variances, n);
         reserve_total(&mut w.kept_samples, n);
         w.average.reserve(n);
+        w.ambiguity.reserve(n);
     }
 
     /// The samples of the last calibration as it used them: levelled, the
@@ -314,7 +314,7 @@ impl CalibrationScratch {
             }
         }
         let w = &mut self.work;
-        resolve_in_place(config, &mut self.samples, &mut w.rotations, &mut w.average)?;
+        resolve_in_place(config, &mut self.samples, &mut w.ambiguity)?;
         let samples = &self.samples[..];
         match config.method {
             Method::WorldYaw => world_yaw(config, samples, true, w),
@@ -351,78 +351,6 @@ fn fill_head_markers(
             .iter()
             .map(|s| s.world_from_virtual_head_marker(config, &world_from_rig_of(s))),
     );
-}
-
-/// Picks, in each sample, the planar solution of each marker that agrees with
-/// everything else, and returns the samples with the alternatives consumed.
-///
-/// - Table marker: the camera stands on a tripod, so `camera_from_table_marker`
-///   is the same in every sample; the solution closer to the geodesic median of
-///   the best solutions wins.
-/// - Head marker: the correction is a yaw, which leaves the direction of gravity
-///   in the head marker's frame unchanged; the solution whose "up" agrees best with
-///   the VR tracking's wins. A pitched head no longer relies on the marker's own,
-///   ambiguous tilt.
-pub fn resolve_ambiguities(
-    config: &CalibrationConfig,
-    samples: &[Sample],
-) -> Result<Vec<Sample>, CalibrationError> {
-    let mut out = samples.to_vec();
-    resolve_in_place(
-        config,
-        &mut out,
-        &mut Vec::new(),
-        &mut AverageScratch::default(),
-    )?;
-    Ok(out)
-}
-
-/// [`resolve_ambiguities`] in place; `rotations` and `average` are buffers.
-fn resolve_in_place(
-    config: &CalibrationConfig,
-    samples: &mut [Sample],
-    rotations: &mut Vec<UnitQuaternion<f64>>,
-    average: &mut AverageScratch,
-) -> Result<(), CalibrationError> {
-    if samples
-        .iter()
-        .any(|s| s.camera_from_table_marker_alt.is_some())
-    {
-        fill(
-            rotations,
-            samples.iter().map(|s| s.camera_from_table_marker.rotation),
-        );
-        let centre = mean_robust_in(rotations, K_MAD, ROTATION_FLOOR_RAD, average)?.median;
-        for s in samples.iter_mut() {
-            let alt_noise = s.table_noise_alt.take();
-            if let Some(alt) = s.camera_from_table_marker_alt.take() {
-                if alt.rotation.angle_to(&centre)
-                    < s.camera_from_table_marker.rotation.angle_to(&centre)
-                {
-                    s.camera_from_table_marker = alt;
-                    s.table_noise = alt_noise;
-                }
-            }
-        }
-    }
-    let up_in = |world_from_marker: &Pose| world_from_marker.rotation.inverse() * Vector3::y();
-    for s in samples.iter_mut() {
-        let alt_noise = s.head_noise_alt.take();
-        if let Some(alt) = s.camera_from_head_marker_alt.take() {
-            let up_virtual = up_in(&s.world_from_virtual_head_marker(config, &s.world_from_rig));
-            let up_best = up_in(&s.world_from_real_head_marker(config));
-            let alternative = Sample {
-                camera_from_head_marker: alt,
-                ..*s
-            };
-            let up_alt = up_in(&alternative.world_from_real_head_marker(config));
-            if up_alt.angle(&up_virtual) < up_best.angle(&up_virtual) {
-                s.camera_from_head_marker = alt;
-                s.head_noise = alt_noise;
-            }
-        }
-    }
-    Ok(())
 }
 
 /// Rejects position outliers given a rotation: residuals beyond k·MAD of
@@ -539,11 +467,14 @@ fn world_yaw(
     select_into(&mut w.kept_samples, samples, &w.inliers);
     let noise = CornerNoise::pooled(&w.kept_samples);
     w.covariances.clear();
+    w.terms.clear();
     for s in &w.kept_samples {
-        let c = noise
+        let terms = noise
             .as_ref()
-            .and_then(|n| world_from_real_head_marker_covariance(config, s, n));
-        w.covariances.push(c.unwrap_or_else(Matrix6::identity));
+            .and_then(|n| RealBranchTerms::of(config, s, n));
+        w.covariances
+            .push(terms.map_or_else(Matrix6::identity, |t| t.covariance()));
+        w.terms.push(terms);
     }
     let model = noise.is_some();
     let prior_dof = if model { MODEL_PRIOR_DOF } else { 0.0 };
@@ -552,6 +483,8 @@ fn world_yaw(
     let use_positions = restrict && head_motion >= MIN_HEAD_SPREAD_M;
     let est = estimate_yaw(
         w,
+        config,
+        model,
         yaw_rot,
         fit.filter(|_| use_positions).map(|f| f.yaw),
         prior_dof,
@@ -573,7 +506,7 @@ fn world_yaw(
         .iter()
         .zip(&w.kept_virt)
         .map(|(r, v)| (r - correction.transform_point(v)).norm()));
-    let position = position_uncertainty(w, &correction, prior_dof, model);
+    let position = position_uncertainty(w, config, &correction, prior_dof, model);
     let min_samples = if model {
         MIN_SAMPLES_FOR_STD_ERROR
     } else {
@@ -725,16 +658,36 @@ struct YawEstimate {
     dof: f64,
 }
 
+/// The cross covariance (world, 6×6) of the errors of kept samples i ≠ j
+/// under the error model: the repeated part of the corner errors (see
+/// [`super::uncertainty::SYSTEMATIC_VARIANCE_FRACTION`]).
+fn cross(w: &Work, config: &CalibrationConfig, i: usize, j: usize) -> Matrix6<f64> {
+    let (Some(a), Some(b)) = (&w.terms[i], &w.terms[j]) else {
+        return Matrix6::zeros();
+    };
+    let k = head_systematic_correlation(config, &w.kept_samples[i], &w.kept_samples[j]);
+    cross_sample_covariance(a, b, k)
+}
+
 /// The yaw of the correction from the rotations (weighted by the model's
 /// per-sample yaw variances) and, when `yaw_positions_start` is given, from
 /// the head trajectory (generalised least squares with the model's horizontal
 /// position covariances), fused with their joint covariance: both are linear
 /// in the same per-sample pose errors, so the covariance between them (the
 /// head marker's rotation and position errors are correlated, and the table
-/// marker moves both) is known. Each part's model scale is checked against its
-/// residuals, `(ν₀ + χ²) / (ν₀ + dof)`.
+/// marker moves both) is known.
+///
+/// The model includes the errors a still view repeats in every frame
+/// (correlated across samples, so they do not average out), and its scale
+/// is checked against the residuals: `(ν₀ + χ²) / (ν₀ + E[χ²])`, where
+/// `E[χ²]` is what the model expects of the residuals' χ² (less than n − 1
+/// when samples share their errors: a spread cannot see a shared error).
+/// `ν₀ + E[χ²]` are the degrees of freedom of the Student-t.
+#[allow(clippy::too_many_arguments)]
 fn estimate_yaw(
     w: &mut Work,
+    config: &CalibrationConfig,
+    model: bool,
     yaw_rot_mean: f64,
     yaw_positions_start: Option<f64>,
     prior_dof: f64,
@@ -751,6 +704,7 @@ fn estimate_yaw(
         w.yaw_variances.push(g.dot(&(cov * g)).max(1e-18));
     }
     let weight_sum: f64 = w.yaw_variances.iter().map(|v| 1.0 / v).sum();
+    let a = |i: usize| 1.0 / (w.yaw_variances[i] * weight_sum);
     let offset = w
         .per_sample_yaw
         .iter()
@@ -765,19 +719,38 @@ fn estimate_yaw(
         .zip(&w.yaw_variances)
         .map(|(d, v)| (d - offset).powi(2) / v)
         .sum();
-    let dof_rot = prior_dof + n as f64 - 1.0;
+    // S_i = Cov(e_i, ψ̂) and q = Var(ψ̂) under the model (before its scale).
+    w.weights.clear();
+    for i in 0..n {
+        let mut s_i = a(i) * w.yaw_variances[i];
+        if model {
+            for j in (0..n).filter(|&j| j != i) {
+                let x: Matrix3<f64> = cross(w, config, i, j).fixed_view::<3, 3>(0, 0).into();
+                s_i += a(j) * w.yaw_gradients[i].dot(&(x * w.yaw_gradients[j]));
+            }
+        }
+        w.weights.push(s_i);
+    }
+    let q: f64 = (0..n).map(|i| a(i) * w.weights[i]).sum();
+    let expected_chi2: f64 = (0..n)
+        .map(|i| (w.yaw_variances[i] - 2.0 * w.weights[i] + q) / w.yaw_variances[i])
+        .sum::<f64>()
+        .max(0.0);
+    let dof_rot = prior_dof + expected_chi2;
     let scale_rot = if dof_rot > 0.0 {
         (prior_dof + chi2_rot) / dof_rot
     } else {
         f64::NAN
     };
-    // A bias common to all samples: a fraction of one sample's error.
-    let var_sys_rot = if prior_dof > 0.0 {
-        SYSTEMATIC_FRACTION.powi(2) * n as f64 / weight_sum
-    } else {
-        0.0
-    };
-    let var_rot = scale_rot / weight_sum + var_sys_rot;
+    let var_rot = scale_rot * q;
+    if std::env::var("VRP_DEBUG_YAW").is_ok() {
+        eprintln!(
+            "DEBUG n {n} chi2 {chi2_rot:.3} E {expected_chi2:.3} scale {scale_rot:.3} q {:.3e} harmonic {:.3e} -> se {:.4}°",
+            q,
+            1.0 / weight_sum,
+            var_rot.sqrt().to_degrees()
+        );
+    }
     let spread_only = |std_error: f64| YawEstimate {
         yaw: yaw_rot,
         yaw_from_positions: None,
@@ -790,7 +763,30 @@ fn estimate_yaw(
     let Some(pos) = yaw_from_positions_gls(w, start) else {
         return spread_only(var_rot.sqrt());
     };
-    let dof_pos = prior_dof + 2.0 * n as f64 - 3.0;
+    // The trajectory's residual χ² and variance under the model with the
+    // shared errors: with H = JᵀWJ (W from each sample's own covariance)
+    // and M = Σ_ij J_iᵀW_i Σ_ij W_j J_j, E[χ²] = 2n − tr(H⁻¹M) (2n − 3 for
+    // independent samples) and Var = (H⁻¹MH⁻¹)₀₀ (the sandwich).
+    let mut m = Matrix3::zeros();
+    for i in 0..n {
+        let (j_i, w_i) = gls_row(w, i, pos.yaw);
+        let c = &w.covariances[i];
+        let own = Matrix2::new(c[(3, 3)], c[(3, 5)], c[(5, 3)], c[(5, 5)]);
+        let left = j_i.transpose() * w_i;
+        m += left * own * left.transpose();
+        if model {
+            for j in (0..n).filter(|&j| j != i) {
+                let (j_j, w_j) = gls_row(w, j, pos.yaw);
+                let x = cross(w, config, i, j);
+                let x_h = Matrix2::new(x[(3, 3)], x[(3, 5)], x[(5, 3)], x[(5, 5)]);
+                m += left * x_h * (j_j.transpose() * w_j).transpose();
+            }
+        }
+    }
+    let h_inv = pos.inverse_information;
+    let expected_pos = (2.0 * n as f64 - (h_inv * m).trace()).max(0.0);
+    let var_pos = (h_inv * m * h_inv)[(0, 0)];
+    let dof_pos = prior_dof + expected_pos;
     if !(dof_pos > 0.0 && dof_rot > 0.0) {
         return YawEstimate {
             yaw_from_positions: Some(pos.yaw),
@@ -798,25 +794,53 @@ fn estimate_yaw(
         };
     }
     let scale_pos = (prior_dof + pos.chi2) / dof_pos;
-    // Model covariance between the two estimates: Σ_i a_iᵀ Σ_i b_i with a_i
-    // the rotation estimate's sensitivity (on ω) and b_i the trajectory's (on p).
+    if std::env::var("VRP_DEBUG_YAW").is_ok() {
+        eprintln!(
+            "DEBUG pos n {n} chi2 {:.3} E {expected_pos:.3} var_pos {:.4}° indep {:.4}°",
+            pos.chi2,
+            var_pos.sqrt().to_degrees(),
+            pos.variance.sqrt().to_degrees()
+        );
+    }
+    // Model covariance between the two estimates: Σ_ij a_iᵀ Σ_ij b_j with
+    // a_i the rotation estimate's sensitivity (on ω) and b_i the
+    // trajectory's (on p).
     let mut cov_rp = 0.0;
     for i in 0..n {
-        let a = w.yaw_gradients[i] / (w.yaw_variances[i] * weight_sum);
-        let b = pos.sensitivity(w, i);
+        let a_i = w.yaw_gradients[i] * a(i);
         let c = &w.covariances[i];
         let c_wp: Matrix3<f64> = c.fixed_view::<3, 3>(0, 3).into();
-        cov_rp += a.dot(&(c_wp * b));
+        cov_rp += a_i.dot(&(c_wp * pos.sensitivity(w, i)));
+        if model {
+            for j in (0..n).filter(|&j| j != i) {
+                let x = cross(w, config, i, j);
+                let x_wp: Matrix3<f64> = x.fixed_view::<3, 3>(0, 3).into();
+                cov_rp += a_i.dot(&(x_wp * pos.sensitivity(w, j)));
+            }
+        }
     }
     let v_rr = var_rot;
-    let v_pp = scale_pos * pos.variance;
-    let v_rp = (scale_rot * scale_pos).sqrt() * cov_rp;
+    let v_pp = scale_pos * var_pos;
+    // The cross-sample terms are first-order approximations: keep the
+    // joint covariance positive definite.
+    let v_rp = ((scale_rot * scale_pos).sqrt() * cov_rp)
+        .clamp(-0.95 * (v_rr * v_pp).sqrt(), 0.95 * (v_rr * v_pp).sqrt());
     let den = v_rr + v_pp - 2.0 * v_rp;
     if !(den > 0.0) {
         return spread_only(var_rot.sqrt());
     }
     let k = (v_rr - v_rp) / den;
     let var = ((v_rr * v_pp - v_rp * v_rp) / den).max(0.0);
+    if std::env::var("VRP_DEBUG_YAW").is_ok() {
+        eprintln!(
+            "DEBUG fuse v_rr {:.4}° v_pp {:.4}° (indep {:.4}°) rho {:.3} scale_pos {scale_pos:.3} k {k:.3} -> {:.4}°",
+            v_rr.sqrt().to_degrees(),
+            v_pp.sqrt().to_degrees(),
+            (scale_pos * pos.variance).sqrt().to_degrees(),
+            v_rp / (v_rr * v_pp).sqrt(),
+            var.sqrt().to_degrees()
+        );
+    }
     // Welch–Satterthwaite for the degrees of freedom of the combination.
     let (part_r, part_p) = ((1.0 - k).powi(2) * v_rr, k.powi(2) * v_pp);
     let dof = ((part_r + part_p).powi(2)
@@ -916,11 +940,14 @@ struct PositionUncertainty {
 
 /// The correction maps the mean virtual head marker onto the mean real one
 /// exactly (`t = p̄_real − R·p̄_virtual`), so its position error there is the
-/// error of `p̄_real`: `Σ Σ_i / n²`, its model scale checked against the
-/// 3-D residuals (3n − 4 degrees of freedom: ψ and t). Without a model: the
-/// residuals' own covariance over n, with n − 1 degrees of freedom.
+/// error of `p̄_real`: `Σ_ij Σ_ij / n²` with the errors the samples share
+/// (see [`estimate_yaw`]), its model scale checked against the 3-D
+/// residuals as there, with `E[χ²]` (3n − 4 for independent samples: ψ and
+/// t fitted). Without a model: the residuals' own covariance over n, with
+/// n − 1 degrees of freedom.
 fn position_uncertainty(
     w: &Work,
+    config: &CalibrationConfig,
     correction: &Pose,
     prior_dof: f64,
     model: bool,
@@ -928,22 +955,34 @@ fn position_uncertainty(
     let n = w.kept_real.len();
     let nf = n as f64;
     let residual = |i: usize| w.kept_real[i] - correction.transform_point(&w.kept_virt[i]);
+    let block = |c: &Matrix6<f64>| -> Matrix3<f64> { c.fixed_view::<3, 3>(3, 3).into() };
     let (covariance, dof) = if model {
-        let mut sum = Matrix3::zeros();
-        let mut chi2 = 0.0;
+        // Row sums R_i = Σ_j Σ_ij and the mean's covariance Q = Σ_i R_i / n².
+        let (mut q, mut chi2) = (Matrix3::zeros(), 0.0);
+        let row = |i: usize| {
+            let mut r = block(&w.covariances[i]);
+            for j in (0..n).filter(|&j| j != i) {
+                r += block(&cross(w, config, i, j));
+            }
+            r
+        };
         for i in 0..n {
-            let c: Matrix3<f64> = w.covariances[i].fixed_view::<3, 3>(3, 3).into();
-            sum += c;
+            q += row(i);
             let r = residual(i);
-            chi2 += c.try_inverse().map_or(0.0, |inv| r.dot(&(inv * r)));
+            chi2 += block(&w.covariances[i])
+                .try_inverse()
+                .map_or(0.0, |inv| r.dot(&(inv * r)));
         }
-        let dof = prior_dof + 3.0 * nf - 4.0;
-        // Plus the bias common to all samples (see SYSTEMATIC_FRACTION).
-        let systematic = sum / nf * SYSTEMATIC_FRACTION.powi(2);
-        (
-            (sum / (nf * nf)) * ((prior_dof + chi2) / dof) + systematic,
-            dof,
-        )
+        q /= nf * nf;
+        let mut expected = -1.0;
+        for i in 0..n {
+            let Some(inv) = block(&w.covariances[i]).try_inverse() else {
+                continue;
+            };
+            expected += 3.0 - 2.0 / nf * (inv * row(i)).trace() + (inv * q).trace();
+        }
+        let dof = prior_dof + expected.max(0.0);
+        (q * ((prior_dof + chi2) / dof), dof)
     } else {
         if n < 2 {
             return None;

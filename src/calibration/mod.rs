@@ -4,6 +4,7 @@
 //!
 //! Pure Rust: no raw pointers, no OpenCV.
 
+mod ambiguity;
 mod config;
 mod gating;
 pub mod level;
@@ -21,8 +22,9 @@ pub use level::{
     AccelSample, GravityAccumulator, LevelFailure, LevelReport, LevelScratch, LevelSummary,
     LEVEL_WARNING_DEG,
 };
+pub use ambiguity::resolve_ambiguities;
 pub use method::{
-    calibrate, resolve_ambiguities, CalibrationResult, CalibrationScratch, Quality,
+    calibrate, CalibrationResult, CalibrationScratch, Quality,
     QualityWarnings, MIN_SAMPLES_FOR_STD_ERROR, MIN_SAMPLES_FOR_STD_ERROR_WITHOUT_MODEL,
     MODEL_PRIOR_DOF, TILT_WARNING_DEG,
 };
@@ -30,7 +32,7 @@ pub use persist::{
     check_regular_file, read_limited, read_text_limited, write_atomic, SavedCalibration,
     MAX_CALIBRATION_FILE_BYTES,
 };
-pub use sample::{ObservedPose, Sample};
+pub use sample::{ObservedPose, Sample, SampleDetection};
 pub use session::{
     CalibrationSession, FailureReason, FinishReason, Hint, SessionState, SessionStatus, VrPose,
 };

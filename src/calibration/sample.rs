@@ -24,6 +24,40 @@ pub struct Sample {
     pub head_noise: Option<MarkerPoseNoise>,
     pub table_noise_alt: Option<MarkerPoseNoise>,
     pub head_noise_alt: Option<MarkerPoseNoise>,
+    /// What the detector saw of the two markers: the choice between the
+    /// planar solutions and the error model's correlations use it.
+    pub detection: SampleDetection,
+}
+
+/// Per sample, the detector's view of the two markers. The default (all 0,
+/// or unknown) is what a pose fed from outside the plugin's detector has.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SampleDetection {
+    /// RMS reprojection error of each marker's kept solution and of its
+    /// alternative (px); an alternative's is ∞ when there was none, and both
+    /// are 0 when unknown.
+    pub table_reprojection_px: [f64; 2],
+    pub head_reprojection_px: [f64; 2],
+    /// Shortest side of the head marker in the image (px); 0 when unknown.
+    pub head_width_px: f64,
+}
+
+impl SampleDetection {
+    /// From the two observed poses of a frame.
+    pub fn of(table: &ObservedPose, head: &ObservedPose) -> Self {
+        let known = |w: f64| if w.is_finite() { w } else { 0.0 };
+        SampleDetection {
+            table_reprojection_px: [
+                table.reprojection_error_px,
+                table.alternative_reprojection_error_px,
+            ],
+            head_reprojection_px: [
+                head.reprojection_error_px,
+                head.alternative_reprojection_error_px,
+            ],
+            head_width_px: known(head.width_px),
+        }
+    }
 }
 
 /// A marker pose as a planar detector reports it: the best solution and, when
@@ -34,6 +68,8 @@ pub struct ObservedPose {
     pub alternative: Option<Pose>,
     /// RMS reprojection error of `best` (px); 0 when unknown.
     pub reprojection_error_px: f64,
+    /// RMS reprojection error of `alternative` (px); ∞ when there is none.
+    pub alternative_reprojection_error_px: f64,
     /// Shortest side of the marker in the image (px); infinite when unknown.
     pub width_px: f64,
     /// The two planar solutions explain the corners about equally well.
@@ -50,6 +86,7 @@ impl From<Pose> for ObservedPose {
             best,
             alternative: None,
             reprojection_error_px: 0.0,
+            alternative_reprojection_error_px: f64::INFINITY,
             width_px: f64::INFINITY,
             ambiguous: false,
             noise: None,

@@ -14,7 +14,7 @@ use super::level::{AccelSample, GravityAccumulator, LevelReport, LevelScratch};
 use super::persist::SavedCalibration;
 use super::{
     CalibrationConfig, CalibrationError, CalibrationResult, CalibrationScratch, ObservedPose,
-    Sample,
+    Sample, SampleDetection,
 };
 use crate::geometry::Pose;
 use serde::Serialize;
@@ -480,6 +480,7 @@ impl CalibrationSession {
                 head_noise: obs.head.noise,
                 table_noise_alt: obs.table.alternative_noise,
                 head_noise_alt: obs.head.alternative_noise,
+                detection: SampleDetection::of(&obs.table, &obs.head),
             });
             if let Some(r) = self.check_convergence() {
                 completed = Some(r);
@@ -846,6 +847,7 @@ mod tests {
             best,
             alternative,
             reprojection_error_px: 0.0,
+            alternative_reprojection_error_px: f64::INFINITY,
             width_px: f64::INFINITY,
             ambiguous: alternative.is_some(),
             noise: None,

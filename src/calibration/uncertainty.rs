@@ -91,6 +91,92 @@ pub fn world_from_real_head_marker_covariance(
     Some(j_table * cov_table * j_table.transpose() + j_head * cov_head * j_head.transpose())
 }
 
+/// The linear error model of a sample's real head marker: the Jacobians of
+/// its world pose with respect to the two marker poses, and their
+/// covariances (camera frame): `Σ = J_t·Σ_t·J_tᵀ + J_h·Σ_h·J_hᵀ`. Kept apart
+/// because samples share errors through them (see [`cross_sample_covariance`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RealBranchTerms {
+    pub table_jacobian: Matrix6<f64>,
+    pub table_covariance: PoseCovariance,
+    pub head_jacobian: Matrix6<f64>,
+    pub head_covariance: PoseCovariance,
+}
+
+impl RealBranchTerms {
+    pub fn of(config: &CalibrationConfig, sample: &Sample, noise: &CornerNoise) -> Option<Self> {
+        let (table_covariance, head_covariance) = observed_pose_covariances(sample, noise)?;
+        let (table_jacobian, head_jacobian) = real_branch_jacobians(config, sample);
+        Some(RealBranchTerms {
+            table_jacobian,
+            table_covariance,
+            head_jacobian,
+            head_covariance,
+        })
+    }
+
+    /// The covariance of the sample's real head marker (world frame).
+    pub fn covariance(&self) -> PoseCovariance {
+        let (jt, jh) = (&self.table_jacobian, &self.head_jacobian);
+        jt * self.table_covariance * jt.transpose() + jh * self.head_covariance * jh.transpose()
+    }
+}
+
+/// The part of a marker pose's variance that does not average out over
+/// frames of an unchanged view. The corner refinement's error depends on
+/// where the edges fall on the pixel grid (the sub-pixel phase) and on the
+/// blur, not only on the image noise: while the marker does not move in the
+/// image, every frame repeats it. Measured on our renderer with
+/// `cargo run --example head_marker_bias` (docs/accuracy.md, issue 13): of
+/// the per-frame variance of the 8 cm head marker's yaw, still heads keep
+/// 0.53 (pitched) to 0.86 (level, 1080p) in every frame of a session.
+pub const SYSTEMATIC_VARIANCE_FRACTION: f64 = 0.75;
+/// How far (px) the head marker must move in the image for that repeated
+/// error to be a new one: the refinement's error is periodic in the
+/// sub-pixel phase, so half a pixel decorrelates it. The correlation
+/// between two samples is `exp(−(d/ℓ)²)` of the corners' displacement d.
+pub const SYSTEMATIC_CORRELATION_PX: f64 = 0.5;
+
+/// Correlation of the head marker's repeated error between two samples,
+/// from how far its corners moved in the image between them. The motion is
+/// taken from the VR tracking (the virtual head marker in the rig), which is
+/// far less noisy than the marker poses themselves: its translation plus its
+/// rotation at the marker's half-size lever, scaled by the marker's width in
+/// pixels. 1 when the width is not known.
+pub fn head_systematic_correlation(config: &CalibrationConfig, a: &Sample, b: &Sample) -> f64 {
+    let size = config.head_marker.size_m;
+    let width_px = a.detection.head_width_px.max(b.detection.head_width_px);
+    if !(width_px > 0.0 && width_px.is_finite() && size > 0.0) {
+        return 1.0;
+    }
+    let marker = |s: &Sample| s.rig_from_center_eye * config.center_eye_from_head_marker;
+    let (pa, pb) = (marker(a), marker(b));
+    let moved_m = (pa.translation - pb.translation).norm()
+        + 0.5 * size * pa.rotation.angle_to(&pb.rotation);
+    let d = moved_m * width_px / size / SYSTEMATIC_CORRELATION_PX;
+    (-d * d).exp()
+}
+
+/// Covariance between two different samples' real head marker errors
+/// (world frame): the repeated part of the table marker's pose error (the
+/// camera does not move: the same error in every sample, fully correlated)
+/// and of the head marker's (correlated by `head_correlation`), each through
+/// both samples' Jacobians: a shared table rotation moves the head markers
+/// through their own lever arms, not by one common shift.
+pub fn cross_sample_covariance(
+    a: &RealBranchTerms,
+    b: &RealBranchTerms,
+    head_correlation: f64,
+) -> PoseCovariance {
+    let table = (a.table_covariance + b.table_covariance) * 0.5;
+    let mut c = a.table_jacobian * table * b.table_jacobian.transpose();
+    if head_correlation > 1e-6 {
+        let head = (a.head_covariance + b.head_covariance) * (0.5 * head_correlation);
+        c += a.head_jacobian * head * b.head_jacobian.transpose();
+    }
+    c * SYSTEMATIC_VARIANCE_FRACTION
+}
+
 /// Jacobians of the real head marker's world pose perturbation with respect
 /// to the perturbations of `camera_from_table_marker` and `camera_from_head_marker`.
 fn real_branch_jacobians(config: &CalibrationConfig, s: &Sample) -> (Matrix6<f64>, Matrix6<f64>) {

@@ -23,7 +23,10 @@ pub use average::{
     median_in, median_of, AverageScratch, RobustCentre, RobustMean,
 };
 pub use camera_model::CameraIntrinsics;
-pub use convention::{cv_to_unity_vector, opencv_to_unity, unity_to_cv_vector, unity_to_opencv};
+pub use convention::{
+    cv_to_unity_vector, opencv_to_unity, opencv_to_unity_pose_covariance, unity_to_cv_vector,
+    unity_to_opencv,
+};
 pub use ippe::{homography_of_square, ippe_square, square_corners, PlanarPose};
 pub use pnp::{refine_pose_reprojection, reprojection_cost, reprojection_information};
 pub use pose::Pose;

@@ -6,10 +6,10 @@
 use super::VisionError;
 use crate::calibration::MarkerPoseNoise;
 use crate::geometry::{
-    ippe_square, opencv_to_unity, refine_pose_reprojection, reprojection_cost,
+    ippe_square, opencv_to_unity, opencv_to_unity_pose_covariance, refine_pose_reprojection, reprojection_cost,
     reprojection_information, square_corners, CameraIntrinsics, Pose,
 };
-use nalgebra::{Matrix3, Matrix6, Vector2, Vector3, Vector6};
+use nalgebra::{Matrix3, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// Two-solution ambiguity test: the pose is flagged ambiguous when
@@ -45,10 +45,8 @@ pub struct MarkerPose {
 }
 
 /// The noise of a refined pose `(r, t)` (OpenCV) as the calibration's error
-/// model wants it: covariance per px² in the Unity convention. With
-/// `R_unity = S_y·R_cv·S_z`, a left rotation increment ω (OpenCV camera frame)
-/// becomes `−S_y·ω` (conjugation by a reflection flips the axis), a
-/// translation step δt becomes `S_y·δt`.
+/// model wants it: covariance per px² in the Unity convention, converted at
+/// the one conversion point (`geometry::convention`).
 fn pose_noise(
     object: &[Vector3<f64>; 4],
     r: &Matrix3<f64>,
@@ -57,8 +55,7 @@ fn pose_noise(
     intrinsics: &CameraIntrinsics,
 ) -> Option<MarkerPoseNoise> {
     let covariance_cv = reprojection_information(object, r, t, intrinsics)?.try_inverse()?;
-    let m = Matrix6::from_diagonal(&Vector6::new(-1.0, 1.0, -1.0, 1.0, -1.0, 1.0));
-    let covariance = m * covariance_cv * m;
+    let covariance = opencv_to_unity_pose_covariance(&covariance_cv);
     covariance
         .iter()
         .all(|v| v.is_finite())

@@ -35,7 +35,7 @@ pub fn shortest_side_px(d: &MarkerDetection) -> f64 {
 
 impl FrameObservation {
     /// `(camera_from_table_marker, camera_from_head_marker)` with their alternative
-    /// planar solutions, when the frame is usable. Ambiguous poses are passed on with
+    /// planar solutions, when the frame is usable. Every pose is passed on with
     /// both solutions: the calibration resolves them against the other samples.
     pub fn sample_poses(&self) -> Result<(ObservedPose, ObservedPose), Rejection> {
         let count = |id: i32| self.markers.iter().filter(|m| m.detection.id == id).count();
@@ -67,22 +67,19 @@ impl FrameObservation {
                 .find(|m| m.detection.id == id)
                 .map_or(0.0, |m| shortest_side_px(&m.detection))
         };
+        // Always both planar solutions: which one is right is decided against
+        // the other samples (the VR head's rotation, the tripod's stillness),
+        // not by the corners alone, which cannot tell a small marker's two
+        // tilts apart (issue 13).
         let observed = |p: &MarkerPose, id: i32| ObservedPose {
             best: p.camera_from_marker,
-            alternative: if p.ambiguous {
-                p.alternative_camera_from_marker
-            } else {
-                None
-            },
+            alternative: p.alternative_camera_from_marker,
             reprojection_error_px: p.reprojection_error_px,
+            alternative_reprojection_error_px: p.alternative_reprojection_error_px,
             width_px: width(id),
             ambiguous: p.ambiguous,
             noise: p.noise,
-            alternative_noise: if p.ambiguous {
-                p.alternative_noise
-            } else {
-                None
-            },
+            alternative_noise: p.alternative_noise,
         };
         Ok((
             observed(&table, self.table_id),
