@@ -69,9 +69,13 @@ fn main() {
         sim.rig.world_from_camera = look_at(eye, target);
         sim.scene.world_from_camera = sim.rig.world_from_camera;
         let c = sim.rig.config.clone();
-        let mut processor =
-            FrameProcessor::new(sim.dictionary, sim.scene.intrinsics, c.table_marker, c.head_marker)
-                .unwrap();
+        let mut processor = FrameProcessor::new(
+            sim.dictionary,
+            sim.scene.intrinsics,
+            c.table_marker,
+            c.head_marker,
+        )
+        .unwrap();
         let mut image = GrayImage::new(width, height);
         let mut session = CalibrationSession::new(CalibrationConfig {
             sample_count: frames + 1,
@@ -117,31 +121,48 @@ fn main() {
             }
             let eo = yaw_error_deg(&cam, &nearer, &truth);
             // The model's variance of that yaw, per px² of corner noise.
-            let noise = if nearer == head.camera_from_marker { head.noise } else { head.alternative_noise };
+            let noise = if nearer == head.camera_from_marker {
+                head.noise
+            } else {
+                head.alternative_noise
+            };
             if let Some(nz) = noise {
                 let r = cam.rotation.to_rotation_matrix();
                 let world = (cam * nearer).rotation.to_rotation_matrix();
                 let g = yaw_gradient(world.matrix());
-                let c: nalgebra::Matrix3<f64> = nz.covariance_per_px2.fixed_view::<3, 3>(0, 0).into();
+                let c: nalgebra::Matrix3<f64> =
+                    nz.covariance_per_px2.fixed_view::<3, 3>(0, 0).into();
                 let cw = r.matrix() * c * r.matrix().transpose();
-                model_head.push((eo.to_radians().powi(2), g.dot(&(cw * g)), nz.residual_sum_sq_px2, nz.residual_dof));
+                model_head.push((
+                    eo.to_radians().powi(2),
+                    g.dot(&(cw * g)),
+                    nz.residual_sum_sq_px2,
+                    nz.residual_dof,
+                ));
             }
             if let (Some(table), Some(tn)) = (obs.table, obs.table.and_then(|t| t.noise)) {
                 let tt = sim.scene.camera_from_marker(0);
                 // The camera's world yaw error from the table marker's rotation error.
-                let err = yaw_of(&(tt.rotation * table.camera_from_marker.rotation.inverse())).unwrap();
+                let err =
+                    yaw_of(&(tt.rotation * table.camera_from_marker.rotation.inverse())).unwrap();
                 let world = tt.rotation.to_rotation_matrix();
                 let g = yaw_gradient(world.matrix());
-                let c: nalgebra::Matrix3<f64> = tn.covariance_per_px2.fixed_view::<3, 3>(0, 0).into();
+                let c: nalgebra::Matrix3<f64> =
+                    tn.covariance_per_px2.fixed_view::<3, 3>(0, 0).into();
                 let _ = g;
                 // Rotation error about the camera's vertical, through the table's covariance.
                 let gv = nalgebra::Vector3::y();
-                model_table.push((err.powi(2), gv.dot(&(c * gv)), tn.residual_sum_sq_px2, tn.residual_dof));
+                model_table.push((
+                    err.powi(2),
+                    gv.dot(&(c * gv)),
+                    tn.residual_sum_sq_px2,
+                    tn.residual_dof,
+                ));
             }
             oracle.push(eo);
             this_oracle.push(eo);
-            let exact = estimate_pose(&corners_true, c.head_marker.size_m, &sim.scene.intrinsics)
-                .unwrap();
+            let exact =
+                estimate_pose(&corners_true, c.head_marker.size_m, &sim.scene.intrinsics).unwrap();
             analytic.push(yaw_error_deg(&cam, &exact.camera_from_marker, &truth));
             if let Some(alt) = exact.alternative_camera_from_marker {
                 if alt.angle_to(&truth_cam) < exact.camera_from_marker.angle_to(&truth_cam) {
@@ -167,13 +188,21 @@ fn main() {
         if samples.len() == truths.len() && !samples.is_empty() {
             let resolved = resolve_ambiguities(&c, samples).unwrap();
             for (r, t) in resolved.iter().zip(&truths) {
-                let e = yaw_error_deg(&sim.scene.world_from_camera, &r.camera_from_head_marker, &(sim.scene.world_from_camera * *t));
+                let e = yaw_error_deg(
+                    &sim.scene.world_from_camera,
+                    &r.camera_from_head_marker,
+                    &(sim.scene.world_from_camera * *t),
+                );
                 resolved_errors.push(e);
                 let alt_nearer = samples
                     .iter()
                     .find(|s| s.timestamp_us == r.timestamp_us)
                     .and_then(|s| {
-                        let other = if s.camera_from_head_marker.angle_to(&r.camera_from_head_marker) < 1e-12 {
+                        let other = if s
+                            .camera_from_head_marker
+                            .angle_to(&r.camera_from_head_marker)
+                            < 1e-12
+                        {
                             s.camera_from_head_marker_alt?
                         } else {
                             s.camera_from_head_marker
@@ -184,7 +213,10 @@ fn main() {
                     resolved_wrong += 1;
                 }
                 if std::env::var("BIAS_VERBOSE").is_ok() {
-                    let s = samples.iter().find(|s| s.timestamp_us == r.timestamp_us).unwrap();
+                    let s = samples
+                        .iter()
+                        .find(|s| s.timestamp_us == r.timestamp_us)
+                        .unwrap();
                     eprintln!(
                         "session {k}: yaw error {e:+.2}° wrong {alt_nearer:?} reprojection {:?} noise {:?}",
                         s.detection.head_reprojection_px,

@@ -203,8 +203,8 @@ fn fraction_within(z: &[f64], k: f64) -> f64 {
 }
 
 #[test]
-#[ignore = "fails: the head marker's pose is biased by up to several degrees of yaw on \
-            still and pitched heads (issue 13 item 2, open); run with --ignored"]
+#[ignore = "fails (issue 13, open): at 100 sessions yaw 40/66/79 % within 1/2/3 SE, \
+            position 55/79/90 %; see docs/accuracy.md; run with --ignored"]
 fn reported_standard_errors_cover_the_true_errors() {
     let n: u64 = std::env::var("COVERAGE_SESSIONS")
         .ok()

@@ -8,15 +8,17 @@
 //! marker's "up" (a mirror about a vertical plane keeps it). What decides is
 //! consistency: every sample's correction `C_i = real_i · virtual_i⁻¹` is the
 //! same rotation when the right solution is taken (DESIGN §5), and the camera
-//! on its tripod sees the table marker the same way in every sample. Each
-//! sample keeps the solution of the larger likelihood: its corners'
-//! reprojection χ² plus its correction's (or table pose's) Mahalanobis
-//! distance from the consensus of all samples.
+//! on its tripod sees the table marker the same way in every sample. The
+//! consensus is the centre that the samples' hypotheses agree with at the
+//! least summed corner evidence against them (see [`choose`]); a still head,
+//! whose two clusters are both consistent, leaves a flip that the evidence
+//! may not settle: its variance goes into the yaw's standard error
+//! ([`FlipAmbiguity`]).
 
-use super::uncertainty::{world_from_real_head_marker_covariance, CornerNoise};
+use super::uncertainty::{CornerNoise, SYSTEMATIC_VARIANCE_FRACTION};
 use super::{CalibrationConfig, CalibrationError, Sample};
 use crate::geometry::{mean_markley, reserve_total, Pose};
-use nalgebra::{Matrix3, UnitQuaternion};
+use nalgebra::UnitQuaternion;
 
 /// An alternative whose corners reproject worse than the kept solution by
 /// more than this χ² (with the pooled corner noise) is no candidate: at 4σ
@@ -41,28 +43,45 @@ pub(crate) struct AmbiguityScratch {
     candidates: Vec<[Option<UnitQuaternion<f64>>; 2]>,
     /// Per sample and hypothesis: χ² of the corners relative to the kept solution.
     reprojection: Vec<[f64; 2]>,
-    /// Per sample and hypothesis: inverse covariance of the compared rotation.
-    information: Vec<[Matrix3<f64>; 2]>,
-    /// Per sample and hypothesis: ln det of the compared rotation's covariance.
-    log_det: Vec<[f64; 2]>,
     chosen: Vec<UnitQuaternion<f64>>,
+    /// Per sample: the hypothesis kept.
+    kept: Vec<usize>,
+    /// The head marker's session-level flip left open (see [`FlipAmbiguity`]).
+    pub(crate) head_flip: Option<FlipAmbiguity>,
+}
+
+/// When every sample's other solution is also consistent with the others
+/// (a still head: the two clusters cannot be told apart by consistency),
+/// the corners' summed evidence decides, and it may be weak: the session
+/// may have the wrong cluster. Carried into the yaw's uncertainty as the
+/// variance of that two-point mixture, `p(1 − p)·Δψ²`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct FlipAmbiguity {
+    /// Probability that the other cluster is the right one.
+    pub probability: f64,
+    /// Yaw of the other cluster's correction relative to the kept one (rad).
+    pub yaw_offset_rad: f64,
+}
+
+impl FlipAmbiguity {
+    pub(crate) fn variance(&self) -> f64 {
+        self.probability * (1.0 - self.probability) * self.yaw_offset_rad.powi(2)
+    }
 }
 
 impl AmbiguityScratch {
     pub(crate) fn reserve(&mut self, n: usize) {
         reserve_total(&mut self.candidates, n);
         reserve_total(&mut self.reprojection, n);
-        reserve_total(&mut self.information, n);
-        reserve_total(&mut self.log_det, n);
         reserve_total(&mut self.chosen, n);
+        reserve_total(&mut self.kept, n);
     }
 
     fn clear(&mut self) {
         self.candidates.clear();
         self.reprojection.clear();
-        self.information.clear();
-        self.log_det.clear();
         self.chosen.clear();
+        self.kept.clear();
     }
 }
 
@@ -90,22 +109,13 @@ fn delta_chi2(errors: [f64; 2], sigma_px: Option<f64>) -> f64 {
     }
 }
 
-/// Inverse and ln det of a rotation covariance; identity (isotropic, unit)
-/// when there is none or it is singular.
-fn information_of(c: Option<Matrix3<f64>>) -> (Matrix3<f64>, f64) {
-    c.and_then(|c| {
-        let det = c.determinant();
-        (det > 0.0).then(|| c.try_inverse().map(|inv| (inv, det.ln())))?
-    })
-    .unwrap_or((Matrix3::identity(), 0.0))
-}
-
 /// [`resolve_ambiguities`] in place.
 pub(crate) fn resolve_in_place(
     config: &CalibrationConfig,
     samples: &mut [Sample],
     scratch: &mut AmbiguityScratch,
 ) -> Result<(), CalibrationError> {
+    scratch.head_flip = None;
     let noise = CornerNoise::pooled(samples.iter());
     resolve_table(samples, noise.as_ref(), scratch)?;
     resolve_head(config, samples, noise.as_ref(), scratch)
@@ -125,11 +135,6 @@ fn resolve_table(
     }
     scratch.clear();
     let sigma = noise.map(|n| n.table_sigma_px);
-    let rotation_covariance = |c: Option<super::MarkerPoseNoise>| {
-        let (n, c) = (noise?, c?);
-        let m: Matrix3<f64> = c.covariance_per_px2.fixed_view::<3, 3>(0, 0).into();
-        Some(m * n.table_sigma_px.powi(2))
-    };
     for s in samples.iter() {
         let dchi2 = delta_chi2(s.detection.table_reprojection_px, sigma);
         let alt = s
@@ -140,10 +145,6 @@ fn resolve_table(
             alt.map(|p| p.rotation),
         ]);
         scratch.reprojection.push([0.0, dchi2]);
-        let (i0, l0) = information_of(rotation_covariance(s.table_noise));
-        let (i1, l1) = information_of(rotation_covariance(s.table_noise_alt));
-        scratch.information.push([i0, i1]);
-        scratch.log_det.push([l0, l1]);
     }
     let choice = |h: usize, s: &mut Sample| {
         if h == 1 {
@@ -179,10 +180,6 @@ fn resolve_head(
     let world_from_rig_ref: Pose = last.world_from_rig;
     scratch.clear();
     let sigma = noise.map(|n| n.head_sigma_px);
-    let rotation_covariance = |s: &Sample| {
-        let c = world_from_real_head_marker_covariance(config, s, noise?)?;
-        Some(Matrix3::from(c.fixed_view::<3, 3>(0, 0)))
-    };
     for s in samples.iter() {
         let virt = s.world_from_virtual_head_marker(config, &world_from_rig_ref);
         let correction = |sample: &Sample| {
@@ -201,10 +198,6 @@ fn resolve_head(
             .candidates
             .push([Some(correction(s)), alternative.as_ref().map(correction)]);
         scratch.reprojection.push([0.0, dchi2]);
-        let (i0, l0) = information_of(rotation_covariance(s));
-        let (i1, l1) = information_of(alternative.as_ref().and_then(rotation_covariance));
-        scratch.information.push([i0, i1]);
-        scratch.log_det.push([l0, l1]);
     }
     let choice = |h: usize, s: &mut Sample| {
         if h == 1 {
@@ -217,7 +210,13 @@ fn resolve_head(
         s.camera_from_head_marker_alt = None;
         s.head_noise_alt = None;
     };
-    choose(samples, scratch, choice)
+    choose(samples, scratch, choice)?;
+    // Evidence shared by a still view counts once: n_eff / n of it is new.
+    let n = samples.len() as f64;
+    let f2 = SYSTEMATIC_VARIANCE_FRACTION;
+    let own = 1.0 / (n * f2 + (1.0 - f2));
+    scratch.head_flip = open_flip(scratch, own)?;
+    Ok(())
 }
 
 /// The consensus of the candidates, then each sample's hypothesis;
@@ -240,8 +239,8 @@ fn choose(
     let pick = |scratch: &AmbiguityScratch, i: usize, centre: &UnitQuaternion<f64>| {
         let c = &scratch.candidates[i];
         let mut best: Option<(usize, f64)> = None;
-        for h in 0..2 {
-            let Some(q) = c[h] else { continue };
+        for (h, q) in c.iter().enumerate() {
+            let Some(q) = q else { continue };
             if q.angle_to(centre) <= CONSENSUS_RADIUS_RAD {
                 let cost = scratch.reprojection[i][h];
                 if best.is_none_or(|(_, b)| cost < b) {
@@ -286,7 +285,55 @@ fn choose(
     }
     for (i, s) in samples.iter_mut().enumerate() {
         let (h, _) = pick(scratch, i, &centre);
+        scratch.kept.push(h);
         apply(h, s);
     }
     Ok(())
+}
+
+/// The flip left open after [`choose`] (see [`FlipAmbiguity`]), given the
+/// fraction of each sample's corner evidence that is its own (the rest it
+/// shares with the other samples of an unchanged view).
+fn open_flip(
+    scratch: &mut AmbiguityScratch,
+    own_evidence_fraction: f64,
+) -> Result<Option<FlipAmbiguity>, CalibrationError> {
+    let n = scratch.kept.len();
+    scratch.chosen.clear();
+    let mut evidence = 0.0;
+    for i in 0..n {
+        let h = scratch.kept[i];
+        let Some(other) = scratch.candidates[i][1 - h] else {
+            return Ok(None);
+        };
+        scratch.chosen.push(other);
+        evidence += scratch.reprojection[i][1 - h] - scratch.reprojection[i][h];
+    }
+    if n == 0 {
+        return Ok(None);
+    }
+    let other_centre = mean_markley(&scratch.chosen, None)?;
+    if scratch
+        .chosen
+        .iter()
+        .any(|q| q.angle_to(&other_centre) > CONSENSUS_RADIUS_RAD)
+    {
+        return Ok(None);
+    }
+    scratch.chosen.clear();
+    for i in 0..n {
+        if let Some(q) = scratch.candidates[i][scratch.kept[i]] {
+            scratch.chosen.push(q);
+        }
+    }
+    let kept_centre = mean_markley(&scratch.chosen, None)?;
+    let offset = crate::geometry::yaw_of(&(other_centre * kept_centre.inverse()))?;
+    // Likelihood ratio of the two clusters from the evidence that is
+    // independent across samples.
+    let e = (evidence * own_evidence_fraction).max(0.0);
+    let probability = 1.0 / (1.0 + (0.5 * e).min(700.0).exp());
+    Ok(Some(FlipAmbiguity {
+        probability,
+        yaw_offset_rad: offset,
+    }))
 }

@@ -489,6 +489,17 @@ fn world_yaw(
         fit.filter(|_| use_positions).map(|f| f.yaw),
         prior_dof,
     );
+    // A still head's flip the corners could not settle (see FlipAmbiguity),
+    // when the trajectory did not settle it either.
+    let flip_variance = w
+        .ambiguity
+        .head_flip
+        .filter(|_| est.yaw_from_positions.is_none())
+        .map_or(0.0, |f| f.variance());
+    let est = YawEstimate {
+        std_error: est.std_error.map(|se| (se * se + flip_variance).sqrt()),
+        ..est
+    };
     let yaw = est.yaw;
     let yaw_from_positions = est.yaw_from_positions;
     let rotation = if restrict {
@@ -743,14 +754,6 @@ fn estimate_yaw(
         f64::NAN
     };
     let var_rot = scale_rot * q;
-    if std::env::var("VRP_DEBUG_YAW").is_ok() {
-        eprintln!(
-            "DEBUG n {n} chi2 {chi2_rot:.3} E {expected_chi2:.3} scale {scale_rot:.3} q {:.3e} harmonic {:.3e} -> se {:.4}°",
-            q,
-            1.0 / weight_sum,
-            var_rot.sqrt().to_degrees()
-        );
-    }
     let spread_only = |std_error: f64| YawEstimate {
         yaw: yaw_rot,
         yaw_from_positions: None,
@@ -794,14 +797,6 @@ fn estimate_yaw(
         };
     }
     let scale_pos = (prior_dof + pos.chi2) / dof_pos;
-    if std::env::var("VRP_DEBUG_YAW").is_ok() {
-        eprintln!(
-            "DEBUG pos n {n} chi2 {:.3} E {expected_pos:.3} var_pos {:.4}° indep {:.4}°",
-            pos.chi2,
-            var_pos.sqrt().to_degrees(),
-            pos.variance.sqrt().to_degrees()
-        );
-    }
     // Model covariance between the two estimates: Σ_ij a_iᵀ Σ_ij b_j with
     // a_i the rotation estimate's sensitivity (on ω) and b_i the
     // trajectory's (on p).
@@ -831,16 +826,6 @@ fn estimate_yaw(
     }
     let k = (v_rr - v_rp) / den;
     let var = ((v_rr * v_pp - v_rp * v_rp) / den).max(0.0);
-    if std::env::var("VRP_DEBUG_YAW").is_ok() {
-        eprintln!(
-            "DEBUG fuse v_rr {:.4}° v_pp {:.4}° (indep {:.4}°) rho {:.3} scale_pos {scale_pos:.3} k {k:.3} -> {:.4}°",
-            v_rr.sqrt().to_degrees(),
-            v_pp.sqrt().to_degrees(),
-            (scale_pos * pos.variance).sqrt().to_degrees(),
-            v_rp / (v_rr * v_pp).sqrt(),
-            var.sqrt().to_degrees()
-        );
-    }
     // Welch–Satterthwaite for the degrees of freedom of the combination.
     let (part_r, part_p) = ((1.0 - k).powi(2) * v_rr, k.powi(2) * v_pp);
     let dof = ((part_r + part_p).powi(2)
@@ -857,8 +842,6 @@ fn estimate_yaw(
 /// The trajectory yaw by generalised least squares in the horizontal plane.
 struct PositionYaw {
     yaw: f64,
-    /// Model variance of `yaw` (rad², before the scale).
-    variance: f64,
     chi2: f64,
     /// `(JᵀWJ)⁻¹` over (ψ, t_x, t_z).
     inverse_information: Matrix3<f64>,
@@ -924,7 +907,6 @@ fn yaw_from_positions_gls(w: &Work, start: f64) -> Option<PositionYaw> {
     let variance = inverse[(0, 0)];
     (variance.is_finite() && variance > 0.0).then_some(PositionYaw {
         yaw,
-        variance,
         chi2,
         inverse_information: inverse,
     })

@@ -14,6 +14,7 @@ mod sample;
 mod session;
 pub mod uncertainty;
 
+pub use ambiguity::resolve_ambiguities;
 pub use config::{
     CalibrationConfig, Convergence, Gates, MarkerSpec, Method, MAX_POSITION_M, MAX_SAMPLE_COUNT,
 };
@@ -22,11 +23,10 @@ pub use level::{
     AccelSample, GravityAccumulator, LevelFailure, LevelReport, LevelScratch, LevelSummary,
     LEVEL_WARNING_DEG,
 };
-pub use ambiguity::resolve_ambiguities;
 pub use method::{
-    calibrate, CalibrationResult, CalibrationScratch, Quality,
-    QualityWarnings, MIN_SAMPLES_FOR_STD_ERROR, MIN_SAMPLES_FOR_STD_ERROR_WITHOUT_MODEL,
-    MODEL_PRIOR_DOF, TILT_WARNING_DEG,
+    calibrate, CalibrationResult, CalibrationScratch, Quality, QualityWarnings,
+    MIN_SAMPLES_FOR_STD_ERROR, MIN_SAMPLES_FOR_STD_ERROR_WITHOUT_MODEL, MODEL_PRIOR_DOF,
+    TILT_WARNING_DEG,
 };
 pub use persist::{
     check_regular_file, read_limited, read_text_limited, write_atomic, SavedCalibration,

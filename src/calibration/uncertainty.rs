@@ -151,8 +151,8 @@ pub fn head_systematic_correlation(config: &CalibrationConfig, a: &Sample, b: &S
     }
     let marker = |s: &Sample| s.rig_from_center_eye * config.center_eye_from_head_marker;
     let (pa, pb) = (marker(a), marker(b));
-    let moved_m = (pa.translation - pb.translation).norm()
-        + 0.5 * size * pa.rotation.angle_to(&pb.rotation);
+    let moved_m =
+        (pa.translation - pb.translation).norm() + 0.5 * size * pa.rotation.angle_to(&pb.rotation);
     let d = moved_m * width_px / size / SYSTEMATIC_CORRELATION_PX;
     (-d * d).exp()
 }

@@ -91,7 +91,11 @@ mod tests {
             dt_unity.y,
             dt_unity.z,
         );
-        assert!((c - u * u.transpose()).norm() < 1e-9, "{c} vs {}", u * u.transpose());
+        assert!(
+            (c - u * u.transpose()).norm() < 1e-9,
+            "{c} vs {}",
+            u * u.transpose()
+        );
     }
 
     #[test]

@@ -6,8 +6,8 @@
 use super::VisionError;
 use crate::calibration::MarkerPoseNoise;
 use crate::geometry::{
-    ippe_square, opencv_to_unity, opencv_to_unity_pose_covariance, refine_pose_reprojection, reprojection_cost,
-    reprojection_information, square_corners, CameraIntrinsics, Pose,
+    ippe_square, opencv_to_unity, opencv_to_unity_pose_covariance, refine_pose_reprojection,
+    reprojection_cost, reprojection_information, square_corners, CameraIntrinsics, Pose,
 };
 use nalgebra::{Matrix3, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
