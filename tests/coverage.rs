@@ -203,7 +203,7 @@ fn fraction_within(z: &[f64], k: f64) -> f64 {
 }
 
 #[test]
-#[ignore = "fails (issue 13, open): at 200 sessions yaw 65/87/92 % within 1/2/3 SE, \
+#[ignore = "fails (issue 13, open): at 200 sessions yaw 67/88/93 % within 1/2/3 SE, \
             position 79/93/97 %; see docs/accuracy.md; run with --ignored"]
 fn reported_standard_errors_cover_the_true_errors() {
     let n: u64 = std::env::var("COVERAGE_SESSIONS")

@@ -313,11 +313,14 @@ fn open_flip(
         return Ok(None);
     }
     let other_centre = mean_markley(&scratch.chosen, None)?;
-    if scratch
+    // The other cluster is a rival when most of it agrees with itself (the
+    // noise of a 480p head marker puts a few of its members outside).
+    let agreeing = scratch
         .chosen
         .iter()
-        .any(|q| q.angle_to(&other_centre) > CONSENSUS_RADIUS_RAD)
-    {
+        .filter(|q| q.angle_to(&other_centre) <= CONSENSUS_RADIUS_RAD)
+        .count();
+    if 5 * agreeing < 4 * n {
         return Ok(None);
     }
     scratch.chosen.clear();
