@@ -256,7 +256,7 @@ impl CalibrationScratch {
     }
 
     /// The samples of the last calibration as it used them: levelled, the
-    /// ambiguities resolved (see [`resolve_ambiguities`]).
+    /// ambiguities resolved (see [`super::resolve_ambiguities`]).
     pub fn samples(&self) -> &[Sample] {
         &self.samples
     }
