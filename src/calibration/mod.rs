@@ -4,6 +4,7 @@
 //!
 //! Pure Rust: no raw pointers, no OpenCV.
 
+mod ambiguity;
 mod config;
 mod gating;
 pub mod head_offset;
@@ -14,6 +15,7 @@ mod sample;
 mod session;
 pub mod uncertainty;
 
+pub use ambiguity::resolve_ambiguities;
 pub use config::{
     CalibrationConfig, Convergence, Gates, MarkerSpec, Method, MAX_POSITION_M, MAX_SAMPLE_COUNT,
 };
@@ -23,15 +25,15 @@ pub use level::{
     LEVEL_WARNING_DEG,
 };
 pub use method::{
-    calibrate, resolve_ambiguities, CalibrationResult, CalibrationScratch, Quality,
-    QualityWarnings, MIN_SAMPLES_FOR_STD_ERROR, MIN_SAMPLES_FOR_STD_ERROR_WITHOUT_MODEL,
-    MODEL_PRIOR_DOF, TILT_WARNING_DEG,
+    calibrate, CalibrationResult, CalibrationScratch, Quality, QualityWarnings,
+    MIN_SAMPLES_FOR_STD_ERROR, MIN_SAMPLES_FOR_STD_ERROR_WITHOUT_MODEL, MODEL_PRIOR_DOF,
+    TILT_WARNING_DEG,
 };
 pub use persist::{
     check_regular_file, read_limited, read_text_limited, write_atomic, SavedCalibration,
     MAX_CALIBRATION_FILE_BYTES,
 };
-pub use sample::{ObservedPose, Sample};
+pub use sample::{ObservedPose, Sample, SampleDetection};
 pub use session::{
     CalibrationSession, FailureReason, FinishReason, Hint, SessionState, SessionStatus, VrPose,
 };
