@@ -182,7 +182,13 @@ fn checks_alone(method: Method, samples: usize, levelled: bool, reps: usize) -> 
 fn main() {
     let full = std::env::args().any(|a| a == "--bench");
     let (scenarios, seeds): (Vec<Scenario>, Vec<u64>) = if full {
-        (Scenario::ALL.to_vec(), (1..=5).collect())
+        (
+            Scenario::ALL
+                .into_iter()
+                .filter(|s| !s.is_drift())
+                .collect(),
+            (1..=5).collect(),
+        )
     } else {
         (vec![Scenario::Still, Scenario::TiltedTable], vec![1])
     };

@@ -12,6 +12,9 @@ use vrparity::synth::rig::{PoseNoise, SimRig};
 use vrparity::synth::session::{Scenario, SimSession};
 use vrparity::vision::{Dictionary, FrameProcessor};
 
+#[path = "vrparity/watch.rs"]
+mod watch;
+
 #[derive(Parser)]
 #[command(
     name = "vrparity",
@@ -92,7 +95,8 @@ enum Command {
     },
     /// Write a simulated session (rendered frames and VR poses) to a folder.
     Synth {
-        /// still, sway, pitched, step, fast, occluded, distractors or latency.
+        /// still, sway, pitched, step, fast, occluded, distractors, latency,
+        /// tilted-table, recenter, camera-bump or table-moved.
         #[arg(long, default_value = "still")]
         scenario: Scenario,
         #[arg(long)]
@@ -110,7 +114,13 @@ enum Command {
         /// (default: the scenario's, 80 for latency, else 0).
         #[arg(long)]
         latency_ms: Option<f64>,
+        /// The frame of the event of recenter, camera-bump and table-moved (default 75).
+        #[arg(long)]
+        at: Option<usize>,
     },
+    /// Calibrate on a recorded session's first frames, then watch the rest for
+    /// drift (a VR recenter, a bumped camera, a moved table).
+    Watch(watch::WatchArgs),
     /// Draw a PNG of a recorded session's calibration: real and virtual head-marker
     /// positions before and after (top-down and side views) and per-sample residuals.
     Report {
@@ -187,7 +197,17 @@ fn main() -> ExitCode {
             height,
             seed,
             latency_ms,
-        } => synth_command(scenario, &out, frames, width, height, seed, latency_ms),
+            at,
+        } => synth_command(
+            scenario,
+            &out,
+            frames,
+            (width, height),
+            seed,
+            latency_ms,
+            at,
+        ),
+        Command::Watch(args) => watch::watch_command(&args),
         Command::Report {
             folder,
             out,
@@ -622,10 +642,10 @@ fn synth_command(
     scenario: Scenario,
     out: &std::path::Path,
     frames: Option<usize>,
-    width: u32,
-    height: u32,
+    (width, height): (u32, u32),
     seed: u64,
     latency_ms: Option<f64>,
+    at: Option<usize>,
 ) -> Result<(), String> {
     vrparity::synth::session::check_frame_size(width, height).map_err(|e| format!("--{e}"))?;
     // Into an existing session, the old frames beyond the new count would stay behind.
@@ -645,6 +665,19 @@ fn synth_command(
     let frames = frames.unwrap_or(scenario.default_frames());
     if frames == 0 {
         return Err("--frames must be at least 1".into());
+    }
+    if let Some(at) = at {
+        if !scenario.is_drift() {
+            return Err(format!(
+                "--at applies to the recenter, camera-bump and table-moved scenarios, not '{scenario}'"
+            ));
+        }
+        if at >= frames {
+            return Err(format!(
+                "--at {at} must be below the session's {frames} frames"
+            ));
+        }
+        sim.set_event_frame(at);
     }
     sim.write(out, frames)?;
     println!(

@@ -4,6 +4,7 @@
 //!
 //! Pure Rust: no raw pointers, no OpenCV.
 
+pub mod change;
 mod config;
 mod gating;
 pub mod level;
@@ -12,6 +13,7 @@ pub mod persist;
 mod sample;
 mod session;
 pub mod uncertainty;
+pub mod watch;
 
 pub use config::{
     CalibrationConfig, Convergence, Gates, MarkerSpec, Method, MAX_POSITION_M, MAX_SAMPLE_COUNT,
@@ -37,6 +39,11 @@ pub use session::{
 pub use uncertainty::{
     head_marker_residual, world_from_real_head_marker_covariance, CornerNoise, HeadMarkerResidual,
     MarkerPoseNoise, PoseCovariance,
+};
+
+pub use watch::{
+    Detection, DriftKind, DriftWatch, WatchFrame, WatchInput, WatchSettings, WatchSkips,
+    WatchState, WatchStatus,
 };
 
 use crate::geometry::GeometryError;

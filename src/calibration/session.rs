@@ -375,6 +375,12 @@ impl CalibrationSession {
         self.check_timeout(timestamp_us);
     }
 
+    /// The newest buffered VR pose's timestamp: a frame captured later must
+    /// wait for the next pose before it can be paired.
+    pub fn latest_vr_timestamp_us(&self) -> Option<i64> {
+        self.vr_poses.back().map(|p| p.timestamp_us)
+    }
+
     /// The VR pose at `timestamp_us`, interpolated; `None` outside the buffered span or in a gap.
     pub fn vr_pose_at(&self, timestamp_us: i64) -> Option<VrPose> {
         let (a, b) = self.bracket(timestamp_us)?;

@@ -3,5 +3,7 @@
 //! sessions) that orchestrates them, for replay, the CLI and the tests.
 
 mod replay;
+mod watch;
 
 pub use replay::{replay, FrameCounts, Pipeline, ReplayOptions, ReplayReport};
+pub use watch::{watch_recorded, WatchReport};

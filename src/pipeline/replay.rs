@@ -74,6 +74,11 @@ impl Pipeline {
         })
     }
 
+    /// The calibration session (its VR pose buffer pairs the watched frames).
+    pub fn session(&self) -> &CalibrationSession {
+        &self.session
+    }
+
     pub fn processor_mut(&mut self) -> &mut FrameProcessor {
         &mut self.processor
     }
@@ -136,11 +141,17 @@ impl Pipeline {
         Ok(())
     }
 
-    /// Ends the input: a calibration still collecting is finished with what it has.
-    pub fn finish(mut self, method: Method) -> ReplayReport {
+    /// Ends the calibration: one still collecting is finished with what it has.
+    pub fn finish_calibration(&mut self) -> Option<&CalibrationResult> {
         if self.result.is_none() {
             self.result = self.session.finish_now();
         }
+        self.result.as_ref()
+    }
+
+    /// Ends the input: a calibration still collecting is finished with what it has.
+    pub fn finish(mut self, method: Method) -> ReplayReport {
+        self.finish_calibration();
         let status = self.session.status();
         ReplayReport {
             method,

@@ -49,7 +49,29 @@ pub enum Scenario {
     /// accelerometer is recorded: the level check sees the tilt, and
     /// levelling with gravity removes its error.
     TiltedTable,
+    /// Swaying head; at frame [`SimSession::event_frame`] the VR runtime
+    /// recenters: the reported head pose jumps by [`RECENTER_M`] and
+    /// [`RECENTER_DEG`] of yaw (about the head), the real head does not.
+    Recenter,
+    /// Swaying head; at the event frame the camera is bumped: it turns
+    /// [`CAMERA_BUMP_DEG`] about the vertical and shifts [`CAMERA_BUMP_M`].
+    CameraBump,
+    /// Swaying head; at the event frame the table (its marker) is pushed by
+    /// [`TABLE_MOVE_M`] and turned [`TABLE_MOVE_DEG`].
+    TableMoved,
 }
+
+/// The recenter of [`Scenario::Recenter`]: 3.6 cm (horizontal, in the rig) and 2° of yaw.
+pub const RECENTER_M: [f64; 3] = [0.03, 0.0, 0.02];
+pub const RECENTER_DEG: f64 = 2.0;
+/// The bump of [`Scenario::CameraBump`] (world frame).
+pub const CAMERA_BUMP_M: [f64; 3] = [0.01, 0.0, 0.0];
+pub const CAMERA_BUMP_DEG: f64 = 1.0;
+/// The push of [`Scenario::TableMoved`] (world frame).
+pub const TABLE_MOVE_M: [f64; 3] = [0.02, 0.0, 0.0];
+pub const TABLE_MOVE_DEG: f64 = 1.0;
+/// The frame of the drift scenarios' event when none is given.
+pub const DEFAULT_EVENT_FRAME: usize = 75;
 
 /// When the step of [`Scenario::Step`] starts and how long it takes (s), and its length (m).
 pub const STEP_START_S: f64 = 0.5;
@@ -68,7 +90,7 @@ pub const DISTRACTOR_IDS: [i32; 3] = [2, 7, 23];
 pub const DISTRACTOR_OTHER_DICTIONARY: Dictionary = Dictionary::Aruco6x6_250;
 
 impl Scenario {
-    pub const ALL: [Scenario; 9] = [
+    pub const ALL: [Scenario; 12] = [
         Scenario::Still,
         Scenario::Sway,
         Scenario::Pitched,
@@ -78,7 +100,19 @@ impl Scenario {
         Scenario::Distractors,
         Scenario::Latency,
         Scenario::TiltedTable,
+        Scenario::Recenter,
+        Scenario::CameraBump,
+        Scenario::TableMoved,
     ];
+
+    /// Whether the scenario's story is a change during the session (for the
+    /// drift watch) rather than a calibration.
+    pub fn is_drift(self) -> bool {
+        matches!(
+            self,
+            Scenario::Recenter | Scenario::CameraBump | Scenario::TableMoved
+        )
+    }
 
     pub fn name(self) -> &'static str {
         match self {
@@ -91,6 +125,9 @@ impl Scenario {
             Scenario::Distractors => "distractors",
             Scenario::Latency => "latency",
             Scenario::TiltedTable => "tilted-table",
+            Scenario::Recenter => "recenter",
+            Scenario::CameraBump => "camera-bump",
+            Scenario::TableMoved => "table-moved",
         }
     }
 
@@ -108,6 +145,9 @@ impl Scenario {
             Scenario::TiltedTable => {
                 "still head, table marker mounted 1.5° off its twin, accelerometer recorded"
             }
+            Scenario::Recenter => "swaying head, VR recenter of 3.6 cm / 2° at the --at frame",
+            Scenario::CameraBump => "swaying head, camera bumped 1 cm / 1° at the --at frame",
+            Scenario::TableMoved => "swaying head, table pushed 2 cm / 1° at the --at frame",
         }
     }
 
@@ -117,6 +157,7 @@ impl Scenario {
         match self {
             Scenario::Step => 60,
             Scenario::Fast => 90,
+            Scenario::Recenter | Scenario::CameraBump | Scenario::TableMoved => 150,
             _ => 30,
         }
     }
@@ -191,6 +232,11 @@ pub struct SimSession {
     pub scenario: Scenario,
     /// Whether [`Self::write`] records the camera's accelerometer (`accel.csv`).
     pub accelerometer: bool,
+    /// The frame of a drift scenario's event (from its capture time on).
+    pub event_frame: usize,
+    /// The recenter's jump of the reported head pose (`rig_from_center_eye`
+    /// becomes `recenter · rig_from_center_eye`), fixed when the session is made.
+    recenter: Pose,
 }
 
 /// Indices of the table and head markers in `scene.markers`.
@@ -252,6 +298,7 @@ impl SimSession {
                 rig.head.sway_rad = 0.0;
                 rig.set_table_tilt_deg(TILTED_TABLE_DEG);
             }
+            Scenario::Recenter | Scenario::CameraBump | Scenario::TableMoved => {}
         }
         let dictionary = Dictionary::default();
         let mut scene = Scene::new(CameraIntrinsics::d435i_like(width, height));
@@ -298,7 +345,7 @@ impl SimSession {
         for m in &mut scene.markers {
             m.quiet_zone_cells = 2.0;
         }
-        Ok(SimSession {
+        let mut sim = SimSession {
             rig,
             dictionary,
             scene,
@@ -306,7 +353,57 @@ impl SimSession {
             occlusion,
             scenario,
             accelerometer: scenario == Scenario::TiltedTable,
-        })
+            event_frame: DEFAULT_EVENT_FRAME,
+            recenter: Pose::IDENTITY,
+        };
+        sim.set_event_frame(DEFAULT_EVENT_FRAME);
+        Ok(sim)
+    }
+
+    /// Moves a drift scenario's event to frame `frame`.
+    pub fn set_event_frame(&mut self, frame: usize) {
+        self.event_frame = frame;
+        // About the head at the event: the virtual head moves by exactly
+        // RECENTER_M and turns RECENTER_DEG, wherever the rig's origin is.
+        let head = self
+            .rig
+            .rig_from_center_eye(self.event_time_s())
+            .translation;
+        let r = yaw_rotation(RECENTER_DEG.to_radians());
+        let t = Vector3::from(RECENTER_M);
+        self.recenter = Pose::new(r, head + t - r * head);
+    }
+
+    fn event_time_s(&self) -> f64 {
+        (self.event_frame as i64 * self.rig.frame_interval_us) as f64 * 1e-6
+    }
+
+    /// Whether the drift event has happened at capture time `t` (s).
+    fn after_event(&self, t: f64) -> bool {
+        self.scenario.is_drift() && t >= self.event_time_s() - 1e-9
+    }
+
+    /// Where the camera is at capture time `t` (s): bumped after the event of
+    /// [`Scenario::CameraBump`].
+    pub fn world_from_camera_at(&self, t: f64) -> Pose {
+        if self.scenario == Scenario::CameraBump && self.after_event(t) {
+            let c = self.rig.world_from_camera;
+            let r = yaw_rotation(CAMERA_BUMP_DEG.to_radians());
+            Pose::new(r * c.rotation, c.translation + Vector3::from(CAMERA_BUMP_M))
+        } else {
+            self.rig.world_from_camera
+        }
+    }
+
+    /// Where the physical table marker is at capture time `t` (s).
+    pub fn world_from_table_marker_at(&self, t: f64) -> Pose {
+        let m = self.rig.world_from_real_table_marker();
+        if self.scenario == Scenario::TableMoved && self.after_event(t) {
+            let r = yaw_rotation(TABLE_MOVE_DEG.to_radians());
+            Pose::new(r * m.rotation, m.translation + Vector3::from(TABLE_MOVE_M))
+        } else {
+            m
+        }
     }
 
     /// Mounts the physical table marker tilted by `tilt_deg` (see
@@ -330,10 +427,15 @@ impl SimSession {
 
     /// The VR pose Unity reports at time `timestamp_us`.
     pub fn vr_pose(&self, timestamp_us: i64) -> VrPose {
+        let t = timestamp_us as f64 * 1e-6;
+        let mut rig_from_center_eye = self.rig.rig_from_center_eye(t);
+        if self.scenario == Scenario::Recenter && self.after_event(t) {
+            rig_from_center_eye = self.recenter * rig_from_center_eye;
+        }
         VrPose {
             timestamp_us,
             world_from_rig: self.rig.world_from_rig_current,
-            rig_from_center_eye: self.rig.rig_from_center_eye(timestamp_us as f64 * 1e-6),
+            rig_from_center_eye,
         }
     }
 
@@ -342,6 +444,8 @@ impl SimSession {
         let captured_us = i as i64 * self.rig.frame_interval_us;
         let t = captured_us as f64 * 1e-6;
         self.scene.markers[HEAD_MARKER].world_from_marker = self.world_from_head_marker(t);
+        self.scene.markers[TABLE_MARKER].world_from_marker = self.world_from_table_marker_at(t);
+        self.scene.world_from_camera = self.world_from_camera_at(t);
         self.scene.occluders.clear();
         if self.occlusion.is_some_and(|o| o.hides(i)) {
             if let Some(corners) = self.scene.marker_corners_px(HEAD_MARKER) {

@@ -61,13 +61,41 @@ impl FrameObservation {
         {
             return Err(Rejection::DuplicateId);
         }
+        Ok((
+            self.observed(&table, self.table_id),
+            self.observed(&head, self.head_id),
+        ))
+    }
+
+    /// The table and head marker poses as the drift watch takes them: each
+    /// when seen (and its id not duplicated), independently of the other.
+    pub fn watch_poses(&self) -> (Option<ObservedPose>, Option<ObservedPose>) {
+        let unique = |id: i32| {
+            self.markers
+                .iter()
+                .filter(|m| m.detection.id == id && m.pose.is_some())
+                .count()
+                <= 1
+        };
+        let get = |p: &Option<MarkerPose>, id: i32| {
+            p.as_ref()
+                .filter(|_| unique(id))
+                .map(|p| self.observed(p, id))
+        };
+        (
+            get(&self.table, self.table_id),
+            get(&self.head, self.head_id),
+        )
+    }
+
+    fn observed(&self, p: &MarkerPose, id: i32) -> ObservedPose {
         let width = |id: i32| {
             self.markers
                 .iter()
                 .find(|m| m.detection.id == id)
                 .map_or(0.0, |m| shortest_side_px(&m.detection))
         };
-        let observed = |p: &MarkerPose, id: i32| ObservedPose {
+        ObservedPose {
             best: p.camera_from_marker,
             alternative: if p.ambiguous {
                 p.alternative_camera_from_marker
@@ -83,11 +111,7 @@ impl FrameObservation {
             } else {
                 None
             },
-        };
-        Ok((
-            observed(&table, self.table_id),
-            observed(&head, self.head_id),
-        ))
+        }
     }
 }
 

@@ -1,0 +1,716 @@
+//! The drift watch (issue 17): after a calibration, every frame with the head
+//! marker checks the real head marker against the virtual one under the
+//! calibrated rig, and a sequential test ([`super::change`]) says when the
+//! alignment has shifted — fast for a real shift, and (by its false-alarm
+//! rate) practically never for noise.
+//!
+//! Three streams, each a 6-vector `[rotation; translation]` with the error
+//! model's covariance (issue 13; the head marker's depth is 20–40× noisier
+//! than its lateral position):
+//!
+//! - **A**, the head residual through the table marker seen in the frame
+//!   (DESIGN §2): the camera's pose cancels out.
+//! - **B**, the head residual through the *reference* table pose (the mean
+//!   over the calibration): it assumes the camera has not moved, and works
+//!   when the table marker is hidden.
+//! - **T**, the table marker in the camera frame against its reference.
+//!
+//! What each event does to them tells the events apart:
+//!
+//! | event | A | B | T |
+//! |---|---|---|---|
+//! | VR tracking jump / recenter (the virtual head jumps) | shifts | shifts | still |
+//! | camera moved (both markers jump in the camera frame) | still | shifts | shifts |
+//! | table moved (the real head keeps its path, the table marker not) | shifts | still | shifts |
+//!
+//! A camera move leaves the alignment right (the camera's pose cancels out):
+//! the watch takes the new table pose as its reference and goes on. A
+//! tracking jump or a moved table breaks it: the watch latches `Drifted`
+//! until a new calibration starts a new watch.
+//!
+//! The watch tests the rig the calibration produced, whether or not the host
+//! has applied it yet: a recenter shows as a jump of the head's pose in the
+//! tracking space (`rig_from_center_eye`), which is what the runtimes do.
+
+use super::change::{robust_mean, Baseline, ShiftEstimate, ShiftTest, ShiftTestConfig};
+use super::uncertainty::{head_marker_residual, CornerNoise, MarkerPoseNoise, PoseCovariance};
+use super::{CalibrationConfig, CalibrationError, ObservedPose, Sample};
+use crate::geometry::Pose;
+use nalgebra::{Matrix6, UnitQuaternion, Vector3, Vector6};
+use serde::Serialize;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WatchState {
+    /// Collecting the frames that set the baselines (a loaded calibration, or
+    /// one whose samples carry no error model).
+    Learning,
+    /// Testing every frame.
+    Watching,
+    /// The alignment is off: recalibrate.
+    Drifted,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DriftKind {
+    /// The VR runtime moved its tracking space (recenter, Guardian re-setup,
+    /// tracking lost and found): the virtual head jumped, the real one did not.
+    TrackingJump,
+    /// The camera was moved or bumped. The alignment still holds.
+    CameraMoved,
+    /// The table (with its marker) was moved: the virtual table is no longer
+    /// on the real one.
+    TableMoved,
+    /// The head residual shifted while the table marker was out of view: a
+    /// tracking jump or a camera move, which the watch cannot tell apart.
+    Unknown,
+}
+
+impl DriftKind {
+    /// Whether the alignment is off (recalibrate) or still holds.
+    pub fn breaks_alignment(self) -> bool {
+        !matches!(self, DriftKind::CameraMoved)
+    }
+}
+
+/// A detected change.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Detection {
+    /// The frame (capture time) at which the watch flagged it.
+    pub timestamp_us: i64,
+    /// The first frame of the changed segment: the watch's estimate of when it happened.
+    pub change_start_us: i64,
+    pub kind: DriftKind,
+    /// The estimated offset: for a tracking jump, a moved table or an unknown
+    /// change the real head marker minus the virtual one (world frame); for a
+    /// moved camera the table marker's shift in the camera frame.
+    pub offset_mm: [f64; 3],
+    pub offset_norm_mm: f64,
+    pub rotation_offset_deg: f64,
+    /// The test statistic (χ²₆ under no change) and its threshold.
+    pub statistic: f64,
+    pub threshold: f64,
+    pub recalibrate: bool,
+}
+
+/// What the watch made of one frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct WatchFrame {
+    pub timestamp_us: i64,
+    pub table_seen: bool,
+    /// The head residual against its baseline: position (mm) and rotation (°).
+    pub residual_mm: f64,
+    pub residual_deg: f64,
+    /// Its squared Mahalanobis distance (χ²₆ when nothing changed).
+    pub mahalanobis_sq: f64,
+    /// The head stream's best statistic now (A when the table is seen, else B).
+    pub statistic: f64,
+}
+
+/// Frames the watch did not test, by reason.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+pub struct WatchSkips {
+    /// The observation carried no error model (a pose fed from outside the detector).
+    pub no_error_model: u64,
+    /// The head moved faster than the calibration's gates.
+    pub head_moving: u64,
+    /// The head marker was seen without the table marker before a reference existed.
+    pub no_table_reference: u64,
+    /// The covariance was degenerate or a value not finite.
+    pub degenerate: u64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct WatchSettings {
+    pub test: ShiftTestConfig,
+    /// Frames (with both markers) that set the baselines when the calibration's
+    /// own samples cannot.
+    pub learn_frames: usize,
+    /// What the per-frame model leaves out (VR jitter, the marker's mount
+    /// flexing): a floor under the baselines' covariance, mm and degrees.
+    pub head_floor_mm: f64,
+    pub head_floor_deg: f64,
+    pub table_floor_mm: f64,
+    pub table_floor_deg: f64,
+    /// Frames after the table stream alarmed without either head stream
+    /// alarming; then the kind is decided by which head stream moved more.
+    pub classify_frames: usize,
+}
+
+impl Default for WatchSettings {
+    fn default() -> Self {
+        WatchSettings {
+            test: ShiftTestConfig::default(),
+            learn_frames: 30,
+            head_floor_mm: 2.0,
+            head_floor_deg: 0.25,
+            table_floor_mm: 1.0,
+            table_floor_deg: 0.1,
+            classify_frames: 30,
+        }
+    }
+}
+
+/// The status for hosts.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct WatchStatus {
+    pub state: WatchState,
+    pub frames_tested: u64,
+    pub skipped: WatchSkips,
+    pub last_frame: Option<WatchFrame>,
+    /// The windowed estimate of the head offset now (mm, °), once testing.
+    pub current_offset_mm: Option<f64>,
+    pub current_offset_deg: Option<f64>,
+    /// The latest detection, and how many there were.
+    pub detection: Option<Detection>,
+    pub detections: u32,
+}
+
+/// One frame for the watch, paired with the VR tracking at its capture time.
+#[derive(Debug, Clone, Copy)]
+pub struct WatchInput {
+    /// Capture time (the frame's timestamp minus the camera latency).
+    pub timestamp_us: i64,
+    pub rig_from_center_eye: Pose,
+    /// Head speed (m/s, °/s) from the VR poses, when known.
+    pub head_speed: Option<(f64, f64)>,
+    pub table: Option<ObservedPose>,
+    pub head: ObservedPose,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct LearnFrame {
+    rig_from_center_eye: Pose,
+    table: Pose,
+    head: Pose,
+    table_noise: MarkerPoseNoise,
+    head_noise: MarkerPoseNoise,
+}
+
+#[derive(Debug, Clone)]
+struct Armed {
+    noise: CornerNoise,
+    kappa_head: f64,
+    kappa_table: f64,
+    camera_from_table_ref: Pose,
+    head_a: ShiftTest,
+    head_b: ShiftTest,
+    table: ShiftTest,
+    /// Frames since the table stream alarmed with no head stream alarming.
+    table_alarm_frames: Option<usize>,
+}
+
+/// The watch over one calibration. Allocates at construction only.
+#[derive(Debug, Clone)]
+pub struct DriftWatch {
+    config: CalibrationConfig,
+    world_from_rig: Pose,
+    settings: WatchSettings,
+    state: WatchState,
+    learning: Vec<LearnFrame>,
+    armed: Option<Armed>,
+    frames_tested: u64,
+    skipped: WatchSkips,
+    last_frame: Option<WatchFrame>,
+    detection: Option<Detection>,
+    detections: u32,
+}
+
+/// `[ω; δt]` of `a` relative to `reference`: `a = (exp(ω)·R_ref, t_ref + δt)`.
+fn perturbation(a: &Pose, reference: &Pose) -> Vector6<f64> {
+    let w = (a.rotation * reference.rotation.inverse()).scaled_axis();
+    let t = a.translation - reference.translation;
+    Vector6::new(w.x, w.y, w.z, t.x, t.y, t.z)
+}
+
+/// The inverse of [`perturbation`]: `reference` moved by `[ω; δt]`.
+fn apply(v: &Vector6<f64>, reference: &Pose) -> Pose {
+    let w = Vector3::new(v[0], v[1], v[2]);
+    let t = Vector3::new(v[3], v[4], v[5]);
+    Pose::new(
+        UnitQuaternion::from_scaled_axis(w) * reference.rotation,
+        reference.translation + t,
+    )
+}
+
+fn floor(mm: f64, deg: f64) -> Matrix6<f64> {
+    let (r, p) = (deg.to_radians().powi(2), (mm * 1e-3).powi(2));
+    Matrix6::from_diagonal(&Vector6::new(r, r, r, p, p, p))
+}
+
+fn norms(v: &Vector6<f64>) -> (f64, f64) {
+    (
+        v.fixed_rows::<3>(3).norm() * 1e3,
+        v.fixed_rows::<3>(0).norm().to_degrees(),
+    )
+}
+
+/// A marker pose with no error of its own (the reference table pose of stream B).
+const EXACT: MarkerPoseNoise = MarkerPoseNoise {
+    covariance_per_px2: Matrix6::new(
+        0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+        0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+    ),
+    residual_sum_sq_px2: 0.0,
+    residual_dof: 2.0,
+};
+
+impl DriftWatch {
+    /// A watch over `world_from_rig` that learns its baselines from its first
+    /// [`WatchSettings::learn_frames`] frames (a loaded calibration).
+    pub fn new(
+        config: CalibrationConfig,
+        world_from_rig: Pose,
+        settings: WatchSettings,
+    ) -> Result<Self, CalibrationError> {
+        settings
+            .test
+            .validate()
+            .map_err(CalibrationError::InvalidConfig)?;
+        if settings.learn_frames < 6 || settings.learn_frames > super::MAX_SAMPLE_COUNT {
+            return Err(CalibrationError::InvalidConfig(format!(
+                "watch learn_frames {} must be between 6 and {}",
+                settings.learn_frames,
+                super::MAX_SAMPLE_COUNT
+            )));
+        }
+        Ok(DriftWatch {
+            config,
+            world_from_rig,
+            settings,
+            state: WatchState::Learning,
+            learning: Vec::with_capacity(settings.learn_frames.max(super::MAX_SAMPLE_COUNT)),
+            armed: None,
+            frames_tested: 0,
+            skipped: WatchSkips::default(),
+            last_frame: None,
+            detection: None,
+            detections: 0,
+        })
+    }
+
+    /// A watch over a calibration's result that takes its baselines from the
+    /// calibration's samples (those with an error model); with fewer than
+    /// `learn_frames` of them it goes on learning from the watched frames.
+    pub fn from_calibration(
+        config: CalibrationConfig,
+        world_from_rig: Pose,
+        samples: &[Sample],
+        settings: WatchSettings,
+    ) -> Result<Self, CalibrationError> {
+        let mut w = DriftWatch::new(config, world_from_rig, settings)?;
+        for s in samples {
+            if let (Some(tn), Some(hn)) = (s.table_noise, s.head_noise) {
+                w.learning.push(LearnFrame {
+                    rig_from_center_eye: s.rig_from_center_eye,
+                    table: s.camera_from_table_marker,
+                    head: s.camera_from_head_marker,
+                    table_noise: tn,
+                    head_noise: hn,
+                });
+            }
+        }
+        if w.learning.len() >= settings.learn_frames {
+            w.arm()?;
+        }
+        Ok(w)
+    }
+
+    pub fn state(&self) -> WatchState {
+        self.state
+    }
+
+    pub fn world_from_rig(&self) -> &Pose {
+        &self.world_from_rig
+    }
+
+    /// The alarm threshold of the tests (χ²₆).
+    pub fn threshold(&self) -> f64 {
+        self.settings.test.threshold()
+    }
+
+    pub fn status(&self) -> WatchStatus {
+        let current = self.armed.as_ref().and_then(|a| {
+            let s = if a.head_a.len() >= a.head_b.len() / 2 {
+                &a.head_a
+            } else {
+                &a.head_b
+            };
+            (!s.is_empty()).then(|| norms(&s.robust_shift(10)))
+        });
+        WatchStatus {
+            state: self.state,
+            frames_tested: self.frames_tested,
+            skipped: self.skipped,
+            last_frame: self.last_frame,
+            current_offset_mm: current.map(|c| c.0),
+            current_offset_deg: current.map(|c| c.1),
+            detection: self.detection,
+            detections: self.detections,
+        }
+    }
+
+    /// Tests one frame. Returns what it made of it (`None`: skipped, counted
+    /// in [`WatchStatus::skipped`]) and a detection when this frame made one.
+    pub fn observe(
+        &mut self,
+        input: &WatchInput,
+    ) -> Result<(Option<WatchFrame>, Option<Detection>), CalibrationError> {
+        let finite =
+            |o: &ObservedPose| o.best.is_finite() && o.alternative.is_none_or(|a| a.is_finite());
+        if !finite(&input.head)
+            || !input.table.as_ref().is_none_or(finite)
+            || !input.rig_from_center_eye.is_finite()
+        {
+            return Err(CalibrationError::InvalidInput(
+                "watch: a marker or VR pose contains NaN or infinity".into(),
+            ));
+        }
+        let g = &self.config.gates;
+        if input
+            .head_speed
+            .is_some_and(|(v, w)| v > g.max_head_speed_m_s || w > g.max_head_angular_speed_deg_s)
+        {
+            self.skipped.head_moving += 1;
+            return Ok((None, None));
+        }
+        let Some(head_noise) = input.head.noise else {
+            self.skipped.no_error_model += 1;
+            return Ok((None, None));
+        };
+        let table = input.table.and_then(|t| t.noise.map(|n| (t, n)));
+        if self.armed.is_none() {
+            match table {
+                Some((t, tn)) => {
+                    self.learning.push(LearnFrame {
+                        rig_from_center_eye: input.rig_from_center_eye,
+                        table: t.best,
+                        head: input.head.best,
+                        table_noise: tn,
+                        head_noise,
+                    });
+                    if self.learning.len() >= self.settings.learn_frames {
+                        self.arm()?;
+                    }
+                }
+                None => self.skipped.no_table_reference += 1,
+            }
+            return Ok((None, None));
+        }
+        let frame = self.test(input, head_noise, table);
+        let Some(frame) = frame else {
+            self.skipped.degenerate += 1;
+            return Ok((None, None));
+        };
+        self.frames_tested += 1;
+        self.last_frame = Some(frame);
+        let detection = if self.state == WatchState::Watching {
+            self.decide(frame.timestamp_us, table.is_some())
+        } else {
+            None
+        };
+        if let Some(d) = detection {
+            self.detection = Some(d);
+            self.detections += 1;
+        }
+        Ok((Some(frame), detection))
+    }
+
+    /// Sets the baselines from the learning frames.
+    fn arm(&mut self) -> Result<(), CalibrationError> {
+        let s = &self.settings;
+        let clip = s.test.clip_sigma;
+        let samples: Vec<Sample> = self
+            .learning
+            .iter()
+            .map(|f| {
+                self.sample(
+                    f.rig_from_center_eye,
+                    f.table,
+                    f.head,
+                    f.table_noise,
+                    f.head_noise,
+                )
+            })
+            .collect();
+        let noise = CornerNoise::pooled(&samples).ok_or_else(|| {
+            CalibrationError::InvalidInput("watch: the learning frames carry no error model".into())
+        })?;
+        let degenerate = || {
+            CalibrationError::InvalidInput(
+                "watch: the learning frames' covariances are degenerate".into(),
+            )
+        };
+        // The table's reference: a robust mean about the first pose.
+        let first = samples[0].camera_from_table_marker;
+        let table_values: Vec<(Vector6<f64>, PoseCovariance)> = samples
+            .iter()
+            .map(|s| {
+                let cov = s.table_noise.map_or(Matrix6::zeros(), |n| {
+                    n.covariance_per_px2 * noise.table_sigma_px.powi(2)
+                });
+                (perturbation(&s.camera_from_table_marker, &first), cov)
+            })
+            .collect();
+        let (table_mean, table_cov, kappa_table) =
+            robust_mean(&table_values, clip).ok_or_else(degenerate)?;
+        let camera_from_table_ref = apply(&table_mean, &first);
+        let head_values = |through_ref: bool| -> Option<Vec<(Vector6<f64>, PoseCovariance)>> {
+            samples
+                .iter()
+                .map(|s| {
+                    let mut s = *s;
+                    if through_ref {
+                        s.camera_from_table_marker = camera_from_table_ref;
+                        s.table_noise = Some(EXACT);
+                    }
+                    let r = head_marker_residual(&self.config, &s, &self.world_from_rig, &noise)?;
+                    Some((stack(&r.rotation_rad, &r.position_m), r.covariance))
+                })
+                .collect()
+        };
+        let a = head_values(false).ok_or_else(degenerate)?;
+        let b = head_values(true).ok_or_else(degenerate)?;
+        let (a_mean, a_cov, kappa_head) = robust_mean(&a, clip).ok_or_else(degenerate)?;
+        let (b_mean, b_cov, _) = robust_mean(&b, clip).ok_or_else(degenerate)?;
+        let head_floor = floor(s.head_floor_mm, s.head_floor_deg);
+        let table_floor = floor(s.table_floor_mm, s.table_floor_deg);
+        let test = |mean, covariance| {
+            ShiftTest::new(s.test, Baseline { mean, covariance })
+                .map_err(CalibrationError::InvalidConfig)
+        };
+        self.armed = Some(Armed {
+            noise,
+            kappa_head,
+            kappa_table,
+            camera_from_table_ref,
+            head_a: test(a_mean, a_cov + head_floor)?,
+            head_b: test(b_mean, b_cov + head_floor)?,
+            table: test(Vector6::zeros(), table_cov + table_floor)?,
+            table_alarm_frames: None,
+        });
+        self.state = WatchState::Watching;
+        self.learning.clear();
+        Ok(())
+    }
+
+    fn sample(
+        &self,
+        rig_from_center_eye: Pose,
+        table: Pose,
+        head: Pose,
+        table_noise: MarkerPoseNoise,
+        head_noise: MarkerPoseNoise,
+    ) -> Sample {
+        Sample {
+            timestamp_us: 0,
+            camera_from_table_marker: table,
+            camera_from_head_marker: head,
+            camera_from_table_marker_alt: None,
+            camera_from_head_marker_alt: None,
+            world_from_rig: self.world_from_rig,
+            rig_from_center_eye,
+            table_noise: Some(table_noise),
+            head_noise: Some(head_noise),
+            table_noise_alt: None,
+            head_noise_alt: None,
+        }
+    }
+
+    /// Feeds the three streams with one frame.
+    fn test(
+        &mut self,
+        input: &WatchInput,
+        head_noise: MarkerPoseNoise,
+        table: Option<(ObservedPose, MarkerPoseNoise)>,
+    ) -> Option<WatchFrame> {
+        let armed = self.armed.as_ref()?;
+        let (noise, kh, kt) = (armed.noise, armed.kappa_head, armed.kappa_table);
+        let reference = armed.camera_from_table_ref;
+        // An ambiguous marker: the planar solution nearer the baseline (a flip
+        // is an outlier of the detector, not a shift of the rig).
+        let heads = [
+            Some((input.head.best, head_noise)),
+            input.head.alternative.zip(input.head.alternative_noise),
+        ];
+        let residual = |table: Pose, table_noise: MarkerPoseNoise, baseline: &Baseline| {
+            heads
+                .iter()
+                .flatten()
+                .filter_map(|&(h, hn)| {
+                    let s = self.sample(input.rig_from_center_eye, table, h, table_noise, hn);
+                    let r = head_marker_residual(&self.config, &s, &self.world_from_rig, &noise)?;
+                    let v = stack(&r.rotation_rad, &r.position_m);
+                    let cov = r.covariance * kh;
+                    let d = v - baseline.mean;
+                    let m2 = d.dot(&cov.cholesky()?.solve(&d));
+                    Some((m2, v, cov))
+                })
+                .min_by(|x, y| x.0.total_cmp(&y.0))
+        };
+        let table_choice = table.and_then(|(t, tn)| {
+            [Some((t.best, tn)), t.alternative.zip(t.alternative_noise)]
+                .into_iter()
+                .flatten()
+                .map(|(p, n)| {
+                    let cov = n.covariance_per_px2 * noise.table_sigma_px.powi(2) * kt;
+                    let v = perturbation(&p, &reference);
+                    let m2 = cov
+                        .cholesky()
+                        .map_or(f64::INFINITY, |c| v.dot(&c.solve(&v)));
+                    (m2, p, n, v, cov)
+                })
+                .min_by(|x, y| x.0.total_cmp(&y.0))
+        });
+        let b = residual(reference, EXACT, armed.head_b.baseline());
+        let a = table_choice.and_then(|(_, p, n, _, _)| residual(p, n, armed.head_a.baseline()));
+        let ts = input.timestamp_us;
+        let armed = self.armed.as_mut()?;
+        if let Some((_, _, _, v, cov)) = table_choice {
+            armed.table.push(ts, &v, &cov);
+        }
+        if let Some((_, v, cov)) = b {
+            armed.head_b.push(ts, &v, &cov);
+        }
+        // The frame's report: stream A when the table is seen, else B.
+        let (stream, (m2, v, _)) = match a {
+            Some(a) => {
+                armed.head_a.push(ts, &a.1, &a.2)?;
+                (&armed.head_a, a)
+            }
+            None => (&armed.head_b, b?),
+        };
+        let (mm, deg) = norms(&(v - stream.baseline().mean));
+        Some(WatchFrame {
+            timestamp_us: ts,
+            table_seen: a.is_some(),
+            residual_mm: mm,
+            residual_deg: deg,
+            mahalanobis_sq: m2,
+            statistic: stream.best().map_or(0.0, |e| e.statistic),
+        })
+    }
+
+    /// The decision table of the module documentation.
+    fn decide(&mut self, timestamp_us: i64, table_seen: bool) -> Option<Detection> {
+        let threshold = self.threshold();
+        let armed = self.armed.as_mut()?;
+        let a = armed.head_a.alarm();
+        let b = armed.head_b.alarm();
+        let t = armed.table.alarm();
+        if t.is_some() {
+            *armed.table_alarm_frames.get_or_insert(0) += 1;
+        } else {
+            armed.table_alarm_frames = None;
+        }
+        let table_moved = t.is_some() || armed.table_alarm_frames.is_some();
+        let detect = |kind: DriftKind, e: &ShiftEstimate| {
+            let (mm, deg) = norms(&e.shift);
+            let p = e.shift.fixed_rows::<3>(3) * 1e3;
+            Detection {
+                timestamp_us,
+                change_start_us: e.start_us,
+                kind,
+                offset_mm: [p.x, p.y, p.z],
+                offset_norm_mm: mm,
+                rotation_offset_deg: deg,
+                statistic: e.statistic,
+                threshold,
+                recalibrate: kind.breaks_alignment(),
+            }
+        };
+        let found = match (a, b) {
+            (Some(a), _) if table_moved => Some(detect(DriftKind::TableMoved, &a)),
+            (Some(a), _) => Some(detect(DriftKind::TrackingJump, &a)),
+            // B alone: the camera moved (the table stream says so), or it did
+            // and the table is out of view, or the VR jumped while the table
+            // is hidden (A gets no frames).
+            (None, Some(_)) if table_moved => {
+                let tt = t.or_else(|| armed.table.change())?;
+                Some(detect(DriftKind::CameraMoved, &tt))
+            }
+            (None, Some(b))
+                if !table_seen
+                    && armed.head_a.count_since(b.start_us) < self.settings.test.min_segment =>
+            {
+                Some(detect(DriftKind::Unknown, &b))
+            }
+            _ => None,
+        };
+        let found = found.or_else(|| {
+            // The table moved, but by less than the head streams resolve:
+            // whichever head stream moved more over the table's segment says why.
+            let waited = armed.table_alarm_frames?;
+            if waited < self.settings.classify_frames {
+                return None;
+            }
+            let tt = armed.table.change()?;
+            let n = tt.segment;
+            let kind = if armed.head_a.statistic_over(n) > armed.head_b.statistic_over(n) {
+                DriftKind::TableMoved
+            } else {
+                DriftKind::CameraMoved
+            };
+            Some(detect(kind, &tt))
+        })?;
+        if found.kind == DriftKind::CameraMoved {
+            // The alignment holds: the new table pose is the reference now.
+            let shift = armed.table.change()?.shift;
+            armed.camera_from_table_ref = apply(&shift, &armed.camera_from_table_ref);
+            let tb = *armed.table.baseline();
+            armed.table.rebaseline(tb);
+            let hb = *armed.head_b.baseline();
+            armed.head_b.rebaseline(hb);
+            armed.table_alarm_frames = None;
+        } else {
+            self.state = WatchState::Drifted;
+        }
+        Some(found)
+    }
+}
+
+fn stack(rotation: &Vector3<f64>, position: &Vector3<f64>) -> Vector6<f64> {
+    Vector6::new(
+        rotation.x, rotation.y, rotation.z, position.x, position.y, position.z,
+    )
+}
+
+/// How a frame pairs with the VR tracking (see [`pair`]).
+#[derive(Debug, Clone, Copy)]
+pub enum Pairing {
+    Ready(WatchInput),
+    /// No VR pose newer than the frame yet: feed it again after the next pose.
+    Wait,
+    /// The frame is outside the buffered VR poses (or in a gap of them).
+    NoVrPose,
+}
+
+/// Pairs a frame (its timestamp as stamped, before latency compensation)
+/// with the session's VR tracking at its capture time.
+pub fn pair(
+    session: &super::CalibrationSession,
+    frame_timestamp_us: i64,
+    table: Option<ObservedPose>,
+    head: ObservedPose,
+) -> Pairing {
+    let Some(captured) = frame_timestamp_us.checked_sub(session.config().camera_latency_us) else {
+        return Pairing::NoVrPose;
+    };
+    if session
+        .latest_vr_timestamp_us()
+        .is_none_or(|t| t < captured)
+    {
+        return Pairing::Wait;
+    }
+    match session.vr_pose_at(captured) {
+        Some(vr) => Pairing::Ready(WatchInput {
+            timestamp_us: captured,
+            rig_from_center_eye: vr.rig_from_center_eye,
+            head_speed: session.head_speed_at(captured),
+            table,
+            head,
+        }),
+        None => Pairing::NoVrPose,
+    }
+}
