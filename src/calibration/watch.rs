@@ -676,7 +676,9 @@ fn stack(rotation: &Vector3<f64>, position: &Vector3<f64>) -> Vector6<f64> {
     )
 }
 
-/// How a frame pairs with the VR tracking (see [`pair`]).
+/// How a frame pairs with the VR tracking (see [`pair`]). Returned by value
+/// once per frame: boxing the input would allocate on the hot path.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy)]
 pub enum Pairing {
     Ready(WatchInput),

@@ -11,6 +11,7 @@ pub mod recall;
 mod render;
 pub mod rig;
 pub mod session;
+pub mod watch;
 
 pub use crate::vision::MarkerPattern;
 pub use render::{Clutter, Exposure, Lighting, Occluder, Scene, SceneMarker};

@@ -77,10 +77,14 @@ impl FrameObservation {
                 .count()
                 <= 1
         };
+        // Both planar solutions whenever there are two: the watch picks the
+        // one nearer its baseline, so a flip the ambiguity test missed is no outlier.
         let get = |p: &Option<MarkerPose>, id: i32| {
-            p.as_ref()
-                .filter(|_| unique(id))
-                .map(|p| self.observed(p, id))
+            p.as_ref().filter(|_| unique(id)).map(|p| ObservedPose {
+                alternative: p.alternative_camera_from_marker,
+                alternative_noise: p.alternative_noise,
+                ..self.observed(p, id)
+            })
         };
         (
             get(&self.table, self.table_id),

@@ -1,0 +1,155 @@
+//! The drift watch (issue 17): rendered sessions end to end (render → detect
+//! → calibrate on the first 45 frames → watch). The pose-level streams from
+//! the error model (corner noise through the plugin's pose estimator) are a
+//! measurement (ignored by default): they do not meet the issue's targets yet,
+//! see docs/accuracy.md.
+
+use vrparity::calibration::{DriftKind, WatchSettings};
+use vrparity::camera::RecordedSession;
+use vrparity::pipeline::watch_recorded;
+use vrparity::synth::session::{Scenario, SimSession};
+use vrparity::synth::watch::{run_stream, HeadPose, StreamSpec};
+
+const FRAME_US: i64 = 33_333;
+
+fn rendered(scenario: Scenario, seed: u64) -> vrparity::pipeline::WatchReport {
+    let dir = std::env::temp_dir().join(format!(
+        "vrparity-watch-{}-{}-{}",
+        scenario.name(),
+        seed,
+        std::process::id()
+    ));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut sim = SimSession::new(scenario, 1280, 720, seed).unwrap();
+    sim.set_event_frame(75);
+    sim.write(&dir, 150).unwrap();
+    let session = RecordedSession::load(&dir).unwrap();
+    let report =
+        watch_recorded(&session, 45, Default::default(), WatchSettings::default()).unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
+    report
+}
+
+#[test]
+fn a_rendered_recenter_is_flagged_after_it_happens_within_10_frames_and_measured() {
+    let r = rendered(Scenario::Recenter, 3);
+    let first = r.first_drift_us.expect("the recenter is flagged");
+    assert!(
+        (75 * FRAME_US..=85 * FRAME_US).contains(&first),
+        "flagged at {first} µs"
+    );
+    let d = r.detections[0];
+    assert_eq!(d.kind, DriftKind::TrackingJump, "{d:?}");
+    assert!(d.recalibrate);
+    assert!((d.offset_norm_mm - 36.0).abs() < 8.0, "{d:?}");
+    assert!((d.rotation_offset_deg - 2.0).abs() < 1.0, "{d:?}");
+    assert_eq!(r.detections.len(), 1, "one event, one detection");
+}
+
+#[test]
+fn a_rendered_control_session_raises_no_alarm() {
+    let r = rendered(Scenario::Sway, 3);
+    assert_eq!(r.first_drift_us, None, "{:?}", r.detections);
+    assert!(r.status.frames_tested >= 100, "{:?}", r.status);
+}
+
+#[test]
+fn a_rendered_camera_bump_and_a_moved_table_are_told_apart() {
+    let bump = rendered(Scenario::CameraBump, 4);
+    assert_eq!(bump.detections.len(), 1, "{:?}", bump.detections);
+    let d = bump.detections[0];
+    assert_eq!(d.kind, DriftKind::CameraMoved, "{d:?}");
+    assert!(!d.recalibrate);
+    assert!(d.timestamp_us >= 75 * FRAME_US && d.timestamp_us <= 85 * FRAME_US);
+
+    let table = rendered(Scenario::TableMoved, 4);
+    let d = table
+        .detections
+        .first()
+        .copied()
+        .expect("the moved table is flagged");
+    assert_eq!(d.kind, DriftKind::TableMoved, "{d:?}");
+    assert!(d.recalibrate);
+    // The table went 2 cm: so did the real head relative to the world.
+    assert!((d.offset_norm_mm - 20.0).abs() < 8.0, "{d:?}");
+}
+
+/// Pose-level sessions over heads, resolutions and corner noise.
+fn specs(n: u64) -> impl Iterator<Item = StreamSpec> {
+    (0..n).map(|k| {
+        let (width, height) = [(640, 480), (1280, 720), (1920, 1080)][(k % 3) as usize];
+        StreamSpec {
+            width,
+            height,
+            corner_sigma_px: [0.05, 0.1, 0.2][((k / 3) % 3) as usize],
+            head: [HeadPose::Still, HeadPose::Sway, HeadPose::Pitched][((k / 9) % 3) as usize],
+            ..StreamSpec::new(100 + k)
+        }
+    })
+}
+
+/// The figures of docs/accuracy.md (issue 17), a measurement, not a test:
+/// `cargo test --release --test watch -- --ignored --nocapture measure_watch_figures`
+/// (WATCH_SESSIONS sessions per figure, default 270; WATCH_MINUTES of stream per false-alarm session, default 10).
+#[test]
+#[ignore]
+fn measure_watch_figures() {
+    let n: u64 = std::env::var("WATCH_SESSIONS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(270);
+    let minutes: usize = std::env::var("WATCH_MINUTES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(10);
+    for (label, length, yaw) in [("2 cm / 1°", 0.02, 1.0), ("3.6 cm / 2°", 0.036, 2.0)] {
+        let mut delays = Vec::new();
+        let (mut early, mut missed) = (0, 0);
+        let mut by_res = std::collections::BTreeMap::<u32, (usize, usize)>::new();
+        for spec in specs(n) {
+            let spec = spec.with_random_jump(75, length, yaw);
+            let out = run_stream(&spec, WatchSettings::default()).unwrap();
+            let e = by_res.entry(spec.height).or_default();
+            e.1 += 1;
+            match out.detections.first() {
+                Some((i, _)) if *i < 75 => early += 1,
+                Some((i, _)) => {
+                    delays.push(i - 75);
+                    if i - 75 < 10 {
+                        e.0 += 1;
+                    }
+                }
+                None => missed += 1,
+            }
+        }
+        delays.sort();
+        let within = delays.iter().filter(|&&d| d < 10).count();
+        println!(
+            "jump {label}: {n} sessions, flagged within 10 frames {within} ({:.1} %), median delay {} frames, early (false alarm before the jump) {early}, missed in 75 frames {missed}; within 10 by height: {by_res:?}",
+            100.0 * within as f64 / n as f64,
+            delays.get(delays.len() / 2).copied().unwrap_or(0),
+        );
+    }
+    let frames = minutes * 60 * 30;
+    let mut alarms = 0;
+    let streams = 12u64;
+    for (k, spec) in specs(streams).enumerate() {
+        let head = if k % 2 == 0 {
+            HeadPose::Still
+        } else {
+            HeadPose::Sway
+        };
+        let spec = StreamSpec {
+            frames,
+            head,
+            ..spec
+        };
+        let out = run_stream(&spec, WatchSettings::default()).unwrap();
+        alarms += out.detections.len();
+        println!(
+            "false-alarm stream {k}: {spec:?}: {} alarms over {frames} frames",
+            out.detections.len()
+        );
+    }
+    println!("false alarms: {alarms} in {streams} streams of {minutes} min (still and swaying)");
+}
