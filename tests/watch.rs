@@ -88,6 +88,29 @@ fn specs(n: u64) -> impl Iterator<Item = StreamSpec> {
     })
 }
 
+/// What the pose-level streams do meet (docs/accuracy.md): no alarm before
+/// the jump, and a 3.6 cm / 2° recenter flagged within 10 frames at 720p and
+/// 1080p. The issue's 2 cm / 1° target at ≥ 99 % is not met (measured only).
+#[test]
+fn pose_level_jumps_are_never_flagged_early_and_a_recenter_is_flagged_fast_at_720p_and_up() {
+    let mut late = Vec::new();
+    for spec in specs(27) {
+        for (length, yaw) in [(0.02, 1.0), (0.036, 2.0)] {
+            let spec = spec.with_random_jump(75, length, yaw);
+            let out = run_stream(&spec, WatchSettings::default()).unwrap();
+            if let Some((i, d)) = out.detections.first() {
+                assert!(*i >= 75, "{spec:?}: flagged before the jump: {d:?}");
+                assert_eq!(d.kind, DriftKind::TrackingJump, "{spec:?}: {d:?}");
+            }
+            let fast = out.detections.first().is_some_and(|(i, _)| *i < 85);
+            if length > 0.03 && spec.height >= 720 && !fast {
+                late.push(spec);
+            }
+        }
+    }
+    assert!(late.is_empty(), "late or missed: {late:?}");
+}
+
 /// The figures of docs/accuracy.md (issue 17), a measurement, not a test:
 /// `cargo test --release --test watch -- --ignored --nocapture measure_watch_figures`
 /// (WATCH_SESSIONS sessions per figure, default 270; WATCH_MINUTES of stream per false-alarm session, default 10).

@@ -136,6 +136,11 @@ pub struct WatchSettings {
     /// Frames after the table stream alarmed without either head stream
     /// alarming; then the kind is decided by which head stream moved more.
     pub classify_frames: usize,
+    /// The head marker's rotation variance is multiplied by this in the head
+    /// streams: out of its plane the small marker's rotation error is far from
+    /// Gaussian (the two planar solutions lie close), which the linearised
+    /// covariance does not describe.
+    pub head_rotation_inflation: f64,
 }
 
 impl Default for WatchSettings {
@@ -148,6 +153,7 @@ impl Default for WatchSettings {
             table_floor_mm: 1.0,
             table_floor_deg: 0.1,
             classify_frames: 30,
+            head_rotation_inflation: 9.0,
         }
     }
 }
@@ -466,7 +472,9 @@ impl DriftWatch {
                         s.table_noise = Some(EXACT);
                     }
                     let r = head_marker_residual(&self.config, &s, &self.world_from_rig, &noise)?;
-                    Some((stack(&r.rotation_rad, &r.position_m), r.covariance))
+                    let cov =
+                        inflate_rotation(&r.covariance, self.settings.head_rotation_inflation);
+                    Some((stack(&r.rotation_rad, &r.position_m), cov))
                 })
                 .collect()
         };
@@ -542,7 +550,8 @@ impl DriftWatch {
                     let s = self.sample(input.rig_from_center_eye, table, h, table_noise, hn);
                     let r = head_marker_residual(&self.config, &s, &self.world_from_rig, &noise)?;
                     let v = stack(&r.rotation_rad, &r.position_m);
-                    let cov = r.covariance * kh;
+                    let cov =
+                        inflate_rotation(&r.covariance, self.settings.head_rotation_inflation) * kh;
                     let d = v - baseline.mean;
                     let m2 = d.dot(&cov.cholesky()?.solve(&d));
                     Some((m2, v, cov))
@@ -550,7 +559,14 @@ impl DriftWatch {
                 .min_by(|x, y| x.0.total_cmp(&y.0))
         };
         let table_choice = table.and_then(|(t, tn)| {
-            [Some((t.best, tn)), t.alternative.zip(t.alternative_noise)]
+            // The large table marker's alternative only when the detector
+            // found it ambiguous: after a camera move the nearer-to-reference
+            // solution would be the wrong one.
+            let alt = t
+                .alternative
+                .zip(t.alternative_noise)
+                .filter(|_| t.ambiguous);
+            [Some((t.best, tn)), alt]
                 .into_iter()
                 .flatten()
                 .map(|(p, n)| {
@@ -668,6 +684,14 @@ impl DriftWatch {
         }
         Some(found)
     }
+}
+
+/// `covariance` with its rotation rows and columns scaled so that the
+/// rotation variances grow by `factor`.
+fn inflate_rotation(covariance: &PoseCovariance, factor: f64) -> PoseCovariance {
+    let s = factor.max(1.0).sqrt();
+    let d = Matrix6::from_diagonal(&Vector6::new(s, s, s, 1.0, 1.0, 1.0));
+    d * covariance * d
 }
 
 fn stack(rotation: &Vector3<f64>, position: &Vector3<f64>) -> Vector6<f64> {

@@ -107,14 +107,12 @@ fn observe(
     let p = estimate_pose(&corners, size_m, k).ok()?;
     Some(ObservedPose {
         best: p.camera_from_marker,
-        // Both planar solutions, as the watch takes them: it picks the one
-        // nearer its baseline (a flip is the small marker's usual outlier).
-        alternative: p.alternative_camera_from_marker,
+        alternative: p.alternative_camera_from_marker.filter(|_| p.ambiguous),
         reprojection_error_px: p.reprojection_error_px,
         width_px: f64::INFINITY,
         ambiguous: p.ambiguous,
         noise: p.noise,
-        alternative_noise: p.alternative_noise,
+        alternative_noise: p.alternative_noise.filter(|_| p.ambiguous),
     })
 }
 
