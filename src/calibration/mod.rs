@@ -14,6 +14,8 @@ mod sample;
 mod session;
 pub mod uncertainty;
 pub mod watch;
+mod watch_pairing;
+mod watch_types;
 
 pub use config::{
     CalibrationConfig, Convergence, Gates, MarkerSpec, Method, MAX_POSITION_M, MAX_SAMPLE_COUNT,
