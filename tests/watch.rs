@@ -111,6 +111,38 @@ fn pose_level_jumps_are_never_flagged_early_and_a_recenter_is_flagged_fast_at_72
     assert!(late.is_empty(), "late or missed: {late:?}");
 }
 
+/// A bad detection (the head marker's pose 15 cm off in depth and turned
+/// 30°, every 97th frame) adds no alarm: the same streams (the same noise)
+/// with and without them raise the same detections. (Without them the
+/// streams at σ 0.2 px have their own rare false alarms: docs/accuracy.md.)
+#[test]
+fn single_bad_detections_add_no_alarm_in_pose_level_streams() {
+    let mut alarms_without = 0;
+    for spec in specs(27) {
+        let clean = StreamSpec {
+            frames: 1000,
+            ..spec
+        };
+        let bad = StreamSpec {
+            outlier_every: Some(97),
+            ..clean
+        };
+        let a = run_stream(&clean, WatchSettings::default()).unwrap();
+        let b = run_stream(&bad, WatchSettings::default()).unwrap();
+        assert!(b.frames.len() > 900, "{bad:?}");
+        let frames = |o: &vrparity::synth::watch::StreamOutcome| {
+            o.detections.iter().map(|d| d.0).collect::<Vec<_>>()
+        };
+        assert_eq!(frames(&b), frames(&a), "{bad:?}");
+        alarms_without += a.detections.len();
+    }
+    // The clean streams' own false alarms (2 in 27 when measured).
+    assert!(
+        alarms_without <= 3,
+        "{alarms_without} false alarms in 27 clean streams"
+    );
+}
+
 /// The figures of docs/accuracy.md (issue 17), a measurement, not a test:
 /// `cargo test --release --test watch -- --ignored --nocapture measure_watch_figures`
 /// (WATCH_SESSIONS sessions per figure, default 270; WATCH_MINUTES of stream per false-alarm session, default 10).

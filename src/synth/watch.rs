@@ -107,12 +107,14 @@ fn observe(
     let p = estimate_pose(&corners, size_m, k).ok()?;
     Some(ObservedPose {
         best: p.camera_from_marker,
-        alternative: p.alternative_camera_from_marker.filter(|_| p.ambiguous),
+        // Both planar solutions, as the processor gives the watch: it picks
+        // the head marker's nearer its baseline (the table's only when ambiguous).
+        alternative: p.alternative_camera_from_marker,
         reprojection_error_px: p.reprojection_error_px,
         width_px: f64::INFINITY,
         ambiguous: p.ambiguous,
         noise: p.noise,
-        alternative_noise: p.alternative_noise.filter(|_| p.ambiguous),
+        alternative_noise: p.alternative_noise,
     })
 }
 
