@@ -5,6 +5,7 @@
 //! Pure Rust: no raw pointers, no OpenCV.
 
 mod ambiguity;
+pub mod change;
 mod config;
 mod gating;
 pub mod head_offset;
@@ -14,6 +15,9 @@ pub mod persist;
 mod sample;
 mod session;
 pub mod uncertainty;
+pub mod watch;
+mod watch_pairing;
+mod watch_types;
 
 pub use ambiguity::resolve_ambiguities;
 pub use config::{
@@ -40,6 +44,11 @@ pub use session::{
 pub use uncertainty::{
     head_marker_residual, world_from_real_head_marker_covariance, CornerNoise, HeadMarkerResidual,
     MarkerPoseNoise, PoseCovariance,
+};
+
+pub use watch::{
+    Detection, DriftKind, DriftWatch, WatchFrame, WatchInput, WatchSettings, WatchSkips,
+    WatchState, WatchStatus,
 };
 
 use crate::geometry::GeometryError;

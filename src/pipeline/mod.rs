@@ -4,7 +4,9 @@
 
 mod head_offset;
 mod replay;
+mod watch;
 
 pub use head_offset::{head_offset_from_session, HeadOffsetFrames, HeadOffsetReport};
 
 pub use replay::{replay, FrameCounts, Pipeline, ReplayOptions, ReplayReport};
+pub use watch::{watch_recorded, WatchReport};

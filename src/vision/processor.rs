@@ -62,6 +62,38 @@ impl FrameObservation {
         {
             return Err(Rejection::DuplicateId);
         }
+        Ok((
+            self.observed(&table, self.table_id),
+            self.observed(&head, self.head_id),
+        ))
+    }
+
+    /// The table and head marker poses as the drift watch takes them: each
+    /// when seen (and its id not duplicated), independently of the other.
+    pub fn watch_poses(&self) -> (Option<ObservedPose>, Option<ObservedPose>) {
+        let unique = |id: i32| {
+            self.markers
+                .iter()
+                .filter(|m| m.detection.id == id && m.pose.is_some())
+                .count()
+                <= 1
+        };
+        // Both planar solutions whenever there are two: the watch picks the
+        // one nearer its baseline, so a flip the ambiguity test missed is no outlier.
+        let get = |p: &Option<MarkerPose>, id: i32| {
+            p.as_ref().filter(|_| unique(id)).map(|p| ObservedPose {
+                alternative: p.alternative_camera_from_marker,
+                alternative_noise: p.alternative_noise,
+                ..self.observed(p, id)
+            })
+        };
+        (
+            get(&self.table, self.table_id),
+            get(&self.head, self.head_id),
+        )
+    }
+
+    fn observed(&self, p: &MarkerPose, id: i32) -> ObservedPose {
         let width = |id: i32| {
             self.markers
                 .iter()
@@ -72,7 +104,7 @@ impl FrameObservation {
         // the other samples (the VR head's rotation, the tripod's stillness),
         // not by the corners alone, which cannot tell a small marker's two
         // tilts apart (issue 13).
-        let observed = |p: &MarkerPose, id: i32| ObservedPose {
+        ObservedPose {
             best: p.camera_from_marker,
             alternative: p.alternative_camera_from_marker,
             reprojection_error_px: p.reprojection_error_px,
@@ -81,11 +113,7 @@ impl FrameObservation {
             ambiguous: p.ambiguous,
             noise: p.noise,
             alternative_noise: p.alternative_noise,
-        };
-        Ok((
-            observed(&table, self.table_id),
-            observed(&head, self.head_id),
-        ))
+        }
     }
 }
 

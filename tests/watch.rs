@@ -1,0 +1,210 @@
+//! The drift watch (issue 17): rendered sessions end to end (render → detect
+//! → calibrate on the first 45 frames → watch). The pose-level streams from
+//! the error model (corner noise through the plugin's pose estimator) are a
+//! measurement (ignored by default): they do not meet the issue's targets yet,
+//! see docs/accuracy.md.
+
+use vrparity::calibration::{DriftKind, WatchSettings};
+use vrparity::camera::RecordedSession;
+use vrparity::pipeline::watch_recorded;
+use vrparity::synth::session::{Scenario, SimSession};
+use vrparity::synth::watch::{run_stream, HeadPose, StreamSpec};
+
+const FRAME_US: i64 = 33_333;
+
+fn rendered(scenario: Scenario, seed: u64) -> vrparity::pipeline::WatchReport {
+    let dir = std::env::temp_dir().join(format!(
+        "vrparity-watch-{}-{}-{}",
+        scenario.name(),
+        seed,
+        std::process::id()
+    ));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut sim = SimSession::new(scenario, 1280, 720, seed).unwrap();
+    sim.set_event_frame(75);
+    sim.write(&dir, 150).unwrap();
+    let session = RecordedSession::load(&dir).unwrap();
+    let report =
+        watch_recorded(&session, 45, Default::default(), WatchSettings::default()).unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
+    report
+}
+
+#[test]
+fn a_rendered_recenter_is_flagged_after_it_happens_within_10_frames_and_measured() {
+    let r = rendered(Scenario::Recenter, 3);
+    let first = r.first_drift_us.expect("the recenter is flagged");
+    assert!(
+        (75 * FRAME_US..=85 * FRAME_US).contains(&first),
+        "flagged at {first} µs"
+    );
+    let d = r.detections[0];
+    assert_eq!(d.kind, DriftKind::TrackingJump, "{d:?}");
+    assert!(d.recalibrate);
+    assert!((d.offset_norm_mm - 36.0).abs() < 8.0, "{d:?}");
+    assert!((d.rotation_offset_deg - 2.0).abs() < 1.0, "{d:?}");
+    assert_eq!(r.detections.len(), 1, "one event, one detection");
+}
+
+#[test]
+fn a_rendered_control_session_raises_no_alarm() {
+    let r = rendered(Scenario::Sway, 3);
+    assert_eq!(r.first_drift_us, None, "{:?}", r.detections);
+    assert!(r.status.frames_tested >= 100, "{:?}", r.status);
+}
+
+#[test]
+fn a_rendered_camera_bump_and_a_moved_table_are_told_apart() {
+    let bump = rendered(Scenario::CameraBump, 4);
+    assert_eq!(bump.detections.len(), 1, "{:?}", bump.detections);
+    let d = bump.detections[0];
+    assert_eq!(d.kind, DriftKind::CameraMoved, "{d:?}");
+    assert!(!d.recalibrate);
+    assert!(d.timestamp_us >= 75 * FRAME_US && d.timestamp_us <= 85 * FRAME_US);
+
+    let table = rendered(Scenario::TableMoved, 4);
+    let d = table
+        .detections
+        .first()
+        .copied()
+        .expect("the moved table is flagged");
+    assert_eq!(d.kind, DriftKind::TableMoved, "{d:?}");
+    assert!(d.recalibrate);
+    // The table went 2 cm: so did the real head relative to the world.
+    assert!((d.offset_norm_mm - 20.0).abs() < 8.0, "{d:?}");
+}
+
+/// Pose-level sessions over heads, resolutions and corner noise.
+fn specs(n: u64) -> impl Iterator<Item = StreamSpec> {
+    (0..n).map(|k| {
+        let (width, height) = [(640, 480), (1280, 720), (1920, 1080)][(k % 3) as usize];
+        StreamSpec {
+            width,
+            height,
+            corner_sigma_px: [0.05, 0.1, 0.2][((k / 3) % 3) as usize],
+            head: [HeadPose::Still, HeadPose::Sway, HeadPose::Pitched][((k / 9) % 3) as usize],
+            ..StreamSpec::new(100 + k)
+        }
+    })
+}
+
+/// What the pose-level streams do meet (docs/accuracy.md): no alarm before
+/// the jump, and a 3.6 cm / 2° recenter flagged within 10 frames at 720p and
+/// 1080p. The issue's 2 cm / 1° target at ≥ 99 % is not met (measured only).
+#[test]
+fn pose_level_jumps_are_never_flagged_early_and_a_recenter_is_flagged_fast_at_720p_and_up() {
+    let mut late = Vec::new();
+    for spec in specs(27) {
+        for (length, yaw) in [(0.02, 1.0), (0.036, 2.0)] {
+            let spec = spec.with_random_jump(75, length, yaw);
+            let out = run_stream(&spec, WatchSettings::default()).unwrap();
+            if let Some((i, d)) = out.detections.first() {
+                assert!(*i >= 75, "{spec:?}: flagged before the jump: {d:?}");
+                assert_eq!(d.kind, DriftKind::TrackingJump, "{spec:?}: {d:?}");
+            }
+            let fast = out.detections.first().is_some_and(|(i, _)| *i < 85);
+            if length > 0.03 && spec.height >= 720 && !fast {
+                late.push(spec);
+            }
+        }
+    }
+    assert!(late.is_empty(), "late or missed: {late:?}");
+}
+
+/// A bad detection (the head marker's pose 15 cm off in depth and turned
+/// 30°, every 97th frame) adds no alarm: the same streams (the same noise)
+/// with and without them raise the same detections. (Without them the
+/// streams at σ 0.2 px have their own rare false alarms: docs/accuracy.md.)
+#[test]
+fn single_bad_detections_add_no_alarm_in_pose_level_streams() {
+    let mut alarms_without = 0;
+    for spec in specs(27) {
+        let clean = StreamSpec {
+            frames: 1000,
+            ..spec
+        };
+        let bad = StreamSpec {
+            outlier_every: Some(97),
+            ..clean
+        };
+        let a = run_stream(&clean, WatchSettings::default()).unwrap();
+        let b = run_stream(&bad, WatchSettings::default()).unwrap();
+        assert!(b.frames.len() > 900, "{bad:?}");
+        let frames = |o: &vrparity::synth::watch::StreamOutcome| {
+            o.detections.iter().map(|d| d.0).collect::<Vec<_>>()
+        };
+        assert_eq!(frames(&b), frames(&a), "{bad:?}");
+        alarms_without += a.detections.len();
+    }
+    // The clean streams' own false alarms (2 in 27 when measured).
+    assert!(
+        alarms_without <= 3,
+        "{alarms_without} false alarms in 27 clean streams"
+    );
+}
+
+/// The figures of docs/accuracy.md (issue 17), a measurement, not a test:
+/// `cargo test --release --test watch -- --ignored --nocapture measure_watch_figures`
+/// (WATCH_SESSIONS sessions per figure, default 270; WATCH_MINUTES of stream per false-alarm session, default 10).
+#[test]
+#[ignore]
+fn measure_watch_figures() {
+    let n: u64 = std::env::var("WATCH_SESSIONS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(270);
+    let minutes: usize = std::env::var("WATCH_MINUTES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(10);
+    for (label, length, yaw) in [("2 cm / 1°", 0.02, 1.0), ("3.6 cm / 2°", 0.036, 2.0)] {
+        let mut delays = Vec::new();
+        let (mut early, mut missed) = (0, 0);
+        let mut by_res = std::collections::BTreeMap::<u32, (usize, usize)>::new();
+        for spec in specs(n) {
+            let spec = spec.with_random_jump(75, length, yaw);
+            let out = run_stream(&spec, WatchSettings::default()).unwrap();
+            let e = by_res.entry(spec.height).or_default();
+            e.1 += 1;
+            match out.detections.first() {
+                Some((i, _)) if *i < 75 => early += 1,
+                Some((i, _)) => {
+                    delays.push(i - 75);
+                    if i - 75 < 10 {
+                        e.0 += 1;
+                    }
+                }
+                None => missed += 1,
+            }
+        }
+        delays.sort();
+        let within = delays.iter().filter(|&&d| d < 10).count();
+        println!(
+            "jump {label}: {n} sessions, flagged within 10 frames {within} ({:.1} %), median delay {} frames, early (false alarm before the jump) {early}, missed in 75 frames {missed}; within 10 by height: {by_res:?}",
+            100.0 * within as f64 / n as f64,
+            delays.get(delays.len() / 2).copied().unwrap_or(0),
+        );
+    }
+    let frames = minutes * 60 * 30;
+    let mut alarms = 0;
+    let streams = 12u64;
+    for (k, spec) in specs(streams).enumerate() {
+        let head = if k % 2 == 0 {
+            HeadPose::Still
+        } else {
+            HeadPose::Sway
+        };
+        let spec = StreamSpec {
+            frames,
+            head,
+            ..spec
+        };
+        let out = run_stream(&spec, WatchSettings::default()).unwrap();
+        alarms += out.detections.len();
+        println!(
+            "false-alarm stream {k}: {spec:?}: {} alarms over {frames} frames",
+            out.detections.len()
+        );
+    }
+    println!("false alarms: {alarms} in {streams} streams of {minutes} min (still and swaying)");
+}
