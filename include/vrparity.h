@@ -597,6 +597,11 @@ typedef struct VrpRejectionCounts {
    * The head moved or turned faster than the settings allow.
    */
   uint64_t head_moving;
+  /**
+   * A marker was detected but its sides could not be measured, so it has
+   * no corners to pose from (ABI 5; frames through `vrp_feed_frame` only).
+   */
+  uint64_t marker_not_refined;
 } VrpRejectionCounts;
 
 /**

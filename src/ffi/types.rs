@@ -326,6 +326,9 @@ pub struct VrpRejectionCounts {
     pub ambiguous: u64,
     /// The head moved or turned faster than the settings allow.
     pub head_moving: u64,
+    /// A marker was detected but its sides could not be measured, so it has
+    /// no corners to pose from (ABI 5; frames through `vrp_feed_frame` only).
+    pub marker_not_refined: u64,
 }
 
 /// What `VrpStatusInfo` does not say, from `vrp_calibration_status_details`.
@@ -595,14 +598,14 @@ const _: () = {
     assert!(size_of::<VrpFailureReason>() == 4);
     assert!(size_of::<VrpRecordStats>() == 64);
     assert!(offset_of!(VrpRecordStats, frames_pending) == 56);
-    assert!(size_of::<VrpRejectionCounts>() == 64);
-    assert!(size_of::<VrpStatusDetails>() == 104);
-    assert!(offset_of!(VrpStatusDetails, finish_reason) == 88);
-    assert!(offset_of!(VrpStatusDetails, position_ci95_mm) == 96);
+    assert!(size_of::<VrpRejectionCounts>() == 72);
+    assert!(size_of::<VrpStatusDetails>() == 112);
+    assert!(offset_of!(VrpStatusDetails, finish_reason) == 96);
+    assert!(offset_of!(VrpStatusDetails, position_ci95_mm) == 104);
     assert!(size_of::<VrpFinishReason>() == 4);
-    assert!(offset_of!(VrpStatusDetails, hint) == 80);
-    assert!(offset_of!(VrpStatusDetails, position_std_error_mm) == 64);
-    assert!(offset_of!(VrpStatusDetails, failure_reason) == 76);
+    assert!(offset_of!(VrpStatusDetails, hint) == 88);
+    assert!(offset_of!(VrpStatusDetails, position_std_error_mm) == 72);
+    assert!(offset_of!(VrpStatusDetails, failure_reason) == 84);
 };
 
 /// Largest accepted `| |q| - 1 |`; the same tolerance as `Pose::from_unity`.
@@ -963,6 +966,7 @@ impl VrpStatusDetails {
                 marker_too_small: r.marker_too_small,
                 ambiguous: r.ambiguous,
                 head_moving: r.head_moving,
+                marker_not_refined: r.marker_not_refined,
             },
             position_std_error_mm: position,
             yaw_std_error_deg: yaw,
@@ -1117,6 +1121,28 @@ mod tests {
                 w: q[3],
             },
         }
+    }
+
+    #[test]
+    fn every_rejection_reason_reaches_the_abi_counts() {
+        use crate::calibration::{CalibrationConfig, CalibrationSession, Rejection};
+        let mut session = CalibrationSession::new(CalibrationConfig::default());
+        session.begin().unwrap();
+        for (i, reason) in [
+            Rejection::MarkerNotRefined,
+            Rejection::MarkerNotRefined,
+            Rejection::DuplicateId,
+            Rejection::HeadMarkerNotSeen,
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            session.reject_frame(i as i64 * 33_000, reason);
+        }
+        let d = VrpStatusDetails::from_core(&session.status());
+        assert_eq!(d.rejected.marker_not_refined, 2);
+        assert_eq!(d.rejected.duplicate_id, 1);
+        assert_eq!(d.rejected.head_marker_not_seen, 1);
     }
 
     #[test]

@@ -41,9 +41,9 @@ _Static_assert(sizeof(VrpSessionSettings) == 80 && offsetof(VrpSessionSettings, 
                    offsetof(VrpSessionSettings, level_with_gravity) == 72,
                "VrpSessionSettings layout");
 _Static_assert(sizeof(VrpAccelSample) == 32 && offsetof(VrpAccelSample, x) == 8, "VrpAccelSample layout");
-_Static_assert(sizeof(VrpRejectionCounts) == 64, "VrpRejectionCounts layout");
-_Static_assert(sizeof(VrpStatusDetails) == 104 && offsetof(VrpStatusDetails, failure_reason) == 76 &&
-                   offsetof(VrpStatusDetails, hint) == 80 && offsetof(VrpStatusDetails, finish_reason) == 88,
+_Static_assert(sizeof(VrpRejectionCounts) == 72, "VrpRejectionCounts layout");
+_Static_assert(sizeof(VrpStatusDetails) == 112 && offsetof(VrpStatusDetails, failure_reason) == 84 &&
+                   offsetof(VrpStatusDetails, hint) == 88 && offsetof(VrpStatusDetails, finish_reason) == 96,
                "VrpStatusDetails layout");
 _Static_assert(sizeof(VrpFailureReason) == 4, "VrpFailureReason is 32-bit");
 _Static_assert(sizeof(VrpRecordStats) == 64 && offsetof(VrpRecordStats, frames_pending) == 56,

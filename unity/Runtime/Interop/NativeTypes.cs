@@ -301,6 +301,8 @@ namespace VrParity.Interop
         public ulong marker_too_small;
         public ulong ambiguous;
         public ulong head_moving;
+        /// <summary>Detected, but its sides could not be measured: no corners to pose from (ABI 5).</summary>
+        public ulong marker_not_refined;
     }
 
     /// <summary>Rejections, standard errors, failure reason and hint (<c>VrpStatusDetails</c>).</summary>

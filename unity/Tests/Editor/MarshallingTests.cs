@@ -167,7 +167,7 @@ namespace VrParity.Tests
                 Assert.AreEqual(2UL, d.rejected.no_vr_pose);
                 Assert.AreEqual(ctx.Status.samples_without_vr_pose, d.rejected.no_vr_pose);
                 Assert.AreEqual(0UL, d.rejected.table_marker_not_seen + d.rejected.head_marker_not_seen + d.rejected.duplicate_id
-                    + d.rejected.reprojection_error + d.rejected.marker_too_small + d.rejected.ambiguous + d.rejected.head_moving);
+                    + d.rejected.reprojection_error + d.rejected.marker_too_small + d.rejected.ambiguous + d.rejected.head_moving + d.rejected.marker_not_refined);
                 Assert.AreEqual(0u, d.has_std_errors, "3 samples, fewer than min_samples");
 
                 rig.Feed(ctx, 5, 2000000);
