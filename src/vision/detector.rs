@@ -772,7 +772,10 @@ impl Detector {
                     && c.x < f64::from(r.x + r.width)
                     && c.y < f64::from(r.y + r.height)
             });
-            if lost_here {
+            // Bounded like the whole-frame pass: a huge marker's region in a
+            // huge frame would hold the worker (and a context's destroy) for seconds.
+            let pixels = r.width as u64 * r.height as u64;
+            if lost_here && pixels <= SMALL_MARKER_PASS_MAX_PIXELS {
                 // Regions are clipped to the image: non-negative.
                 let region = Region {
                     x: r.x as u32,
