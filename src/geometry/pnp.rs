@@ -68,22 +68,7 @@ pub fn refine_pose_reprojection<const N: usize>(
                 intrinsics.fx * d.x + intrinsics.cx - q.x,
                 intrinsics.fy * d.y + intrinsics.cy - q.y,
             );
-            let dn_dc = Matrix2x3::new(
-                1.0 / c.z,
-                0.0,
-                -c.x / (c.z * c.z),
-                0.0,
-                1.0 / c.z,
-                -c.y / (c.z * c.z),
-            );
-            // Pixel per camera-frame point: focal · distortion · projection.
-            let du_dc = focal.fixed_view::<2, 2>(0, 0) * intrinsics.distortion_jacobian(n) * dn_dc;
-            // The point moves by ω × (R p) for a rotation increment ω applied
-            // on the left (R ← exp(ω) R), and by δt for a translation step.
-            let mut j = SMatrix::<f64, 2, 6>::zeros();
-            j.fixed_view_mut::<2, 3>(0, 0)
-                .copy_from(&(du_dc * -rotated.cross_matrix()));
-            j.fixed_view_mut::<2, 3>(0, 3).copy_from(&du_dc);
+            let j = point_jacobian(&focal, intrinsics, &rotated, &c);
             jtj += j.transpose() * j;
             jte += j.transpose() * e;
         }
@@ -151,23 +136,38 @@ pub fn reprojection_information<const N: usize>(
         if !(c.z > 1e-9) {
             return None;
         }
-        let n = Vector2::new(c.x / c.z, c.y / c.z);
-        let dn_dc = Matrix2x3::new(
-            1.0 / c.z,
-            0.0,
-            -c.x / (c.z * c.z),
-            0.0,
-            1.0 / c.z,
-            -c.y / (c.z * c.z),
-        );
-        let du_dc = focal.fixed_view::<2, 2>(0, 0) * intrinsics.distortion_jacobian(n) * dn_dc;
-        let mut j = SMatrix::<f64, 2, 6>::zeros();
-        j.fixed_view_mut::<2, 3>(0, 0)
-            .copy_from(&(du_dc * -rotated.cross_matrix()));
-        j.fixed_view_mut::<2, 3>(0, 3).copy_from(&du_dc);
+        let j = point_jacobian(&focal, intrinsics, &rotated, &c);
         jtj += j.transpose() * j;
     }
     Some(jtj)
+}
+
+/// The 2×6 Jacobian of one point's pixel position in the pose parameters of
+/// [`refine_pose_reprojection`]: `rotated` = R p, `c` = R p + t (z > 0).
+fn point_jacobian(
+    focal: &Matrix2x3<f64>,
+    intrinsics: &CameraIntrinsics,
+    rotated: &Vector3<f64>,
+    c: &Vector3<f64>,
+) -> SMatrix<f64, 2, 6> {
+    let n = Vector2::new(c.x / c.z, c.y / c.z);
+    let dn_dc = Matrix2x3::new(
+        1.0 / c.z,
+        0.0,
+        -c.x / (c.z * c.z),
+        0.0,
+        1.0 / c.z,
+        -c.y / (c.z * c.z),
+    );
+    // Pixel per camera-frame point: focal · distortion · projection.
+    let du_dc = focal.fixed_view::<2, 2>(0, 0) * intrinsics.distortion_jacobian(n) * dn_dc;
+    // The point moves by ω × (R p) for a rotation increment ω applied on the
+    // left (R ← exp(ω) R), and by δt for a translation step.
+    let mut j = SMatrix::<f64, 2, 6>::zeros();
+    j.fixed_view_mut::<2, 3>(0, 0)
+        .copy_from(&(du_dc * -rotated.cross_matrix()));
+    j.fixed_view_mut::<2, 3>(0, 3).copy_from(&du_dc);
+    j
 }
 
 #[cfg(test)]
