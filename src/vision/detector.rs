@@ -1,5 +1,7 @@
-//! Marker detection: OpenCV ArUco finds and decodes the markers, then the
-//! chosen corner refinement places the corners.
+//! Marker detection: OpenCV ArUco finds and decodes the markers (our decoder
+//! reads the squares it leaves undecoded, AprilTag 3's quads stand in where it
+//! proposes none: [`super::apriltag`]), then the chosen corner refinement
+//! places the corners.
 
 use super::apriltag::{AprilTagSearch, Region};
 use super::decode::{decode_quad, CodeBook};
