@@ -115,11 +115,11 @@ impl EdgeBound {
 }
 
 enum Kind {
-    OpenCv(Detector),
+    OpenCv(Box<Detector>),
     /// The analytic corners, exact (`bound = None`) or with line noise at the bound.
     Oracle {
         bound: Option<EdgeBound>,
-        rng: StdRng,
+        rng: Box<StdRng>,
     },
     AprilTag3 {
         detector: AprilTag3,
@@ -142,7 +142,7 @@ impl CornerSource {
         };
         CornerSource {
             name,
-            kind: Kind::OpenCv(d),
+            kind: Kind::OpenCv(Box::new(d)),
         }
     }
 
@@ -165,7 +165,7 @@ impl CornerSource {
             },
             kind: Kind::Oracle {
                 bound,
-                rng: StdRng::seed_from_u64(0x5eed),
+                rng: Box::new(StdRng::seed_from_u64(0x5eed)),
             },
         }
     }

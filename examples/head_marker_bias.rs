@@ -44,8 +44,16 @@ fn main() {
         .map(|s| s.parse().unwrap())
         .unwrap_or(Scenario::Still);
     let width: u32 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(1280);
-    let height = width * 9 / 16;
+    // BIAS_HEIGHT, BIAS_BLUR, BIAS_NOISE: the frame height (default 16:9) and
+    // the scene's blur σ (px) and noise σ (grey levels), as the coverage test varies them.
+    let env = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok());
+    let height = env("BIAS_HEIGHT").map_or(width * 9 / 16, |h| h as u32);
     let frames = 5;
+    // Corner errors (detected − analytic, px): all of them, and each
+    // session's mean per coordinate (the part its frames repeat).
+    let (mut corner_sq, mut corner_n, mut repeated_sq, mut repeated_n) = (0.0, 0usize, 0.0, 0usize);
+    let mut widths_px = vec![];
+    let mut sharpness = vec![];
     let (mut detected, mut analytic, mut session_means) = (vec![], vec![], vec![]);
     // The error of the solution nearer the truth: what a perfect choice gives.
     let (mut oracle, mut oracle_session_means) = (vec![], vec![]);
@@ -60,6 +68,14 @@ fn main() {
     for k in 0..sessions {
         let mut rng = rand::rngs::StdRng::seed_from_u64(0xb1a5 ^ k);
         let mut sim = SimSession::new(scenario, width, height, 7000 + k).unwrap();
+        if let Some(b) = env("BIAS_BLUR") {
+            sim.scene.blur_sigma_px = b;
+        }
+        if let Some(n) = env("BIAS_NOISE") {
+            sim.scene.noise_sigma = n;
+        }
+        let mut session_corner_sum = [0.0f64; 8];
+        let mut session_corner_frames = 0usize;
         let eye = Vector3::new(
             rng.gen_range(-0.4..0.4),
             rng.gen_range(1.0..1.4),
@@ -175,6 +191,16 @@ fn main() {
                 .find(|m| m.detection.id == c.head_marker.id)
                 .unwrap();
             for e in 0..4 {
+                let d = m.detection.corners_px[e] - corners_true[e];
+                corner_sq += d.norm_squared();
+                corner_n += 2;
+                session_corner_sum[2 * e] += d.x;
+                session_corner_sum[2 * e + 1] += d.y;
+            }
+            session_corner_frames += 1;
+            widths_px.push((corners_true[1] - corners_true[0]).norm());
+            sharpness.push(m.detection.edge_sharpness);
+            for e in 0..4 {
                 let (a, b) = (corners_true[e], corners_true[(e + 1) % 4]);
                 let dir = (b - a).normalize();
                 let normal = Vector2::new(-dir.y, dir.x);
@@ -223,6 +249,12 @@ fn main() {
                         s.head_noise.map(|n| n.residual_sum_sq_px2)
                     );
                 }
+            }
+        }
+        if session_corner_frames >= 2 {
+            for v in session_corner_sum {
+                repeated_sq += (v / session_corner_frames as f64).powi(2);
+                repeated_n += 1;
             }
         }
         if !this_session.is_empty() {
@@ -287,6 +319,25 @@ fn main() {
             err2 / var
         );
     }
+    widths_px.sort_by(f64::total_cmp);
+    sharpness.sort_by(f64::total_cmp);
+    println!(
+        "edge sharpness (median over frames) {:.4}",
+        sharpness
+            .get(sharpness.len() / 2)
+            .copied()
+            .unwrap_or(f64::NAN)
+    );
+    println!(
+        "head marker {:.1} px wide (median); corner error RMS per coordinate {:.4} px, \
+         of it repeated in a session's frames (RMS of the session means) {:.4} px",
+        widths_px
+            .get(widths_px.len() / 2)
+            .copied()
+            .unwrap_or(f64::NAN),
+        (corner_sq / corner_n.max(1) as f64).sqrt(),
+        (repeated_sq / repeated_n.max(1) as f64).sqrt()
+    );
     for e in 0..4 {
         println!(
             "corner {e}: mean offset along edge {e}->{} {:+.3} px, across {:+.3} px",

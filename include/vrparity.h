@@ -1071,6 +1071,13 @@ typedef struct VrpSourceStatus {
 #define VRP_WARNING_LEVELLING_NOT_APPLIED 16
 
 /**
+ * The yaw from the head marker's rotation disagreed with the yaw from its
+ * trajectory beyond both standard errors (a planar flip of the small marker,
+ * or its out-of-plane error): the trajectory's yaw alone was kept.
+ */
+#define VRP_WARNING_ROTATION_YAW_DISCARDED 32
+
+/**
  * One byte per pixel, grey.
  */
 #define VRP_PIXEL_FORMAT_GRAY8 1

@@ -203,8 +203,9 @@ fn fraction_within(z: &[f64], k: f64) -> f64 {
 }
 
 #[test]
-#[ignore = "fails (issue 13, open): at 200 sessions yaw 67/88/93 % within 1/2/3 SE, \
-            position 79/93/97 %; see docs/accuracy.md; run with --ignored"]
+#[ignore = "fails (issue 13, open): at 200 sessions yaw 79/97/99.5 % within 1/2/3 SE, \
+            position 85/97/99.7 %: the tails are right, the core too wide; see docs/accuracy.md; \
+            run with --ignored"]
 fn reported_standard_errors_cover_the_true_errors() {
     let n: u64 = std::env::var("COVERAGE_SESSIONS")
         .ok()

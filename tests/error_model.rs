@@ -7,10 +7,11 @@ use nalgebra::{Matrix6, Rotation3, UnitQuaternion, Vector2, Vector3, Vector6};
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 use vrparity::calibration::{
-    head_marker_residual, world_from_real_head_marker_covariance, CalibrationConfig, CornerNoise,
-    MarkerPoseNoise, Sample,
+    calibrate, head_marker_residual, world_from_real_head_marker_covariance, CalibrationConfig,
+    CornerNoise, MarkerPoseNoise, Sample,
 };
 use vrparity::geometry::{square_corners, unity_to_opencv, CameraIntrinsics, Pose};
+use vrparity::synth::rig::{HeadStep, SimRig};
 use vrparity::vision::estimate_pose;
 
 /// `[ω; δt]` with `estimate = (exp(ω)·R, t + δt)` of `truth`.
@@ -193,4 +194,84 @@ fn the_real_head_markers_covariance_follows_the_transform_tree() {
     }
     let mean = chi2 / 500.0;
     assert!((5.0..7.0).contains(&mean), "mean χ² {mean:.2}, want 6");
+}
+
+/// Samples of a head stepping 30 cm sideways past the camera, the marker
+/// poses estimated from corners with 0.05 px noise (so each carries its noise
+/// model); `head_rotation_error` turns every head-marker rotation about the
+/// camera's vertical, as a consistent out-of-plane error or a planar flip of a
+/// small marker would, leaving its position as it is.
+fn step_samples(head_rotation_error_deg: f64) -> (SimRig, Vec<Sample>) {
+    let mut rig = SimRig::lab(8);
+    rig.head.step = Some(HeadStep {
+        start_s: 0.1,
+        duration_s: 0.8,
+        displacement: Vector3::new(0.3, 0.0, 0.0),
+    });
+    let k = CameraIntrinsics::d435i_like(1280, 720);
+    let mut rng = rand::rngs::StdRng::seed_from_u64(17);
+    let turn = Pose::new(
+        UnitQuaternion::from_axis_angle(&Vector3::y_axis(), head_rotation_error_deg.to_radians()),
+        Vector3::zeros(),
+    );
+    let (table_m, head_m) = (
+        rig.config.table_marker.size_m,
+        rig.config.head_marker.size_m,
+    );
+    let samples = (0..30)
+        .map(|i| {
+            let f = rig.frame(i, 1_000_000);
+            let observe = |truth: &Pose, size: f64, rng: &mut rand::rngs::StdRng| {
+                noisy_pose(&k, &corners(&k, truth, size), size, 0.05, rng)
+            };
+            let (table, table_noise) = observe(&f.camera_from_table_marker, table_m, &mut rng);
+            let (head, head_noise) = observe(&f.camera_from_head_marker, head_m, &mut rng);
+            let head = Pose::new(turn.rotation * head.rotation, head.translation);
+            Sample {
+                timestamp_us: f.timestamp_us,
+                camera_from_table_marker: table,
+                camera_from_head_marker: head,
+                camera_from_table_marker_alt: None,
+                camera_from_head_marker_alt: None,
+                world_from_rig: f.world_from_rig,
+                rig_from_center_eye: f.rig_from_center_eye,
+                table_noise: Some(table_noise),
+                head_noise: Some(head_noise),
+                table_noise_alt: None,
+                head_noise_alt: None,
+                detection: Default::default(),
+            }
+        })
+        .collect();
+    (rig, samples)
+}
+
+#[test]
+fn a_rotation_yaw_far_from_the_trajectorys_is_left_out_and_said() {
+    for (error_deg, discarded) in [(0.0, false), (12.0, true)] {
+        let (rig, samples) = step_samples(error_deg);
+        let r = calibrate(&rig.config, &samples).unwrap();
+        let q = r.quality;
+        assert!(
+            q.yaw_from_positions_deg.is_some(),
+            "the step gives a trajectory yaw"
+        );
+        assert_eq!(
+            q.warnings.rotation_yaw_discarded, discarded,
+            "rotation error {error_deg}°: rotation {:.3}°, trajectory {:?}",
+            q.yaw_from_rotation_deg, q.yaw_from_positions_deg
+        );
+        let (_, yaw_error, _) = rig.errors(&r.world_from_rig, 0.0);
+        let se = q.yaw_std_error_deg.expect("a standard error");
+        println!(
+            "rotation error {error_deg}°: yaw error {:.4}° ± {se:.4}°",
+            yaw_error.to_degrees()
+        );
+        // Within its standard error, and far from the 12° a fused rotation would pull.
+        assert!(
+            yaw_error.to_degrees() < (3.5 * se).max(0.05) && yaw_error.to_degrees() < 0.5,
+            "rotation error {error_deg}°: yaw error {:.4}° vs SE {se:.4}°",
+            yaw_error.to_degrees()
+        );
+    }
 }

@@ -234,6 +234,7 @@ fn saved_with_result(world_from_rig: Pose) -> SavedCalibration {
                 many_outliers: true,
                 table_marker_tilted: true,
                 levelling_not_applied: false,
+                rotation_yaw_discarded: true,
             },
             ..Quality::default()
         },
@@ -270,6 +271,7 @@ fn load_publishes_the_saved_result_and_save_writes_it_back() {
         VRP_WARNING_LARGE_TILT_DISCARDED
             | VRP_WARNING_MANY_OUTLIERS
             | VRP_WARNING_TABLE_MARKER_TILTED
+            | VRP_WARNING_ROTATION_YAW_DISCARDED
     );
     assert_eq!((result.samples_used, result.samples_rejected), (20, 1));
     assert_eq!(result.has_level_check, 1);

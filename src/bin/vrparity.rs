@@ -650,6 +650,15 @@ fn print_replay(folder: &std::path::Path, report: &ReplayReport) {
             if w.many_outliers {
                 println!("  WARNING       more than a quarter of the samples were outliers");
             }
+            if w.rotation_yaw_discarded {
+                println!(
+                    "  WARNING       the head marker's rotation gave a yaw {} off its trajectory's, beyond both errors: the trajectory's yaw was kept",
+                    q.yaw_from_positions_deg.map_or("far".into(), |p| format!(
+                        "{:.2}°",
+                        (q.yaw_from_rotation_deg - p + 540.0).rem_euclid(360.0) - 180.0
+                    ))
+                );
+            }
         }
         None => println!(
             "  no result: {}",

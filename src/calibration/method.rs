@@ -44,6 +44,11 @@ pub struct QualityWarnings {
     /// accelerometer readings: the result is not levelled.
     #[serde(default)]
     pub levelling_not_applied: bool,
+    /// The yaw from the head marker's rotation and the yaw from its
+    /// trajectory disagreed beyond their standard errors (a planar flip or the
+    /// small marker's out-of-plane error): the trajectory's yaw alone was kept.
+    #[serde(default)]
+    pub rotation_yaw_discarded: bool,
 }
 
 impl QualityWarnings {
@@ -53,6 +58,7 @@ impl QualityWarnings {
             || self.many_outliers
             || self.table_marker_tilted
             || self.levelling_not_applied
+            || self.rotation_yaw_discarded
     }
 }
 
@@ -556,6 +562,7 @@ fn world_yaw(
             warnings: QualityWarnings {
                 large_tilt_discarded: restrict && discarded_tilt_deg > TILT_WARNING_DEG,
                 many_outliers: 4 * (n - used) > n,
+                rotation_yaw_discarded: est.rotation_discarded,
                 ..QualityWarnings::default()
             },
         },
@@ -667,7 +674,20 @@ struct YawEstimate {
     /// Radians; `None` when no degree of freedom is left to scale the model.
     std_error: Option<f64>,
     dof: f64,
+    /// The rotation's yaw disagreed with the trajectory's (see
+    /// [`ROTATION_TRAJECTORY_MAX_CHI2`]) and was left out.
+    rotation_discarded: bool,
 }
+
+/// Largest χ² (1 degree of freedom) of the difference between the yaw from
+/// the rotations and the yaw from the trajectory that the two are fused at:
+/// p = 0.001. Beyond it one of them is wrong by more than its model allows,
+/// and it is the rotation's: a small marker's out-of-plane rotation is what a
+/// planar flip or a corner bias along its edges corrupts (metres of lateral
+/// position, which the trajectory rests on, are first order in the corners
+/// and have no flip). Measured on the coverage test's step sessions: the
+/// rotation's yaw 10–20° off while the trajectory's was within 0.5°.
+pub const ROTATION_TRAJECTORY_MAX_CHI2: f64 = 10.83;
 
 /// The cross covariance (world, 6×6) of the errors of kept samples i ≠ j
 /// under the error model: the repeated part of the corner errors (see
@@ -759,6 +779,7 @@ fn estimate_yaw(
         yaw_from_positions: None,
         std_error: (dof_rot > 0.0).then_some(std_error),
         dof: dof_rot,
+        rotation_discarded: false,
     };
     let Some(start) = yaw_positions_start else {
         return spread_only(var_rot.sqrt());
@@ -824,6 +845,17 @@ fn estimate_yaw(
     if !(den > 0.0) {
         return spread_only(var_rot.sqrt());
     }
+    // Only with the corner-noise model: poses fed from outside carry no
+    // physics that says which of the two to distrust.
+    if model && wrap(pos.yaw - yaw_rot).powi(2) / den > ROTATION_TRAJECTORY_MAX_CHI2 {
+        return YawEstimate {
+            yaw: pos.yaw,
+            yaw_from_positions: Some(pos.yaw),
+            std_error: Some(v_pp.sqrt()),
+            dof: dof_pos,
+            rotation_discarded: true,
+        };
+    }
     let k = (v_rr - v_rp) / den;
     let var = ((v_rr * v_pp - v_rp * v_rp) / den).max(0.0);
     // Welch–Satterthwaite for the degrees of freedom of the combination.
@@ -836,6 +868,7 @@ fn estimate_yaw(
         yaw_from_positions: Some(pos.yaw),
         std_error: Some(var.sqrt()),
         dof,
+        rotation_discarded: false,
     }
 }
 

@@ -29,7 +29,51 @@ pub struct MarkerPoseNoise {
     pub residual_sum_sq_px2: f64,
     /// Degrees of freedom of that sum: 8 corner coordinates − 6 pose parameters.
     pub residual_dof: f64,
+    /// The corner error (px per coordinate) that every frame of an unchanged
+    /// view repeats and the residuals cannot show (see
+    /// [`repeated_corner_sigma_px`]); 0 when unknown.
+    pub repeated_sigma_px: f64,
 }
+
+/// The corner error that a view repeats in every frame, px per coordinate,
+/// from the marker's cell size in the image `cell_px` (px per cell of the
+/// printed grid) and the sharpness of its edges (`vision`'s
+/// `MarkerDetection::edge_sharpness`: about 0.97 for a sharp edge, 0.7 for
+/// one blurred over a third of a cell). The refinement's error for small cells
+/// is not noise: it depends on how the tag's own bit pattern, the quiet zone
+/// and its surround blur into the border's edge profiles. The residuals (which
+/// the pose fits away) do not show it, and frames of one view do not average it.
+///
+/// `exp(−1.015 − 0.594·c + 3.823·(1 − s))`, fitted (least squares in the log)
+/// to 18 cases of our renderer: still 8 cm head markers, 12 sessions of 5
+/// frames each, 640×480 to 1920×1080 (cells of 2.3–5.6 px), blur σ 0.5, 0.9 and
+/// 1.3 px, noise σ 2.5; the value is the RMS of each session's mean corner
+/// error (`cargo run --release --example head_marker_bias`, docs/accuracy.md).
+/// The cases scatter about it by a factor of 1.4 (RMS in the log): a model of
+/// the typical repeated error, not a bound. Unknown sharpness counts as 0.75
+/// (a blurred image).
+pub fn repeated_corner_sigma_px(cell_px: f64, sharpness: f64) -> f64 {
+    if !(cell_px.is_finite() && cell_px > 0.0) {
+        return 0.0;
+    }
+    let s = if sharpness.is_finite() {
+        sharpness.clamp(0.5, 1.0)
+    } else {
+        0.75
+    };
+    (REPEATED_CORNER_LOG_SCALE - REPEATED_CORNER_PER_CELL_PX * cell_px
+        + REPEATED_CORNER_PER_BLUR * (1.0 - s))
+        .exp()
+        .min(REPEATED_CORNER_MAX_PX)
+}
+
+/// See [`repeated_corner_sigma_px`].
+const REPEATED_CORNER_LOG_SCALE: f64 = -1.015;
+const REPEATED_CORNER_PER_CELL_PX: f64 = 0.594;
+const REPEATED_CORNER_PER_BLUR: f64 = 3.823;
+/// Below 2.3 px cells the detector rarely decodes a tag (none measured): the
+/// model stops growing at about what was measured at the smallest cells.
+const REPEATED_CORNER_MAX_PX: f64 = 0.3;
 
 /// Below this the corner noise is not believed (px): exactly reprojecting
 /// corners come from synthetic poses, not from a camera.
@@ -68,7 +112,29 @@ impl CornerNoise {
     }
 }
 
-/// The marker poses of one sample with their covariances (camera frame).
+/// The marker poses of one sample with the covariances of their whole error
+/// (camera frame) as a calibration sees it: the corner noise plus the error
+/// the view repeats ([`MarkerPoseNoise::repeated_sigma_px`]), and the fraction
+/// of each that the sample shares with others of the same view (see
+/// [`SYSTEMATIC_VARIANCE_FRACTION`]): `(table, head)`.
+fn calibration_pose_covariances(
+    sample: &Sample,
+    noise: &CornerNoise,
+) -> Option<((PoseCovariance, f64), (PoseCovariance, f64))> {
+    let part = |n: &MarkerPoseNoise, sigma: f64| {
+        let (noise2, repeated2) = (sigma * sigma, n.repeated_sigma_px.powi(2));
+        let total = noise2 + repeated2;
+        let shared = (SYSTEMATIC_VARIANCE_FRACTION * noise2 + repeated2) / total;
+        (n.covariance_per_px2 * total, shared)
+    };
+    let t = part(&sample.table_noise?, noise.table_sigma_px);
+    let h = part(&sample.head_noise?, noise.head_sigma_px);
+    Some((t, h))
+}
+
+/// The marker poses of one sample with their covariances from the corner
+/// noise alone (camera frame): the frame-to-frame error, which a change
+/// detector (the watch) compares against.
 pub fn observed_pose_covariances(
     sample: &Sample,
     noise: &CornerNoise,
@@ -101,17 +167,25 @@ pub struct RealBranchTerms {
     pub table_covariance: PoseCovariance,
     pub head_jacobian: Matrix6<f64>,
     pub head_covariance: PoseCovariance,
+    /// Fractions of the two covariances that samples of one view share.
+    pub table_shared: f64,
+    pub head_shared: f64,
 }
 
 impl RealBranchTerms {
+    /// The terms of a calibration sample: its covariances include the error
+    /// its view repeats ([`repeated_corner_sigma_px`]).
     pub fn of(config: &CalibrationConfig, sample: &Sample, noise: &CornerNoise) -> Option<Self> {
-        let (table_covariance, head_covariance) = observed_pose_covariances(sample, noise)?;
+        let ((table_covariance, table_shared), (head_covariance, head_shared)) =
+            calibration_pose_covariances(sample, noise)?;
         let (table_jacobian, head_jacobian) = real_branch_jacobians(config, sample);
         Some(RealBranchTerms {
             table_jacobian,
             table_covariance,
             head_jacobian,
             head_covariance,
+            table_shared,
+            head_shared,
         })
     }
 
@@ -173,13 +247,14 @@ pub fn cross_sample_covariance(
     b: &RealBranchTerms,
     head_correlation: f64,
 ) -> PoseCovariance {
-    let table = (a.table_covariance + b.table_covariance) * 0.5;
+    let table = (a.table_covariance * a.table_shared + b.table_covariance * b.table_shared) * 0.5;
     let mut c = a.table_jacobian * table * b.table_jacobian.transpose();
     if head_correlation > 1e-6 {
-        let head = (a.head_covariance + b.head_covariance) * (0.5 * head_correlation);
+        let head = (a.head_covariance * a.head_shared + b.head_covariance * b.head_shared)
+            * (0.5 * head_correlation);
         c += a.head_jacobian * head * b.head_jacobian.transpose();
     }
-    c * SYSTEMATIC_VARIANCE_FRACTION
+    c
 }
 
 /// Jacobians of the real head marker's world pose perturbation with respect
@@ -357,6 +432,33 @@ mod tests {
     use super::*;
     use crate::geometry::yaw_of;
     use nalgebra::{Rotation3, UnitQuaternion};
+
+    #[test]
+    fn the_repeated_corner_error_falls_with_the_cell_size_and_rises_with_blur() {
+        let sharp = 0.95;
+        let blurred = 0.72;
+        let mut last = f64::INFINITY;
+        for cell in [2.0, 2.5, 3.0, 4.0, 6.0, 10.0] {
+            let s = repeated_corner_sigma_px(cell, sharp);
+            assert!(s > 0.0 && s <= last, "cell {cell}: {s}");
+            assert!(repeated_corner_sigma_px(cell, blurred) > s, "cell {cell}");
+            last = s;
+        }
+        // The measured rows it was fitted to (docs/accuracy.md), within their
+        // scatter about it: 1280×720 and 1920×1080 at blur 1.3.
+        for (cell, sharpness, measured) in [(3.67, 0.729, 0.1197), (5.61, 0.803, 0.0443)] {
+            let ratio = measured / repeated_corner_sigma_px(cell, sharpness);
+            assert!((0.5..2.0).contains(&ratio), "{cell} px: ratio {ratio:.2}");
+        }
+        // Unknown sharpness counts as blurred; no cell size, no model.
+        assert_eq!(
+            repeated_corner_sigma_px(4.0, f64::NAN),
+            repeated_corner_sigma_px(4.0, 0.75)
+        );
+        assert_eq!(repeated_corner_sigma_px(0.0, 0.9), 0.0);
+        assert_eq!(repeated_corner_sigma_px(f64::NAN, 0.9), 0.0);
+        assert!(repeated_corner_sigma_px(0.5, 0.5) <= 0.3);
+    }
 
     #[test]
     fn quantiles_match_the_tables() {

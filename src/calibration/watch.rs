@@ -118,6 +118,7 @@ const EXACT: MarkerPoseNoise = MarkerPoseNoise {
     ),
     residual_sum_sq_px2: 0.0,
     residual_dof: 2.0,
+    repeated_sigma_px: 0.0,
 };
 
 impl DriftWatch {

@@ -227,6 +227,10 @@ pub const VRP_WARNING_TABLE_MARKER_TILTED: VrpWarnings = 8;
 /// `level_with_gravity` was set but no accelerometer readings were fed while
 /// the samples were taken: the result is not levelled.
 pub const VRP_WARNING_LEVELLING_NOT_APPLIED: VrpWarnings = 16;
+/// The yaw from the head marker's rotation disagreed with the yaw from its
+/// trajectory beyond both standard errors (a planar flip of the small marker,
+/// or its out-of-plane error): the trajectory's yaw alone was kept.
+pub const VRP_WARNING_ROTATION_YAW_DISCARDED: VrpWarnings = 32;
 
 /// One accelerometer reading for `vrp_feed_accel`: the specific force in
 /// m/s² ("up" at rest: gravity's reaction) in the colour camera's frame,
@@ -845,6 +849,9 @@ pub(crate) fn warnings_to_raw(w: &QualityWarnings) -> VrpWarnings {
     }
     if w.levelling_not_applied {
         flags |= VRP_WARNING_LEVELLING_NOT_APPLIED;
+    }
+    if w.rotation_yaw_discarded {
+        flags |= VRP_WARNING_ROTATION_YAW_DISCARDED;
     }
     flags
 }

@@ -95,6 +95,9 @@ pub struct MarkerDetection {
     /// (a side partly hidden or cut by the image border): the corners are
     /// the decoder's, about a pixel off, and no pose should rest on them.
     pub edge_refined: bool,
+    /// How sharp the refined edges are (see `refine::Refined::sharpness`);
+    /// NaN when the corners are not the edge refinement's.
+    pub edge_sharpness: f64,
 }
 
 /// A marker followed from frame to frame.
@@ -681,6 +684,7 @@ impl Detector {
                 id: -1,
                 corners_px,
                 edge_refined: false,
+                edge_sharpness: f64::NAN,
             };
             let (c, side) = (centre(&square), longest_side(&square));
             // OpenCV's candidate filter may keep the outside of the quiet
@@ -801,6 +805,7 @@ impl Detector {
         for &(id, mut corners_px) in &self.candidates[from.min(self.candidates.len())..] {
             let refine = !self.refine_only_expected || self.expected_ids.contains(&id);
             let mut edge_refined = false;
+            let mut edge_sharpness = f64::NAN;
             if self.refinement == CornerRefinement::Edge && refine {
                 let cells = self.dictionary.cells();
                 let intrinsics = self.intrinsics.as_ref();
@@ -812,7 +817,8 @@ impl Detector {
                     intrinsics,
                 ) {
                     Ok(refined) => {
-                        corners_px = refined;
+                        corners_px = refined.corners_px;
+                        edge_sharpness = refined.sharpness;
                         edge_refined = true;
                     }
                     Err(_) => {
@@ -832,7 +838,8 @@ impl Detector {
                             });
                         match reseated {
                             Some(refined) => {
-                                corners_px = refined;
+                                corners_px = refined.corners_px;
+                                edge_sharpness = refined.sharpness;
                                 edge_refined = true;
                                 self.counts.reseated += 1;
                             }
@@ -845,6 +852,7 @@ impl Detector {
                 id,
                 corners_px,
                 edge_refined,
+                edge_sharpness,
             });
         }
     }

@@ -44,6 +44,24 @@ pub struct MarkerPose {
     pub alternative_noise: Option<MarkerPoseNoise>,
 }
 
+impl MarkerPose {
+    /// The pose with the corner error its view repeats in every frame
+    /// ([`crate::calibration::uncertainty::repeated_corner_sigma_px`]) set in
+    /// its noise models, for a marker whose cells are `cell_px` wide in the
+    /// image with edges of that sharpness (`MarkerDetection::edge_sharpness`).
+    pub fn with_repeated_error(mut self, cell_px: f64, edge_sharpness: f64) -> Self {
+        let sigma =
+            crate::calibration::uncertainty::repeated_corner_sigma_px(cell_px, edge_sharpness);
+        for n in [&mut self.noise, &mut self.alternative_noise]
+            .into_iter()
+            .flatten()
+        {
+            n.repeated_sigma_px = sigma;
+        }
+        self
+    }
+}
+
 /// The noise of a refined pose `(r, t)` (OpenCV) as the calibration's error
 /// model wants it: covariance per px² in the Unity convention, converted at
 /// the one conversion point (`geometry::convention`).
@@ -63,6 +81,8 @@ fn pose_noise(
             covariance_per_px2: covariance,
             residual_sum_sq_px2: rms_px * rms_px * 4.0,
             residual_dof: 2.0,
+            // The caller knows the marker's cells (MarkerPose::with_cells).
+            repeated_sigma_px: 0.0,
         })
 }
 

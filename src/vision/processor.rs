@@ -278,9 +278,14 @@ impl FrameProcessor {
             // (about a pixel off: centimetres at the table's distance).
             let precise =
                 detection.edge_refined || self.detector.refinement() != CornerRefinement::Edge;
+            let cells = self.detector.dictionary().cells();
             let pose = size
                 .filter(|_| precise)
-                .and_then(|s| estimate_pose(&detection.corners_px, s, &self.intrinsics).ok());
+                .and_then(|s| estimate_pose(&detection.corners_px, s, &self.intrinsics).ok())
+                .map(|p| {
+                    let cell_px = shortest_side_px(&detection) / cells as f64;
+                    p.with_repeated_error(cell_px, detection.edge_sharpness)
+                });
             if detection.id == self.table.id && out.table.is_none() {
                 out.table = pose;
             } else if detection.id == self.head.id && out.head.is_none() {

@@ -57,6 +57,7 @@ pub fn refine_corners_edge(
         cells,
         intrinsics,
     )
+    .map(|r| r.corners_px)
 }
 
 /// The temporary buffers of [`refine_corners_edge`], kept by the caller so
@@ -68,6 +69,22 @@ pub(crate) struct RefineScratch {
     contrasts: Vec<f64>,
     values: Vec<f64>,
     kept: Vec<V2>,
+    /// Per profile: its contrast across the edge window over its contrast
+    /// half a cell either side (see [`Refined::sharpness`]).
+    ratios: Vec<f64>,
+}
+
+/// The refined corners and how sharp the marker's edges are.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Refined {
+    pub corners_px: [V2; 4],
+    /// Median over the edge profiles of the last pass of the contrast across
+    /// the ±0.3-cell window over the contrast between the centres of the
+    /// quiet-zone cell and the border cell (half a cell either side of the
+    /// edge): near 1 for a sharp edge, smaller the more the blur spreads it
+    /// over the cell. What the corner error a view repeats depends on, with
+    /// the cell size (`calibration::uncertainty::repeated_corner_sigma_px`).
+    pub sharpness: f64,
 }
 
 /// [`refine_corners_edge`] with caller-owned buffers.
@@ -77,7 +94,7 @@ pub(crate) fn refine_corners_edge_with(
     corners_px: &[V2; 4],
     cells: usize,
     intrinsics: Option<&CameraIntrinsics>,
-) -> Result<[V2; 4], VisionError> {
+) -> Result<Refined, VisionError> {
     check_image(image)?;
     if cells < 3 {
         return Err(VisionError::InvalidInput(format!(
@@ -95,10 +112,12 @@ pub(crate) fn refine_corners_edge_with(
     let lens = Lens::new(intrinsics);
     let initial_u: [V2; 4] = corners_px.map(|c| lens.undistort(c));
     let mut corners_u = initial_u;
+    let mut sharpness = [f64::NAN; 4];
     for pass in 0..PASSES {
         let mut lines = [Line::default(); 4];
         for (k, line) in lines.iter_mut().enumerate() {
-            let (fitted, on_line) = fit_side(scratch, image, &lens, &corners_u, k, cells)?;
+            let (fitted, on_line, sharp) = fit_side(scratch, image, &lens, &corners_u, k, cells)?;
+            sharpness[k] = sharp;
             // On the last pass (sampled along the previous fit) most of each
             // side must lie on its line: otherwise part of it is hidden or
             // is something else, and the corners cannot be trusted.
@@ -136,7 +155,13 @@ pub(crate) fn refine_corners_edge_with(
             )));
         }
     }
-    Ok(corners_u.map(|c| lens.distort(c)))
+    sharpness.sort_unstable_by(|a, b| a.total_cmp(b));
+    Ok(Refined {
+        corners_px: corners_u.map(|c| lens.distort(c)),
+        // The median of the four sides: one side against a different surround
+        // does not set it.
+        sharpness: 0.5 * (sharpness[1] + sharpness[2]),
+    })
 }
 
 pub(crate) fn check_image(image: &GrayImage) -> Result<(), VisionError> {
@@ -384,7 +409,7 @@ fn fit_side(
     corners_u: &[V2; 4],
     k: usize,
     cells: usize,
-) -> Result<(Line, f64), VisionError> {
+) -> Result<(Line, f64, f64), VisionError> {
     let a = corners_u[k];
     let b = corners_u[(k + 1) % 4];
     let length = (b - a).norm();
@@ -417,9 +442,11 @@ fn fit_side(
         contrasts,
         values,
         kept,
+        ratios,
     } = scratch;
     points.clear();
     contrasts.clear();
+    ratios.clear();
     for i in 0..count {
         let t = margin + usable * (i as f64 + 0.5) / count as f64;
         let p_u = a + dir * t;
@@ -435,6 +462,15 @@ fn fit_side(
         if let Some((s, contrast)) = locate_edge(image, p_d, n_d, half_width, max_shift) {
             points.push(lens.undistort(p_d + n_d * s));
             contrasts.push(contrast);
+            let half_cell = 0.5 * cell_px;
+            if let (Some(bright), Some(dark)) = (
+                sample(image, p_d + n_d * (s + half_cell)),
+                sample(image, p_d + n_d * (s - half_cell)),
+            ) {
+                if bright - dark >= MIN_CONTRAST {
+                    ratios.push(contrast / (bright - dark));
+                }
+            }
         }
     }
     let needed = (count / 4).max(3);
@@ -486,7 +522,12 @@ fn fit_side(
         line = fit_line(points)
             .ok_or_else(|| VisionError::Degenerate(format!("marker side {k}: line fit failed")))?;
     }
-    Ok((line, points.len() as f64 / count as f64))
+    let sharpness = if ratios.is_empty() {
+        f64::NAN
+    } else {
+        median(ratios)
+    };
+    Ok((line, points.len() as f64 / count as f64, sharpness))
 }
 
 fn median(v: &mut [f64]) -> f64 {

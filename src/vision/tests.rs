@@ -875,6 +875,32 @@ fn edge_refinement_meets_the_bias_target_on_synth_scenes() {
 }
 
 #[test]
+fn edge_sharpness_falls_with_blur() {
+    // One marker, 6 cm at 0.9 m (cells of about 5 px), rendered at three blurs:
+    // the error model reads the blur from it (calibration::uncertainty).
+    let cam = CameraIntrinsics::ideal(640, 480, 600.0);
+    let pose = bias_poses()[0];
+    let mut det = Detector::new(Dictionary::AprilTag36h11).unwrap();
+    let mut last = f64::INFINITY;
+    for blur in [0.4, 0.9, 1.5] {
+        let mut scene = synth_scene(&cam, Dictionary::AprilTag36h11, 11, &pose, 0.06, 5);
+        scene.blur_sigma_px = blur;
+        det.reset();
+        let found = det.detect(&scene.render()).unwrap();
+        let m = found
+            .iter()
+            .find(|m| m.id == 11 && m.edge_refined)
+            .expect("refined");
+        assert!(
+            (0.4..=1.05).contains(&m.edge_sharpness) && m.edge_sharpness < last,
+            "blur {blur}: sharpness {} (previous {last})",
+            m.edge_sharpness
+        );
+        last = m.edge_sharpness;
+    }
+}
+
+#[test]
 fn edge_refinement_is_unbiased_with_lens_distortion_on_synth_scenes() {
     let mut cam = CameraIntrinsics::ideal(640, 480, 600.0);
     cam.distortion = [-0.25, 0.08, 0.001, -0.001, 0.0];

@@ -44,6 +44,10 @@ namespace VrParity
             {
                 w.Add("levelling with gravity was asked for, but no accelerometer readings came: the result is not levelled");
             }
+            if (Has(r, VrpConstants.VRP_WARNING_ROTATION_YAW_DISCARDED))
+            {
+                w.Add("the head marker's rotation disagreed with its path: its yaw was left out and the path's kept (move the head a step sideways for a better one)");
+            }
             if (Has(r, VrpConstants.VRP_WARNING_MANY_OUTLIERS))
             {
                 w.Add(string.Format(CultureInfo.InvariantCulture,

@@ -22,6 +22,7 @@ namespace VrParity.Interop
         public const uint VRP_WARNING_MANY_OUTLIERS = 4;
         public const uint VRP_WARNING_TABLE_MARKER_TILTED = 8;
         public const uint VRP_WARNING_LEVELLING_NOT_APPLIED = 16;
+        public const uint VRP_WARNING_ROTATION_YAW_DISCARDED = 32;
 
         /// <summary>Most readings one <c>vrp_feed_accel</c> call takes.</summary>
         public const uint VRP_MAX_ACCEL_READINGS = 16384;

@@ -32,6 +32,7 @@ namespace VrParity.Tests
             if ((bool)Json.Get(w, "many_outliers", "quality.warnings")) flags |= VrpConstants.VRP_WARNING_MANY_OUTLIERS;
             if ((bool)Json.Get(w, "table_marker_tilted", "quality.warnings")) flags |= VrpConstants.VRP_WARNING_TABLE_MARKER_TILTED;
             if ((bool)Json.Get(w, "levelling_not_applied", "quality.warnings")) flags |= VrpConstants.VRP_WARNING_LEVELLING_NOT_APPLIED;
+            if ((bool)Json.Get(w, "rotation_yaw_discarded", "quality.warnings")) flags |= VrpConstants.VRP_WARNING_ROTATION_YAW_DISCARDED;
             return flags;
         }
 
