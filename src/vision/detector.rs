@@ -2,8 +2,14 @@
 //! reads the squares it leaves undecoded, AprilTag 3's quads stand in where it
 //! proposes none: [`super::apriltag`]), then the chosen corner refinement
 //! places the corners.
+//!
+//! This file holds the detector and its main path (OpenCV's search, the
+//! candidates, our refinement, the repeats); `types` what a detection is,
+//! `tracking` the regions searched around the last frame's markers, and
+//! `fallbacks` the passes after OpenCV's search (small-marker pass, our
+//! decoder on undecoded squares, AprilTag 3 in lost regions).
 
-use super::apriltag::{AprilTagSearch, Region};
+use super::apriltag::AprilTagSearch;
 use super::decode::{decode_quad, CodeBook};
 use super::refine::{check_image, refine_corners_edge_with, RefineScratch};
 use super::{Dictionary, VisionError};
@@ -11,112 +17,16 @@ use crate::camera::GrayImage;
 use crate::geometry::CameraIntrinsics;
 use nalgebra::Vector2;
 use opencv::core::{Mat, Point2f, Rect, Vector};
-use opencv::objdetect::{self, ArucoDetector, CornerRefineMethod, DetectorParameters};
+use opencv::objdetect::{self, ArucoDetector, DetectorParameters};
 use opencv::prelude::*;
-use serde::{Deserialize, Serialize};
 
-/// How the corners of a detected marker are placed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum CornerRefinement {
-    /// Ours: lines fitted to sub-pixel edge points of the outer black square,
-    /// intersected (no measurable bias, see [`super::refine_corners_edge`]).
-    #[default]
-    Edge,
-    /// OpenCV `CORNER_REFINE_NONE` (for comparison).
-    OpenCvNone,
-    /// OpenCV `CORNER_REFINE_SUBPIX` (for comparison).
-    OpenCvSubpix,
-    /// OpenCV `CORNER_REFINE_CONTOUR` (for comparison).
-    OpenCvContour,
-    /// OpenCV `CORNER_REFINE_APRILTAG` (for comparison).
-    OpenCvAprilTag,
-}
+mod fallbacks;
+mod tracking;
+mod types;
 
-impl CornerRefinement {
-    pub const ALL: [CornerRefinement; 5] = [
-        CornerRefinement::Edge,
-        CornerRefinement::OpenCvNone,
-        CornerRefinement::OpenCvSubpix,
-        CornerRefinement::OpenCvContour,
-        CornerRefinement::OpenCvAprilTag,
-    ];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            CornerRefinement::Edge => "edge",
-            CornerRefinement::OpenCvNone => "opencv-none",
-            CornerRefinement::OpenCvSubpix => "opencv-subpix",
-            CornerRefinement::OpenCvContour => "opencv-contour",
-            CornerRefinement::OpenCvAprilTag => "opencv-apriltag",
-        }
-    }
-
-    fn opencv_method(self) -> i32 {
-        (match self {
-            // Ours starts from OpenCV's unrefined corners.
-            CornerRefinement::Edge | CornerRefinement::OpenCvNone => {
-                CornerRefineMethod::CORNER_REFINE_NONE
-            }
-            CornerRefinement::OpenCvSubpix => CornerRefineMethod::CORNER_REFINE_SUBPIX,
-            CornerRefinement::OpenCvContour => CornerRefineMethod::CORNER_REFINE_CONTOUR,
-            CornerRefinement::OpenCvAprilTag => CornerRefineMethod::CORNER_REFINE_APRILTAG,
-        }) as i32
-    }
-}
-
-impl std::str::FromStr for CornerRefinement {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        CornerRefinement::ALL
-            .iter()
-            .copied()
-            .find(|r| r.name().eq_ignore_ascii_case(s.trim()))
-            .ok_or_else(|| {
-                let valid: Vec<&str> = CornerRefinement::ALL.iter().map(|r| r.name()).collect();
-                format!(
-                    "unknown corner refinement \"{s}\"; valid: {}",
-                    valid.join(", ")
-                )
-            })
-    }
-}
-
-/// One decoded marker.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct MarkerDetection {
-    pub id: i32,
-    /// The outer black square's corners in OpenCV order — top-left, top-right,
-    /// bottom-right, bottom-left *as printed* — and OpenCV pixel convention
-    /// (pixel (0, 0) is the centre of the top-left pixel).
-    pub corners_px: [Vector2<f64>; 4],
-    /// Whether the corners are our edge refinement's. `false` with
-    /// [`CornerRefinement::Edge`] means its sides could not be measured
-    /// (a side partly hidden or cut by the image border): the corners are
-    /// the decoder's, about a pixel off, and no pose should rest on them.
-    pub edge_refined: bool,
-    /// How sharp the refined edges are (see `refine::Refined::sharpness`);
-    /// NaN when the corners are not the edge refinement's.
-    pub edge_sharpness: f64,
-}
-
-/// A marker followed from frame to frame.
-#[derive(Debug, Clone, Copy)]
-struct Track {
-    /// Where it was last found.
-    last: MarkerDetection,
-    /// Frames since then in which neither its region nor a full search found it.
-    missed: u32,
-    /// This frame's region search found an undecoded square where the marker
-    /// was (same place, same size): it has not moved away, its code just
-    /// did not decode (a small marker at the limit of OpenCV's decoder).
-    square_seen: bool,
-}
-
-/// How many frames a tracked marker that neither its region nor a full
-/// search found (occluded, or at the edge of what OpenCV decodes) is still
-/// looked for in its region before it is forgotten.
-const MISSED_FRAMES_KEPT: u32 = 15;
+pub use tracking::REGION_WINDOW_PER_CELL;
+use tracking::{centre, longest_side, region_window_px, Track, MISSED_FRAMES_KEPT};
+pub use types::{CornerRefinement, MarkerDetection};
 
 /// See [`Detector::with_refinement`]: keeps the black square and the quiet
 /// zone's outside as separate candidates.
@@ -622,179 +532,6 @@ impl Detector {
         }
     }
 
-    /// A second search of the frame upscaled 2× (bilinear), for markers
-    /// too small or too blurred for OpenCV's contours at the frame's own
-    /// size (its contour and polygon limits are in whole pixels): 15–30 px
-    /// tags, 2–4 px cells. Smallest perimeter [`SMALL_MARKER_MIN_PERIMETER_PX`].
-    fn run_small_marker_pass(
-        &mut self,
-        mat: &impl opencv::core::ToInputArray,
-        image: &GrayImage,
-    ) -> Result<(), VisionError> {
-        opencv::imgproc::resize(
-            mat,
-            &mut self.upscaled,
-            opencv::core::Size::new(0, 0),
-            2.0,
-            2.0,
-            opencv::imgproc::INTER_LINEAR,
-        )
-        .map_err(|e| VisionError::opencv("imgproc::resize", e))?;
-        let saved = (
-            self.cv_params.min_marker_perimeter_rate(),
-            self.cv_params.adaptive_thresh_win_size_min(),
-            self.cv_params.adaptive_thresh_win_size_max(),
-            self.cv_params.adaptive_thresh_win_size_step(),
-        );
-        let side = 2.0 * f64::from(image.width.max(image.height));
-        self.cv_params
-            .set_min_marker_perimeter_rate(2.0 * SMALL_MARKER_MIN_PERIMETER_PX / side);
-        // OpenCV's own windows: tuning them (3–33 px, constants 4–7,
-        // polygon rates 3–5 %) moved recall by a marker or two in 120, noise.
-        self.cv_params.set_adaptive_thresh_win_size_min(3);
-        self.cv_params.set_adaptive_thresh_win_size_max(23);
-        self.cv_params.set_adaptive_thresh_win_size_step(10);
-        let upscaled = std::mem::take(&mut self.upscaled);
-        let searched = self.run_opencv(&upscaled);
-        self.upscaled = upscaled;
-        self.cv_params.set_min_marker_perimeter_rate(saved.0);
-        self.cv_params.set_adaptive_thresh_win_size_min(saved.1);
-        self.cv_params.set_adaptive_thresh_win_size_max(saved.2);
-        self.cv_params.set_adaptive_thresh_win_size_step(saved.3);
-        searched?;
-        self.collect_candidates(0, 0, 2.0);
-        self.decode_rejected(image, 0, 0, 2.0);
-        Ok(())
-    }
-
-    /// Marks the tracks whose marker is still where it was as an undecoded
-    /// square among OpenCV's rejected candidates of a region at `(x0, y0)`:
-    /// centre within a quarter side, sides within 25 %.
-    fn note_undecoded_squares(&mut self, x0: i32, y0: i32) {
-        let offset = Vector2::new(x0 as f64, y0 as f64);
-        for quad in self.rejected.iter() {
-            if quad.len() != 4 {
-                continue;
-            }
-            let mut corners_px = [Vector2::zeros(); 4];
-            for (c, p) in corners_px.iter_mut().zip(quad.iter()) {
-                *c = Vector2::new(p.x as f64, p.y as f64) + offset;
-            }
-            let square = MarkerDetection {
-                id: -1,
-                corners_px,
-                edge_refined: false,
-                edge_sharpness: f64::NAN,
-            };
-            let (c, side) = (centre(&square), longest_side(&square));
-            // OpenCV's candidate filter may keep the outside of the quiet
-            // zone instead of the black square: one cell larger each side.
-            let outer = (self.dictionary.cells() + 2) as f64 / self.dictionary.cells() as f64;
-            for t in self.tracks.iter_mut().filter(|t| t.missed == 0) {
-                let last_side = longest_side(&t.last);
-                if (c - centre(&t.last)).norm() <= 0.25 * last_side
-                    && ((side - last_side).abs() <= 0.25 * last_side
-                        || (side - outer * last_side).abs() <= 0.25 * last_side)
-                {
-                    t.square_seen = true;
-                }
-            }
-        }
-    }
-
-    /// Our decoder on OpenCV's undecoded squares (offset by the region's
-    /// origin) that are not already a candidate.
-    fn decode_rejected(&mut self, image: &GrayImage, x0: i32, y0: i32, scale: f64) {
-        for quad in self.rejected.iter() {
-            if quad.len() != 4 {
-                continue;
-            }
-            let q: [Vector2<f64>; 4] =
-                std::array::from_fn(|k| to_frame(&quad.get(k).unwrap_or_default(), x0, y0, scale));
-            if is_known(&self.candidates, &q) {
-                continue;
-            }
-            if let Some((id, corners)) = decode_quad(&self.codebook, image, &q) {
-                self.candidates.push((id, corners));
-                self.counts.decoded_by_us += 1;
-            }
-        }
-    }
-
-    /// AprilTag 3 on `region` (the whole frame if `None`): its tags that are
-    /// not already in `found` with placed corners become candidates (one
-    /// OpenCV proposed but whose sides could not be measured gets a second
-    /// chance from AprilTag's quad).
-    fn run_apriltag(
-        &mut self,
-        image: &GrayImage,
-        region: Option<Region>,
-        found: &[MarkerDetection],
-    ) {
-        let Some(search) = self.apriltag.as_mut().filter(|_| self.apriltag_on) else {
-            return;
-        };
-        search.detect(image, region, &mut self.apriltag_found);
-        self.counts.apriltag_searches += 1;
-        let placed =
-            |d: &&MarkerDetection| d.edge_refined || self.refinement != CornerRefinement::Edge;
-        for &(id, quad) in &self.apriltag_found {
-            let c = quad.iter().sum::<Vector2<f64>>() / 4.0;
-            let known = found
-                .iter()
-                .filter(placed)
-                .any(|d| (centre(d) - c).norm() < 0.5 * longest_side(d));
-            if !known {
-                self.candidates.push((id, quad));
-                self.counts.found_by_apriltag += 1;
-            }
-        }
-    }
-
-    /// Each region whose expected, tracked marker OpenCV did not find this
-    /// frame is searched by AprilTag 3 before the marker counts as lost
-    /// (which costs a whole-frame search): a blurred or small marker OpenCV
-    /// proposes only now and then stays tracked.
-    fn search_lost_regions_with_apriltag(
-        &mut self,
-        image: &GrayImage,
-        out: &mut Vec<MarkerDetection>,
-    ) {
-        if self.apriltag.is_none() || !self.apriltag_on {
-            return;
-        }
-        let start = self.candidates.len();
-        for i in 0..self.rois.len() {
-            let (r, _) = self.rois[i];
-            let placed =
-                |d: &MarkerDetection| d.edge_refined || self.refinement != CornerRefinement::Edge;
-            let lost_here = self.tracks.iter().any(|t| {
-                let c = centre(&t.last);
-                t.missed == 0
-                    && self.expected_ids.contains(&t.last.id)
-                    && !out.iter().any(|d| t.matches(d) && placed(d))
-                    && c.x >= f64::from(r.x)
-                    && c.y >= f64::from(r.y)
-                    && c.x < f64::from(r.x + r.width)
-                    && c.y < f64::from(r.y + r.height)
-            });
-            // Bounded like the whole-frame pass: a huge marker's region in a
-            // huge frame would hold the worker (and a context's destroy) for seconds.
-            let pixels = r.width as u64 * r.height as u64;
-            if lost_here && pixels <= SMALL_MARKER_PASS_MAX_PIXELS {
-                // Regions are clipped to the image: non-negative.
-                let region = Region {
-                    x: r.x as u32,
-                    y: r.y as u32,
-                    width: r.width as u32,
-                    height: r.height as u32,
-                };
-                self.run_apriltag(image, Some(region), out);
-            }
-        }
-        self.refine_candidates(image, out, start);
-    }
-
     /// Refines the candidates from index `from` on into `out`.
     fn refine_candidates(
         &mut self,
@@ -856,62 +593,6 @@ impl Detector {
             });
         }
     }
-
-    /// One rectangle per tracked marker, grown for motion, clipped to the
-    /// image, overlapping ones merged (so no marker is found twice).
-    fn regions_of_interest(&mut self, w: i32, h: i32) {
-        self.rois.clear();
-        for t in &self.tracks {
-            let t = &t.last;
-            let m = roi_margin(t);
-            let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
-            for c in &t.corners_px {
-                x0 = x0.min(c.x - m);
-                y0 = y0.min(c.y - m);
-                x1 = x1.max(c.x + m);
-                y1 = y1.max(c.y + m);
-            }
-            let x0 = (x0.floor().max(0.0) as i32).min(w - 1);
-            let y0 = (y0.floor().max(0.0) as i32).min(h - 1);
-            let x1 = (x1.ceil().min(w as f64) as i32).max(x0 + 1);
-            let y1 = (y1.ceil().min(h as f64) as i32).max(y0 + 1);
-            let cell_px = longest_side(t) / self.dictionary.cells() as f64;
-            self.rois
-                .push((Rect::new(x0, y0, x1 - x0, y1 - y0), cell_px));
-        }
-        // Merge until no two overlap (a handful of rectangles).
-        let mut merged = true;
-        while merged {
-            merged = false;
-            'outer: for i in 0..self.rois.len() {
-                for j in i + 1..self.rois.len() {
-                    let ((a, ca), (b, cb)) = (self.rois[i], self.rois[j]);
-                    if a.x < b.x + b.width
-                        && b.x < a.x + a.width
-                        && a.y < b.y + b.height
-                        && b.y < a.y + a.height
-                    {
-                        let x0 = a.x.min(b.x);
-                        let y0 = a.y.min(b.y);
-                        let x1 = (a.x + a.width).max(b.x + b.width);
-                        let y1 = (a.y + a.height).max(b.y + b.height);
-                        self.rois[i] = (Rect::new(x0, y0, x1 - x0, y1 - y0), ca.min(cb));
-                        self.rois.swap_remove(j);
-                        merged = true;
-                        break 'outer;
-                    }
-                }
-            }
-        }
-    }
-}
-
-impl Track {
-    /// `d` is this marker: same id, centre within the reach of its region.
-    fn matches(&self, d: &MarkerDetection) -> bool {
-        let reach = roi_margin(&self.last) + 0.5 * longest_side(&self.last);
-        d.id == self.last.id && (centre(d) - centre(&self.last)).norm() <= reach
-    }
 }
 
 /// A point of OpenCV's output on an image `scale` times the frame's size
@@ -931,41 +612,6 @@ fn is_known(candidates: &[(i32, [Vector2<f64>; 4])], quad: &[Vector2<f64>; 4]) -
         let kc = k.iter().sum::<Vector2<f64>>() / 4.0;
         (kc - c).norm() < 0.5 * (k[1] - k[0]).norm()
     })
-}
-
-fn centre(d: &MarkerDetection) -> Vector2<f64> {
-    d.corners_px.iter().sum::<Vector2<f64>>() / 4.0
-}
-
-fn longest_side(d: &MarkerDetection) -> f64 {
-    (0..4)
-        .map(|k| (d.corners_px[(k + 1) % 4] - d.corners_px[k]).norm())
-        .fold(0.0, f64::max)
-}
-
-/// How far a tracked marker's region reaches beyond its corners, px: half a
-/// side for motion and the white quiet zone (the 30 px head marker at
-/// 1280x720 moves ~12 px between frames at 1 m/s), plus half of OpenCV's
-/// largest threshold window (23 px) and its border distance, so that the
-/// marker's surroundings threshold as in the whole image. Larger motion is a
-/// lost track: a full search of that frame.
-fn roi_margin(t: &MarkerDetection) -> f64 {
-    0.5 * longest_side(t) + 20.0
-}
-
-/// Threshold window per marker cell for [`Detector::set_region_windows_from_cells`]:
-/// about three cells puts black and white cells in every window (measured
-/// on the rendered lab: 2 and 4 decode the small head marker less often).
-pub const REGION_WINDOW_PER_CELL: f64 = 3.0;
-
-/// The odd adaptive-threshold window for markers whose smallest cell is
-/// `cell_px`, within OpenCV's usual 3 to 23 px.
-fn region_window_px(cell_px: f64) -> i32 {
-    let win = (REGION_WINDOW_PER_CELL * cell_px).round();
-    if !(win >= 3.0) {
-        return 3;
-    }
-    (win.min(23.0) as i32 | 1).min(23)
 }
 
 /// Drops a detection of the same id at (nearly) the same place as an earlier
@@ -989,37 +635,5 @@ fn remove_repeats(out: &mut Vec<MarkerDetection>) {
             }
             None => i += 1,
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::region_window_px;
-
-    #[test]
-    fn region_windows_are_odd_three_cells_within_opencvs_range() {
-        // 8 cm head marker at 640x480 (~1.9 px cells), table marker (~4.5 px).
-        assert_eq!(region_window_px(1.9), 7);
-        assert_eq!(region_window_px(4.5), 15);
-        for cell in [
-            0.0,
-            0.4,
-            1.0,
-            2.2,
-            3.0,
-            6.0,
-            7.6,
-            50.0,
-            f64::INFINITY,
-            f64::NAN,
-        ] {
-            let w = region_window_px(cell);
-            assert!(
-                w % 2 == 1 && (3..=23).contains(&w),
-                "cell {cell} px: window {w}"
-            );
-        }
-        assert_eq!(region_window_px(f64::NAN), 3);
-        assert_eq!(region_window_px(100.0), 23);
     }
 }
