@@ -54,6 +54,9 @@ fn main() {
     let (mut corner_sq, mut corner_n, mut repeated_sq, mut repeated_n) = (0.0, 0usize, 0.0, 0usize);
     let mut widths_px = vec![];
     let mut sharpness = vec![];
+    // The same for the table marker (15 cm, flat on the table).
+    let (mut t_sq, mut t_n, mut t_rep_sq, mut t_rep_n) = (0.0, 0usize, 0.0, 0usize);
+    let (mut t_widths, mut t_sharpness) = (vec![], vec![]);
     let (mut detected, mut analytic, mut session_means) = (vec![], vec![], vec![]);
     // The error of the solution nearer the truth: what a perfect choice gives.
     let (mut oracle, mut oracle_session_means) = (vec![], vec![]);
@@ -75,6 +78,8 @@ fn main() {
             sim.scene.noise_sigma = n;
         }
         let mut session_corner_sum = [0.0f64; 8];
+        let mut table_corner_sum = [0.0f64; 8];
+        let mut table_frames = 0usize;
         let mut session_corner_frames = 0usize;
         let eye = Vector3::new(
             rng.gen_range(-0.4..0.4),
@@ -198,6 +203,21 @@ fn main() {
                 session_corner_sum[2 * e + 1] += d.y;
             }
             session_corner_frames += 1;
+            if let (Some(tm), Some(tc)) = (
+                obs.markers.iter().find(|m| m.detection.id == c.table_marker.id),
+                sim.scene.marker_corners_px(0),
+            ) {
+                for e in 0..4 {
+                    let d = tm.detection.corners_px[e] - tc[e];
+                    t_sq += d.norm_squared();
+                    t_n += 2;
+                    table_corner_sum[2 * e] += d.x;
+                    table_corner_sum[2 * e + 1] += d.y;
+                }
+                table_frames += 1;
+                t_widths.push((tc[1] - tc[0]).norm());
+                t_sharpness.push(tm.detection.edge_sharpness);
+            }
             widths_px.push((corners_true[1] - corners_true[0]).norm());
             sharpness.push(m.detection.edge_sharpness);
             for e in 0..4 {
@@ -249,6 +269,12 @@ fn main() {
                         s.head_noise.map(|n| n.residual_sum_sq_px2)
                     );
                 }
+            }
+        }
+        if table_frames >= 2 {
+            for v in table_corner_sum {
+                t_rep_sq += (v / table_frames as f64).powi(2);
+                t_rep_n += 1;
             }
         }
         if session_corner_frames >= 2 {
@@ -337,6 +363,16 @@ fn main() {
             .unwrap_or(f64::NAN),
         (corner_sq / corner_n.max(1) as f64).sqrt(),
         (repeated_sq / repeated_n.max(1) as f64).sqrt()
+    );
+    t_widths.sort_by(f64::total_cmp);
+    t_sharpness.sort_by(f64::total_cmp);
+    println!(
+        "table marker {:.1} px wide (median), sharpness {:.4}; corner error RMS per coordinate {:.4} px, \
+         repeated {:.4} px",
+        t_widths.get(t_widths.len() / 2).copied().unwrap_or(f64::NAN),
+        t_sharpness.get(t_sharpness.len() / 2).copied().unwrap_or(f64::NAN),
+        (t_sq / t_n.max(1) as f64).sqrt(),
+        (t_rep_sq / t_rep_n.max(1) as f64).sqrt()
     );
     for e in 0..4 {
         println!(
