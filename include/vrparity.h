@@ -23,7 +23,7 @@
  * signature, a struct layout or a constant's meaning. Compare it with
  * `vrp_abi_version()` at load time.
  */
-#define VRP_ABI_VERSION 5
+#define VRP_ABI_VERSION 6
 
 /**
  * Most readings one `vrp_feed_accel` call takes (a minute at 250 Hz).
@@ -349,6 +349,81 @@ enum VrpHeadOffsetState
 typedef enum VrpHeadOffsetState VrpHeadOffsetState;
 #else
 typedef uint32_t VrpHeadOffsetState;
+#endif // __STDC_VERSION__ >= 202311L
+#endif // __cplusplus
+
+/**
+ * State of the drift watch.
+ */
+enum VrpWatchState
+#if defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+  : uint32_t
+#endif // defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+ {
+  /**
+   * Disabled (`vrp_watch_set_enabled`), or no calibration to watch yet.
+   */
+  VRP_WATCH_STATE_OFF = 0,
+  /**
+   * Collecting the frames (both markers seen) that set its baselines:
+   * after `vrp_load` or `vrp_watch_reset`; see `learn_frames_needed`.
+   */
+  VRP_WATCH_STATE_LEARNING = 1,
+  /**
+   * Testing every frame with the head marker.
+   */
+  VRP_WATCH_STATE_WATCHING = 2,
+  /**
+   * The alignment is off (`kind`, `offset_*`): recalibrate, or accept it
+   * with `vrp_watch_reset`. Latched until one of those.
+   */
+  VRP_WATCH_STATE_DRIFTED = 3,
+};
+#ifndef __cplusplus
+#if __STDC_VERSION__ >= 202311L
+typedef enum VrpWatchState VrpWatchState;
+#else
+typedef uint32_t VrpWatchState;
+#endif // __STDC_VERSION__ >= 202311L
+#endif // __cplusplus
+
+/**
+ * What the latest detection was.
+ */
+enum VrpDriftKind
+#if defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+  : uint32_t
+#endif // defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+ {
+  /**
+   * No detection yet.
+   */
+  VRP_DRIFT_KIND_NONE = 0,
+  /**
+   * The VR runtime moved its tracking space (recenter, Guardian re-setup,
+   * tracking lost and found): the virtual head jumped, the real one did not.
+   */
+  VRP_DRIFT_KIND_TRACKING_JUMP = 1,
+  /**
+   * The camera was moved or bumped. The alignment still holds: the watch
+   * takes the new camera pose and goes on (no drift flag).
+   */
+  VRP_DRIFT_KIND_CAMERA_MOVED = 2,
+  /**
+   * The table (with its marker) was moved.
+   */
+  VRP_DRIFT_KIND_TABLE_MOVED = 3,
+  /**
+   * The head residual shifted while the table marker was out of view: a
+   * tracking jump or a camera move, which the watch cannot tell apart.
+   */
+  VRP_DRIFT_KIND_UNKNOWN = 4,
+};
+#ifndef __cplusplus
+#if __STDC_VERSION__ >= 202311L
+typedef enum VrpDriftKind VrpDriftKind;
+#else
+typedef uint32_t VrpDriftKind;
 #endif // __STDC_VERSION__ >= 202311L
 #endif // __cplusplus
 
@@ -1022,6 +1097,89 @@ typedef struct VrpSourceStatus {
    */
   uint64_t frames_rejected;
 } VrpSourceStatus;
+
+/**
+ * The drift watch's status, from `vrp_watch_status`. Timestamps are frame
+ * timestamps as fed to `vrp_feed_frame` (µs, the VR poses' clock); 0 when
+ * there is none.
+ */
+typedef struct VrpWatchStatus {
+  /**
+   * Frames tested (head marker seen and paired with a VR pose).
+   */
+  uint64_t frames_tested;
+  /**
+   * Frames with the head marker that were not tested: no VR pose at their
+   * capture time, the head moving faster than the calibration's gates, no
+   * error model, no table reference yet, or a degenerate covariance.
+   */
+  uint64_t frames_skipped;
+  /**
+   * The last tested frame.
+   */
+  int64_t last_frame_us;
+  /**
+   * The latest detection: the frame at which it was flagged, and the
+   * watch's estimate of the frame at which the change happened.
+   */
+  int64_t detected_at_us;
+  int64_t change_start_us;
+  VrpWatchState state;
+  /**
+   * 1 while the alignment is off (state DRIFTED), else 0.
+   */
+  uint32_t drift;
+  VrpDriftKind kind;
+  /**
+   * Detections since this watch started (camera moves included).
+   */
+  uint32_t detections;
+  /**
+   * 1 when `residual_*` and `current_offset_*` hold values (a frame was tested).
+   */
+  uint32_t has_residual;
+  /**
+   * The last tested frame's head residual against the baseline: the real
+   * head marker against the virtual one, mm and degrees (one frame: noisy).
+   */
+  float residual_mm;
+  float residual_deg;
+  /**
+   * The windowed (robust) estimate of the offset now, mm and degrees.
+   */
+  float current_offset_mm;
+  float current_offset_deg;
+  /**
+   * The latest detection's estimated offset: for a tracking jump, a moved
+   * table or an unknown change the real head marker minus the virtual one
+   * (world frame, Unity axes, mm); for a moved camera the table marker's
+   * shift in the camera frame (OpenCV axes, mm). Norm and rotation (degrees).
+   */
+  float offset_mm[3];
+  float offset_norm_mm;
+  float rotation_offset_deg;
+  /**
+   * The latest detection's test statistic (χ²₆ under no change) and the threshold.
+   */
+  float statistic;
+  float threshold;
+  /**
+   * 1 when the latest detection breaks the alignment (every kind but CAMERA_MOVED).
+   */
+  uint32_t recalibrate;
+  /**
+   * 1 when the last tested frame saw the table marker too.
+   */
+  uint32_t table_seen;
+  /**
+   * 1 when the watch is enabled (the default), 0 after `vrp_watch_set_enabled(ctx, 0)`.
+   */
+  uint32_t enabled;
+  /**
+   * Frames with both markers still needed before testing starts (state LEARNING).
+   */
+  uint32_t learn_frames_needed;
+} VrpWatchStatus;
 
 /**
  * Yaw about world +Y plus a translation: the floor never tilts (default).
@@ -1705,6 +1863,39 @@ VrpStatus vrp_source_status(struct VrpContext *ctx, struct VrpSourceStatus *out)
  * writable for `len` bytes; `out_needed` NULL or writable.
  */
 VrpStatus vrp_source_message(struct VrpContext *ctx, char *buf, size_t len, size_t *out_needed);
+
+/**
+ * The drift watch's state, the last frame's residual and the latest
+ * detection (kind, offset, when). Never waits for camera work.
+ *
+ * # Safety
+ * `ctx` must be NULL or a live context; `out` NULL or a writable `VrpWatchStatus`.
+ */
+VrpStatus vrp_watch_status(struct VrpContext *ctx, struct VrpWatchStatus *out);
+
+/**
+ * Acknowledges the alarm and starts the watch afresh over the current
+ * calibration: its baselines are learnt again from the next frames with both
+ * markers (state LEARNING), so the alignment as it is now becomes the
+ * reference (the therapist accepted it). A new calibration does this by
+ * itself (with its own samples as the baselines). NO_RESULT when there is no
+ * calibration to watch; does nothing (OK) while the watch is disabled.
+ *
+ * # Safety
+ * `ctx` must be NULL or a live context.
+ */
+VrpStatus vrp_watch_reset(struct VrpContext *ctx);
+
+/**
+ * Enables (`enabled` 1, the default) or disables (0) the drift watch; any
+ * other value is INVALID_ARGUMENT. Disabling drops the watch and its alarm;
+ * enabling starts one that learns its baselines over the current calibration
+ * (if any; otherwise the next calibration starts it).
+ *
+ * # Safety
+ * `ctx` must be NULL or a live context.
+ */
+VrpStatus vrp_watch_set_enabled(struct VrpContext *ctx, uint32_t enabled);
 
 #ifdef __cplusplus
 }  // extern "C"

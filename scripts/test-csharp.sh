@@ -50,6 +50,8 @@ target/release/vrparity synth --scenario still --out "$session" --frames 30 >/de
 target/release/vrparity replay "$session" --samples 20 --json >"$out/replay-still.json"
 target/release/vrparity synth --scenario head-offset --latency-ms 45 --out "$out/session-head-offset" >/dev/null
 target/release/vrparity head-offset "$out/session-head-offset" --json >"$out/head-offset.json"
+# The drift watch's session: a VR recenter of 3.6 cm / 2° at frame 75 of 150.
+target/release/vrparity synth --scenario recenter --at 75 --out "$out/session-recenter" --frames 150 >/dev/null
 
 echo "== the installable package (scripts/package-unity.sh)"
 # The same release library, stripped and checked, then packaged.

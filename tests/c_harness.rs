@@ -384,3 +384,67 @@ fn c_head_offset_procedure_measures_applies_and_persists() {
     );
     let _ = std::fs::remove_dir_all(&work);
 }
+
+/// The drift watch through the C ABI: a rendered 720p session (swaying head)
+/// calibrates on its first 45 frames through the worker, then the VR runtime
+/// recenters by 3.6 cm / 2° at frame 75; the harness sees the drift flag with
+/// kind TRACKING_JUMP within 10 frames, then acknowledges and disables it.
+#[test]
+fn c_drift_watch_flags_a_recenter() {
+    let exe = compile("watch.c", "watch");
+    let work = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("c_watch");
+    let _ = std::fs::remove_dir_all(&work);
+    std::fs::create_dir_all(&work).unwrap();
+    let mut sim = SimSession::new(Scenario::Recenter, 1280, 720, 3).expect("simulated session");
+    sim.set_event_frame(75);
+    sim.write(&work.join("sim"), 150).expect("write the session");
+    let input = RecordedSession::load(work.join("sim")).expect("load the session");
+    let info = &input.info;
+    let k = info.camera;
+    let mut text = format!(
+        "camera {} {} {:?} {:?} {:?} {:?}\n",
+        k.width, k.height, k.fx, k.fy, k.cx, k.cy
+    );
+    for (name, m) in [("table", info.table_marker), ("head", info.head_marker)] {
+        text += &format!("{name} {} {:?}\n", m.id, m.size_m as f32);
+    }
+    text += &format!(
+        "world_from_table_marker{}\n",
+        fields(&as_f32(&info.world_from_table_marker))
+    );
+    text += &format!(
+        "center_eye_from_head_marker{}\n",
+        fields(&as_f32(&info.center_eye_from_head_marker))
+    );
+    text += "sample_count 45\n";
+    let [x, y, z] = vrparity::synth::session::RECENTER_M;
+    text += &format!(
+        "event {} {:?} {:?}\n",
+        input.frames[75].timestamp_us,
+        (x * x + y * y + z * z).sqrt() * 1e3,
+        vrparity::synth::session::RECENTER_DEG
+    );
+    for p in &input.vr_poses {
+        text += &format!(
+            "pose {}{}{}\n",
+            p.timestamp_us,
+            fields(&as_f32(&p.world_from_rig)),
+            fields(&as_f32(&p.rig_from_center_eye))
+        );
+    }
+    for (i, f) in input.frames.iter().enumerate() {
+        let image = input.load_frame(i).unwrap();
+        let raw = work.join(format!("frame_{i:03}.grey"));
+        std::fs::write(&raw, &image.pixels).unwrap();
+        text += &format!("frame {} {}\n", f.timestamp_us, raw.display());
+    }
+    let script = work.join("watch.txt");
+    std::fs::write(&script, text).unwrap();
+    let mut cmd = c_program(&exe);
+    cmd.arg(&script);
+    let out = run(cmd);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    print!("{stdout}");
+    assert!(stdout.contains("C drift watch passed"), "{stdout}");
+    let _ = std::fs::remove_dir_all(&work);
+}

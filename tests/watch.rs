@@ -143,6 +143,20 @@ fn single_bad_detections_add_no_alarm_in_pose_level_streams() {
     );
 }
 
+/// The angle (degrees, 0–90) between a stream's jump (as the residual sees it,
+/// in the camera frame) and the camera's line of sight to the head marker.
+fn jump_angle_to_line_of_sight_deg(spec: &StreamSpec) -> f64 {
+    let rig = vrparity::synth::rig::SimRig::lab(spec.seed);
+    let camera_from_world =
+        rig.camera_from_table_marker_true() * rig.config.world_from_table_marker.inverse();
+    let jump = camera_from_world.rotation * (rig.world_from_rig_true.rotation * spec.jump_m);
+    let t = 75.0 * rig.frame_interval_us as f64 * 1e-6;
+    let sight = rig.camera_from_head_marker_true(t).translation;
+    (jump.normalize().dot(&sight.normalize()).abs().min(1.0))
+        .acos()
+        .to_degrees()
+}
+
 /// The figures of docs/accuracy.md (issue 17), a measurement, not a test:
 /// `cargo test --release --test watch -- --ignored --nocapture measure_watch_figures`
 /// (WATCH_SESSIONS sessions per figure, default 270; WATCH_MINUTES of stream per false-alarm session, default 10).
@@ -161,11 +175,20 @@ fn measure_watch_figures() {
         let mut delays = Vec::new();
         let (mut early, mut missed) = (0, 0);
         let mut by_res = std::collections::BTreeMap::<u32, (usize, usize)>::new();
+        // By the jump's angle to the camera's line of sight to the head (degrees,
+        // bins of 15°): the depth is what the small marker measures worst.
+        let mut by_angle = std::collections::BTreeMap::<(u32, u32), (usize, usize)>::new();
         for spec in specs(n) {
             let spec = spec.with_random_jump(75, length, yaw);
             let out = run_stream(&spec, WatchSettings::default()).unwrap();
+            let fast = matches!(out.detections.first(), Some((i, _)) if (75..85).contains(i));
             let e = by_res.entry(spec.height).or_default();
             e.1 += 1;
+            let a = by_angle
+                .entry((spec.height, (jump_angle_to_line_of_sight_deg(&spec) / 15.0) as u32 * 15))
+                .or_default();
+            a.0 += usize::from(fast);
+            a.1 += 1;
             match out.detections.first() {
                 Some((i, _)) if *i < 75 => early += 1,
                 Some((i, _)) => {
@@ -177,6 +200,7 @@ fn measure_watch_figures() {
                 None => missed += 1,
             }
         }
+        println!("jump {label}: within 10 frames by (height, angle to the line of sight from °): {by_angle:?}");
         delays.sort();
         let within = delays.iter().filter(|&&d| d < 10).count();
         println!(

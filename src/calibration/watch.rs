@@ -189,6 +189,15 @@ impl DriftWatch {
         &self.world_from_rig
     }
 
+    /// Frames (with both markers) still needed before testing starts.
+    pub fn learning_frames_needed(&self) -> usize {
+        if self.armed.is_some() {
+            0
+        } else {
+            self.settings.learn_frames.saturating_sub(self.learning.len())
+        }
+    }
+
     /// The alarm threshold of the tests (χ²₆).
     pub fn threshold(&self) -> f64 {
         self.settings.test.threshold()

@@ -692,6 +692,7 @@ pub unsafe extern "C" fn vrp_load(ctx: *mut VrpContext, path_utf8: *const c_char
             c.shared
                 .published
                 .publish(&session, &VrpPose::from_core(&result.world_from_rig));
+            super::watch::on_loaded(&c.shared, &session);
         }
         Ok(())
     })

@@ -55,6 +55,8 @@ pub(crate) struct Shared {
     pub(crate) source_rejections: Mutex<super::source::SourceRejections>,
     /// The head-offset procedure (issue 15): fed by the VR poses and the worker.
     head_offset: Mutex<crate::calibration::head_offset::HeadOffsetProcedure>,
+    /// The drift watch (issue 17): fed by the worker; taken after the session, never before.
+    watch: Mutex<super::watch::WatchSlot>,
     #[cfg(test)]
     pub(crate) hooks: test_hooks::WorkerHooks,
 }
@@ -72,6 +74,7 @@ impl VrpContext {
                 recorder: Recorder::default(),
                 source_rejections: Mutex::default(),
                 head_offset: Mutex::new(super::head_offset::new_procedure()),
+                watch: Mutex::default(),
                 #[cfg(test)]
                 hooks: test_hooks::WorkerHooks::default(),
             }),
@@ -169,6 +172,12 @@ impl Shared {
         &self,
     ) -> MutexGuard<'_, crate::calibration::head_offset::HeadOffsetProcedure> {
         self.head_offset.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Locks the drift watch (a poisoned lock is taken over: a panic inside
+    /// a frame's test costs at most that frame's entry).
+    pub(crate) fn watch(&self) -> MutexGuard<'_, super::watch::WatchSlot> {
+        self.watch.lock().unwrap_or_else(|p| p.into_inner())
     }
 
     pub(crate) fn set_error(&self, message: &str) {

@@ -28,6 +28,7 @@ mod recorder;
 mod source;
 mod status;
 mod types;
+mod watch;
 mod worker;
 
 pub use api::*;
@@ -37,8 +38,9 @@ pub use head_offset::*;
 pub use source::*;
 pub use status::VrpStatus;
 pub use types::*;
+pub use watch::*;
 
 /// Version of this C ABI. Bumped on any incompatible change to a function
 /// signature, a struct layout or a constant's meaning. Compare it with
 /// `vrp_abi_version()` at load time.
-pub const VRP_ABI_VERSION: u32 = 5;
+pub const VRP_ABI_VERSION: u32 = 6;

@@ -606,6 +606,15 @@ const _: () = {
     assert!(offset_of!(VrpStatusDetails, hint) == 88);
     assert!(offset_of!(VrpStatusDetails, position_std_error_mm) == 72);
     assert!(offset_of!(VrpStatusDetails, failure_reason) == 84);
+    assert!(size_of::<super::VrpWatchState>() == 4 && size_of::<super::VrpDriftKind>() == 4);
+    assert!(size_of::<super::VrpWatchStatus>() == 120 && align_of::<super::VrpWatchStatus>() == 8);
+    assert!(offset_of!(super::VrpWatchStatus, detected_at_us) == 24);
+    assert!(offset_of!(super::VrpWatchStatus, state) == 40);
+    assert!(offset_of!(super::VrpWatchStatus, kind) == 48);
+    assert!(offset_of!(super::VrpWatchStatus, residual_mm) == 60);
+    assert!(offset_of!(super::VrpWatchStatus, offset_mm) == 76);
+    assert!(offset_of!(super::VrpWatchStatus, recalibrate) == 104);
+    assert!(offset_of!(super::VrpWatchStatus, learn_frames_needed) == 116);
 };
 
 /// Largest accepted `| |q| - 1 |`; the same tolerance as `Pose::from_unity`.

@@ -339,7 +339,9 @@ fn process(shared: &Shared, state: &mut WorkerState, frame: &QueuedFrame) -> Out
         }
     };
     let status = publish_completed(shared, &session, before, completed);
+    let watch_input = super::watch::pair_frame(&session, observation, frame.timestamp_us);
     drop(session);
+    super::watch::after_frame(shared, &watch_input);
     match status {
         Ok(()) => Outcome {
             status: VrpStatus::Ok,
@@ -364,6 +366,7 @@ pub(crate) fn publish_completed(
         shared
             .published
             .publish(session, &VrpPose::from_core(&result.world_from_rig));
+        super::watch::on_calibrated(shared, session, &result);
         return Ok(());
     }
     // The state alone on every frame: the status copies the failure message.

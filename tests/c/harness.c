@@ -55,6 +55,13 @@ _Static_assert(sizeof(VrpDetection) == 112 && offsetof(VrpDetection, camera_from
                "VrpDetection layout");
 _Static_assert(sizeof(VrpFrameStats) == 48 && offsetof(VrpFrameStats, last_worker_status) == 44,
                "VrpFrameStats layout");
+_Static_assert(sizeof(VrpWatchStatus) == 120 && offsetof(VrpWatchStatus, detected_at_us) == 24 &&
+                   offsetof(VrpWatchStatus, state) == 40 && offsetof(VrpWatchStatus, kind) == 48 &&
+                   offsetof(VrpWatchStatus, residual_mm) == 60 && offsetof(VrpWatchStatus, offset_mm) == 76 &&
+                   offsetof(VrpWatchStatus, recalibrate) == 104 &&
+                   offsetof(VrpWatchStatus, learn_frames_needed) == 116,
+               "VrpWatchStatus layout");
+_Static_assert(sizeof(VrpWatchState) == 4 && sizeof(VrpDriftKind) == 4, "watch enums are 32-bit");
 
 static const double PI = 3.14159265358979323846;
 
@@ -614,6 +621,17 @@ static void test_null_pointers(void) {
     EXPECT(NULL, vrp_frame_stats(NULL, &fs), NP);
     EXPECT(ctx, vrp_frame_stats(ctx, NULL), NP);
     EXPECT(NULL, vrp_flush(NULL, 0), NP);
+    VrpWatchStatus ws;
+    EXPECT(NULL, vrp_watch_status(NULL, &ws), NP);
+    EXPECT(ctx, vrp_watch_status(ctx, NULL), NP);
+    EXPECT(NULL, vrp_watch_reset(NULL), NP);
+    EXPECT(NULL, vrp_watch_set_enabled(NULL, 1), NP);
+    /* Nothing calibrated: the watch is off, and there is nothing to reset. */
+    OK(ctx, vrp_watch_status(ctx, &ws));
+    assert(ws.state == VRP_WATCH_STATE_OFF && ws.enabled == 1 && ws.drift == 0);
+    assert(ws.kind == VRP_DRIFT_KIND_NONE && ws.frames_tested == 0);
+    EXPECT(ctx, vrp_watch_reset(ctx), VRP_STATUS_NO_RESULT);
+    EXPECT(ctx, vrp_watch_set_enabled(ctx, 2), VRP_STATUS_INVALID_ARGUMENT);
     /* Not recording: stopping is a no-op. */
     OK(ctx, vrp_record_stop(ctx));
     OK(ctx, vrp_record_stats(ctx, &rs));

@@ -124,7 +124,7 @@ int main(int argc, char **argv) {
 
     VrpContext *ctx = NULL;
     OK(NULL, vrp_context_create(&ctx));
-    assert(vrp_abi_version() == VRP_ABI_VERSION && VRP_ABI_VERSION == 5);
+    assert(vrp_abi_version() == VRP_ABI_VERSION && VRP_ABI_VERSION == 6);
 
     /* NULL checks and the order of calls. */
     VrpHeadOffsetStatus st;

@@ -67,6 +67,7 @@ namespace VrParity.Editor
                 EditorGUILayout.HelpBox(calibrator.LastFailure + reason, MessageType.Error);
             }
 
+            DrawDriftWatch(calibrator);
             DrawHeadOffset(calibrator);
 
             EditorGUILayout.BeginHorizontal();
@@ -135,6 +136,27 @@ namespace VrParity.Editor
                 EditorGUILayout.PropertyField(property, true);
             }
             serializedObject.ApplyModifiedProperties();
+        }
+
+        /// <summary>The drift watch: state, the live residual, the latest detection, and "Accept alignment".</summary>
+        private static void DrawDriftWatch(VrParityCalibrator calibrator)
+        {
+            EditorGUILayout.Space();
+            EditorGUILayout.LabelField("Drift watch", EditorStyles.boldLabel);
+            var s = calibrator.Drift.Status;
+            EditorGUILayout.LabelField("State", VrParity.DriftMonitor.StateText(s));
+            EditorGUILayout.LabelField("Residual", VrParity.DriftMonitor.ResidualText(s));
+            if (s.detections > 0)
+            {
+                var r = VrParity.DriftReport.From(s);
+                EditorGUILayout.HelpBox(r.Describe(), r.recalibrate ? MessageType.Warning : MessageType.Info);
+            }
+            GUI.enabled = calibrator.HasResult && calibrator.watchDrift;
+            if (GUILayout.Button("Accept alignment (reset the watch)"))
+            {
+                calibrator.AcceptDrift();
+            }
+            GUI.enabled = true;
         }
 
         /// <summary>"Measure head-marker offset": guidance, button, progress and outcome.</summary>

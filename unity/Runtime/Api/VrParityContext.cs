@@ -615,6 +615,39 @@ namespace VrParity
         }
 
         /// <summary>
+        /// The drift watch (runs on the plugin's worker after a calibration converged or
+        /// was loaded): state, the live residual, the latest detection. Allocates nothing.
+        /// </summary>
+        public VrpWatchStatus WatchStatus
+        {
+            get
+            {
+                var h = Handle;
+                VrpWatchStatus s;
+                VrParityException.Check(NativeMethods.vrp_watch_status(h, out s), h);
+                return s;
+            }
+        }
+
+        /// <summary>
+        /// Acknowledges a drift alarm and restarts the watch over the current calibration:
+        /// it learns the alignment as it is now from the next frames. Throws (NoResult)
+        /// when nothing is calibrated. A new calibration restarts the watch by itself.
+        /// </summary>
+        public void ResetWatch()
+        {
+            var h = Handle;
+            VrParityException.Check(NativeMethods.vrp_watch_reset(h), h);
+        }
+
+        /// <summary>Enables (the default) or disables the drift watch.</summary>
+        public void SetWatchEnabled(bool enabled)
+        {
+            var h = Handle;
+            VrParityException.Check(NativeMethods.vrp_watch_set_enabled(h, enabled ? 1u : 0u), h);
+        }
+
+        /// <summary>
         /// The published <c>world_from_rig</c> and its generation (apply it when the
         /// generation changes). False before any calibration converged, or when a
         /// publication was in progress (keep the previous pose this frame).

@@ -14,6 +14,8 @@ namespace VrParity.Unity
     [Serializable] public class CalibrationSucceededEvent : UnityEvent<string> { }
     [Serializable] public class CalibrationFailedEvent : UnityEvent<string> { }
     [Serializable] public class CalibrationStaleEvent : UnityEvent<string> { }
+    /// <summary>The drift watch found a change: its kind and estimated offset.</summary>
+    [Serializable] public class DriftEvent : UnityEvent<DriftReport> { }
 
     /// <summary>
     /// Aligns the VR rig with the real world: feeds the centre-eye pose and the
@@ -71,6 +73,12 @@ namespace VrParity.Unity
         [Tooltip("Level the real branch with the D435i's accelerometer (for a table marker mounted tilted relative to its twin). Off by default: the IMU's bias limits it to 0.1-0.3 degrees.")]
         public bool levelWithGravity = false;
 
+        [Header("Drift watch")]
+        [Tooltip("After a calibration converged or was loaded, check every camera frame's real head marker against the virtual one and report a recenter, a moved camera or a moved table (onDrift).")]
+        public bool watchDrift = true;
+        [Tooltip("Calibrate again by itself when the watch says the alignment is off. Off by default: a recalibration moves the world under the patient's feet, so it should be the therapist's choice.")]
+        public bool recalibrateOnDrift = false;
+
         [Header("Persistence")]
         [Tooltip("Load the saved calibration on start and move the rig there.")]
         public bool autoLoad = true;
@@ -91,6 +99,8 @@ namespace VrParity.Unity
         public CalibrationStaleEvent onStale = new CalibrationStaleEvent();
         /// <summary>A result was published without reaching the precision targets (not converged), with its summary.</summary>
         public CalibrationSucceededEvent onFinishedImprecise = new CalibrationSucceededEvent();
+        [Tooltip("The drift watch found a change (kind, offset in mm and degrees). recalibrate is false for a moved camera: the alignment still holds.")]
+        public DriftEvent onDrift = new DriftEvent();
 
         private VrParityContext context;
         private WebCamTexture webCam;
@@ -114,6 +124,8 @@ namespace VrParity.Unity
         private bool recording;
         private string recordingFolder = "";
         private readonly HeadOffsetMeasurement headOffset = new HeadOffsetMeasurement();
+        private readonly DriftMonitor drift = new DriftMonitor();
+        private bool watchEnabledInPlugin = true;
 
         private static readonly HashSet<VrParityCalibrator> live = new HashSet<VrParityCalibrator>();
 
@@ -126,6 +138,8 @@ namespace VrParity.Unity
         public bool IsRecording { get { return recording; } }
         /// <summary>The head-offset procedure: running, progress, guidance or outcome.</summary>
         public HeadOffsetMeasurement HeadOffset { get { return headOffset; } }
+        /// <summary>The drift watch as last read: state, live residual, latest detection.</summary>
+        public DriftMonitor Drift { get { return drift; } }
         /// <summary>While collecting: what the user could do to help (the plugin's hint).</summary>
         public VrpHint Hint { get { return hint; } }
         /// <summary>The hint as a sentence for the user; empty for none.</summary>
@@ -154,6 +168,7 @@ namespace VrParity.Unity
                     context.CalibrationSucceeded += OnNativeSucceeded;
                     context.CalibrationFailed += OnNativeFailed;
                     context.CalibrationFinishedImprecise += OnNativeFinishedImprecise;
+                    watchEnabledInPlugin = true; // the plugin's default
                     live.Add(this);
                 }
                 return context;
@@ -502,7 +517,8 @@ namespace VrParity.Unity
                 if (frameSource == FrameSource.RecordedSession)
                 {
                     // One frame at a time, when the worker is free: a recording drops no frame.
-                    if (player != null && (context.IsCalibrating || headOffset.IsRunning) && context.FrameStats.frames_pending == 0 && !player.Step(context))
+                    bool wanted = context.IsCalibrating || headOffset.IsRunning || (watchDrift && hasResult);
+                    if (player != null && wanted && context.FrameStats.frames_pending == 0 && !player.Step(context))
                     {
                         player = null;
                     }
@@ -513,6 +529,7 @@ namespace VrParity.Unity
                 }
                 context.Poll();
                 PollHeadOffset();
+                PollDrift();
                 hint = context.IsCalibrating ? context.StatusDetails.hint : VrpHint.None;
                 VrpPose pose;
                 ulong generation;
@@ -614,6 +631,46 @@ namespace VrParity.Unity
             if (rig != null)
             {
                 rig.SetPositionAndRotation(UnityConversions.ToUnity(worldFromRig.position), UnityConversions.ToUnity(worldFromRig.rotation));
+            }
+        }
+
+        /// <summary>Accepts the alignment as it is now: the watch learns it afresh (clears a drift alarm).</summary>
+        public void AcceptDrift()
+        {
+            try
+            {
+                Context.ResetWatch();
+            }
+            catch (Exception e)
+            {
+                Debug.LogWarning("vrparity: could not reset the drift watch: " + e.Message);
+            }
+        }
+
+        private void PollDrift()
+        {
+            if (watchEnabledInPlugin != watchDrift)
+            {
+                context.SetWatchEnabled(watchDrift);
+                watchEnabledInPlugin = watchDrift;
+            }
+            DriftReport report;
+            if (!drift.Poll(context, out report))
+            {
+                return;
+            }
+            if (report.recalibrate)
+            {
+                Debug.LogWarning("vrparity: drift: " + report.Describe());
+            }
+            else
+            {
+                Debug.Log("vrparity: " + report.Describe());
+            }
+            onDrift.Invoke(report);
+            if (DriftMonitor.ShouldRecalibrate(report, recalibrateOnDrift, context.IsCalibrating))
+            {
+                Calibrate();
             }
         }
 

@@ -153,5 +153,14 @@ namespace VrParity.Interop
 
         [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
         public static extern VrpStatus vrp_head_offset_apply(ContextHandle ctx, uint apply_latency);
+    
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_watch_status(ContextHandle ctx, out VrpWatchStatus @out);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_watch_reset(ContextHandle ctx);
+
+        [DllImport(Config.DllName, CallingConvention = CallingConvention.Cdecl)]
+        public static extern VrpStatus vrp_watch_set_enabled(ContextHandle ctx, uint enabled);
     }
 }

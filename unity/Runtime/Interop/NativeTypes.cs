@@ -9,7 +9,7 @@ namespace VrParity.Interop
     /// <summary>The <c>#define</c>d constants of the C ABI, under their C names.</summary>
     public static class VrpConstants
     {
-        public const uint VRP_ABI_VERSION = 5;
+        public const uint VRP_ABI_VERSION = 6;
         public const uint VRP_MAX_FRAME_SIDE = 16384;
 
         public const uint VRP_METHOD_WORLD_YAW = 0;
@@ -492,5 +492,53 @@ namespace VrParity.Interop
         public float residual_rms_mm;
         public uint samples_used;
         public uint samples_rejected;
+    }
+
+    /// <summary>State of the drift watch (<c>VrpWatchState</c>).</summary>
+    public enum VrpWatchState : uint
+    {
+        Off = 0,
+        Learning = 1,
+        Watching = 2,
+        Drifted = 3,
+    }
+
+    /// <summary>What the drift watch's latest detection was (<c>VrpDriftKind</c>).</summary>
+    public enum VrpDriftKind : uint
+    {
+        None = 0,
+        TrackingJump = 1,
+        CameraMoved = 2,
+        TableMoved = 3,
+        Unknown = 4,
+    }
+
+    /// <summary>The drift watch's status (<c>VrpWatchStatus</c>).</summary>
+    [StructLayout(LayoutKind.Sequential)]
+    public unsafe struct VrpWatchStatus
+    {
+        public ulong frames_tested;
+        public ulong frames_skipped;
+        public long last_frame_us;
+        public long detected_at_us;
+        public long change_start_us;
+        public VrpWatchState state;
+        public uint drift;
+        public VrpDriftKind kind;
+        public uint detections;
+        public uint has_residual;
+        public float residual_mm;
+        public float residual_deg;
+        public float current_offset_mm;
+        public float current_offset_deg;
+        public fixed float offset_mm[3];
+        public float offset_norm_mm;
+        public float rotation_offset_deg;
+        public float statistic;
+        public float threshold;
+        public uint recalibrate;
+        public uint table_seen;
+        public uint enabled;
+        public uint learn_frames_needed;
     }
 }

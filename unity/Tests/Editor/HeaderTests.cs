@@ -158,7 +158,7 @@ namespace VrParity.Tests
             Assert.IsTrue(h.Structs.ContainsKey("VrpConfig") && h.Structs["VrpConfig"].Count == 8, "VrpConfig");
             Assert.AreEqual(3, h.Structs["VrpCvPose"][0].ArrayLength, "VrpCvPose.rvec[3]");
             Assert.AreEqual(0L, h.Enums["VrpStatus"]["VRP_STATUS_OK"]);
-            Assert.AreEqual(5L, h.Defines["VRP_ABI_VERSION"]);
+            Assert.AreEqual(6L, h.Defines["VRP_ABI_VERSION"]);
             Assert.AreEqual(12, h.Structs["VrpSessionSettings"].Count, "VrpSessionSettings");
             Assert.AreEqual(4, h.Structs["VrpAccelSample"].Count, "VrpAccelSample");
             Assert.AreEqual(14L, h.Enums["VrpStatus"]["VRP_STATUS_BAD_FILE"]);
