@@ -397,7 +397,8 @@ fn c_drift_watch_flags_a_recenter() {
     std::fs::create_dir_all(&work).unwrap();
     let mut sim = SimSession::new(Scenario::Recenter, 1280, 720, 3).expect("simulated session");
     sim.set_event_frame(75);
-    sim.write(&work.join("sim"), 150).expect("write the session");
+    sim.write(&work.join("sim"), 150)
+        .expect("write the session");
     let input = RecordedSession::load(work.join("sim")).expect("load the session");
     let info = &input.info;
     let k = info.camera;

@@ -89,10 +89,11 @@ fn specs(n: u64) -> impl Iterator<Item = StreamSpec> {
 }
 
 /// What the pose-level streams do meet (docs/accuracy.md): no alarm before
-/// the jump, and a 3.6 cm / 2° recenter flagged within 10 frames at 720p and
-/// 1080p. The issue's 2 cm / 1° target at ≥ 99 % is not met (measured only).
+/// the jump, a 3.6 cm / 2° recenter flagged within 10 frames at every
+/// resolution, and a 2 cm / 1° jump at 720p and 1080p. At 480p a 2 cm jump
+/// close to the line of sight can take longer (measured only).
 #[test]
-fn pose_level_jumps_are_never_flagged_early_and_a_recenter_is_flagged_fast_at_720p_and_up() {
+fn pose_level_jumps_are_never_flagged_early_and_flagged_fast() {
     let mut late = Vec::new();
     for spec in specs(27) {
         for (length, yaw) in [(0.02, 1.0), (0.036, 2.0)] {
@@ -103,7 +104,7 @@ fn pose_level_jumps_are_never_flagged_early_and_a_recenter_is_flagged_fast_at_72
                 assert_eq!(d.kind, DriftKind::TrackingJump, "{spec:?}: {d:?}");
             }
             let fast = out.detections.first().is_some_and(|(i, _)| *i < 85);
-            if length > 0.03 && spec.height >= 720 && !fast {
+            if (length > 0.03 || spec.height >= 720) && !fast {
                 late.push(spec);
             }
         }
@@ -159,7 +160,8 @@ fn jump_angle_to_line_of_sight_deg(spec: &StreamSpec) -> f64 {
 
 /// The figures of docs/accuracy.md (issue 17), a measurement, not a test:
 /// `cargo test --release --test watch -- --ignored --nocapture measure_watch_figures`
-/// (WATCH_SESSIONS sessions per figure, default 270; WATCH_MINUTES of stream per false-alarm session, default 10).
+/// (WATCH_SESSIONS sessions per figure, default 270; WATCH_MINUTES of stream per false-alarm session, default 10;
+/// WATCH_A_ONLY=1 for the comparison without the B rule).
 #[test]
 #[ignore]
 fn measure_watch_figures() {
@@ -180,12 +182,15 @@ fn measure_watch_figures() {
         let mut by_angle = std::collections::BTreeMap::<(u32, u32), (usize, usize)>::new();
         for spec in specs(n) {
             let spec = spec.with_random_jump(75, length, yaw);
-            let out = run_stream(&spec, WatchSettings::default()).unwrap();
+            let out = run_stream(&spec, exp_settings()).unwrap();
             let fast = matches!(out.detections.first(), Some((i, _)) if (75..85).contains(i));
             let e = by_res.entry(spec.height).or_default();
             e.1 += 1;
             let a = by_angle
-                .entry((spec.height, (jump_angle_to_line_of_sight_deg(&spec) / 15.0) as u32 * 15))
+                .entry((
+                    spec.height,
+                    (jump_angle_to_line_of_sight_deg(&spec) / 15.0) as u32 * 15,
+                ))
                 .or_default();
             a.0 += usize::from(fast);
             a.1 += 1;
@@ -223,12 +228,32 @@ fn measure_watch_figures() {
             head,
             ..spec
         };
-        let out = run_stream(&spec, WatchSettings::default()).unwrap();
+        let out = run_stream(&spec, exp_settings()).unwrap();
         alarms += out.detections.len();
         println!(
-            "false-alarm stream {k}: {spec:?}: {} alarms over {frames} frames",
+            "false-alarm stream {k}: {}x{} σ {} px {:?}: {} alarms over {frames} frames",
+            spec.width,
+            spec.height,
+            spec.corner_sigma_px,
+            spec.head,
             out.detections.len()
         );
+        for (i, d) in &out.detections {
+            println!(
+                "  frame {i}: {:?} {:.1} mm {:.2}° χ² {:.1} > {:.1}",
+                d.kind, d.offset_norm_mm, d.rotation_offset_deg, d.statistic, d.threshold
+            );
+        }
     }
     println!("false alarms: {alarms} in {streams} streams of {minutes} min (still and swaying)");
+}
+
+/// The watch's settings for the measurement: the defaults, or with
+/// `WATCH_A_ONLY=1` tracking jumps flagged by stream A alone (as before the
+/// B rule of issue 17's measurements, for comparison).
+fn exp_settings() -> WatchSettings {
+    WatchSettings {
+        tracking_jump_from_reference: std::env::var("WATCH_A_ONLY").is_err(),
+        ..WatchSettings::default()
+    }
 }

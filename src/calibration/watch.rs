@@ -79,6 +79,9 @@ pub struct DriftWatch {
     last_frame: Option<WatchFrame>,
     detection: Option<Detection>,
     detections: u32,
+    /// The table stream's statistic below which it counts as still (χ²₆'s
+    /// upper 1 % quantile): B alone then says the VR tracking jumped.
+    table_quiet: f64,
 }
 
 /// `[ω; δt]` of `a` relative to `reference`: `a = (exp(ω)·R_ref, t_ref + δt)`.
@@ -151,6 +154,7 @@ impl DriftWatch {
             last_frame: None,
             detection: None,
             detections: 0,
+            table_quiet: super::change::chi2_upper_quantile(super::change::DOF, 0.01),
         })
     }
 
@@ -194,7 +198,9 @@ impl DriftWatch {
         if self.armed.is_some() {
             0
         } else {
-            self.settings.learn_frames.saturating_sub(self.learning.len())
+            self.settings
+                .learn_frames
+                .saturating_sub(self.learning.len())
         }
     }
 
@@ -489,6 +495,16 @@ impl DriftWatch {
             armed.table_alarm_frames = None;
         }
         let table_moved = t.is_some() || armed.table_alarm_frames.is_some();
+        // B alone is trusted for a fresh step only (its best segment at most
+        // twice the shortest, where a jump is decided): over longer segments
+        // its statistic is ruled by the baseline's own uncertainty, which the
+        // Gaussian model understates for the small head marker's out-of-plane
+        // rotation (measured: docs/accuracy.md). A covers the slow cases.
+        let b_fresh = b.is_some()
+            && armed
+                .head_b
+                .best()
+                .is_some_and(|e| e.segment <= 2 * self.settings.test.min_segment);
         let detect = |kind: DriftKind, e: &ShiftEstimate| {
             let (mm, deg) = norms(&e.shift);
             let p = e.shift.fixed_rows::<3>(3) * 1e3;
@@ -513,6 +529,23 @@ impl DriftWatch {
             (None, Some(_)) if table_moved => {
                 let tt = t.or_else(|| armed.table.change())?;
                 Some(detect(DriftKind::CameraMoved, &tt))
+            }
+            // B alone with the table seen and still over B's segment: the camera
+            // did not move (the large table marker sees any camera move that
+            // shifts the head through the reference better than the head stream
+            // does), so the virtual head jumped. B needs no table pose per frame:
+            // its noise is the head marker's alone, where A's adds the table
+            // marker's rotation noise times the lever arm from table to head.
+            (None, Some(b))
+                if self.settings.tracking_jump_from_reference
+                    && b_fresh
+                    && armed.table.count_since(b.start_us) >= self.settings.test.min_segment
+                    && armed
+                        .table
+                        .statistic_over(armed.table.count_since(b.start_us))
+                        < self.table_quiet =>
+            {
+                Some(detect(DriftKind::TrackingJump, &b))
             }
             (None, Some(b))
                 if !table_seen

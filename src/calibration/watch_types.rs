@@ -108,6 +108,11 @@ pub struct WatchSettings {
     /// Gaussian (the two planar solutions lie close), which the linearised
     /// covariance does not describe.
     pub head_rotation_inflation: f64,
+    /// Flag a tracking jump from stream B (the head through the reference
+    /// table pose) when the table stream is still: B's noise is the head
+    /// marker's alone. Off: only stream A (through each frame's table pose)
+    /// flags one, as before issue 17's measurements (kept for comparison).
+    pub tracking_jump_from_reference: bool,
 }
 
 impl Default for WatchSettings {
@@ -121,6 +126,7 @@ impl Default for WatchSettings {
             table_floor_deg: 0.1,
             classify_frames: 30,
             head_rotation_inflation: 9.0,
+            tracking_jump_from_reference: true,
         }
     }
 }

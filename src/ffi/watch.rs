@@ -271,7 +271,9 @@ pub(crate) fn on_loaded(shared: &Shared, session: &CalibrationSession) {
     }
 }
 
-/// What the worker pairs for the watch, with the session locked.
+/// What the worker pairs for the watch, with the session locked. By value,
+/// once per frame: boxing the input would allocate on the worker's hot path.
+#[allow(clippy::large_enum_variant)]
 pub(crate) enum WatchFrameInput {
     NoHeadMarker,
     NoVrPose,
