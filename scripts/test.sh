@@ -1,9 +1,16 @@
 #!/usr/bin/env bash
 # Runs every check of the project: formatting, lints, Rust unit and integration
 # tests (including the C harness and the header drift check), the camera
-# features and the Unity package. The fuzz targets are not run here: their
-# ASan build alone takes 25-55 minutes on 2 cores, more than CI's budget
-# allows; run scripts/fuzz.sh SECONDS (docs/reliability.md).
+# features and the Unity package.
+#
+# The fuzz targets run briefly, inside `cargo test --all-targets`:
+# tests/fuzz_corpus.rs replays every committed seed (fuzz/corpus/<target>/)
+# and every known crash (fuzz/known-crashes/) through exactly the body each
+# libFuzzer binary runs (fuzz/bodies.rs). That finds no new inputs and runs
+# without AddressSanitizer: the fuzzing itself is scripts/fuzz.sh SECONDS
+# (its ASan build alone takes 25-55 minutes on 2 cores, more than CI's
+# budget allows), the ASan replay is in scripts/sanitize.sh
+# (docs/reliability.md).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh

@@ -1,11 +1,12 @@
 #![no_main]
-//! `RecordedSession::parse` with the fuzzer's bytes as session.json
-//! (the other files valid): errors, never a panic, a hang or a blow-up.
+//! Target `session_json`: its body is `bodies::run("session_json", …)` in fuzz/bodies.rs,
+//! which tests/fuzz_corpus.rs also runs on the committed corpus in every
+//! `cargo test` (docs/reliability.md).
 use libfuzzer_sys::fuzz_target;
 
-#[path = "session_common.rs"]
-mod session_common;
+#[path = "../bodies.rs"]
+mod bodies;
 
 fuzz_target!(|data: &[u8]| {
-    session_common::parse_with(session_common::Replace::SessionJson, data);
+    assert!(bodies::run("session_json", data));
 });
