@@ -1238,9 +1238,9 @@ VrpStatus vrp_get_session_settings(struct VrpContext *ctx, struct VrpSessionSett
  * Replaces the session settings (gating, convergence, camera latency); the
  * configuration (`vrp_set_config`) is kept. NOT_FINITE for NaN/Inf,
  * INVALID_ARGUMENT for `reject_ambiguous` other than 0 or 1, INVALID_CONFIG
- * naming the field for a value out of range (a negative threshold,
- * `min_samples` 0, `timeout_us` not positive, `camera_latency_us` outside 0 to
- * 2 s). BUSY while a calibration is collecting. On any error the old settings stay.
+ * naming the field for a value out of range (a threshold negative or beyond
+ * its physical range, docs/reliability.md; `min_samples` 0, `timeout_us` not
+ * positive or over a day, `camera_latency_us` outside 0 to 2 s). BUSY while a calibration is collecting. On any error the old settings stay.
  *
  * # Safety
  * `ctx` must be NULL or a live context; `settings` NULL or a readable `VrpSessionSettings`.

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Runs the tests under the sanitizers (docs/reliability.md):
-#  1. AddressSanitizer: the Rust tests of the library, the ABI, the readers and
-#     the stress tests, and the C harness and the C replay (compiled with
+#  1. AddressSanitizer: the Rust tests of the library, the ABI, the readers,
+#     the CLI (its binary instrumented too), the stress tests, every fuzz
+#     target's committed corpus and known crashes (tests/fuzz_corpus.rs), and
+#     the C harness and the C replay (compiled with
 #     -fsanitize=address against the ASan-instrumented plugin). Stable Rust
 #     through RUSTC_BOOTSTRAP; its own target directory (target/asan).
 #  2. valgrind (memcheck, leaks) on the C harness against the ordinary build.
@@ -25,7 +27,8 @@ echo "== AddressSanitizer: Rust tests and the C programs"
   export ASAN_OPTIONS="detect_leaks=1:abort_on_error=1:detect_stack_use_after_return=1"
   cargo test --target "$triple" --lib \
     --test persist --test hardening --test stress --test ffi_session \
-    --test feed_frame --test session --test c_harness
+    --test feed_frame --test session --test cli_hardening \
+    --test fuzz_corpus --test c_harness
 )
 
 echo "== valgrind: the C harness"

@@ -177,6 +177,27 @@ fn marker_sheets_are_bounded() {
         ],
         "megapixels",
     );
+    // Sizes outside the calibration's range, printed short (1e-300 had 300 digits).
+    let svg = dir.join("sheet.svg");
+    for (size, needle) in [
+        ("1e-300", "--size-mm 1e-300 must be a number from 1"),
+        ("NaN", "--size-mm NaN must"),
+        ("1e5", "--size-mm 100000.0 must"),
+    ] {
+        fails_with(
+            &[
+                "markers",
+                "--ids",
+                "0",
+                "--size-mm",
+                size,
+                "--out",
+                svg.to_str().unwrap(),
+            ],
+            needle,
+        );
+    }
+    assert!(!svg.exists());
     let (code, stderr) = vrparity(&["markers", "--ids", "100000", "--out", png]);
     assert_eq!(code, 1, "{stderr}");
     assert!(!stderr.contains("invalid input: invalid input"), "{stderr}");
@@ -247,5 +268,80 @@ fn replay_and_report_options_and_exit_status() {
         "{stderr}"
     );
     assert!(stderr.len() < 400, "{stderr}");
+    fs::remove_dir_all(dir).unwrap();
+}
+
+/// Finding 10: numbers in messages were printed in full (1e308 as 309
+/// digits); finding 5: the CLI's thresholds, the latencies, are bounded.
+#[test]
+fn latency_options_are_bounded_and_printed_short() {
+    let dir = temp_dir("latency");
+    let session = dir.join("session");
+    failing_session(&session);
+    let s = session.to_str().unwrap();
+    for (args, needle) in [
+        (
+            vec!["replay", s, "--latency-ms", "1e308"],
+            "--latency-ms 1e308 must be between 0 and 2000",
+        ),
+        (
+            vec!["head-offset", s, "--max-latency-ms", "1e308"],
+            "--max-latency-ms 1e308 must be between 0 and 2000",
+        ),
+    ] {
+        let (code, stderr) = vrparity(&args);
+        assert_eq!(code, 1, "{args:?}: {stderr}");
+        assert!(
+            stderr.contains(needle) && stderr.len() < 300,
+            "{args:?}: {stderr}"
+        );
+    }
+    let out = dir.join("synth");
+    fails_with(
+        &[
+            "synth",
+            "--out",
+            out.to_str().unwrap(),
+            "--latency-ms",
+            "1e308",
+        ],
+        "--latency-ms 1e308 must be between 0 and 10000",
+    );
+    fs::remove_dir_all(dir).unwrap();
+}
+
+/// Finding 2: a 57-byte PNG whose header claims 100000x100000 RGBA16 made
+/// `detect` and `replay` allocate 40 GB and abort. Refused from the header.
+#[test]
+fn a_png_claiming_a_huge_size_is_refused_from_its_header() {
+    let dir = temp_dir("bomb");
+    let mut bomb = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut bomb, 100_000, 100_000);
+        enc.set_color(png::ColorType::Rgba);
+        enc.set_depth(png::BitDepth::Sixteen);
+        let _ = enc.write_header().unwrap();
+    }
+    assert!(bomb.len() < 100, "{} bytes", bomb.len());
+    let image = dir.join("bomb.png");
+    fs::write(&image, &bomb).unwrap();
+    let camera = camera_file(&dir);
+    fails_with(
+        &[
+            "detect",
+            image.to_str().unwrap(),
+            "--camera",
+            camera.to_str().unwrap(),
+        ],
+        "bomb.png: Image size exceeds limit (at most 16384 px a side",
+    );
+    // The same as a session's frame.
+    let session = dir.join("session");
+    failing_session(&session);
+    fs::write(session.join("frames/0.png"), &bomb).unwrap();
+    fails_with(
+        &["replay", session.to_str().unwrap()],
+        "0.png: Image size exceeds limit (at most 16384 px a side",
+    );
     fs::remove_dir_all(dir).unwrap();
 }

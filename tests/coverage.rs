@@ -94,7 +94,7 @@ fn run_one(k: u64) -> Outcome {
         target_position_std_error_mm: 0.0,
         target_yaw_std_error_deg: 0.0,
         min_samples: 2,
-        timeout_us: i64::MAX / 4,
+        timeout_us: vrparity::calibration::MAX_TIMEOUT_US,
     };
     let mut full = CalibrationSession::new(all);
     full.begin().unwrap();

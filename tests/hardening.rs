@@ -358,3 +358,87 @@ fn a_nonzero_reserved_field_is_refused() {
     );
     unsafe { vrp_context_destroy(ctx) };
 }
+
+fn last_error(ctx: *mut VrpContext) -> String {
+    let mut buf = vec![0 as std::ffi::c_char; 1024];
+    let mut needed = 0usize;
+    assert_eq!(
+        unsafe { vrp_last_error(ctx, buf.as_mut_ptr(), buf.len(), &mut needed) },
+        VrpStatus::Ok
+    );
+    unsafe { std::ffi::CStr::from_ptr(buf.as_ptr()) }
+        .to_string_lossy()
+        .into_owned()
+}
+
+/// Finding 5 for thresholds: `VrpSessionSettings` took any finite,
+/// non-negative number (a head-speed gate of 1e300 m/s, a day-long timeout
+/// times 10^8). Each beyond its physical range is INVALID_CONFIG, the
+/// message names the field and prints the number short, the old settings stay.
+#[test]
+fn thresholds_at_the_abi_are_bounded_naming_the_field() {
+    let ctx = new_context();
+    let mut s = std::mem::MaybeUninit::<VrpSessionSettings>::uninit();
+    assert_eq!(
+        unsafe { vrp_session_settings_default(s.as_mut_ptr()) },
+        VrpStatus::Ok
+    );
+    let good = unsafe { s.assume_init() };
+    type Edit = fn(&mut VrpSessionSettings);
+    let cases: [(&str, Edit); 7] = [
+        ("gates.max_reprojection_error_px = 1e300", |s| {
+            s.max_reprojection_error_px = 1e300
+        }),
+        ("gates.min_marker_width_px = 16385.0", |s| {
+            s.min_marker_width_px = 16_385.0
+        }),
+        ("gates.max_head_speed_m_s = 1e300", |s| {
+            s.max_head_speed_m_s = 1e300
+        }),
+        ("gates.max_head_angular_speed_deg_s = 1e20", |s| {
+            s.max_head_angular_speed_deg_s = 1e20
+        }),
+        ("convergence.target_position_std_error_mm = 1e308", |s| {
+            s.target_position_std_error_mm = 1e308
+        }),
+        ("convergence.target_yaw_std_error_deg = 360.0", |s| {
+            s.target_yaw_std_error_deg = 360.0
+        }),
+        ("convergence.timeout_us = 9223372036854775807", |s| {
+            s.timeout_us = i64::MAX
+        }),
+    ];
+    for (needle, edit) in cases {
+        let mut bad = good;
+        edit(&mut bad);
+        assert_eq!(
+            unsafe { vrp_set_session_settings(ctx, &bad) },
+            VrpStatus::InvalidConfig,
+            "{needle}"
+        );
+        let e = last_error(ctx);
+        assert!(e.contains(needle) && e.len() < 300, "{needle}: {e}");
+        let mut now = std::mem::MaybeUninit::<VrpSessionSettings>::uninit();
+        assert_eq!(
+            unsafe { vrp_get_session_settings(ctx, now.as_mut_ptr()) },
+            VrpStatus::Ok
+        );
+        assert_eq!(unsafe { now.assume_init() }, good, "{needle}");
+    }
+    // The ends of the ranges are settings.
+    let edge = VrpSessionSettings {
+        max_reprojection_error_px: 100.0,
+        min_marker_width_px: 16_384.0,
+        max_head_speed_m_s: 100.0,
+        max_head_angular_speed_deg_s: 10_000.0,
+        target_position_std_error_mm: 0.0,
+        target_yaw_std_error_deg: 180.0,
+        timeout_us: 86_400_000_000,
+        ..good
+    };
+    assert_eq!(
+        unsafe { vrp_set_session_settings(ctx, &edge) },
+        VrpStatus::Ok
+    );
+    unsafe { vrp_context_destroy(ctx) };
+}

@@ -349,3 +349,53 @@ fn non_regular_or_huge_calibration_files_are_refused_at_once() {
     assert!(err.contains("bytes allowed"), "{err}");
     fs::remove_dir_all(dir).unwrap();
 }
+
+/// Issue 16 §5: thresholds in a saved calibration's configuration were only
+/// checked for sign: 1e300 m/s loaded. Each beyond its physical range is
+/// refused, naming the field and printing the number short.
+#[test]
+fn thresholds_beyond_their_physical_range_are_refused_naming_the_field() {
+    let dir = temp_dir("thresholds");
+    let good = calibrated();
+    let json: serde_json::Value =
+        serde_json::from_str(&without_checksum(&good.to_saved().to_json())).unwrap();
+    // (group, field, value, as the message prints it)
+    let cases = [
+        ("gates", "max_reprojection_error_px", 101.0, "101.0"),
+        ("gates", "min_marker_width_px", 1e300, "1e300"),
+        ("gates", "max_head_speed_m_s", 1e300, "1e300"),
+        ("gates", "max_head_angular_speed_deg_s", 1e5, "100000.0"),
+        (
+            "convergence",
+            "target_position_std_error_mm",
+            1e308,
+            "1e308",
+        ),
+        ("convergence", "target_yaw_std_error_deg", 181.0, "181.0"),
+    ];
+    let timeout = (
+        "convergence",
+        "timeout_us",
+        serde_json::json!(i64::MAX),
+        "9223372036854775807",
+    );
+    let cases = cases
+        .into_iter()
+        .map(|(g, f, v, shown)| (g, f, serde_json::json!(v), shown))
+        .chain([timeout]);
+    for (group, field, value, shown) in cases {
+        let mut edited = json.clone();
+        edited["config"][group][field] = value;
+        let path = dir.join(format!("{field}.json"));
+        fs::write(&path, edited.to_string()).unwrap();
+        let mut session = CalibrationSession::new(Default::default());
+        let err = SavedCalibration::load(&path)
+            .and_then(|saved| session.apply_saved(&saved).map_err(|e| e.to_string()))
+            .unwrap_err();
+        let shown = format!("{group}.{field} = {shown} must");
+        assert!(err.contains(&shown), "'{err}' should say '{shown}'");
+        assert!(err.len() < 300, "{err}");
+        assert_eq!(session.result(), None);
+    }
+    fs::remove_dir_all(dir).unwrap();
+}

@@ -52,7 +52,7 @@ impl ReplayArgs {
     fn options(&self) -> Result<ReplayOptions, String> {
         if !(self.latency_ms.is_finite() && (0.0..=2000.0).contains(&self.latency_ms)) {
             return Err(format!(
-                "--latency-ms {} must be between 0 and 2000",
+                "--latency-ms {:?} must be between 0 and 2000",
                 self.latency_ms
             ));
         }
@@ -678,7 +678,7 @@ fn synth_command(
     let mut sim = SimSession::new(scenario, width, height, seed)?;
     if let Some(ms) = latency_ms {
         if !(ms.is_finite() && (0.0..=10_000.0).contains(&ms)) {
-            return Err(format!("--latency-ms {ms} must be between 0 and 10000"));
+            return Err(format!("--latency-ms {ms:?} must be between 0 and 10000"));
         }
         sim.latency_us = (ms * 1e3).round() as i64;
     }
@@ -889,9 +889,16 @@ fn markers_command(
             ids.len()
         ));
     }
+    // Printable (a 1 mm marker's cells are a few dots at 300 dpi) and within
+    // the calibration's range for marker sizes, below 10 m.
+    if !(size_mm.is_finite() && (1.0..10_000.0).contains(&size_mm)) {
+        return Err(format!(
+            "--size-mm {size_mm:?} must be a number from 1 to below 10000"
+        ));
+    }
     // An upper estimate of the 300 dpi raster: each tile is the marker, its
     // quiet zone (at most a quarter of it, at least 5 mm) and the label.
-    if size_mm.is_finite() && size_mm > 0.0 {
+    {
         let tile_mm = size_mm * 1.5 + 40.0;
         let px = ids.len() as f64 * tile_mm * tile_mm * (300.0f64 / 25.4).powi(2);
         if out.extension().is_some_and(|e| e == "png") && px > MAX_SHEET_PIXELS {
@@ -925,7 +932,7 @@ fn markers_command(
     };
     vrparity::camera::recorded::write_atomic(out, &bytes)?;
     println!(
-        "wrote {} marker(s) of {} at {size_mm} mm to {} — print at 100 % scale and check the ruler",
+        "wrote {} marker(s) of {} at {size_mm:?} mm to {} — print at 100 % scale and check the ruler",
         ids.len(),
         dictionary,
         out.display()

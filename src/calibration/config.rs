@@ -171,6 +171,19 @@ pub const MAX_SAMPLE_COUNT: usize = 1000;
 /// loses the sub-millimetre (or overflows to infinity near 1e308).
 pub const MAX_POSITION_M: f64 = 1000.0;
 
+/// Physical ranges of the gates and targets (issue 16 §5): beyond them a
+/// threshold is a typo or garbage, not a setting. A marker pose worse than
+/// 100 px RMS is not a pose.
+pub const MAX_REPROJECTION_ERROR_PX: f64 = 100.0;
+/// No frame is wider (`VRP_MAX_FRAME_SIDE`), so no marker either.
+pub const MAX_FRAME_SIDE_PX: f64 = 16_384.0;
+/// Far beyond a running head (a few m/s).
+pub const MAX_HEAD_SPEED_M_S: f64 = 100.0;
+/// Far beyond a shaken head (several hundred deg/s).
+pub const MAX_HEAD_ANGULAR_SPEED_DEG_S: f64 = 10_000.0;
+/// A day (µs): no calibration waits longer for its samples.
+pub const MAX_TIMEOUT_US: i64 = 86_400_000_000;
+
 impl CalibrationConfig {
     pub fn validate(&self) -> Result<(), CalibrationError> {
         let bad = |m: String| Err(CalibrationError::InvalidConfig(m));
@@ -217,28 +230,50 @@ impl CalibrationConfig {
             ));
         }
         let g = &self.gates;
-        for (name, v) in [
+        let c = &self.convergence;
+        for (name, v, max, unit) in [
             (
                 "gates.max_reprojection_error_px",
                 g.max_reprojection_error_px,
+                MAX_REPROJECTION_ERROR_PX,
+                "px",
             ),
-            ("gates.min_marker_width_px", g.min_marker_width_px),
-            ("gates.max_head_speed_m_s", g.max_head_speed_m_s),
+            (
+                "gates.min_marker_width_px",
+                g.min_marker_width_px,
+                MAX_FRAME_SIDE_PX,
+                "px",
+            ),
+            (
+                "gates.max_head_speed_m_s",
+                g.max_head_speed_m_s,
+                MAX_HEAD_SPEED_M_S,
+                "m/s",
+            ),
             (
                 "gates.max_head_angular_speed_deg_s",
                 g.max_head_angular_speed_deg_s,
+                MAX_HEAD_ANGULAR_SPEED_DEG_S,
+                "deg/s",
             ),
             (
                 "convergence.target_position_std_error_mm",
-                self.convergence.target_position_std_error_mm,
+                c.target_position_std_error_mm,
+                MAX_POSITION_M * 1000.0,
+                "mm",
             ),
             (
                 "convergence.target_yaw_std_error_deg",
-                self.convergence.target_yaw_std_error_deg,
+                c.target_yaw_std_error_deg,
+                180.0,
+                "deg",
             ),
         ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return bad(format!("{name} = {v:?} must be a non-negative number"));
+            // `{:?}` prints 1e308 as 1e308, not as 309 digits.
+            if !(v.is_finite() && (0.0..=max).contains(&v)) {
+                return bad(format!(
+                    "{name} = {v:?} must be between 0 and {max:?} {unit}"
+                ));
             }
         }
         if self.convergence.min_samples == 0 {
@@ -246,9 +281,9 @@ impl CalibrationConfig {
                 "convergence.min_samples must be at least 1 (it is capped at sample_count)".into(),
             );
         }
-        if self.convergence.timeout_us <= 0 {
+        if !(1..=MAX_TIMEOUT_US).contains(&self.convergence.timeout_us) {
             return bad(format!(
-                "convergence.timeout_us = {} must be positive",
+                "convergence.timeout_us = {} must be positive and at most {MAX_TIMEOUT_US} (a day)",
                 self.convergence.timeout_us
             ));
         }

@@ -21,7 +21,9 @@ mod watch_types;
 
 pub use ambiguity::resolve_ambiguities;
 pub use config::{
-    CalibrationConfig, Convergence, Gates, MarkerSpec, Method, MAX_POSITION_M, MAX_SAMPLE_COUNT,
+    CalibrationConfig, Convergence, Gates, MarkerSpec, Method, MAX_FRAME_SIDE_PX,
+    MAX_HEAD_ANGULAR_SPEED_DEG_S, MAX_HEAD_SPEED_M_S, MAX_POSITION_M, MAX_REPROJECTION_ERROR_PX,
+    MAX_SAMPLE_COUNT, MAX_TIMEOUT_US,
 };
 pub use gating::{Rejection, RejectionCounts};
 pub use level::{

@@ -104,9 +104,14 @@ fn decode<R: std::io::BufRead + std::io::Seek>(
     limits.max_image_height = Some(MAX_IMAGE_SIDE);
     limits.max_alloc = Some(MAX_DECODE_BYTES);
     reader.limits(limits);
-    let decoder = reader
-        .into_decoder()
-        .map_err(|e| format!("cannot decode {shown}: {e}"))?;
+    let decoder = reader.into_decoder().map_err(|e| match e {
+        // The header's size is beyond the limits: say which.
+        image::ImageError::Limits(e) => format!(
+            "cannot decode {shown}: {e} (at most {MAX_IMAGE_SIDE} px a side and {} MiB decoded)",
+            MAX_DECODE_BYTES >> 20
+        ),
+        e => format!("cannot decode {shown}: {e}"),
+    })?;
     if let Some((ew, eh)) = expected {
         let (w, h) = decoder.dimensions();
         if (w, h) != (ew, eh) {
@@ -115,19 +120,33 @@ fn decode<R: std::io::BufRead + std::io::Seek>(
             ));
         }
     }
-    let decoded = image::DynamicImage::from_decoder(decoder)
-        .map_err(|e| format!("cannot decode {shown}: {e}"))?;
+    let decoded = image::DynamicImage::from_decoder(decoder).map_err(|e| match e {
+        image::ImageError::Limits(e) => format!(
+            "cannot decode {shown}: {e} (at most {} MiB decoded)",
+            MAX_DECODE_BYTES >> 20
+        ),
+        e => format!("cannot decode {shown}: {e}"),
+    })?;
     let (w, h) = (decoded.width(), decoded.height());
-    let pixels = if decoded.color().has_color() {
-        decoded
+    GrayImage::from_pixels(w, h, to_gray(decoded)).map_err(|e| format!("{shown}: {e}"))
+}
+
+/// BT.601 luma of the decoded pixels. 8-bit colour is converted straight
+/// from the decoded buffer: going through an RGB copy first would add three
+/// quarters of an RGBA image's size to the peak (issue 16 §3: a bomb at the
+/// decode limit must not need that much again).
+fn to_gray(decoded: image::DynamicImage) -> Vec<u8> {
+    use image::DynamicImage as D;
+    match decoded {
+        D::ImageRgb8(b) => b.pixels().map(|p| luma_bt601(p[0], p[1], p[2])).collect(),
+        D::ImageRgba8(b) => b.pixels().map(|p| luma_bt601(p[0], p[1], p[2])).collect(),
+        other if other.color().has_color() => other
             .into_rgb8()
             .pixels()
             .map(|p| luma_bt601(p[0], p[1], p[2]))
-            .collect()
-    } else {
-        decoded.into_luma8().into_raw()
-    };
-    GrayImage::from_pixels(w, h, pixels).map_err(|e| format!("{shown}: {e}"))
+            .collect(),
+        other => other.into_luma8().into_raw(),
+    }
 }
 
 /// Encodes `image` as a baseline JPEG of `quality` (1–100) in memory and

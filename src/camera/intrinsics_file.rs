@@ -191,6 +191,12 @@ mod tests {
         let ours = CameraIntrinsics::d435i_like(1280, 720);
         let path = temp_file("ours.json", &serde_json::to_string(&ours).unwrap());
         assert_eq!(load_intrinsics(&path).unwrap(), ours);
+        // Issue 16 §10: a byte-order mark (a Windows editor's) is not content.
+        let bom = temp_file(
+            "bom.json",
+            &format!("\u{feff}{}", serde_json::to_string(&ours).unwrap()),
+        );
+        assert_eq!(load_intrinsics(&bom).unwrap(), ours);
         let session = temp_file(
             "session.json",
             &format!(

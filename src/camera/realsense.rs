@@ -272,9 +272,9 @@ impl RealSenseSource {
         let interval_us = 1e6 / self.mode_fps();
         let span_us = self
             .first_color_us
-            .map_or(0, |first| self.last_color_us - first);
+            .map_or(0, |first| self.last_color_us.saturating_sub(first));
         if let Some(duration_us) = *duration_us {
-            let missing = (duration_us - span_us) as f64 / interval_us;
+            let missing = duration_us.saturating_sub(span_us) as f64 / interval_us;
             if self.frames == 0 || missing > EARLY_END_FRAMES {
                 return Err(SourceError::Stream(format!(
                     "{}: the recording ended early: colour frames stop after {} frames ({:.2} s) of a {:.2} s recording",
@@ -521,7 +521,7 @@ impl RealSenseSource {
                     *self.file_origin.get_or_insert((file_us, clock::now_us()));
                 Some(match self.clock {
                     FileClock::File => file_us,
-                    FileClock::Live => origin_plugin + (file_us - origin_file),
+                    FileClock::Live => clock::rebase_us(file_us, origin_file, origin_plugin),
                 })
             }
             Target::Device { .. } => match domain {

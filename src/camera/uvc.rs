@@ -16,7 +16,7 @@ use crate::geometry::CameraIntrinsics;
 use opencv::core::{Mat, MatTraitConst, MatTraitConstManual};
 use opencv::videoio::{self, VideoCapture, VideoCaptureTrait, VideoCaptureTraitConst};
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 enum Input {
     Webcam { index: u32 },
@@ -170,17 +170,15 @@ impl FrameSource for UvcSource {
                     .file_start
                     .get_or_insert((file_us, clock::now_us(), arrival));
                 if self.pace == Pace::Realtime {
-                    let due = started
-                        + Duration::from_micros(
-                            u64::try_from(file_us - first_file_us).unwrap_or(0),
-                        );
-                    if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                    if let Some(wait) =
+                        clock::pace_wait(started, first_file_us, file_us, Instant::now())
+                    {
                         std::thread::sleep(wait);
                     }
                 }
                 match self.clock {
                     FileClock::File => file_us,
-                    FileClock::Live => first_plugin_us + (file_us - first_file_us),
+                    FileClock::Live => clock::rebase_us(file_us, first_file_us, first_plugin_us),
                 }
             }
         };

@@ -243,7 +243,7 @@ struct Sheet {
 fn layout(dict: Dictionary, ids: &[i32], size_mm: f64) -> Result<Sheet, VisionError> {
     if !(size_mm.is_finite() && size_mm > 0.0) {
         return Err(VisionError::InvalidInput(format!(
-            "marker size {size_mm} mm must be a positive number"
+            "marker size {size_mm:?} mm must be a positive number"
         )));
     }
     if size_mm > 2000.0 {

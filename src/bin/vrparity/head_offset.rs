@@ -10,7 +10,7 @@ use vrparity::pipeline::{head_offset_from_session, HeadOffsetFrames};
 pub fn run(folder: &Path, max_latency_ms: f64, json: bool) -> Result<(), String> {
     if !(max_latency_ms.is_finite() && (0.0..=2000.0).contains(&max_latency_ms)) {
         return Err(format!(
-            "--max-latency-ms {max_latency_ms} must be between 0 and 2000"
+            "--max-latency-ms {max_latency_ms:?} must be between 0 and 2000"
         ));
     }
     let session = RecordedSession::load(folder)?;

@@ -42,6 +42,15 @@ pub fn estimate_head_offset(
             options.marker_size_m
         )));
     }
+    // The configuration's own range for a camera latency: the search below
+    // takes one step per 2 ms of it, so an unbounded range is unbounded work.
+    for v in [options.latency_min_us, options.latency_max_us] {
+        if !(0..=2_000_000).contains(&v) {
+            return Err(HeadOffsetError::InvalidInput(format!(
+                "latency bound {v} µs must be between 0 and 2 s"
+            )));
+        }
+    }
     if options.latency_max_us < options.latency_min_us {
         return Err(HeadOffsetError::InvalidInput(format!(
             "latency range {} to {} µs is empty",
@@ -76,7 +85,7 @@ pub fn estimate_head_offset(
     };
 
     // The motion first: with one rotation axis nothing below is determined.
-    let middle = 0.5 * (options.latency_min_us + options.latency_max_us) as f64;
+    let middle = 0.5 * (options.latency_min_us as f64 + options.latency_max_us as f64);
     let rotations: Vec<_> = (0..views.len())
         .filter_map(|i| {
             problem

@@ -305,3 +305,40 @@ fn the_procedure_reports_coverage_and_solves_when_ready() {
     assert!(errors(&r, &truth).0 < 0.5);
     assert_eq!(p.status().state, HeadOffsetState::Done);
 }
+
+/// Issue 16 §6: VR poses at INT64_MIN and INT64_MAX are a gap, not a wrap
+/// (`b − a` overflowed: a panic in debug builds, a 1 µs span in release);
+/// latency bounds at the ends of i64 are refused (their midpoint overflowed,
+/// and the latency search took a step per millisecond of the range).
+#[test]
+fn timestamps_at_the_ends_of_int64_are_a_gap() {
+    let poses = [
+        HeadPose {
+            timestamp_us: i64::MIN,
+            rig_from_center_eye: Pose::IDENTITY,
+        },
+        HeadPose {
+            timestamp_us: i64::MAX,
+            rig_from_center_eye: Pose::IDENTITY,
+        },
+    ];
+    let track = HeadTrack::new(&poses).unwrap();
+    for t in [i64::MIN as f64 + 1e6, 0.0, i64::MAX as f64 - 1e6] {
+        assert!(track.at(t).is_none(), "{t}");
+    }
+    assert!(track.at(i64::MIN as f64).is_some());
+
+    let case = Case::new(Pose::IDENTITY, 0);
+    let (views, poses, _) = simulate(&case);
+    for (min, max) in [
+        (i64::MAX - 10, i64::MAX),
+        (i64::MIN, i64::MAX),
+        (0, 2_000_001),
+    ] {
+        let mut far = options();
+        far.latency_min_us = min;
+        far.latency_max_us = max;
+        let e = estimate_head_offset(&views, &poses, &far).unwrap_err();
+        assert!(e.to_string().contains("must be between 0 and 2 s"), "{e}");
+    }
+}

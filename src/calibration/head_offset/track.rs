@@ -47,7 +47,8 @@ impl<'a> HeadTrack<'a> {
             return Some(b.rig_from_center_eye);
         }
         let a = &self.poses[i - 1];
-        let span = (b.timestamp_us - a.timestamp_us) as f64;
+        // Widened: poses at INT64_MIN and INT64_MAX are a gap, not a wrap.
+        let span = (i128::from(b.timestamp_us) - i128::from(a.timestamp_us)) as f64;
         if span > MAX_GAP_US {
             return None;
         }
