@@ -37,9 +37,15 @@ pub fn write_png(image: &GrayImage, path: impl AsRef<Path>) -> Result<(), String
 /// The largest image side [`read_image`] decodes, px: above any camera's
 /// (the plugin's own frames are limited to `VRP_MAX_FRAME_SIDE`).
 pub const MAX_IMAGE_SIDE: u32 = 16_384;
-/// The most memory one decode may allocate (an 8-bit RGBA image of
-/// 8192x8192 px is 256 MiB).
-pub const MAX_DECODE_BYTES: u64 = 512 << 20;
+/// The most memory one decode may allocate: an 8-bit RGBA image of
+/// 8192x8192 px (16-bit colour: half as many pixels).
+pub const MAX_DECODE_BYTES: u64 = 256 << 20;
+/// The most pixels a file may decode to: 8192x8192 (a 64-megapixel photo;
+/// cameras give at most 8 Mpx). Detection needs about 2.3 bytes a pixel
+/// beyond the grey image, so a decompression bomb at both limits peaks near
+/// 330 MB (issue 16's bound for bombs: 500 MB; a 16384² grey file peaked at
+/// 830 MB before this limit: docs/reliability.md).
+pub const MAX_DECODE_PIXELS: u64 = 8192 * 8192;
 
 /// The largest image file [`read_image`] opens (a 16384x16384 noise PNG is
 /// about 270 MB; camera frames are a few MB).
@@ -49,7 +55,8 @@ pub const MAX_IMAGE_FILE_BYTES: u64 = 512 << 20;
 /// RGB, RGBA, palette; 8 or 16 bit) as 8-bit grey. Colour becomes ITU-R
 /// BT.601 luma ([`luma_bt601`], the plugin's conversion too); alpha is
 /// ignored. The size in the file's header is checked against
-/// [`MAX_IMAGE_SIDE`] and [`MAX_DECODE_BYTES`] before anything is decoded;
+/// [`MAX_IMAGE_SIDE`], [`MAX_DECODE_PIXELS`] and [`MAX_DECODE_BYTES`] before
+/// anything is decoded;
 /// only regular files of at most [`MAX_IMAGE_FILE_BYTES`] are opened.
 pub fn read_image(path: impl AsRef<Path>) -> Result<GrayImage, String> {
     read_image_sized(path, None)
@@ -112,13 +119,30 @@ fn decode<R: std::io::BufRead + std::io::Seek>(
         ),
         e => format!("cannot decode {shown}: {e}"),
     })?;
+    let (w, h) = decoder.dimensions();
     if let Some((ew, eh)) = expected {
-        let (w, h) = decoder.dimensions();
         if (w, h) != (ew, eh) {
             return Err(format!(
                 "{shown}: image is {w}x{h}, but session.json says the camera is {ew}x{eh}"
             ));
         }
+    }
+    if u64::from(w) * u64::from(h) > MAX_DECODE_PIXELS {
+        return Err(format!(
+            "cannot decode {shown}: {w}x{h} px is more than the {} megapixels an image file may have",
+            MAX_DECODE_PIXELS >> 20
+        ));
+    }
+    // `Limits::max_alloc` bounds the decoders' own buffers, not the image
+    // they decode into: its size is checked here.
+    let bytes = decoder.total_bytes();
+    if bytes > MAX_DECODE_BYTES {
+        return Err(format!(
+            "cannot decode {shown}: {w}x{h} px of {:?} is {} MiB decoded, more than the {} MiB allowed",
+            decoder.color_type(),
+            bytes >> 20,
+            MAX_DECODE_BYTES >> 20
+        ));
     }
     let decoded = image::DynamicImage::from_decoder(decoder).map_err(|e| match e {
         image::ImageError::Limits(e) => format!(
@@ -247,5 +271,82 @@ mod jpeg_tests {
             .unwrap_err()
             .contains("neither a PNG nor a JPEG"));
         std::fs::remove_dir_all(&dir).ok();
+    }
+}
+
+#[cfg(test)]
+mod bomb_tests {
+    use super::*;
+
+    fn png_header(w: u32, h: u32, color: png::ColorType, depth: png::BitDepth) -> Vec<u8> {
+        let mut bytes = Vec::new();
+        let mut enc = png::Encoder::new(&mut bytes, w, h);
+        enc.set_color(color);
+        enc.set_depth(depth);
+        let mut w = enc.write_header().unwrap();
+        // The start of a zlib stream: the decoder reads the header up to
+        // the first image data chunk, and no further before decoding.
+        w.write_chunk(png::chunk::IDAT, &[0x78, 0x9c]).unwrap();
+        drop(w);
+        bytes
+    }
+
+    /// Issue 16 §3: a 16384² grey PNG of zeros (260 kB) was decoded and
+    /// detected at 830 MB; an 11585² RGBA one at 665 MB. Files beyond
+    /// 64 Mpx or 256 MiB decoded are refused from the header; up to them a
+    /// header passes (the header-only file then fails to decode as truncated).
+    #[test]
+    fn decompression_bombs_are_refused_from_the_header() {
+        use png::{BitDepth, ColorType};
+        for (w, h, color, depth, needle) in [
+            (
+                16_384,
+                16_384,
+                ColorType::Grayscale,
+                BitDepth::Eight,
+                "megapixels",
+            ),
+            (
+                8193,
+                8192,
+                ColorType::Grayscale,
+                BitDepth::Eight,
+                "8193x8192 px is more than the 64 megapixels",
+            ),
+            (
+                11_585,
+                11_585,
+                ColorType::Rgba,
+                BitDepth::Eight,
+                "megapixels",
+            ),
+            (
+                8192,
+                8192,
+                ColorType::Rgba,
+                BitDepth::Sixteen,
+                "is 512 MiB decoded, more than the 256 MiB",
+            ),
+            (
+                16_385,
+                1,
+                ColorType::Grayscale,
+                BitDepth::Eight,
+                "at most 16384 px a side",
+            ),
+        ] {
+            let err = decode_image(&png_header(w, h, color, depth), "bomb.png", None).unwrap_err();
+            assert!(err.contains(needle), "{w}x{h} {color:?}: {err}");
+        }
+        for (w, h, color, depth) in [
+            (8192, 8192, ColorType::Rgba, BitDepth::Eight),
+            (16_384, 4096, ColorType::Grayscale, BitDepth::Sixteen),
+        ] {
+            let err = decode_image(&png_header(w, h, color, depth), "ok.png", None).unwrap_err();
+            assert!(
+                !err.contains("megapixels") && !err.contains("at most"),
+                "{w}x{h}: {err}"
+            );
+        }
     }
 }
