@@ -456,8 +456,9 @@ fn the_sample_limit_without_the_precision_is_finished_not_converged() {
     // Targets a noisy dozen samples cannot meet, within the acceptance factor.
     let probe = {
         let mut config = rig.config.clone();
-        config.convergence.target_position_std_error_mm = 1e9;
-        config.convergence.target_yaw_std_error_deg = 1e9;
+        // The largest targets the configuration accepts: always met.
+        config.convergence.target_position_std_error_mm = 1e6;
+        config.convergence.target_yaw_std_error_deg = 180.0;
         config.convergence.min_samples = 12;
         let mut p = CalibrationSession::new(config);
         p.begin().unwrap();

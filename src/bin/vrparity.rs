@@ -310,8 +310,9 @@ struct Row {
 /// failure for samples that disagree (the paper method's often do).
 fn compare_on_all_samples(samples: usize) -> vrparity::calibration::Convergence {
     vrparity::calibration::Convergence {
-        target_position_std_error_mm: f64::MAX,
-        target_yaw_std_error_deg: f64::MAX,
+        // The largest targets the configuration accepts: never the reason to stop.
+        target_position_std_error_mm: vrparity::calibration::MAX_POSITION_M * 1000.0,
+        target_yaw_std_error_deg: 180.0,
         min_samples: samples,
         ..Default::default()
     }
