@@ -204,7 +204,9 @@ fn main() {
             }
             session_corner_frames += 1;
             if let (Some(tm), Some(tc)) = (
-                obs.markers.iter().find(|m| m.detection.id == c.table_marker.id),
+                obs.markers
+                    .iter()
+                    .find(|m| m.detection.id == c.table_marker.id),
                 sim.scene.marker_corners_px(0),
             ) {
                 for e in 0..4 {
