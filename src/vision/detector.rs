@@ -12,6 +12,8 @@
 use super::apriltag::AprilTagSearch;
 use super::decode::{decode_quad, CodeBook};
 use super::refine::{check_image, refine_corners_edge_with, RefineScratch};
+use super::template::{refine_corners_template, TemplateScratch, TEMPLATE_MAX_CELL_PX};
+use super::{marker_pattern, MarkerPattern};
 use super::{Dictionary, VisionError};
 use crate::camera::GrayImage;
 use crate::geometry::CameraIntrinsics;
@@ -70,6 +72,11 @@ pub struct Detector {
     /// OpenCV's unrefined quads of this frame, full-image coordinates.
     candidates: Vec<(i32, [Vector2<f64>; 4])>,
     scratch: RefineScratch,
+    /// The model fit's buffers and the patterns it fits, by id (filled on
+    /// first sight of an id).
+    template_scratch: TemplateScratch,
+    patterns: Vec<Option<MarkerPattern>>,
+    model_refinement: bool,
     /// Our decoder for the squares OpenCV did not decode.
     codebook: CodeBook,
     small_marker_pass: SmallMarkerPass,
@@ -105,6 +112,12 @@ pub struct SearchCounts {
     /// Markers whose sides could not be measured: returned with
     /// `edge_refined = false` (see [`MarkerDetection::edge_refined`]).
     pub not_refined: u64,
+    /// Small markers whose corners the model fit placed
+    /// ([`MarkerDetection::model_refined`]).
+    pub model_refined: u64,
+    /// Small markers the model fit was tried on and did not settle: they keep
+    /// the edge refinement's corners.
+    pub model_failed: u64,
     /// Whole-frame searches followed by the small-marker pass ([`SmallMarkerPass`]).
     pub small_marker_passes: u64,
     /// Searches by AprilTag 3 (whole frames in the small-marker pass, and
@@ -188,6 +201,9 @@ impl Detector {
             rois: Vec::new(),
             candidates: Vec::new(),
             scratch: RefineScratch::default(),
+            template_scratch: TemplateScratch::default(),
+            patterns: Vec::new(),
+            model_refinement: true,
             codebook: CodeBook::new(dictionary)?,
             small_marker_pass: SmallMarkerPass::Off,
             frames_since_small_pass: u32::MAX,
@@ -209,6 +225,19 @@ impl Detector {
 
     pub fn refinement(&self) -> CornerRefinement {
         self.refinement
+    }
+
+    /// Whether markers with cells of at most 6 px, after the edge refinement,
+    /// get their corners from the model fit of their whole pattern
+    /// (`vision::template`; on by default with [`CornerRefinement::Edge`]):
+    /// their repeated corner error falls from 0.02–0.2 px to about 0.01 px,
+    /// for about 1.5 ms per marker at 640×480 (docs/vision-accuracy.md).
+    pub fn set_model_refinement(&mut self, on: bool) {
+        self.model_refinement = on;
+    }
+
+    pub fn model_refinement(&self) -> bool {
+        self.model_refinement
     }
 
     pub fn set_refinement(&mut self, refinement: CornerRefinement) {
@@ -539,9 +568,11 @@ impl Detector {
         out: &mut Vec<MarkerDetection>,
         from: usize,
     ) {
-        for &(id, mut corners_px) in &self.candidates[from.min(self.candidates.len())..] {
+        for i in from.min(self.candidates.len())..self.candidates.len() {
+            let (id, mut corners_px) = self.candidates[i];
             let refine = !self.refine_only_expected || self.expected_ids.contains(&id);
             let mut edge_refined = false;
+            let mut model_refined = false;
             let mut edge_sharpness = f64::NAN;
             if self.refinement == CornerRefinement::Edge && refine {
                 let cells = self.dictionary.cells();
@@ -584,13 +615,62 @@ impl Detector {
                         }
                     }
                 }
+                if edge_refined && self.model_refinement {
+                    if let Some(fitted) = self.model_fit(image, id, &corners_px) {
+                        corners_px = fitted;
+                        model_refined = true;
+                    }
+                }
             }
             out.push(MarkerDetection {
                 id,
                 corners_px,
                 edge_refined,
                 edge_sharpness,
+                model_refined,
             });
+        }
+    }
+
+    /// The model fit of a small marker seeded with its edge-refined corners;
+    /// `None` (counted) when it does not settle, or when the marker's cells
+    /// are large enough for the edge refinement alone.
+    fn model_fit(
+        &mut self,
+        image: &GrayImage,
+        id: i32,
+        corners_px: &[Vector2<f64>; 4],
+    ) -> Option<[Vector2<f64>; 4]> {
+        let cells = self.dictionary.cells() as f64;
+        let side = (0..4)
+            .map(|k| (corners_px[(k + 1) % 4] - corners_px[k]).norm())
+            .fold(f64::INFINITY, f64::min);
+        if !(side / cells <= TEMPLATE_MAX_CELL_PX) || id < 0 {
+            return None;
+        }
+        let slot = id as usize;
+        if self.patterns.len() <= slot {
+            self.patterns.resize(slot + 1, None);
+        }
+        if self.patterns[slot].is_none() {
+            self.patterns[slot] = marker_pattern(self.dictionary, id).ok();
+        }
+        let pattern = self.patterns[slot].as_ref()?;
+        match refine_corners_template(
+            &mut self.template_scratch,
+            image,
+            corners_px,
+            pattern,
+            self.intrinsics.as_ref(),
+        ) {
+            Ok(fit) => {
+                self.counts.model_refined += 1;
+                Some(fit.corners_px)
+            }
+            Err(_) => {
+                self.counts.model_failed += 1;
+                None
+            }
         }
     }
 }

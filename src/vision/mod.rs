@@ -14,6 +14,7 @@ mod pattern;
 mod pose;
 mod processor;
 mod refine;
+mod template;
 
 pub use apriltag::{AprilTagSearch, Region as SearchRegion};
 pub use detector::{
@@ -28,6 +29,7 @@ pub use processor::{
     shortest_side_px, FrameObservation, FrameProcessor, SeenMarker, TRACKING_MAX_GAP_US,
 };
 pub use refine::refine_corners_edge;
+pub use template::refine_corners_model;
 
 pub use pattern::MarkerPattern;
 

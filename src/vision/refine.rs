@@ -184,25 +184,25 @@ pub(crate) fn check_image(image: &GrayImage) -> Result<(), VisionError> {
 }
 
 /// Maps between distorted (image) and undistorted pixels; identity without distortion.
-struct Lens<'a> {
+pub(crate) struct Lens<'a> {
     intrinsics: Option<&'a CameraIntrinsics>,
 }
 
 impl<'a> Lens<'a> {
-    fn new(intrinsics: Option<&'a CameraIntrinsics>) -> Self {
+    pub(crate) fn new(intrinsics: Option<&'a CameraIntrinsics>) -> Self {
         Lens {
             intrinsics: intrinsics.filter(|k| k.has_distortion()),
         }
     }
 
-    fn undistort(&self, p: V2) -> V2 {
+    pub(crate) fn undistort(&self, p: V2) -> V2 {
         match self.intrinsics {
             Some(k) => k.undistort_pixel(&p),
             None => p,
         }
     }
 
-    fn distort(&self, p: V2) -> V2 {
+    pub(crate) fn distort(&self, p: V2) -> V2 {
         match self.intrinsics {
             Some(k) => {
                 let n = V2::new((p.x - k.cx) / k.fx, (p.y - k.cy) / k.fy);

@@ -78,6 +78,7 @@ impl Detector {
                 corners_px,
                 edge_refined: false,
                 edge_sharpness: f64::NAN,
+                model_refined: false,
             };
             let (c, side) = (centre(&square), longest_side(&square));
             // OpenCV's candidate filter may keep the outside of the quiet

@@ -87,4 +87,8 @@ pub struct MarkerDetection {
     /// How sharp the refined edges are (see `refine::Refined::sharpness`);
     /// NaN when the corners are not the edge refinement's.
     pub edge_sharpness: f64,
+    /// Whether the corners are the model fit's (small markers, after the
+    /// edge refinement: [`super::Detector::set_model_refinement`]); they
+    /// repeat far less error from view to view than the edge fit's.
+    pub model_refined: bool,
 }

@@ -1,0 +1,884 @@
+//! Model-based corner refinement ("template"): fit the marker's known look —
+//! its bit pattern, the one-cell white quiet zone and whatever lies beyond —
+//! to the image's pixels, and read the corners from the fitted projection.
+//!
+//! Why: the edge refinement ([`super::refine`]) locates each side of the
+//! black square on its own, so on small markers (cells of 2–4 px) the blur of
+//! the inner bits next to the border and of the surround beyond the quiet
+//! zone pulls those edges by up to 0.2 px, the same way in every frame of a
+//! view. That repeated error, not noise, limited the 8 cm head marker
+//! (issue 13: a yaw bias of 0.6–4° at 640×480). A model of every edge at
+//! once has no such pull: the neighbours are part of the model.
+//!
+//! The model of a pixel's grey level, with the marker's projection `G`
+//! (undistorted pixel → marker cells) and blur σ:
+//!
+//! - the pixel sees the printed grid convolved with an image-space Gaussian
+//!   of variance σ² + 1/12 (the 1/12 is the pixel's own box); mapped into
+//!   marker cells through `G`'s local Jacobian, and with its marginals kept
+//!   exact (they alone decide where a straight edge is), the grid's fraction
+//!   is separable: `Σᵢⱼ fxᵢ fyⱼ · level(cellᵢⱼ)`, `fx`, `fy` differences of Φ;
+//! - the black and the white print each have an affine level across the
+//!   image (uneven light); the four sides beyond the quiet zone each have a
+//!   constant level (a headset's black plastic, a table edge) — the pixels
+//!   used reach to the quiet zone's outer edge only, so clutter beyond it
+//!   enters only through its blur.
+//!
+//! Solved by Levenberg–Marquardt with Huber weights over 19 parameters: the
+//! 8 corner coordinates, σ, and 10 levels. The Jacobian is analytic but for
+//! `G`'s dependence on the corners (forward differences of the mapping, no
+//! image work).
+
+use super::refine::Lens;
+use super::{MarkerPattern, VisionError};
+use crate::camera::GrayImage;
+use crate::geometry::CameraIntrinsics;
+use nalgebra::{Matrix3, SMatrix, SVector, Vector2, Vector3};
+
+type V2 = Vector2<f64>;
+
+/// Parameters: 8 corner coordinates, blur σ, black (3), white (3), outside (4).
+const NP: usize = 19;
+const SIGMA: usize = 8;
+const BLACK: usize = 9;
+const WHITE: usize = 12;
+const OUTSIDE: usize = 15;
+
+/// How far into the quiet zone the fitted pixels reach, in cells: all of it.
+/// Beyond it is the unknown surround, which the model sees only as blur.
+const ROI_QUIET_CELLS: f64 = 1.0;
+/// Largest cell the fit is for, px: above it the edge refinement's repeated
+/// error is already below 0.01 px and the fit would cost time for nothing.
+pub(crate) const TEMPLATE_MAX_CELL_PX: f64 = 6.0;
+/// Least cell the fit accepts, px.
+const TEMPLATE_MIN_CELL_PX: f64 = 1.2;
+const MAX_ITERATIONS: usize = 20;
+/// Converged when no corner moves by more than this, px.
+const STEP_TOLERANCE_PX: f64 = 2e-4;
+/// Huber threshold in robust standard deviations of the residuals.
+const HUBER_K: f64 = 2.5;
+/// Blur σ the fit may end with, px: outside it the model does not hold.
+const SIGMA_RANGE_PX: (f64, f64) = (0.05, 4.0);
+
+/// One image pixel the fit uses.
+#[derive(Debug, Clone, Copy)]
+struct Px {
+    /// Local coordinates ([`Frame`]); also the lighting gradient's coordinates.
+    p: V2,
+    value: f64,
+}
+
+/// Caller-owned buffers (the detector keeps one): no allocation once grown.
+#[derive(Debug, Default)]
+pub(crate) struct TemplateScratch {
+    pixels: Vec<Px>,
+    residuals: Vec<f64>,
+    weights: Vec<f64>,
+    white: Vec<f64>,
+}
+
+/// The result of the fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct TemplateFit {
+    /// OpenCV order and pixel convention, distorted (image) pixels.
+    pub corners_px: [V2; 4],
+    /// Fitted blur σ, px (pixel box excluded).
+    pub blur_sigma_px: f64,
+    /// Root mean square of the residuals, grey levels.
+    pub residual_rms: f64,
+    /// Black-to-white contrast at the marker's centre, grey levels.
+    pub contrast: f64,
+    pub iterations: usize,
+    /// Pixels fitted.
+    pub pixels: usize,
+}
+
+/// Undistorted pixels ↔ the fit's local coordinates (centred, in marker sides).
+struct Frame {
+    centre: V2,
+    width: f64,
+}
+
+impl Frame {
+    fn to_local(&self, p: V2) -> V2 {
+        (p - self.centre) / self.width
+    }
+    fn to_pixel(&self, q: V2) -> V2 {
+        self.centre + q * self.width
+    }
+}
+
+/// The 8 free entries of a mapping scaled to g₂₂ = 1, row-major.
+fn mapping_params(g: &Matrix3<f64>) -> [f64; 8] {
+    let g = g / g[(2, 2)];
+    [
+        g[(0, 0)],
+        g[(0, 1)],
+        g[(0, 2)],
+        g[(1, 0)],
+        g[(1, 1)],
+        g[(1, 2)],
+        g[(2, 0)],
+        g[(2, 1)],
+    ]
+}
+
+fn mapping(params: &SVector<f64, NP>) -> Matrix3<f64> {
+    Matrix3::new(
+        params[0], params[1], params[2], params[3], params[4], params[5], params[6], params[7], 1.0,
+    )
+}
+
+/// The corners (undistorted pixels) of the mapping in `params`.
+fn corners_of(params: &SVector<f64, NP>, n: f64, frame: &Frame) -> Option<[V2; 4]> {
+    let h = mapping(params).try_inverse()?;
+    let mut out = [V2::zeros(); 4];
+    for (c, (u, v)) in out.iter_mut().zip([(0.0, 0.0), (n, 0.0), (n, n), (0.0, n)]) {
+        let w = h * Vector3::new(u, v, 1.0);
+        if !(w.z.abs() > 1e-12) {
+            return None;
+        }
+        *c = frame.to_pixel(V2::new(w.x / w.z, w.y / w.z));
+    }
+    Some(out)
+}
+
+/// The projective map taking marker cells (0,0), (n,0), (n,n), (0,n) to the
+/// four corners.
+fn marker_to_image(corners: &[V2; 4], n: f64) -> Option<Matrix3<f64>> {
+    let [p0, p1, p2, p3] = *corners;
+    let sx = p0.x - p1.x + p2.x - p3.x;
+    let sy = p0.y - p1.y + p2.y - p3.y;
+    let (dx1, dx2, dy1, dy2) = (p1.x - p2.x, p3.x - p2.x, p1.y - p2.y, p3.y - p2.y);
+    let det = dx1 * dy2 - dx2 * dy1;
+    if det.abs() < 1e-12 {
+        return None;
+    }
+    let g = (sx * dy2 - dx2 * sy) / det;
+    let h = (dx1 * sy - sx * dy1) / det;
+    let unit = Matrix3::new(
+        p1.x - p0.x + g * p1.x,
+        p3.x - p0.x + h * p3.x,
+        p0.x,
+        p1.y - p0.y + g * p1.y,
+        p3.y - p0.y + h * p3.y,
+        p0.y,
+        g,
+        h,
+        1.0,
+    );
+    Some(unit * Matrix3::new(1.0 / n, 0.0, 0.0, 0.0, 1.0 / n, 0.0, 0.0, 0.0, 1.0))
+}
+
+fn image_to_marker(corners: &[V2; 4], n: f64) -> Option<Matrix3<f64>> {
+    marker_to_image(corners, n)?.try_inverse()
+}
+
+#[inline]
+fn apply(g: &Matrix3<f64>, p: &V2) -> (f64, f64, f64) {
+    let w = g * Vector3::new(p.x, p.y, 1.0);
+    (w.x / w.z, w.y / w.z, w.z)
+}
+
+/// Φ(x), the standard normal distribution, with φ(x) (Abramowitz & Stegun
+/// 7.1.26 for erf: absolute error below 1.5e-7, far under a grey level).
+#[inline]
+fn phi_cdf_pdf(x: f64) -> (f64, f64) {
+    const INV_SQRT_2PI: f64 = 0.398_942_280_401_432_7;
+    let e = (-0.5 * x * x).exp();
+    let z = x.abs() * std::f64::consts::FRAC_1_SQRT_2;
+    let t = 1.0 / (1.0 + 0.327_591_1 * z);
+    let poly = t
+        * (0.254_829_592
+            + t * (-0.284_496_736
+                + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
+    let tail = 0.5 * poly * e; // Φ(−|x|)
+    let cdf = if x >= 0.0 { 1.0 - tail } else { tail };
+    (cdf, INV_SQRT_2PI * e)
+}
+
+/// Per axis, the fractions of the pixel's blur in each of the `NB` bins and
+/// their derivatives by the centre coordinate and by the blur's extent;
+/// only bins `lo..=hi` are non-zero.
+struct Axis<const NB: usize> {
+    f: [f64; NB],
+    d_pos: [f64; NB],
+    d_sigma: [f64; NB],
+    lo: usize,
+    hi: usize,
+}
+
+/// Edges further than this many σ from the pixel change its value by under
+/// 4e-6 of the contrast (under 0.001 grey levels): treated as fully on one side.
+const EDGE_REACH_SIGMAS: f64 = 4.5;
+
+/// Bins along one marker axis: outside, quiet zone, the pattern's cells,
+/// quiet zone, outside. Edge k (between bins k − 1 and k, k = 1..NB−1) is
+/// at k − 2 cells; bin 0 starts at −∞ and bin NB − 1 ends at +∞.
+fn axis<const NB: usize>(pos: f64, sigma: f64) -> Axis<NB> {
+    let mut out = Axis {
+        f: [0.0; NB],
+        d_pos: [0.0; NB],
+        d_sigma: [0.0; NB],
+        lo: 0,
+        hi: 0,
+    };
+    let reach = EDGE_REACH_SIGMAS * sigma;
+    let k_lo = (pos + 2.0 - reach).ceil().max(1.0);
+    let k_hi = (pos + 2.0 + reach).floor().min((NB - 1) as f64);
+    if !(k_lo <= k_hi) {
+        // No edge within reach: the pixel sees one bin only.
+        let b = (pos + 2.0).floor().clamp(0.0, (NB - 1) as f64) as usize;
+        out.f[b] = 1.0;
+        out.lo = b;
+        out.hi = b;
+        return out;
+    }
+    let (k_lo, k_hi) = (k_lo as usize, k_hi as usize);
+    // Below the first edge evaluated: Φ = 0, φ = 0.
+    let (mut prev_cdf, mut prev_pdf, mut prev_a) = (0.0, 0.0, 0.0);
+    for k in k_lo..=k_hi + 1 {
+        // Edge k closes bin k − 1; past the last edge evaluated: Φ = 1, φ = 0.
+        let (cdf, pdf, a) = if k <= k_hi {
+            let a = ((k as f64 - 2.0) - pos) / sigma;
+            let (c, p) = phi_cdf_pdf(a);
+            (c, p, a)
+        } else {
+            (1.0, 0.0, 0.0)
+        };
+        let bin = k - 1;
+        out.f[bin] = cdf - prev_cdf;
+        out.d_pos[bin] = -(pdf - prev_pdf) / sigma;
+        out.d_sigma[bin] = -(pdf * a - prev_pdf * prev_a) / sigma;
+        prev_cdf = cdf;
+        prev_pdf = pdf;
+        prev_a = a;
+    }
+    out.lo = k_lo - 1;
+    out.hi = k_hi;
+    out
+}
+
+/// Refines a marker's corners by fitting its pattern (see the module docs).
+/// `seed_px` are corners good to a fraction of a cell (the edge refinement's),
+/// OpenCV order and convention. Fails, naming why, when the marker is too
+/// small or large for the model, leaves the image, or the fit does not settle
+/// near the seed.
+pub(crate) fn refine_corners_template(
+    scratch: &mut TemplateScratch,
+    image: &GrayImage,
+    seed_px: &[V2; 4],
+    pattern: &MarkerPattern,
+    intrinsics: Option<&CameraIntrinsics>,
+) -> Result<TemplateFit, VisionError> {
+    super::refine::check_image(image)?;
+    pattern.validate().map_err(VisionError::InvalidInput)?;
+    // The separable model is instantiated for the grid sizes of the supported
+    // dictionaries (4×4 … 7×7 data bits plus the border).
+    match pattern.cells {
+        6 => fit::<10>(scratch, image, seed_px, pattern, intrinsics),
+        7 => fit::<11>(scratch, image, seed_px, pattern, intrinsics),
+        8 => fit::<12>(scratch, image, seed_px, pattern, intrinsics),
+        9 => fit::<13>(scratch, image, seed_px, pattern, intrinsics),
+        10 => fit::<14>(scratch, image, seed_px, pattern, intrinsics),
+        11 => fit::<15>(scratch, image, seed_px, pattern, intrinsics),
+        n => Err(VisionError::InvalidInput(format!(
+            "template refinement supports markers of 6 to 11 cells per side, got {n}"
+        ))),
+    }
+}
+
+/// Whites of the (NB × NB) bin grid, bin (i, j) = (along u, along v); the
+/// outside bins are 0 (they have their own levels).
+fn white_mask<const NB: usize>(pattern: &MarkerPattern) -> [[f64; NB]; NB] {
+    let mut w = [[0.0; NB]; NB];
+    for (i, col) in w.iter_mut().enumerate() {
+        for (j, cell) in col.iter_mut().enumerate() {
+            let outside = i == 0 || j == 0 || i == NB - 1 || j == NB - 1;
+            let quiet = i == 1 || j == 1 || i == NB - 2 || j == NB - 2;
+            *cell = if outside {
+                0.0
+            } else if quiet || pattern.is_white(i - 2, j - 2) {
+                1.0
+            } else {
+                0.0
+            };
+        }
+    }
+    w
+}
+
+struct Normal {
+    a: SMatrix<f64, NP, NP>,
+    g: SVector<f64, NP>,
+    cost: f64,
+}
+
+fn fit<const NB: usize>(
+    scratch: &mut TemplateScratch,
+    image: &GrayImage,
+    seed_px: &[V2; 4],
+    pattern: &MarkerPattern,
+    intrinsics: Option<&CameraIntrinsics>,
+) -> Result<TemplateFit, VisionError> {
+    let n = pattern.cells as f64;
+    let lens = Lens::new(intrinsics);
+    let seed_u = seed_px.map(|c| lens.undistort(c));
+    let side = (0..4)
+        .map(|k| (seed_u[(k + 1) % 4] - seed_u[k]).norm())
+        .fold(f64::INFINITY, f64::min);
+    let cell_px = side / n;
+    if !(cell_px >= TEMPLATE_MIN_CELL_PX) {
+        return Err(VisionError::Degenerate(format!(
+            "marker cells of {cell_px:.2} px are too small for the template fit"
+        )));
+    }
+    let g0 = image_to_marker(&seed_u, n)
+        .ok_or_else(|| VisionError::Degenerate("marker corners are degenerate".into()))?;
+    let h0 = marker_to_image(&seed_u, n)
+        .ok_or_else(|| VisionError::Degenerate("marker corners are degenerate".into()))?;
+
+    // The pixels: every pixel centre inside the quiet zone's outer edge.
+    let reach = ROI_QUIET_CELLS;
+    let outer = [
+        (-reach, -reach),
+        (n + reach, -reach),
+        (n + reach, n + reach),
+        (-reach, n + reach),
+    ]
+    .map(|(u, v)| {
+        let w = h0 * Vector3::new(u, v, 1.0);
+        lens.distort(V2::new(w.x / w.z, w.y / w.z))
+    });
+    let (mut x0, mut y0, mut x1, mut y1) = (
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for p in &outer {
+        x0 = x0.min(p.x);
+        y0 = y0.min(p.y);
+        x1 = x1.max(p.x);
+        y1 = y1.max(p.y);
+    }
+    if !(x0 >= 0.0
+        && y0 >= 0.0
+        && x1 <= (image.width - 1) as f64
+        && y1 <= (image.height - 1) as f64)
+    {
+        return Err(VisionError::Degenerate(
+            "the marker's quiet zone leaves the image".into(),
+        ));
+    }
+    // Pixels are fitted in coordinates centred on the marker and scaled by
+    // its side, so that the mapping's 8 parameters are of similar size.
+    let centre = seed_u.iter().sum::<V2>() / 4.0;
+    let width = side.max(1.0);
+    let frame = Frame { centre, width };
+    let pixels = &mut scratch.pixels;
+    pixels.clear();
+    let w = image.width as usize;
+    for y in (y0.ceil() as usize)..=(y1.floor() as usize) {
+        for x in (x0.ceil() as usize)..=(x1.floor() as usize) {
+            let p = lens.undistort(V2::new(x as f64, y as f64));
+            let (u, v, _) = apply(&g0, &p);
+            if u < -reach || v < -reach || u > n + reach || v > n + reach {
+                continue;
+            }
+            pixels.push(Px {
+                p: frame.to_local(p),
+                value: image.pixels[y * w + x] as f64,
+            });
+        }
+    }
+    let count = pixels.len();
+    if count < 4 * NP {
+        return Err(VisionError::Degenerate(format!(
+            "only {count} pixels for the template fit"
+        )));
+    }
+    let mask = white_mask::<NB>(pattern);
+
+    // Start: the seed's mapping, σ 0.8 px, and the levels by linear least squares.
+    let seed_local = seed_u.map(|c| frame.to_local(c));
+    let mut params = SVector::<f64, NP>::zeros();
+    let g_seed = image_to_marker(&seed_local, n)
+        .filter(|g| g[(2, 2)].abs() > 1e-12)
+        .ok_or_else(|| VisionError::Degenerate("marker corners are degenerate".into()))?;
+    params
+        .fixed_rows_mut::<8>(0)
+        .copy_from_slice(&mapping_params(&g_seed));
+    params[SIGMA] = 0.8;
+    scratch.weights.clear();
+    scratch.weights.resize(count, 1.0);
+    let degenerate = || VisionError::Degenerate("template model is degenerate".into());
+    {
+        // Levels only: a linear solve at the seed geometry.
+        let nrm = normal::<NB>(scratch, &mask, &params, &frame, true).ok_or_else(degenerate)?;
+        let mut a = SMatrix::<f64, 10, 10>::zeros();
+        let mut g = SVector::<f64, 10>::zeros();
+        for r in 0..10 {
+            g[r] = nrm.g[BLACK + r];
+            for c in 0..10 {
+                a[(r, c)] = nrm.a[(BLACK + r, BLACK + c)];
+            }
+            a[(r, r)] += 1e-9 * (1.0 + a[(r, r)]);
+        }
+        let delta = a.cholesky().ok_or_else(degenerate)?.solve(&g);
+        for r in 0..10 {
+            params[BLACK + r] += delta[r];
+        }
+    }
+    // Residuals at the current parameters (left in the scratch by the last
+    // evaluation there) → Huber weights → normal equations.
+    let refresh = |scratch: &mut TemplateScratch, params: &SVector<f64, NP>| {
+        update_weights(scratch)?;
+        normal::<NB>(scratch, &mask, params, &frame, true).ok_or_else(degenerate)
+    };
+    normal::<NB>(scratch, &mask, &params, &frame, false).ok_or_else(degenerate)?;
+    let mut lambda = 1e-3;
+    let mut iterations = 0;
+    let mut current = refresh(scratch, &params)?;
+    let mut converged = false;
+    while iterations < MAX_ITERATIONS {
+        iterations += 1;
+        let mut a = current.a;
+        let trace = (0..NP).map(|i| a[(i, i)]).sum::<f64>() / NP as f64;
+        for i in 0..NP {
+            a[(i, i)] += lambda * a[(i, i)] + 1e-9 * trace;
+        }
+        let Some(chol) = a.cholesky() else {
+            lambda *= 10.0;
+            continue;
+        };
+        let delta = chol.solve(&current.g);
+        let mut trial = params + delta;
+        trial[SIGMA] = trial[SIGMA].abs().max(SIGMA_RANGE_PX.0 * 0.5);
+        let step = match (
+            corners_of(&params, n, &frame),
+            corners_of(&trial, n, &frame),
+        ) {
+            (Some(a), Some(b)) => (0..4).map(|k| (a[k] - b[k]).norm()).fold(0.0, f64::max),
+            _ => f64::INFINITY,
+        };
+        match normal::<NB>(scratch, &mask, &trial, &frame, false) {
+            Some(t) if t.cost < current.cost => {
+                params = trial;
+                lambda = (lambda / 3.0).max(1e-7);
+                current = refresh(scratch, &params)?;
+                if step < STEP_TOLERANCE_PX {
+                    converged = true;
+                    break;
+                }
+            }
+            _ => {
+                lambda *= 4.0;
+                if step < STEP_TOLERANCE_PX || lambda > 1e8 {
+                    converged = step < STEP_TOLERANCE_PX;
+                    break;
+                }
+            }
+        }
+    }
+    if !converged {
+        return Err(VisionError::Degenerate(format!(
+            "template fit did not converge in {iterations} iterations"
+        )));
+    }
+    let corners_u = corners_of(&params, n, &frame).ok_or_else(degenerate)?;
+    let sigma = params[SIGMA];
+    if !(SIGMA_RANGE_PX.0..=SIGMA_RANGE_PX.1).contains(&sigma) {
+        return Err(VisionError::Degenerate(format!(
+            "template fit ended with blur σ {sigma:.2} px (outside {:.2}–{:.2})",
+            SIGMA_RANGE_PX.0, SIGMA_RANGE_PX.1
+        )));
+    }
+    let contrast = params[WHITE] - params[BLACK];
+    if !(contrast >= 8.0) {
+        return Err(VisionError::Degenerate(format!(
+            "template fit found no contrast ({contrast:.1} grey levels)"
+        )));
+    }
+    // Under half a cell: a fit one cell off would be a different registration.
+    let limit = (0.4 * cell_px).max(0.5);
+    for k in 0..4 {
+        let moved = (corners_u[k] - seed_u[k]).norm();
+        if !(moved <= limit) {
+            return Err(VisionError::Degenerate(format!(
+                "template fit moved corner {k} by {moved:.2} px from the edge fit (limit {limit:.2} px)"
+            )));
+        }
+    }
+    normal::<NB>(scratch, &mask, &params, &frame, false).ok_or_else(degenerate)?;
+    let rms = (scratch.residuals.iter().map(|r| r * r).sum::<f64>() / count as f64).sqrt();
+    Ok(TemplateFit {
+        corners_px: corners_u.map(|c| lens.distort(c)),
+        blur_sigma_px: sigma,
+        residual_rms: rms,
+        contrast,
+        iterations,
+        pixels: count,
+    })
+}
+
+/// Huber weights from the residuals at `params` (robust scale by the MAD).
+fn update_weights(scratch: &mut TemplateScratch) -> Result<(), VisionError> {
+    let TemplateScratch {
+        residuals,
+        weights,
+        white,
+        ..
+    } = scratch;
+    white.clear();
+    white.extend(residuals.iter().map(|r| r.abs()));
+    if white.is_empty() {
+        return Err(VisionError::Degenerate(
+            "template fit has no residuals".into(),
+        ));
+    }
+    let mid = white.len() / 2;
+    let (_, median, _) = white.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
+    let scale = (1.4826 * *median).max(0.5);
+    let limit = HUBER_K * scale;
+    for (w, r) in weights.iter_mut().zip(residuals.iter()) {
+        *w = if r.abs() <= limit {
+            1.0
+        } else {
+            limit / r.abs()
+        };
+    }
+    Ok(())
+}
+
+/// Weighted normal equations of the model at `params` (residuals stored in
+/// the scratch). With `jacobian` false only the cost is computed.
+fn normal<const NB: usize>(
+    scratch: &mut TemplateScratch,
+    mask: &[[f64; NB]; NB],
+    params: &SVector<f64, NP>,
+    frame: &Frame,
+    jacobian: bool,
+) -> Option<Normal> {
+    let g = mapping(params);
+    let sigma = params[SIGMA].max(1e-3);
+    // Blur and pixel box, px² → local units.
+    let s2 = sigma * sigma + 1.0 / 12.0;
+    let s = s2.sqrt() / frame.width;
+    let (b, wl, o) = (
+        [params[BLACK], params[BLACK + 1], params[BLACK + 2]],
+        [params[WHITE], params[WHITE + 1], params[WHITE + 2]],
+        [
+            params[OUTSIDE],
+            params[OUTSIDE + 1],
+            params[OUTSIDE + 2],
+            params[OUTSIDE + 3],
+        ],
+    );
+    let mut out = Normal {
+        a: SMatrix::zeros(),
+        g: SVector::zeros(),
+        cost: 0.0,
+    };
+    let TemplateScratch {
+        pixels,
+        residuals,
+        weights,
+        ..
+    } = scratch;
+    residuals.clear();
+    for (i, px) in pixels.iter().enumerate() {
+        let wgt = weights.get(i).copied().unwrap_or(1.0);
+        let (u, v, wz) = apply(&g, &px.p);
+        if !(u.is_finite() && v.is_finite()) {
+            return None;
+        }
+        let dudx = (g[(0, 0)] - u * g[(2, 0)]) / wz;
+        let dudy = (g[(0, 1)] - u * g[(2, 1)]) / wz;
+        let dvdx = (g[(1, 0)] - v * g[(2, 0)]) / wz;
+        let dvdy = (g[(1, 1)] - v * g[(2, 1)]) / wz;
+        let sx = s * dudx.hypot(dudy);
+        let sy = s * dvdx.hypot(dvdy);
+        let ax = axis::<NB>(u, sx);
+        let ay = axis::<NB>(v, sy);
+        // White fraction and its derivatives: fxᵀ W fy.
+        let (mut white, mut dw_du, mut dw_dv, mut dw_dsx, mut dw_dsy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        // Only the bins the blur reaches (the outside bins have their own levels).
+        let (i0, i1) = (ax.lo.max(1), ax.hi.min(NB - 2));
+        let (j0, j1) = (ay.lo.max(1), ay.hi.min(NB - 2));
+        for (ii, col) in mask.iter().enumerate().take(i1 + 1).skip(i0) {
+            let (mut wf, mut wd, mut ws) = (0.0, 0.0, 0.0);
+            for (jj, &m) in col.iter().enumerate().take(j1 + 1).skip(j0) {
+                wf += m * ay.f[jj];
+                wd += m * ay.d_pos[jj];
+                ws += m * ay.d_sigma[jj];
+            }
+            white += ax.f[ii] * wf;
+            dw_du += ax.d_pos[ii] * wf;
+            dw_dsx += ax.d_sigma[ii] * wf;
+            dw_dv += ax.f[ii] * wd;
+            dw_dsy += ax.f[ii] * ws;
+        }
+        let last = NB - 1;
+        let inner = 1.0 - ax.f[0] - ax.f[last];
+        let d_inner_du = -ax.d_pos[0] - ax.d_pos[last];
+        let d_inner_dsx = -ax.d_sigma[0] - ax.d_sigma[last];
+        // Outside fractions: left, right, top, bottom; and their derivatives by u, v, sx, sy.
+        let outs = [ax.f[0], ax.f[last], ay.f[0] * inner, ay.f[last] * inner];
+        let d_outs = [
+            [ax.d_pos[0], 0.0, ax.d_sigma[0], 0.0],
+            [ax.d_pos[last], 0.0, ax.d_sigma[last], 0.0],
+            [
+                ay.f[0] * d_inner_du,
+                ay.d_pos[0] * inner,
+                ay.f[0] * d_inner_dsx,
+                ay.d_sigma[0] * inner,
+            ],
+            [
+                ay.f[last] * d_inner_du,
+                ay.d_pos[last] * inner,
+                ay.f[last] * d_inner_dsx,
+                ay.d_sigma[last] * inner,
+            ],
+        ];
+        let black = 1.0 - white - outs.iter().sum::<f64>();
+        let (lx, ly) = (px.p.x, px.p.y);
+        let lb = b[0] + b[1] * lx + b[2] * ly;
+        let lw = wl[0] + wl[1] * lx + wl[2] * ly;
+        let mut model = lb * black + lw * white;
+        for k in 0..4 {
+            model += o[k] * outs[k];
+        }
+        let r = px.value - model;
+        residuals.push(r);
+        out.cost += wgt * r * r;
+        if !jacobian {
+            continue;
+        }
+        // ∂model/∂(u, v, sx, sy): the levels weight the fractions' changes.
+        let mut dq = [
+            (lw - lb) * dw_du,
+            (lw - lb) * dw_dv,
+            (lw - lb) * dw_dsx,
+            (lw - lb) * dw_dsy,
+        ];
+        for k in 0..4 {
+            for (q, d) in dq.iter_mut().enumerate() {
+                *d += (o[k] - lb) * d_outs[k][q];
+            }
+        }
+        let mut row = [0.0; NP];
+        // u = (g₀x + g₁y + g₂)/c, v = (g₃x + g₄y + g₅)/c, c = g₆x + g₇y + 1.
+        let (x, y) = (px.p.x, px.p.y);
+        let (du, dv) = (dq[0] / wz, dq[1] / wz);
+        let dc = -(du * u + dv * v);
+        row[..8].copy_from_slice(&[du * x, du * y, du, dv * x, dv * y, dv, dc * x, dc * y]);
+        row[SIGMA] = (dq[2] * sx + dq[3] * sy) * sigma / s2;
+        row[BLACK] = black;
+        row[BLACK + 1] = black * lx;
+        row[BLACK + 2] = black * ly;
+        row[WHITE] = white;
+        row[WHITE + 1] = white * lx;
+        row[WHITE + 2] = white * ly;
+        row[OUTSIDE..OUTSIDE + 4].copy_from_slice(&outs);
+        for r1 in 0..NP {
+            let wr = wgt * row[r1];
+            if wr == 0.0 {
+                continue;
+            }
+            out.g[r1] += wr * r;
+            for (r2, &v) in row.iter().enumerate().skip(r1) {
+                out.a[(r1, r2)] += wr * v;
+            }
+        }
+    }
+    if jacobian {
+        for r1 in 0..NP {
+            for r2 in 0..r1 {
+                out.a[(r1, r2)] = out.a[(r2, r1)];
+            }
+        }
+    }
+    Some(out)
+}
+
+/// [`refine_corners_template`]'s corners on their own, with fresh buffers:
+/// for tools and tests that refine one marker.
+pub fn refine_corners_model(
+    image: &GrayImage,
+    seed_px: &[V2; 4],
+    pattern: &MarkerPattern,
+    intrinsics: Option<&CameraIntrinsics>,
+) -> Result<[V2; 4], VisionError> {
+    refine_corners_template(
+        &mut TemplateScratch::default(),
+        image,
+        seed_px,
+        pattern,
+        intrinsics,
+    )
+    .map(|f| f.corners_px)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::Pose;
+    use crate::synth::rig::look_at;
+    use crate::synth::{Scene, SceneMarker};
+    use crate::vision::{marker_pattern, refine_corners_edge, Dictionary};
+    use nalgebra::{UnitQuaternion, Vector3};
+
+    #[test]
+    fn normal_distribution_is_accurate_and_consistent() {
+        let (c0, p0) = phi_cdf_pdf(0.0);
+        assert!((c0 - 0.5).abs() < 2e-7 && (p0 - 0.398_942_280_4).abs() < 1e-9);
+        // Φ(1.96) = 0.975002105; Φ(−3) = 0.001349898.
+        assert!((phi_cdf_pdf(1.96).0 - 0.975_002_105).abs() < 2e-7);
+        assert!((phi_cdf_pdf(-3.0).0 - 0.001_349_898).abs() < 2e-7);
+        let mut last = 0.0;
+        for i in -60..=60 {
+            let x = i as f64 * 0.1;
+            let (c, p) = phi_cdf_pdf(x);
+            assert!(c >= last, "Φ not monotonic at {x}");
+            last = c;
+            // φ is Φ's derivative.
+            let d = (phi_cdf_pdf(x + 1e-4).0 - phi_cdf_pdf(x - 1e-4).0) / 2e-4;
+            assert!((d - p).abs() < 2e-3, "x {x}: dΦ {d} vs φ {p}");
+        }
+    }
+
+    #[test]
+    fn axis_fractions_sum_to_one_and_match_their_derivatives() {
+        for &(pos, sigma) in &[
+            (-1.3, 0.4),
+            (0.02, 0.3),
+            (3.5, 0.8),
+            (7.9, 0.05),
+            (12.0, 0.5),
+        ] {
+            let a = axis::<12>(pos, sigma);
+            let total: f64 = a.f.iter().sum();
+            assert!(
+                (total - 1.0).abs() < 1e-6,
+                "pos {pos}: fractions sum to {total}"
+            );
+            let h = 1e-5;
+            let (up, down) = (axis::<12>(pos + h, sigma), axis::<12>(pos - h, sigma));
+            let (wide, narrow) = (axis::<12>(pos, sigma + h), axis::<12>(pos, sigma - h));
+            for k in 0..12 {
+                let d_pos = (up.f[k] - down.f[k]) / (2.0 * h);
+                let d_sigma = (wide.f[k] - narrow.f[k]) / (2.0 * h);
+                assert!((d_pos - a.d_pos[k]).abs() < 1e-3, "bin {k} at {pos}");
+                assert!((d_sigma - a.d_sigma[k]).abs() < 1e-3, "bin {k} at {pos}");
+            }
+        }
+    }
+
+    /// An 8 cm tag36h11 marker at `distance_m` in front of a small camera
+    /// (cells of about 2.4 px at 2.5 m), turned by `yaw_deg`, rolled by
+    /// `roll_deg`, with black plastic touching its one-cell quiet zone.
+    fn small_marker(distance_m: f64, yaw_deg: f64, roll_deg: f64, seed: u64) -> Scene {
+        let cam = CameraIntrinsics::ideal(200, 150, 600.0);
+        let mut scene = Scene::new(cam);
+        let centre = Vector3::new(0.01, -0.02, distance_m);
+        let facing = look_at(
+            centre,
+            centre * 2.0 - Vector3::new(yaw_deg.to_radians().sin(), 0.1, 0.0) * distance_m,
+        );
+        let roll = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll_deg.to_radians());
+        let pattern = marker_pattern(Dictionary::AprilTag36h11, 1).unwrap();
+        let mut marker = SceneMarker::new(pattern, 0.08, Pose::new(facing.rotation * roll, centre));
+        marker.surround_cells = 2.0;
+        marker.surround_level = 0.05;
+        scene.markers.push(marker);
+        scene.blur_sigma_px = 0.9;
+        scene.noise_sigma = 2.0;
+        scene.seed = seed;
+        scene
+    }
+
+    #[test]
+    fn model_fit_removes_the_edge_fits_repeated_error_on_small_markers() {
+        let pattern = marker_pattern(Dictionary::AprilTag36h11, 1).unwrap();
+        let (mut edge_sq, mut model_sq, mut n) = (0.0, 0.0, 0);
+        for (view, &(yaw, roll)) in [(-30.0, 10.0), (0.0, -35.0), (25.0, 60.0), (10.0, 170.0)]
+            .iter()
+            .enumerate()
+        {
+            let scene = small_marker(2.5, yaw, roll, view as u64);
+            let truth = scene.marker_corners_px(0).unwrap();
+            let image = scene.render();
+            // A seed as the detector's would be: the edge fit from corners ~0.5 px off.
+            let rough = truth.map(|c| c + V2::new(0.4, -0.3));
+            let edge = refine_corners_edge(&image, &rough, pattern.cells, None).unwrap();
+            let model = refine_corners_model(&image, &edge, &pattern, None).unwrap();
+            for k in 0..4 {
+                edge_sq += (edge[k] - truth[k]).norm_squared();
+                model_sq += (model[k] - truth[k]).norm_squared();
+                n += 2;
+            }
+        }
+        let (edge_rms, model_rms) = ((edge_sq / n as f64).sqrt(), (model_sq / n as f64).sqrt());
+        // Measured: edge 0.08–0.12 px, model about 0.015 px (noise included).
+        assert!(model_rms < 0.035, "model fit corner RMS {model_rms:.4} px");
+        assert!(
+            model_rms < 0.4 * edge_rms,
+            "model {model_rms:.4} px against edge {edge_rms:.4} px"
+        );
+    }
+
+    #[test]
+    fn model_fit_never_returns_far_corners() {
+        // Seeds up to most of a cell off: the fit either finds the marker
+        // again (within 0.05 px) or says it did not settle — never a
+        // corner somewhere between.
+        let pattern = marker_pattern(Dictionary::AprilTag36h11, 1).unwrap();
+        let scene = small_marker(2.5, 15.0, 20.0, 9);
+        let truth = scene.marker_corners_px(0).unwrap();
+        let image = scene.render();
+        let (mut found, mut refused) = (0, 0);
+        for (i, shift) in [0.2, 0.5, 0.9, 1.3, 1.8].iter().enumerate() {
+            let angle = i as f64 * 1.3;
+            let offset = V2::new(angle.cos(), angle.sin()) * *shift;
+            let seed = truth.map(|c| c + offset);
+            match refine_corners_model(&image, &seed, &pattern, None) {
+                Ok(c) => {
+                    found += 1;
+                    for k in 0..4 {
+                        let e = (c[k] - truth[k]).norm();
+                        assert!(e < 0.05, "seed {shift} px off: corner {k} off by {e:.3} px");
+                    }
+                }
+                Err(e) => {
+                    refused += 1;
+                    assert!(matches!(e, VisionError::Degenerate(_)), "{e:?}");
+                }
+            }
+        }
+        assert!(found >= 2, "found {found}, refused {refused}");
+    }
+
+    #[test]
+    fn model_fit_rejects_what_it_cannot_model() {
+        let pattern = marker_pattern(Dictionary::AprilTag36h11, 1).unwrap();
+        let scene = small_marker(2.5, 0.0, 0.0, 1);
+        let truth = scene.marker_corners_px(0).unwrap();
+        let image = scene.render();
+        // A quiet zone outside the image.
+        let off = truth.map(|c| c - V2::new(truth[0].x - 1.0, 0.0));
+        let e = refine_corners_model(&image, &off, &pattern, None).unwrap_err();
+        assert!(e.to_string().contains("leaves the image"), "{e}");
+        // A grid size without a model.
+        let wrong = MarkerPattern::solid_black(4);
+        let e = refine_corners_model(&image, &truth, &wrong, None).unwrap_err();
+        assert!(e.to_string().contains("6 to 11 cells"), "{e}");
+        // An empty image region (no marker): no contrast or no convergence.
+        let blank = GrayImage {
+            width: 200,
+            height: 150,
+            pixels: vec![128; 200 * 150],
+        };
+        assert!(refine_corners_model(&blank, &truth, &pattern, None).is_err());
+    }
+}
