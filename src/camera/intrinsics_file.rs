@@ -30,10 +30,67 @@ pub fn load_intrinsics(path: &Path) -> Result<CameraIntrinsics, String> {
                 .map_err(|e| format!("{shown}: not a vrparity camera object: {e}"))?
         }
         // Anything else (YAML, XML, OpenCV's JSON) goes to FileStorage.
-        _ => load_opencv(path).map_err(|e| format!("{shown}: {e}"))?,
+        _ => check_yaml_layout(text)
+            .and_then(|()| load_opencv(path))
+            .map_err(|e| format!("{shown}: {e}"))?,
     };
     intrinsics.validate().map_err(|e| format!("{shown}: {e}"))?;
     Ok(intrinsics)
+}
+
+/// Refuses YAML that OpenCV 5.1's parser would loop on forever, before
+/// FileStorage sees it (fuzz/known-crashes/camera_json-yaml-parser-loop).
+///
+/// `YAMLParser::parse` (persistence_yml.cpp) skips 3 characters after a
+/// top-level collection that ends before the end of the file, assuming a
+/// `---` or `...` marker; if the next thing is a `-` not starting `---`, its
+/// loop neither advances nor breaks. Such a collection ends at a line less
+/// indented than its first key (`   rows: 3` then ` ncv-matrix`) or at a
+/// `...` line. A camera file as OpenCV writes it is one document, a map whose
+/// keys start in column 0: with only that layout the map runs to the end of
+/// the file and the loop is never reached. XML and JSON (by OpenCV's own
+/// detection, on the first bytes) are other parsers and pass unchecked.
+fn check_yaml_layout(text: &[u8]) -> Result<(), String> {
+    if text.starts_with(b"{") || text.starts_with(b"<?xml") {
+        return Ok(());
+    }
+    // fgets joins the lines around a NUL byte: the columns OpenCV sees
+    // would no longer be the ones checked below.
+    if let Some(at) = text.iter().position(|&b| b == 0) {
+        return Err(format!(
+            "OpenCV YAML camera file: a NUL byte at offset {at}"
+        ));
+    }
+    let mut in_body = false;
+    let mut marker_seen = false;
+    for (i, line) in text.split(|&b| b == b'\n').enumerate() {
+        let trimmed = line.trim_ascii();
+        let first = line.first().copied();
+        let ok = if trimmed.is_empty() || trimmed.starts_with(b"#") {
+            true
+        } else if first.is_some_and(|c| c.is_ascii_alphanumeric() || c == b'_') {
+            in_body = true;
+            true
+        } else if in_body {
+            first == Some(b' ')
+        } else if first == Some(b'%') {
+            !marker_seen
+        } else if trimmed == b"---" {
+            !std::mem::replace(&mut marker_seen, true)
+        } else {
+            false
+        };
+        if !ok {
+            let shown: String = String::from_utf8_lossy(line).chars().take(40).collect();
+            return Err(format!(
+                "OpenCV YAML camera file, line {}: {shown:?} is out of place: a camera file \
+                 is one YAML document (an optional %YAML line and ---) whose top-level keys \
+                 start in column 0 and whose other lines are indented with spaces",
+                i + 1
+            ));
+        }
+    }
+    Ok(())
 }
 
 fn load_opencv(path: &Path) -> Result<CameraIntrinsics, String> {
@@ -249,5 +306,41 @@ mod fuzz_regressions {
             err.contains("camera_matrix") || err.contains("rows"),
             "{err}"
         );
+    }
+
+    fn load_text(name: &str, text: &str) -> Result<crate::geometry::CameraIntrinsics, String> {
+        let dir = std::env::temp_dir().join(format!("vrparity-yaml-loop-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join(name);
+        std::fs::write(&path, text).unwrap();
+        super::load_intrinsics(&path)
+    }
+
+    #[test]
+    fn yaml_that_opencv_would_parse_forever_is_refused() {
+        // fuzz/known-crashes: two camera files run together; OpenCV 5.1's
+        // YAMLParser::parse never returned on it (issue 16's fuzz timeout).
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("fuzz/known-crashes/camera_json-yaml-parser-loop");
+        let err = super::load_intrinsics(&path).unwrap_err();
+        assert!(err.contains("line 2") && err.contains("rows: 3"), "{err}");
+        // The two shapes that reach the loop: a top-level map that ends at a
+        // less indented line, and one that ends at `...`; then a `-`.
+        let e = load_text("dedent.yml", "%YAML:1.0\n   a: 1\n abc-x\n").unwrap_err();
+        assert!(e.contains("line 2") && e.contains("column 0"), "{e}");
+        let e = load_text("end.yml", "a: 1\n...\n-x\n").unwrap_err();
+        assert!(e.contains("line 2") && e.contains("\"...\""), "{e}");
+        let e = load_text("nul.yml", "a: 1\n\0-x\n").unwrap_err();
+        assert!(e.contains("NUL byte at offset 5"), "{e}");
+        // The layout OpenCV writes, with comments, blank lines and CRLF, still loads.
+        let ok = load_text(
+            "fine.yml",
+            "%YAML:1.0\r\n---\r\n# calibrated 2026-12-16\r\n\r\nimage_width: 64\r\n\
+             image_height: 48\r\ncamera_matrix: !!opencv-matrix\r\n   rows: 3\r\n   cols: 3\r\n\
+             \x20  dt: d\r\n   # fx 0 cx\r\n   data: [ 50., 0., 31.5,\r\n       0., 50., 23.5,\r\n\
+             \x20      0., 0., 1. ]\r\n",
+        )
+        .unwrap();
+        assert_eq!((ok.width, ok.height, ok.fx, ok.cy), (64, 48, 50.0, 23.5));
     }
 }
