@@ -11,29 +11,7 @@
  *   pose TS EYE(PX PY PZ QX QY QZ QW)      (rig_from_center_eye; the rig is identity)
  *   frame TS FILE                          (FILE: W*H grey bytes, top row first)
  */
-#undef NDEBUG
-#include <assert.h>
-#include <math.h>
-#include <stdint.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
-
-#include "vrparity.h"
-
-#define EXPECT(ctx, call, expected)                                                  \
-    do {                                                                             \
-        VrpStatus got_ = (call);                                                     \
-        if (got_ != (expected)) {                                                    \
-            char msg_[1024] = "";                                                    \
-            vrp_last_error((ctx), msg_, sizeof msg_, NULL);                          \
-            fprintf(stderr, "%s:%d: %s returned %s, expected %s: %s\n", __FILE__,    \
-                    __LINE__, #call, vrp_status_name(got_), vrp_status_name(expected), \
-                    msg_);                                                           \
-            exit(1);                                                                 \
-        }                                                                            \
-    } while (0)
-#define OK(ctx, call) EXPECT(ctx, call, VRP_STATUS_OK)
+#include "expect.h"
 
 static int read_floats(const char **s, float *v, int n) {
     for (int i = 0; i < n; i++) {

@@ -24,28 +24,7 @@
  * not flush (it feeds and moves on), which is fine live but not repeatable.
  * After the last frame, the remaining VR poses (observations may wait for them).
  */
-#undef NDEBUG
-#include <assert.h>
-#include <stdint.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
-
-#include "vrparity.h"
-
-#define EXPECT(ctx, call, expected)                                                  \
-    do {                                                                             \
-        VrpStatus got_ = (call);                                                     \
-        if (got_ != (expected)) {                                                    \
-            char msg_[1024] = "";                                                    \
-            vrp_last_error((ctx), msg_, sizeof msg_, NULL);                          \
-            fprintf(stderr, "%s:%d: %s returned %s, expected %s: %s\n", __FILE__,    \
-                    __LINE__, #call, vrp_status_name(got_), vrp_status_name(expected), \
-                    msg_);                                                           \
-            exit(1);                                                                 \
-        }                                                                            \
-    } while (0)
-#define OK(ctx, call) EXPECT(ctx, call, VRP_STATUS_OK)
+#include "expect.h"
 
 typedef struct {
     int64_t timestamp_us;
