@@ -176,11 +176,8 @@ pub unsafe extern "C" fn vrp_config_default(out: *mut VrpConfig) -> VrpStatus {
 /// `ctx` must be NULL or a live context; `out` NULL or a writable `VrpConfig`.
 #[no_mangle]
 pub unsafe extern "C" fn vrp_get_config(ctx: *mut VrpContext, out: *mut VrpConfig) -> VrpStatus {
-    ffi_boundary!(ctx, "vrp_get_config", |c| {
-        check_out(out, "out")?;
-        let config = VrpConfig::from_core(c.session().config());
-        unsafe { out.write(config) };
-        Ok(())
+    ffi_boundary_out!(ctx, "vrp_get_config", out, |c| {
+        Ok(VrpConfig::from_core(c.session().config()))
     })
 }
 
@@ -240,11 +237,8 @@ pub unsafe extern "C" fn vrp_get_session_settings(
     ctx: *mut VrpContext,
     out: *mut VrpSessionSettings,
 ) -> VrpStatus {
-    ffi_boundary!(ctx, "vrp_get_session_settings", |c| {
-        check_out(out, "out")?;
-        let settings = VrpSessionSettings::from_core(c.session().config());
-        unsafe { out.write(settings) };
-        Ok(())
+    ffi_boundary_out!(ctx, "vrp_get_session_settings", out, |c| {
+        Ok(VrpSessionSettings::from_core(c.session().config()))
     })
 }
 
@@ -490,13 +484,12 @@ pub unsafe extern "C" fn vrp_calibration_status(
     ctx: *mut VrpContext,
     out: *mut VrpStatusInfo,
 ) -> VrpStatus {
-    ffi_boundary!(ctx, "vrp_calibration_status", |c| {
-        check_out(out, "out")?;
+    ffi_boundary_out!(ctx, "vrp_calibration_status", out, |c| {
         let session = c.session();
-        let info = VrpStatusInfo::from_core(&session.status(), session.config().sample_count);
-        drop(session);
-        unsafe { out.write(info) };
-        Ok(())
+        Ok(VrpStatusInfo::from_core(
+            &session.status(),
+            session.config().sample_count,
+        ))
     })
 }
 
@@ -511,11 +504,8 @@ pub unsafe extern "C" fn vrp_calibration_status_details(
     ctx: *mut VrpContext,
     out: *mut VrpStatusDetails,
 ) -> VrpStatus {
-    ffi_boundary!(ctx, "vrp_calibration_status_details", |c| {
-        check_out(out, "out")?;
-        let details = VrpStatusDetails::from_core(&c.session().status());
-        unsafe { out.write(details) };
-        Ok(())
+    ffi_boundary_out!(ctx, "vrp_calibration_status_details", out, |c| {
+        Ok(VrpStatusDetails::from_core(&c.session().status()))
     })
 }
 
@@ -529,8 +519,7 @@ pub unsafe extern "C" fn vrp_calibration_result(
     ctx: *mut VrpContext,
     out: *mut VrpResult,
 ) -> VrpStatus {
-    ffi_boundary!(ctx, "vrp_calibration_result", |c| {
-        check_out(out, "out")?;
+    ffi_boundary_out!(ctx, "vrp_calibration_result", out, |c| {
         let session = c.session();
         let Some(result) = session.result() else {
             return Err(FfiError::new(
@@ -539,10 +528,7 @@ pub unsafe extern "C" fn vrp_calibration_result(
             ));
         };
         let generation = c.shared.published.generation_locked(&session);
-        let result = VrpResult::from_core(result, generation);
-        drop(session);
-        unsafe { out.write(result) };
-        Ok(())
+        Ok(VrpResult::from_core(result, generation))
     })
 }
 

@@ -4,6 +4,7 @@
 //! error. Unwinding never crosses `extern "C"` (that would abort the game), which
 //! is why the release profile keeps `panic = "unwind"`.
 
+use super::api::check_out;
 use super::context::VrpContext;
 use super::status::{FfiError, VrpStatus};
 use std::any::Any;
@@ -105,11 +106,45 @@ pub(crate) unsafe fn with_context(
     }
 }
 
+/// [`with_context`] for a function whose result is one struct written to
+/// `out`: `out` is checked (NULL or misaligned: NULL_POINTER) before `body`
+/// runs, and written only when `body` returns `Ok`, so a failed call leaves
+/// it untouched.
+///
+/// # Safety
+/// `ctx` must be NULL or a live context from `vrp_context_create`; `out` NULL
+/// or valid for a write of `T`.
+pub(crate) unsafe fn with_context_out<T>(
+    ctx: *const VrpContext,
+    function: &'static str,
+    out: *mut T,
+    body: impl FnOnce(&VrpContext) -> Result<T, FfiError>,
+) -> VrpStatus {
+    unsafe {
+        with_context(ctx, function, |c| {
+            check_out(out, "out")?;
+            let value = body(c)?;
+            // Checked above; writable by the caller's contract.
+            out.write(value);
+            Ok(())
+        })
+    }
+}
+
 /// `ffi_boundary!(ctx, "vrp_name", |c| body)`: [`with_context`] for one exported function.
 macro_rules! ffi_boundary {
     ($ctx:expr, $name:literal, |$c:ident| $body:expr) => {{
         let body = |$c: &$crate::ffi::VrpContext| $body;
         unsafe { $crate::ffi::boundary::with_context($ctx, $name, body) }
+    }};
+}
+
+/// `ffi_boundary_out!(ctx, "vrp_name", out, |c| body)`: [`with_context_out`]
+/// for one exported function; `body` gives the value for `out`.
+macro_rules! ffi_boundary_out {
+    ($ctx:expr, $name:literal, $out:expr, |$c:ident| $body:expr) => {{
+        let body = |$c: &$crate::ffi::VrpContext| $body;
+        unsafe { $crate::ffi::boundary::with_context_out($ctx, $name, $out, body) }
     }};
 }
 
@@ -172,5 +207,31 @@ mod tests {
         };
         assert_eq!(s, VrpStatus::InvalidArgument);
         assert_eq!(ctx.last_error(), "vrp_test: bad x");
+    }
+
+    #[test]
+    fn the_out_struct_is_checked_first_and_written_only_on_success() {
+        let ctx = VrpContext::new_boxed();
+        let raw: *const VrpContext = &*ctx;
+        let mut ran = false;
+        let s = unsafe {
+            with_context_out(raw, "vrp_test", std::ptr::null_mut::<u64>(), |_| {
+                ran = true;
+                Ok(1)
+            })
+        };
+        assert_eq!((s, ran), (VrpStatus::NullPointer, false));
+        assert_eq!(ctx.last_error(), "vrp_test: out is NULL or misaligned");
+        let mut out = 7u64;
+        let s = unsafe {
+            with_context_out(raw, "vrp_test", &mut out, |_| {
+                Err(FfiError::new(VrpStatus::NoResult, "none yet"))
+            })
+        };
+        assert_eq!((s, out), (VrpStatus::NoResult, 7));
+        let s = unsafe { with_context_out(raw, "vrp_test", &mut out, |_| Ok(42)) };
+        assert_eq!((s, out), (VrpStatus::Ok, 42));
+        let s = unsafe { with_context_out(std::ptr::null(), "vrp_test", &mut out, |_| Ok(1)) };
+        assert_eq!((s, out), (VrpStatus::NullPointer, 42));
     }
 }

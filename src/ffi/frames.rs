@@ -263,12 +263,7 @@ pub unsafe extern "C" fn vrp_frame_stats(
     ctx: *mut VrpContext,
     out: *mut VrpFrameStats,
 ) -> VrpStatus {
-    ffi_boundary!(ctx, "vrp_frame_stats", |c| {
-        check_out(out, "out")?;
-        let stats = c.shared.frames.stats();
-        unsafe { out.write(stats) };
-        Ok(())
-    })
+    ffi_boundary_out!(ctx, "vrp_frame_stats", out, |c| Ok(c.shared.frames.stats()))
 }
 
 /// BLOCKS until every frame fed so far was processed or dropped (nothing
@@ -356,11 +351,8 @@ pub unsafe extern "C" fn vrp_record_stats(
     ctx: *mut VrpContext,
     out: *mut VrpRecordStats,
 ) -> VrpStatus {
-    ffi_boundary!(ctx, "vrp_record_stats", |c| {
-        check_out(out, "out")?;
-        let stats = c.shared.recorder.stats();
-        unsafe { out.write(stats) };
-        Ok(())
+    ffi_boundary_out!(ctx, "vrp_record_stats", out, |c| {
+        Ok(c.shared.recorder.stats())
     })
 }
 

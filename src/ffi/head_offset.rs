@@ -3,7 +3,7 @@
 //! `vrp_feed_vr_pose`); the worker collects the head marker's views and
 //! solves there, so no call here waits for camera work.
 
-use super::api::{check_out, copy_message};
+use super::api::copy_message;
 use super::context::VrpContext;
 use super::status::{FfiError, VrpStatus};
 use super::types::VrpPose;
@@ -155,19 +155,16 @@ pub unsafe extern "C" fn vrp_head_offset_status(
     ctx: *mut VrpContext,
     out: *mut VrpHeadOffsetStatus,
 ) -> VrpStatus {
-    ffi_boundary!(ctx, "vrp_head_offset_status", |c| {
-        check_out(out, "out")?;
+    ffi_boundary_out!(ctx, "vrp_head_offset_status", out, |c| {
         let s = c.shared.head_offset().status();
-        let status = VrpHeadOffsetStatus {
+        Ok(VrpHeadOffsetStatus {
             state: state_of(s.state),
             progress: s.progress as f32,
             coverage: s.coverage.fraction as f32,
             turn_range_deg: s.coverage.turn_range_deg as f32,
             nod_range_deg: s.coverage.nod_range_deg as f32,
             views: s.views.min(u32::MAX as usize) as u32,
-        };
-        unsafe { out.write(status) };
-        Ok(())
+        })
     })
 }
 
@@ -203,13 +200,11 @@ pub unsafe extern "C" fn vrp_head_offset_result(
     ctx: *mut VrpContext,
     out: *mut VrpHeadOffsetResult,
 ) -> VrpStatus {
-    ffi_boundary!(ctx, "vrp_head_offset_result", |c| {
-        check_out(out, "out")?;
+    ffi_boundary_out!(ctx, "vrp_head_offset_result", out, |c| {
         let result = c.shared.head_offset().result().copied().ok_or_else(|| {
             FfiError::new(VrpStatus::NoResult, "no head offset has been measured yet")
         })?;
-        unsafe { out.write(VrpHeadOffsetResult::from_core(&result)) };
-        Ok(())
+        Ok(VrpHeadOffsetResult::from_core(&result))
     })
 }
 

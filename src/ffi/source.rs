@@ -4,7 +4,6 @@
 //! take the same path as `vrp_feed_frame`'s: grey conversion into a pooled
 //! buffer, the recorder, the bounded queue, the detection worker.
 
-use super::api::check_out;
 use super::context::{Shared, VrpContext};
 use super::status::{FfiError, VrpStatus};
 use super::worker::{CameraSetup, QueuedFrame};
@@ -220,8 +219,7 @@ pub unsafe extern "C" fn vrp_source_status(
     ctx: *mut VrpContext,
     out: *mut VrpSourceStatus,
 ) -> VrpStatus {
-    ffi_boundary!(ctx, "vrp_source_status", |c| {
-        check_out(out, "out")?;
+    ffi_boundary_out!(ctx, "vrp_source_status", out, |c| {
         let rejected = c
             .shared
             .source_rejections
@@ -246,9 +244,7 @@ pub unsafe extern "C" fn vrp_source_status(
             status.frames = s.frames;
             status.disconnects = s.disconnects;
         }
-        // SAFETY: checked non-NULL and aligned; the caller guarantees it is writable.
-        unsafe { out.write(status) };
-        Ok(())
+        Ok(status)
     })
 }
 

@@ -13,7 +13,6 @@
 //! Lock order: session → watch (the worker and the calls below that need the
 //! calibration take the session first), so there is no cycle.
 
-use super::api::check_out;
 use super::context::{Shared, VrpContext};
 use super::status::{FfiError, VrpStatus};
 use crate::calibration::watch::{pair, Pairing};
@@ -331,12 +330,10 @@ pub unsafe extern "C" fn vrp_watch_status(
     ctx: *mut VrpContext,
     out: *mut VrpWatchStatus,
 ) -> VrpStatus {
-    ffi_boundary!(ctx, "vrp_watch_status", |c| {
-        check_out(out, "out")?;
-        let status = c.shared.watch().status();
-        unsafe { out.write(status) };
-        Ok(())
-    })
+    ffi_boundary_out!(ctx, "vrp_watch_status", out, |c| Ok(c
+        .shared
+        .watch()
+        .status()))
 }
 
 /// Acknowledges the alarm and starts the watch afresh over the current
