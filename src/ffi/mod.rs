@@ -1,6 +1,7 @@
-//! The C ABI (v2) of the vrparity Unity plugin. Thin by design: it checks and
-//! converts at the boundary (f32 Unity poses, OpenCV rvec/tvec, raw pointers)
-//! and calls the calibration core, which never sees a raw pointer.
+//! The C ABI of the vrparity Unity plugin (its version: [`VRP_ABI_VERSION`],
+//! not repeated here so that it cannot go stale). Thin by design: it checks
+//! and converts at the boundary (f32 Unity poses, OpenCV rvec/tvec, raw
+//! pointers) and calls the calibration core, which never sees a raw pointer.
 //!
 //! Rules every exported function follows (modelled on rustls-ffi):
 //! - a panic boundary with a typed fallback ([`boundary`]): a panic becomes
