@@ -19,6 +19,9 @@ echo "== cargo fmt --check"
 cargo fmt --all -- --check
 echo "== cargo clippy -D warnings"
 cargo clippy --all-targets -- -D warnings
+# Broken or private intra-doc links (cheap: no code generation).
+echo "== cargo doc -D warnings"
+RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --lib
 echo "== cargo test"
 cargo test --all-targets
 cargo test --doc

@@ -4,7 +4,7 @@
 //! pointers) and calls the calibration core, which never sees a raw pointer.
 //!
 //! Rules every exported function follows (modelled on rustls-ffi):
-//! - a panic boundary with a typed fallback ([`boundary`]): a panic becomes
+//! - a panic boundary with a typed fallback (`boundary.rs`): a panic becomes
 //!   `VRP_STATUS_PANIC` plus a last-error message, never an abort;
 //! - every pointer is checked for NULL (and alignment) before anything else;
 //! - poses are checked: NaN/Inf gives `VRP_STATUS_NOT_FINITE`, a quaternion whose

@@ -2,8 +2,8 @@
 //! virtual head marker were, before and after the calibration, seen from above
 //! and from the side, and the per-sample residuals. Drawn with plotters and a
 //! bundled font (DejaVu Sans, src/report/fonts), so text keeps its case; no
-//! OpenCV for the drawing (detection runs through the same [`FrameProcessor`]
-//! as replay).
+//! OpenCV for the drawing (detection runs through the same
+//! [`FrameProcessor`](crate::vision::FrameProcessor) as replay).
 
 mod canvas;
 
