@@ -265,6 +265,9 @@ impl FrameProcessor {
             )));
         }
         self.detector.detect_into(image, &mut self.detections)?;
+        // The same for every detection of the frame.
+        let cells = self.detector.dictionary().cells() as f64;
+        let edge_refinement = self.detector.refinement() == CornerRefinement::Edge;
         for &detection in &self.detections {
             let size = if detection.id == self.table.id {
                 Some(self.table.size_m)
@@ -276,14 +279,12 @@ impl FrameProcessor {
             // A pose that cannot be solved (degenerate corners) is simply not
             // a pose; nor is one on corners our refinement could not place
             // (about a pixel off: centimetres at the table's distance).
-            let precise =
-                detection.edge_refined || self.detector.refinement() != CornerRefinement::Edge;
-            let cells = self.detector.dictionary().cells();
+            let precise = detection.edge_refined || !edge_refinement;
             let pose = size
                 .filter(|_| precise)
                 .and_then(|s| estimate_pose(&detection.corners_px, s, &self.intrinsics).ok())
                 .map(|p| {
-                    let cell_px = shortest_side_px(&detection) / cells as f64;
+                    let cell_px = shortest_side_px(&detection) / cells;
                     p.with_repeated_error(cell_px, detection.edge_sharpness)
                 });
             if detection.id == self.table.id && out.table.is_none() {
