@@ -36,6 +36,61 @@ fn stats(v: &[f64]) -> (f64, f64) {
     (m, s)
 }
 
+/// Corner errors (detected − analytic, px) of one marker over the run: all of
+/// them, and each session's mean per coordinate (the part its frames repeat),
+/// with the marker's width and edge sharpness per frame.
+#[derive(Default)]
+struct CornerErrors {
+    sum_sq: f64,
+    coordinates: usize,
+    repeated_sq: f64,
+    repeated_n: usize,
+    session_sum: [f64; 8],
+    session_frames: usize,
+    widths_px: Vec<f64>,
+    sharpness: Vec<f64>,
+}
+
+impl CornerErrors {
+    fn add(&mut self, detected: &[Vector2<f64>; 4], analytic: &[Vector2<f64>; 4], sharpness: f64) {
+        for e in 0..4 {
+            let d = detected[e] - analytic[e];
+            self.sum_sq += d.norm_squared();
+            self.coordinates += 2;
+            self.session_sum[2 * e] += d.x;
+            self.session_sum[2 * e + 1] += d.y;
+        }
+        self.session_frames += 1;
+        self.widths_px.push((analytic[1] - analytic[0]).norm());
+        self.sharpness.push(sharpness);
+    }
+
+    /// A session's mean offsets count once it has two frames or more.
+    fn end_session(&mut self) {
+        if self.session_frames >= 2 {
+            for v in self.session_sum {
+                self.repeated_sq += (v / self.session_frames as f64).powi(2);
+                self.repeated_n += 1;
+            }
+        }
+        self.session_sum = [0.0; 8];
+        self.session_frames = 0;
+    }
+
+    /// RMS per coordinate of all the errors, and of the session means.
+    fn rms_px(&self) -> (f64, f64) {
+        (
+            (self.sum_sq / self.coordinates.max(1) as f64).sqrt(),
+            (self.repeated_sq / self.repeated_n.max(1) as f64).sqrt(),
+        )
+    }
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let sessions: u64 = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(40);
@@ -49,14 +104,8 @@ fn main() {
     let env = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok());
     let height = env("BIAS_HEIGHT").map_or(width * 9 / 16, |h| h as u32);
     let frames = 5;
-    // Corner errors (detected − analytic, px): all of them, and each
-    // session's mean per coordinate (the part its frames repeat).
-    let (mut corner_sq, mut corner_n, mut repeated_sq, mut repeated_n) = (0.0, 0usize, 0.0, 0usize);
-    let mut widths_px = vec![];
-    let mut sharpness = vec![];
-    // The same for the table marker (15 cm, flat on the table).
-    let (mut t_sq, mut t_n, mut t_rep_sq, mut t_rep_n) = (0.0, 0usize, 0.0, 0usize);
-    let (mut t_widths, mut t_sharpness) = (vec![], vec![]);
+    // The head marker's corner errors, and the table marker's (15 cm, flat on the table).
+    let (mut head_corners, mut table_corners) = (CornerErrors::default(), CornerErrors::default());
     let (mut detected, mut analytic, mut session_means) = (vec![], vec![], vec![]);
     // The error of the solution nearer the truth: what a perfect choice gives.
     let (mut oracle, mut oracle_session_means) = (vec![], vec![]);
@@ -77,10 +126,6 @@ fn main() {
         if let Some(n) = env("BIAS_NOISE") {
             sim.scene.noise_sigma = n;
         }
-        let mut session_corner_sum = [0.0f64; 8];
-        let mut table_corner_sum = [0.0f64; 8];
-        let mut table_frames = 0usize;
-        let mut session_corner_frames = 0usize;
         let eye = Vector3::new(
             rng.gen_range(-0.4..0.4),
             rng.gen_range(1.0..1.4),
@@ -195,33 +240,19 @@ fn main() {
                 .iter()
                 .find(|m| m.detection.id == c.head_marker.id)
                 .unwrap();
-            for e in 0..4 {
-                let d = m.detection.corners_px[e] - corners_true[e];
-                corner_sq += d.norm_squared();
-                corner_n += 2;
-                session_corner_sum[2 * e] += d.x;
-                session_corner_sum[2 * e + 1] += d.y;
-            }
-            session_corner_frames += 1;
+            head_corners.add(
+                &m.detection.corners_px,
+                &corners_true,
+                m.detection.edge_sharpness,
+            );
             if let (Some(tm), Some(tc)) = (
                 obs.markers
                     .iter()
                     .find(|m| m.detection.id == c.table_marker.id),
                 sim.scene.marker_corners_px(0),
             ) {
-                for e in 0..4 {
-                    let d = tm.detection.corners_px[e] - tc[e];
-                    t_sq += d.norm_squared();
-                    t_n += 2;
-                    table_corner_sum[2 * e] += d.x;
-                    table_corner_sum[2 * e + 1] += d.y;
-                }
-                table_frames += 1;
-                t_widths.push((tc[1] - tc[0]).norm());
-                t_sharpness.push(tm.detection.edge_sharpness);
+                table_corners.add(&tm.detection.corners_px, &tc, tm.detection.edge_sharpness);
             }
-            widths_px.push((corners_true[1] - corners_true[0]).norm());
-            sharpness.push(m.detection.edge_sharpness);
             for e in 0..4 {
                 let (a, b) = (corners_true[e], corners_true[(e + 1) % 4]);
                 let dir = (b - a).normalize();
@@ -273,18 +304,8 @@ fn main() {
                 }
             }
         }
-        if table_frames >= 2 {
-            for v in table_corner_sum {
-                t_rep_sq += (v / table_frames as f64).powi(2);
-                t_rep_n += 1;
-            }
-        }
-        if session_corner_frames >= 2 {
-            for v in session_corner_sum {
-                repeated_sq += (v / session_corner_frames as f64).powi(2);
-                repeated_n += 1;
-            }
-        }
+        head_corners.end_session();
+        table_corners.end_session();
         if !this_session.is_empty() {
             session_means.push(stats(&this_session).0);
             oracle_session_means.push(stats(&this_oracle).0);
@@ -347,34 +368,22 @@ fn main() {
             err2 / var
         );
     }
-    widths_px.sort_by(f64::total_cmp);
-    sharpness.sort_by(f64::total_cmp);
+    let (head_rms, head_repeated) = head_corners.rms_px();
     println!(
         "edge sharpness (median over frames) {:.4}",
-        sharpness
-            .get(sharpness.len() / 2)
-            .copied()
-            .unwrap_or(f64::NAN)
+        median(head_corners.sharpness)
     );
     println!(
-        "head marker {:.1} px wide (median); corner error RMS per coordinate {:.4} px, \
-         of it repeated in a session's frames (RMS of the session means) {:.4} px",
-        widths_px
-            .get(widths_px.len() / 2)
-            .copied()
-            .unwrap_or(f64::NAN),
-        (corner_sq / corner_n.max(1) as f64).sqrt(),
-        (repeated_sq / repeated_n.max(1) as f64).sqrt()
+        "head marker {:.1} px wide (median); corner error RMS per coordinate {head_rms:.4} px, \
+         of it repeated in a session's frames (RMS of the session means) {head_repeated:.4} px",
+        median(head_corners.widths_px),
     );
-    t_widths.sort_by(f64::total_cmp);
-    t_sharpness.sort_by(f64::total_cmp);
+    let (table_rms, table_repeated) = table_corners.rms_px();
     println!(
-        "table marker {:.1} px wide (median), sharpness {:.4}; corner error RMS per coordinate {:.4} px, \
-         repeated {:.4} px",
-        t_widths.get(t_widths.len() / 2).copied().unwrap_or(f64::NAN),
-        t_sharpness.get(t_sharpness.len() / 2).copied().unwrap_or(f64::NAN),
-        (t_sq / t_n.max(1) as f64).sqrt(),
-        (t_rep_sq / t_rep_n.max(1) as f64).sqrt()
+        "table marker {:.1} px wide (median), sharpness {:.4}; corner error RMS per coordinate \
+         {table_rms:.4} px, repeated {table_repeated:.4} px",
+        median(table_corners.widths_px),
+        median(table_corners.sharpness),
     );
     for e in 0..4 {
         println!(
