@@ -104,7 +104,7 @@ pub struct SearchCounts {
     pub lost_track_searches: u64,
     /// Frames where only the regions around the last markers were searched.
     pub tracked_frames: u64,
-    /// Markers OpenCV left undecoded that our decoder read ([`super::decode`]).
+    /// Markers OpenCV left undecoded that our decoder read (`vision::decode`).
     pub decoded_by_us: u64,
     /// Markers whose edge refinement failed at first and succeeded from the
     /// quad re-seated on the black square (OpenCV had the quiet zone's outside).
@@ -130,7 +130,7 @@ pub struct SearchCounts {
 /// When a whole-frame search is followed by a second one of the frame
 /// upscaled 2×, which finds markers of 15–30 px and blurred cells that the
 /// first misses (about 4× the cost of a search of the frame). Never on
-/// frames above [`SMALL_MARKER_PASS_MAX_PIXELS`].
+/// frames above 1920×1200 pixels (`SMALL_MARKER_PASS_MAX_PIXELS`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum SmallMarkerPass {
     #[default]

@@ -702,7 +702,8 @@ fn normal<const NB: usize>(
     Some(out)
 }
 
-/// [`refine_corners_template`]'s corners on their own, with fresh buffers:
+/// The model fit of a small marker's corners (see the `vision::template` module
+/// docs), with fresh buffers:
 /// for tools and tests that refine one marker.
 pub fn refine_corners_model(
     image: &GrayImage,
