@@ -607,8 +607,13 @@ fn main() {
         (Case::Lab(Scenario::Still), 640, 480),
         (Case::Lab(Scenario::Pitched), 640, 480),
     ];
+    // ACCURACY_WIDTH: only the cases at this image width (a quicker re-run).
+    let only_width = env_usize("ACCURACY_WIDTH", 0) as u32;
     println!("## Accuracy (world-yaw method)");
     for (case, w, h) in cases {
+        if only_width != 0 && w != only_width {
+            continue;
+        }
         let t0 = std::time::Instant::now();
         let results = run_case(case, w, h, trials, frames);
         print_tables(

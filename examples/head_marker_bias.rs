@@ -100,6 +100,7 @@ fn main() {
         .unwrap_or(Scenario::Still);
     let width: u32 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(1280);
     // BIAS_HEIGHT, BIAS_BLUR, BIAS_NOISE: the frame height (default 16:9) and
+    // (BIAS_EDGE_ONLY, set: no model fit of small markers; see below)
     // the scene's blur σ (px) and noise σ (grey levels), as the coverage test varies them.
     let env = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok());
     let height = env("BIAS_HEIGHT").map_or(width * 9 / 16, |h| h as u32);
@@ -142,6 +143,10 @@ fn main() {
             c.head_marker,
         )
         .unwrap();
+        // BIAS_EDGE_ONLY: the edge refinement alone (no model fit of small markers).
+        processor
+            .detector_mut()
+            .set_model_refinement(std::env::var("BIAS_EDGE_ONLY").is_err());
         let mut image = GrayImage::new(width, height);
         let mut session = CalibrationSession::new(CalibrationConfig {
             sample_count: frames + 1,

@@ -10,7 +10,8 @@
 //! mixed: not our renderer's Gaussian, rendered 4× finer and box-averaged),
 //! TA_JPEG (quality, 0 = none), TA_SURROUND (cells of black plastic beyond
 //! the quiet zone, 0 = none), TA_GRADIENT (lighting gradient 0–1), TA_TILT
-//! (view angle off the marker's normal, °; default random within ±35°).
+//! (view angle off the marker's normal, °; default random within ±35°),
+//! TA_QUIET (quiet zone, cells; the standard layout has 1).
 
 use nalgebra::{Vector2, Vector3};
 use rand::{Rng, SeedableRng};
@@ -164,6 +165,7 @@ fn main() {
         let spin = nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll);
         let world_from_marker = Pose::new(facing.rotation * spin, off);
         let mut m = SceneMarker::new(pattern.clone(), size_m, world_from_marker);
+        m.quiet_zone_cells = env("TA_QUIET", 1.0);
         if surround > 0.0 {
             m.surround_cells = surround;
             m.surround_level = 0.05;

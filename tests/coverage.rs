@@ -288,14 +288,28 @@ fn reported_standard_errors_cover_the_true_errors() {
             100.0 * fraction_within(&row.z, 2.0)
         );
     }
-    let by_width = |w: u32| outcomes.iter().filter(|o| o.width == w).count();
     println!(
-        "widths: 640 {}, 960 {}, 1280 {}, 1920 {}",
-        by_width(640),
-        by_width(960),
-        by_width(1280),
-        by_width(1920)
+        "| width | sessions | mean yaw error ° | yaw within 1 / 2 / 3 SE | mean yaw error / SE |"
     );
+    println!("|---|---|---|---|---|");
+    for w in [640, 960, 1280, 1920] {
+        let of: Vec<&Outcome> = outcomes.iter().filter(|o| o.width == w).collect();
+        let errors: Vec<f64> = of
+            .iter()
+            .map(|o| o.yaw_error_deg)
+            .filter(|e| e.is_finite())
+            .collect();
+        let z: Vec<f64> = of.iter().filter_map(|o| o.yaw_z).collect();
+        println!(
+            "| {w} | {} | {:+.3} | {:.0} / {:.0} / {:.0} % | {:+.2} |",
+            of.len(),
+            errors.iter().sum::<f64>() / errors.len().max(1) as f64,
+            100.0 * fraction_within(&z, 1.0),
+            100.0 * fraction_within(&z, 2.0),
+            100.0 * fraction_within(&z, 3.0),
+            z.iter().sum::<f64>() / z.len().max(1) as f64
+        );
+    }
 
     assert!(
         with_se as f64 >= 0.95 * n as f64,

@@ -837,10 +837,21 @@ fn estimate_yaw(
     }
     let v_rr = var_rot;
     let v_pp = scale_pos * var_pos;
-    // The cross-sample terms are first-order approximations: keep the
-    // joint covariance positive definite.
+    // The cross-sample terms are first-order approximations, so the
+    // sandwich can come out non-positive (seen in the coverage test with
+    // small repeated errors): the trajectory's yaw then has no variance to
+    // weigh it by, and the rotation's stands alone.
+    if !(v_rr > 0.0 && v_pp > 0.0 && v_rr.is_finite() && v_pp.is_finite()) {
+        return YawEstimate {
+            yaw_from_positions: Some(pos.yaw),
+            ..spread_only(var_rot.sqrt())
+        };
+    }
+    // Keep the joint covariance positive definite.
+    let bound = 0.95 * (v_rr * v_pp).sqrt();
     let v_rp = ((scale_rot * scale_pos).sqrt() * cov_rp)
-        .clamp(-0.95 * (v_rr * v_pp).sqrt(), 0.95 * (v_rr * v_pp).sqrt());
+        .max(-bound)
+        .min(bound);
     let den = v_rr + v_pp - 2.0 * v_rp;
     if !(den > 0.0) {
         return spread_only(var_rot.sqrt());
@@ -862,7 +873,9 @@ fn estimate_yaw(
     let (part_r, part_p) = ((1.0 - k).powi(2) * v_rr, k.powi(2) * v_pp);
     let dof = ((part_r + part_p).powi(2)
         / (part_r.powi(2) / dof_rot + part_p.powi(2) / dof_pos).max(1e-300))
-    .clamp(dof_rot.min(dof_pos), dof_rot + dof_pos);
+    // max/min, not clamp: a NaN must not panic on the worker.
+    .max(dof_rot.min(dof_pos))
+    .min(dof_rot + dof_pos);
     YawEstimate {
         yaw: wrap(yaw_rot + k * wrap(pos.yaw - yaw_rot)),
         yaw_from_positions: Some(pos.yaw),

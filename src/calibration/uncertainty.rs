@@ -67,6 +67,19 @@ pub fn repeated_corner_sigma_px(cell_px: f64, sharpness: f64) -> f64 {
         .min(REPEATED_CORNER_MAX_PX)
 }
 
+/// The corner error a view repeats when the corners are the model fit's
+/// (`vision`'s `MarkerDetection::model_refined`: small markers, the whole
+/// pattern fitted), px per coordinate. Measured
+/// (`cargo run --release --example template_accuracy`, docs/vision-accuracy.md):
+/// 0.003–0.007 px on our renderer (8 cm head markers at 640×480–1920×1080,
+/// blur σ 0.5–1.3 px, a 15 cm marker tilted 30–65°), and 0.007–0.021 px where
+/// the renderer is made less kind: a point-spread function that is not
+/// Gaussian, JPEG at quality 75, noise σ 5, black plastic around the quiet
+/// zone. The value is the top of the second range: what a real camera may
+/// repeat, not our renderer's best. The coverage test barely depends on it
+/// (0.01 and 0.02 give the same figures within 1 %: docs/accuracy.md).
+pub const MODEL_REPEATED_CORNER_SIGMA_PX: f64 = 0.02;
+
 /// See [`repeated_corner_sigma_px`].
 const REPEATED_CORNER_LOG_SCALE: f64 = -1.015;
 const REPEATED_CORNER_PER_CELL_PX: f64 = 0.594;

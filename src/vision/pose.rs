@@ -48,10 +48,23 @@ impl MarkerPose {
     /// The pose with the corner error its view repeats in every frame
     /// ([`crate::calibration::uncertainty::repeated_corner_sigma_px`]) set in
     /// its noise models, for a marker whose cells are `cell_px` wide in the
-    /// image with edges of that sharpness (`MarkerDetection::edge_sharpness`).
-    pub fn with_repeated_error(mut self, cell_px: f64, edge_sharpness: f64) -> Self {
-        let sigma =
-            crate::calibration::uncertainty::repeated_corner_sigma_px(cell_px, edge_sharpness);
+    /// image with edges of that sharpness (`MarkerDetection::edge_sharpness`);
+    /// corners of the model fit (`MarkerDetection::model_refined`) repeat
+    /// [`crate::calibration::uncertainty::MODEL_REPEATED_CORNER_SIGMA_PX`].
+    pub fn with_repeated_error(
+        mut self,
+        cell_px: f64,
+        edge_sharpness: f64,
+        model_refined: bool,
+    ) -> Self {
+        use crate::calibration::uncertainty::{
+            repeated_corner_sigma_px, MODEL_REPEATED_CORNER_SIGMA_PX,
+        };
+        let sigma = if model_refined {
+            MODEL_REPEATED_CORNER_SIGMA_PX
+        } else {
+            repeated_corner_sigma_px(cell_px, edge_sharpness)
+        };
         for n in [&mut self.noise, &mut self.alternative_noise]
             .into_iter()
             .flatten()

@@ -285,7 +285,11 @@ impl FrameProcessor {
                 .and_then(|s| estimate_pose(&detection.corners_px, s, &self.intrinsics).ok())
                 .map(|p| {
                     let cell_px = shortest_side_px(&detection) / cells;
-                    p.with_repeated_error(cell_px, detection.edge_sharpness)
+                    p.with_repeated_error(
+                        cell_px,
+                        detection.edge_sharpness,
+                        detection.model_refined,
+                    )
                 });
             if detection.id == self.table.id && out.table.is_none() {
                 out.table = pose;

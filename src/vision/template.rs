@@ -14,20 +14,29 @@
 //! (undistorted pixel → marker cells) and blur σ:
 //!
 //! - the pixel sees the printed grid convolved with an image-space Gaussian
-//!   of variance σ² + 1/12 (the 1/12 is the pixel's own box); mapped into
-//!   marker cells through `G`'s local Jacobian, and with its marginals kept
-//!   exact (they alone decide where a straight edge is), the grid's fraction
-//!   is separable: `Σᵢⱼ fxᵢ fyⱼ · level(cellᵢⱼ)`, `fx`, `fy` differences of Φ;
+//!   of variance σ² + 1/12 (the 1/12 is the pixel's own box), which `G`'s
+//!   local Jacobian maps to a Gaussian in marker cells. Its fraction over
+//!   each cell is separable term by term in the tetrachoric series of the
+//!   bivariate normal: `Σᵢⱼ level(cellᵢⱼ)·(fxᵢ fyⱼ + ρ·gxᵢ gyⱼ + …)`, with
+//!   `fx`, `fy` differences of Φ over the cell's edges and ρ the blur's
+//!   correlation in marker cells (up to 0.7 where a marker is seen 65° off
+//!   its normal about its diagonal; without the ρ terms such a view repeated
+//!   0.1–0.2 px of corner error);
 //! - the black and the white print each have an affine level across the
 //!   image (uneven light); the four sides beyond the quiet zone each have a
 //!   constant level (a headset's black plastic, a table edge) — the pixels
 //!   used reach to the quiet zone's outer edge only, so clutter beyond it
-//!   enters only through its blur.
+//!   enters only through its blur. The quiet zone is the standard one cell:
+//!   a narrower printed margin biases the fit (0.05 px at 0.75 cell).
 //!
 //! Solved by Levenberg–Marquardt with Huber weights over 19 parameters: the
-//! 8 corner coordinates, σ, and 10 levels. The Jacobian is analytic but for
-//! `G`'s dependence on the corners (forward differences of the mapping, no
-//! image work).
+//! 8 entries of `G` (in coordinates centred on the marker and scaled by its
+//! side, g₂₂ = 1), σ, and 10 levels. The Jacobian is analytic but leaves out
+//! how the blur's extent in cells and ρ change with `G` (a few per cent of
+//! the geometric rows; the fixed point is the model's least-squares one all
+//! the same, since the residuals are exact). A fit whose residuals hold
+//! more than 5 % of pixels beyond 3 robust σ is refused: the model does not
+//! hold there.
 
 use super::refine::Lens;
 use super::{MarkerPattern, VisionError};
@@ -86,12 +95,95 @@ pub(crate) struct TemplateFit {
     pub blur_sigma_px: f64,
     /// Root mean square of the residuals, grey levels.
     pub residual_rms: f64,
+    /// Fraction of pixels more than [`OUTLIER_SIGMAS`] robust σ off the model.
+    pub outlier_fraction: f64,
     /// Black-to-white contrast at the marker's centre, grey levels.
     pub contrast: f64,
     pub iterations: usize,
     /// Pixels fitted.
     pub pixels: usize,
 }
+
+/// Why the model fit did not give corners. Plain data: the detector counts
+/// failures on its worker every frame, where nothing may allocate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum FitFailure {
+    BadImage,
+    BadPattern,
+    GridSize(usize),
+    TooSmall(f64),
+    LeavesImage,
+    TooFewPixels(usize),
+    Degenerate,
+    NotConverged(usize),
+    Blur(f64),
+    NoContrast(f64),
+    MovedTooFar {
+        corner: usize,
+        moved: f64,
+        limit: f64,
+    },
+    Misfit {
+        outliers: f64,
+    },
+}
+
+impl std::fmt::Display for FitFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            FitFailure::BadImage => write!(f, "the image is empty or its size does not match its pixels"),
+            FitFailure::BadPattern => write!(f, "the marker pattern is malformed"),
+            FitFailure::GridSize(n) => write!(
+                f,
+                "the model fit supports markers of 6 to 11 cells per side, got {n}"
+            ),
+            FitFailure::TooSmall(c) => {
+                write!(f, "marker cells of {c:.2} px are too small for the model fit")
+            }
+            FitFailure::LeavesImage => write!(f, "the marker's quiet zone leaves the image"),
+            FitFailure::TooFewPixels(n) => write!(f, "only {n} pixels for the model fit"),
+            FitFailure::Degenerate => write!(f, "the marker's projection is degenerate"),
+            FitFailure::NotConverged(i) => {
+                write!(f, "the model fit did not converge in {i} iterations")
+            }
+            FitFailure::Blur(s) => write!(
+                f,
+                "the model fit ended with blur σ {s:.2} px (outside {:.2}–{:.2})",
+                SIGMA_RANGE_PX.0, SIGMA_RANGE_PX.1
+            ),
+            FitFailure::NoContrast(c) => {
+                write!(f, "the model fit found no contrast ({c:.1} grey levels)")
+            }
+            FitFailure::MovedTooFar { corner, moved, limit } => write!(
+                f,
+                "the model fit moved corner {corner} by {moved:.2} px from the seed (limit {limit:.2} px)"
+            ),
+            FitFailure::Misfit { outliers } => write!(
+                f,
+                "the model does not explain the marker's pixels: {:.0} % of them are more than \
+                 {OUTLIER_SIGMAS} σ off (at most {:.0} %; a quiet zone narrower than one cell, glare?)",
+                100.0 * outliers,
+                100.0 * MAX_OUTLIER_FRACTION
+            ),
+        }
+    }
+}
+
+impl From<FitFailure> for VisionError {
+    fn from(f: FitFailure) -> Self {
+        match f {
+            FitFailure::BadImage | FitFailure::BadPattern | FitFailure::GridSize(_) => {
+                VisionError::InvalidInput(f.to_string())
+            }
+            _ => VisionError::Degenerate(f.to_string()),
+        }
+    }
+}
+
+/// Residuals beyond this many robust σ count as outliers.
+const OUTLIER_SIGMAS: f64 = 3.0;
+/// Most outliers a fit may leave (Gaussian noise alone: 0.3 %).
+const MAX_OUTLIER_FRACTION: f64 = 0.05;
 
 /// Undistorted pixels ↔ the fit's local coordinates (centred, in marker sides).
 struct Frame {
@@ -204,6 +296,9 @@ struct Axis<const NB: usize> {
     f: [f64; NB],
     d_pos: [f64; NB],
     d_sigma: [f64; NB],
+    /// Per bin, the difference of (a² − 1)·φ(a) over its edges: the third
+    /// term of the correlation series (see [`normal`]).
+    he2: [f64; NB],
     lo: usize,
     hi: usize,
 }
@@ -220,6 +315,7 @@ fn axis<const NB: usize>(pos: f64, sigma: f64) -> Axis<NB> {
         f: [0.0; NB],
         d_pos: [0.0; NB],
         d_sigma: [0.0; NB],
+        he2: [0.0; NB],
         lo: 0,
         hi: 0,
     };
@@ -250,6 +346,7 @@ fn axis<const NB: usize>(pos: f64, sigma: f64) -> Axis<NB> {
         out.f[bin] = cdf - prev_cdf;
         out.d_pos[bin] = -(pdf - prev_pdf) / sigma;
         out.d_sigma[bin] = -(pdf * a - prev_pdf * prev_a) / sigma;
+        out.he2[bin] = (a * a - 1.0) * pdf - (prev_a * prev_a - 1.0) * prev_pdf;
         prev_cdf = cdf;
         prev_pdf = pdf;
         prev_a = a;
@@ -262,17 +359,22 @@ fn axis<const NB: usize>(pos: f64, sigma: f64) -> Axis<NB> {
 /// Refines a marker's corners by fitting its pattern (see the module docs).
 /// `seed_px` are corners good to a fraction of a cell (the edge refinement's),
 /// OpenCV order and convention. Fails, naming why, when the marker is too
-/// small or large for the model, leaves the image, or the fit does not settle
-/// near the seed.
+/// small for the model (the largest cells it is used for are the detector's
+/// choice: [`TEMPLATE_MAX_CELL_PX`]), its quiet zone leaves the image, the fit
+/// does not settle near the seed, or the model does not explain the pixels.
 pub(crate) fn refine_corners_template(
     scratch: &mut TemplateScratch,
     image: &GrayImage,
     seed_px: &[V2; 4],
     pattern: &MarkerPattern,
     intrinsics: Option<&CameraIntrinsics>,
-) -> Result<TemplateFit, VisionError> {
-    super::refine::check_image(image)?;
-    pattern.validate().map_err(VisionError::InvalidInput)?;
+) -> Result<TemplateFit, FitFailure> {
+    if super::refine::check_image(image).is_err() {
+        return Err(FitFailure::BadImage);
+    }
+    if pattern.validate().is_err() {
+        return Err(FitFailure::BadPattern);
+    }
     // The separable model is instantiated for the grid sizes of the supported
     // dictionaries (4×4 … 7×7 data bits plus the border).
     match pattern.cells {
@@ -282,9 +384,7 @@ pub(crate) fn refine_corners_template(
         9 => fit::<13>(scratch, image, seed_px, pattern, intrinsics),
         10 => fit::<14>(scratch, image, seed_px, pattern, intrinsics),
         11 => fit::<15>(scratch, image, seed_px, pattern, intrinsics),
-        n => Err(VisionError::InvalidInput(format!(
-            "template refinement supports markers of 6 to 11 cells per side, got {n}"
-        ))),
+        n => Err(FitFailure::GridSize(n)),
     }
 }
 
@@ -320,7 +420,7 @@ fn fit<const NB: usize>(
     seed_px: &[V2; 4],
     pattern: &MarkerPattern,
     intrinsics: Option<&CameraIntrinsics>,
-) -> Result<TemplateFit, VisionError> {
+) -> Result<TemplateFit, FitFailure> {
     let n = pattern.cells as f64;
     let lens = Lens::new(intrinsics);
     let seed_u = seed_px.map(|c| lens.undistort(c));
@@ -329,14 +429,10 @@ fn fit<const NB: usize>(
         .fold(f64::INFINITY, f64::min);
     let cell_px = side / n;
     if !(cell_px >= TEMPLATE_MIN_CELL_PX) {
-        return Err(VisionError::Degenerate(format!(
-            "marker cells of {cell_px:.2} px are too small for the template fit"
-        )));
+        return Err(FitFailure::TooSmall(cell_px));
     }
-    let g0 = image_to_marker(&seed_u, n)
-        .ok_or_else(|| VisionError::Degenerate("marker corners are degenerate".into()))?;
-    let h0 = marker_to_image(&seed_u, n)
-        .ok_or_else(|| VisionError::Degenerate("marker corners are degenerate".into()))?;
+    let g0 = image_to_marker(&seed_u, n).ok_or(FitFailure::Degenerate)?;
+    let h0 = marker_to_image(&seed_u, n).ok_or(FitFailure::Degenerate)?;
 
     // The pixels: every pixel centre inside the quiet zone's outer edge.
     let reach = ROI_QUIET_CELLS;
@@ -367,15 +463,14 @@ fn fit<const NB: usize>(
         && x1 <= (image.width - 1) as f64
         && y1 <= (image.height - 1) as f64)
     {
-        return Err(VisionError::Degenerate(
-            "the marker's quiet zone leaves the image".into(),
-        ));
+        return Err(FitFailure::LeavesImage);
     }
     // Pixels are fitted in coordinates centred on the marker and scaled by
     // its side, so that the mapping's 8 parameters are of similar size.
     let centre = seed_u.iter().sum::<V2>() / 4.0;
     let width = side.max(1.0);
     let frame = Frame { centre, width };
+    let mask = white_mask::<NB>(pattern);
     let pixels = &mut scratch.pixels;
     pixels.clear();
     let w = image.width as usize;
@@ -383,7 +478,8 @@ fn fit<const NB: usize>(
         for x in (x0.ceil() as usize)..=(x1.floor() as usize) {
             let p = lens.undistort(V2::new(x as f64, y as f64));
             let (u, v, _) = apply(&g0, &p);
-            if u < -reach || v < -reach || u > n + reach || v > n + reach {
+            // Written so that a NaN (an undistortion that failed) is skipped too.
+            if !(u >= -reach && v >= -reach && u <= n + reach && v <= n + reach) {
                 continue;
             }
             pixels.push(Px {
@@ -394,25 +490,22 @@ fn fit<const NB: usize>(
     }
     let count = pixels.len();
     if count < 4 * NP {
-        return Err(VisionError::Degenerate(format!(
-            "only {count} pixels for the template fit"
-        )));
+        return Err(FitFailure::TooFewPixels(count));
     }
-    let mask = white_mask::<NB>(pattern);
 
     // Start: the seed's mapping, σ 0.8 px, and the levels by linear least squares.
     let seed_local = seed_u.map(|c| frame.to_local(c));
     let mut params = SVector::<f64, NP>::zeros();
     let g_seed = image_to_marker(&seed_local, n)
         .filter(|g| g[(2, 2)].abs() > 1e-12)
-        .ok_or_else(|| VisionError::Degenerate("marker corners are degenerate".into()))?;
+        .ok_or(FitFailure::Degenerate)?;
     params
         .fixed_rows_mut::<8>(0)
         .copy_from_slice(&mapping_params(&g_seed));
     params[SIGMA] = 0.8;
     scratch.weights.clear();
     scratch.weights.resize(count, 1.0);
-    let degenerate = || VisionError::Degenerate("template model is degenerate".into());
+    let degenerate = || FitFailure::Degenerate;
     {
         // Levels only: a linear solve at the seed geometry.
         let nrm = normal::<NB>(scratch, &mask, &params, &frame, true).ok_or_else(degenerate)?;
@@ -482,64 +575,78 @@ fn fit<const NB: usize>(
         }
     }
     if !converged {
-        return Err(VisionError::Degenerate(format!(
-            "template fit did not converge in {iterations} iterations"
-        )));
+        return Err(FitFailure::NotConverged(iterations));
     }
     let corners_u = corners_of(&params, n, &frame).ok_or_else(degenerate)?;
     let sigma = params[SIGMA];
     if !(SIGMA_RANGE_PX.0..=SIGMA_RANGE_PX.1).contains(&sigma) {
-        return Err(VisionError::Degenerate(format!(
-            "template fit ended with blur σ {sigma:.2} px (outside {:.2}–{:.2})",
-            SIGMA_RANGE_PX.0, SIGMA_RANGE_PX.1
-        )));
+        return Err(FitFailure::Blur(sigma));
     }
     let contrast = params[WHITE] - params[BLACK];
     if !(contrast >= 8.0) {
-        return Err(VisionError::Degenerate(format!(
-            "template fit found no contrast ({contrast:.1} grey levels)"
-        )));
+        return Err(FitFailure::NoContrast(contrast));
     }
     // Under half a cell: a fit one cell off would be a different registration.
     let limit = (0.4 * cell_px).max(0.5);
     for k in 0..4 {
         let moved = (corners_u[k] - seed_u[k]).norm();
         if !(moved <= limit) {
-            return Err(VisionError::Degenerate(format!(
-                "template fit moved corner {k} by {moved:.2} px from the edge fit (limit {limit:.2} px)"
-            )));
+            return Err(FitFailure::MovedTooFar {
+                corner: k,
+                moved,
+                limit,
+            });
         }
     }
     normal::<NB>(scratch, &mask, &params, &frame, false).ok_or_else(degenerate)?;
     let rms = (scratch.residuals.iter().map(|r| r * r).sum::<f64>() / count as f64).sqrt();
+    // The model must explain the pixels: a narrower quiet zone than the
+    // standard one cell, glare, or a view the model does not hold for leave
+    // structured residuals, far above the noise, where they bias the corners
+    // (measured: 0.02–0.14 px at residuals of 2.4–18 grey levels without noise).
+    let scale = robust_scale(scratch).ok_or_else(degenerate)?;
+    let outliers = scratch
+        .residuals
+        .iter()
+        .filter(|r| r.abs() > OUTLIER_SIGMAS * scale)
+        .count() as f64
+        / count as f64;
+    if !(outliers <= MAX_OUTLIER_FRACTION) {
+        return Err(FitFailure::Misfit { outliers });
+    }
     Ok(TemplateFit {
         corners_px: corners_u.map(|c| lens.distort(c)),
         blur_sigma_px: sigma,
         residual_rms: rms,
+        outlier_fraction: outliers,
         contrast,
         iterations,
         pixels: count,
     })
 }
 
-/// Huber weights from the residuals at `params` (robust scale by the MAD).
-fn update_weights(scratch: &mut TemplateScratch) -> Result<(), VisionError> {
+/// The residuals' robust standard deviation (1.4826 × their median absolute
+/// value, at least half a grey level: the quantisation).
+fn robust_scale(scratch: &mut TemplateScratch) -> Option<f64> {
     let TemplateScratch {
-        residuals,
-        weights,
-        white,
-        ..
+        residuals, white, ..
     } = scratch;
     white.clear();
     white.extend(residuals.iter().map(|r| r.abs()));
     if white.is_empty() {
-        return Err(VisionError::Degenerate(
-            "template fit has no residuals".into(),
-        ));
+        return None;
     }
     let mid = white.len() / 2;
     let (_, median, _) = white.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
-    let scale = (1.4826 * *median).max(0.5);
+    Some((1.4826 * *median).max(0.5))
+}
+
+/// Huber weights from the residuals at `params` (robust scale by the MAD).
+fn update_weights(scratch: &mut TemplateScratch) -> Result<(), FitFailure> {
+    let scale = robust_scale(scratch).ok_or(FitFailure::Degenerate)?;
+    let TemplateScratch {
+        residuals, weights, ..
+    } = scratch;
     let limit = HUBER_K * scale;
     for (w, r) in weights.iter_mut().zip(residuals.iter()) {
         *w = if r.abs() <= limit {
@@ -559,6 +666,20 @@ fn normal<const NB: usize>(
     params: &SVector<f64, NP>,
     frame: &Frame,
     jacobian: bool,
+) -> Option<Normal> {
+    normal_blur_from::<NB>(scratch, mask, params, frame, jacobian, None)
+}
+
+/// [`normal`], with the blur's shape in marker cells (extent, ρ) taken from
+/// `blur_mapping` instead of the parameters' mapping when given: the model
+/// whose exact derivatives the Jacobian's geometric rows are (tests).
+fn normal_blur_from<const NB: usize>(
+    scratch: &mut TemplateScratch,
+    mask: &[[f64; NB]; NB],
+    params: &SVector<f64, NP>,
+    frame: &Frame,
+    jacobian: bool,
+    blur_mapping: Option<&Matrix3<f64>>,
 ) -> Option<Normal> {
     let g = mapping(params);
     let sigma = params[SIGMA].max(1e-3);
@@ -593,38 +714,78 @@ fn normal<const NB: usize>(
         if !(u.is_finite() && v.is_finite()) {
             return None;
         }
-        let dudx = (g[(0, 0)] - u * g[(2, 0)]) / wz;
-        let dudy = (g[(0, 1)] - u * g[(2, 1)]) / wz;
-        let dvdx = (g[(1, 0)] - v * g[(2, 0)]) / wz;
-        let dvdy = (g[(1, 1)] - v * g[(2, 1)]) / wz;
-        let sx = s * dudx.hypot(dudy);
-        let sy = s * dvdx.hypot(dvdy);
+        let (bu, bv, bz, gb) = match blur_mapping {
+            Some(gb) => {
+                let (bu, bv, bz) = apply(gb, &px.p);
+                (bu, bv, bz, gb)
+            }
+            None => (u, v, wz, &g),
+        };
+        let dudx = (gb[(0, 0)] - bu * gb[(2, 0)]) / bz;
+        let dudy = (gb[(0, 1)] - bu * gb[(2, 1)]) / bz;
+        let dvdx = (gb[(1, 0)] - bv * gb[(2, 0)]) / bz;
+        let dvdy = (gb[(1, 1)] - bv * gb[(2, 1)]) / bz;
+        let (grad_u, grad_v) = (
+            (dudx * dudx + dudy * dudy).sqrt(),
+            (dvdx * dvdx + dvdy * dvdy).sqrt(),
+        );
+        let sx = s * grad_u;
+        let sy = s * grad_v;
         let ax = axis::<NB>(u, sx);
         let ay = axis::<NB>(v, sy);
         // White fraction and its derivatives: fxᵀ W fy.
+        // Where the marker's axes are not perpendicular in the image, the
+        // blur is correlated in marker cells (ρ): the bivariate normal's
+        // tetrachoric series, Φ₂(a, b; ρ) = Φ(a)Φ(b) + φ(a)φ(b)·Σ ρᵏ/k!·
+        // Heₖ₋₁(a)Heₖ₋₁(b), is separable term by term; three terms leave an
+        // error of order ρ⁴/24 at cell corners (ρ up to 0.7 at 65° tilt).
+        // The Jacobian keeps the uncorrelated term's derivatives only.
+        let rho = ((dudx * dvdx + dudy * dvdy) / (grad_u * grad_v)).clamp(-0.95, 0.95);
+        let (c1, c2, c3) = (
+            rho * sx * sy,
+            0.5 * rho * rho * sx * sy,
+            rho * rho * rho / 6.0,
+        );
         let (mut white, mut dw_du, mut dw_dv, mut dw_dsx, mut dw_dsy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        let mut correlated = 0.0;
         // Only the bins the blur reaches (the outside bins have their own levels).
         let (i0, i1) = (ax.lo.max(1), ax.hi.min(NB - 2));
         let (j0, j1) = (ay.lo.max(1), ay.hi.min(NB - 2));
         for (ii, col) in mask.iter().enumerate().take(i1 + 1).skip(i0) {
-            let (mut wf, mut wd, mut ws) = (0.0, 0.0, 0.0);
+            let (mut wf, mut wd, mut ws, mut wq) = (0.0, 0.0, 0.0, 0.0);
             for (jj, &m) in col.iter().enumerate().take(j1 + 1).skip(j0) {
                 wf += m * ay.f[jj];
                 wd += m * ay.d_pos[jj];
                 ws += m * ay.d_sigma[jj];
+                wq += m * ay.he2[jj];
             }
             white += ax.f[ii] * wf;
             dw_du += ax.d_pos[ii] * wf;
             dw_dsx += ax.d_sigma[ii] * wf;
             dw_dv += ax.f[ii] * wd;
             dw_dsy += ax.f[ii] * ws;
+            // Δφ = −σ·d_pos and Δ(aφ) = −σ·d_sigma per bin.
+            correlated += c1 * ax.d_pos[ii] * wd + c2 * ax.d_sigma[ii] * ws + c3 * ax.he2[ii] * wq;
         }
+        white += correlated;
         let last = NB - 1;
         let inner = 1.0 - ax.f[0] - ax.f[last];
         let d_inner_du = -ax.d_pos[0] - ax.d_pos[last];
         let d_inner_dsx = -ax.d_sigma[0] - ax.d_sigma[last];
         // Outside fractions: left, right, top, bottom; and their derivatives by u, v, sx, sy.
-        let outs = [ax.f[0], ax.f[last], ay.f[0] * inner, ay.f[last] * inner];
+        // The top and bottom strips span the inner bins: their correlated
+        // terms sum over those bins, −(first + last) since all bins sum to 0.
+        let strip = |j: usize| {
+            -(c1 * ay.d_pos[j] * (ax.d_pos[0] + ax.d_pos[last])
+                + c2 * ay.d_sigma[j] * (ax.d_sigma[0] + ax.d_sigma[last])
+                + c3 * ay.he2[j] * (ax.he2[0] + ax.he2[last]))
+        };
+        let outs = [
+            ax.f[0],
+            ax.f[last],
+            ay.f[0] * inner + strip(0),
+            ay.f[last] * inner + strip(last),
+        ];
         let d_outs = [
             [ax.d_pos[0], 0.0, ax.d_sigma[0], 0.0],
             [ax.d_pos[last], 0.0, ax.d_sigma[last], 0.0],
@@ -687,15 +848,17 @@ fn normal<const NB: usize>(
                 continue;
             }
             out.g[r1] += wr * r;
+            // The lower triangle, down column r1: contiguous in nalgebra's
+            // column-major storage.
             for (r2, &v) in row.iter().enumerate().skip(r1) {
-                out.a[(r1, r2)] += wr * v;
+                out.a[(r2, r1)] += wr * v;
             }
         }
     }
     if jacobian {
         for r1 in 0..NP {
             for r2 in 0..r1 {
-                out.a[(r1, r2)] = out.a[(r2, r1)];
+                out.a[(r2, r1)] = out.a[(r1, r2)];
             }
         }
     }
@@ -719,6 +882,7 @@ pub fn refine_corners_model(
         intrinsics,
     )
     .map(|f| f.corners_px)
+    .map_err(VisionError::from)
 }
 
 #[cfg(test)]
@@ -747,6 +911,103 @@ mod tests {
             let d = (phi_cdf_pdf(x + 1e-4).0 - phi_cdf_pdf(x - 1e-4).0) / 2e-4;
             assert!((d - p).abs() < 2e-3, "x {x}: dΦ {d} vs φ {p}");
         }
+    }
+
+    #[test]
+    fn axis_bins_sit_where_the_grid_is() {
+        // Bin 1 is the quiet zone [−1, 0], bin 2 the first cell [0, 1].
+        let a = axis::<12>(0.5, 0.05);
+        assert!((a.f[2] - 1.0).abs() < 1e-9, "{:?}", a.f);
+        let b = axis::<12>(0.0, 0.1);
+        assert!(
+            (b.f[1] - 0.5).abs() < 1e-6 && (b.f[2] - 0.5).abs() < 1e-6,
+            "{:?}",
+            b.f
+        );
+        let c = axis::<12>(-3.0, 0.2);
+        assert!((c.f[0] - 1.0).abs() < 1e-9, "outside left: {:?}", c.f);
+        let d = axis::<12>(8.5, 0.1);
+        assert!(
+            (d.f[10] - 1.0).abs() < 1e-9,
+            "quiet zone right of 8 cells: {:?}",
+            d.f
+        );
+    }
+
+    #[test]
+    fn jacobian_rows_match_finite_differences() {
+        // One pixel at a time: then g = row·r and the row is g / r.
+        let pattern = marker_pattern(Dictionary::AprilTag36h11, 1).unwrap();
+        let mask = white_mask::<12>(&pattern);
+        let frame = Frame {
+            centre: V2::new(100.0, 80.0),
+            width: 24.0,
+        };
+        let corners = [(88.0, 68.0), (112.3, 68.4), (112.0, 92.1), (88.2, 91.7)]
+            .map(|(x, y)| frame.to_local(V2::new(x, y)));
+        let g = image_to_marker(&corners, 8.0).unwrap();
+        let mut params = SVector::<f64, NP>::zeros();
+        params
+            .fixed_rows_mut::<8>(0)
+            .copy_from_slice(&mapping_params(&g));
+        params[SIGMA] = 0.9;
+        let levels = [30.0, 2.0, -1.0, 220.0, -3.0, 4.0, 20.0, 25.0, 15.0, 18.0];
+        for (k, l) in levels.iter().enumerate() {
+            params[BLACK + k] = *l;
+        }
+        let mut checked = 0;
+        // Pixels on the border's edges, a bit edge and the quiet zone's outer edge.
+        for &(x, y) in &[
+            (88.3, 75.0),
+            (100.2, 68.1),
+            (97.0, 80.4),
+            (86.1, 84.0),
+            (104.9, 91.9),
+        ] {
+            let mut scratch = TemplateScratch::default();
+            scratch.pixels.push(Px {
+                p: frame.to_local(V2::new(x, y)),
+                value: 300.0,
+            });
+            scratch.weights.push(1.0);
+            let at = normal::<12>(&mut scratch, &mask, &params, &frame, true).unwrap();
+            let r = scratch.residuals[0];
+            let mut numeric = [0.0; NP];
+            for (q, d) in numeric.iter_mut().enumerate() {
+                let h = if q < 8 { 1e-6 } else { 1e-5 };
+                let mut up = params;
+                up[q] += h;
+                let mut down = params;
+                down[q] -= h;
+                let frozen = Some(&g);
+                normal_blur_from::<12>(&mut scratch, &mask, &up, &frame, false, frozen).unwrap();
+                let r_up = scratch.residuals[0];
+                normal_blur_from::<12>(&mut scratch, &mask, &down, &frame, false, frozen).unwrap();
+                let r_down = scratch.residuals[0];
+                *d = -(r_up - r_down) / (2.0 * h);
+            }
+            // With the blur's shape frozen (what the Jacobian leaves out) the
+            // geometric rows are the model's derivatives up to the ρ terms'
+            // (small here: the marker is square to the image); the levels' exact.
+            let scale = numeric[..8].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            for (q, &num) in numeric.iter().enumerate() {
+                let analytic = at.g[q] / r;
+                let tol = if q < 8 {
+                    0.02 * scale + 1e-6
+                } else if q == SIGMA {
+                    // The ρ terms' dependence on σ is left out too.
+                    0.1 * num.abs() + 1e-3
+                } else {
+                    1e-4 * (1.0 + num.abs())
+                };
+                assert!(
+                    (num - analytic).abs() <= tol,
+                    "pixel ({x}, {y}) parameter {q}: analytic {analytic} numeric {num}"
+                );
+                checked += 1;
+            }
+        }
+        assert_eq!(checked, 5 * NP);
     }
 
     #[test]
@@ -826,6 +1087,44 @@ mod tests {
         assert!(
             model_rms < 0.4 * edge_rms,
             "model {model_rms:.4} px against edge {edge_rms:.4} px"
+        );
+    }
+
+    #[test]
+    fn model_fit_holds_for_markers_seen_at_a_grazing_angle() {
+        // 15 cm at 1.2 m, 60° off its normal about its diagonal: the blur is
+        // correlated in marker cells (ρ ≈ 0.6). Without the ρ terms the fit
+        // repeated 0.1–0.2 px here (the review's numpy port of the model).
+        let cam = CameraIntrinsics::ideal(260, 200, 600.0);
+        let pattern = marker_pattern(Dictionary::AprilTag36h11, 1).unwrap();
+        let (mut sq, mut n) = (0.0, 0);
+        for (i, roll) in [45.0f64, 135.0, -45.0].iter().enumerate() {
+            let mut scene = Scene::new(cam);
+            let centre = Vector3::new(0.0, 0.0, 1.2);
+            let tilt = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 60f64.to_radians());
+            let spin = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll.to_radians());
+            scene.markers.push(SceneMarker::new(
+                pattern.clone(),
+                0.15,
+                Pose::new(tilt * spin, centre),
+            ));
+            scene.blur_sigma_px = 0.9;
+            scene.noise_sigma = 1.0;
+            scene.seed = i as u64;
+            let truth = scene.marker_corners_px(0).unwrap();
+            let image = scene.render();
+            let edge = refine_corners_edge(&image, &truth.map(|c| c + V2::new(0.2, 0.2)), 8, None)
+                .unwrap();
+            let model = refine_corners_model(&image, &edge, &pattern, None).unwrap();
+            for k in 0..4 {
+                sq += (model[k] - truth[k]).norm_squared();
+                n += 2;
+            }
+        }
+        let rms = (sq / n as f64).sqrt();
+        assert!(
+            rms < 0.02,
+            "model fit corner RMS {rms:.4} px at 60° about the diagonal"
         );
     }
 
