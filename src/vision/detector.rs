@@ -633,8 +633,9 @@ impl Detector {
     }
 
     /// The model fit of a small marker seeded with its edge-refined corners;
-    /// `None` (counted) when it does not settle, or when the marker's cells
-    /// are large enough for the edge refinement alone.
+    /// `None` (counted) when it does not settle; `None` (not counted) when
+    /// the marker's cells are large enough for the edge refinement alone or
+    /// its id is not one of the expected ones ([`Self::set_expected_ids`]).
     fn model_fit(
         &mut self,
         image: &GrayImage,
@@ -646,6 +647,10 @@ impl Detector {
             .map(|k| (corners_px[(k + 1) % 4] - corners_px[k]).norm())
             .fold(f64::INFINITY, f64::min);
         if !(side / cells <= TEMPLATE_MAX_CELL_PX) || id < 0 {
+            return None;
+        }
+        // Markers nobody poses (other ids in view) are not worth its time.
+        if !self.expected_ids.is_empty() && !self.expected_ids.contains(&id) {
             return None;
         }
         let slot = id as usize;

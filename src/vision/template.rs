@@ -59,11 +59,17 @@ const ROI_QUIET_CELLS: f64 = 1.0;
 /// Largest cell the fit is for, px: above it the edge refinement's repeated
 /// error is already below 0.01 px and the fit would cost time for nothing.
 pub(crate) const TEMPLATE_MAX_CELL_PX: f64 = 6.0;
+/// About how many pixels a fit uses at most (see `fit`): the head marker at
+/// 640×480 uses all of its ~550; larger markers a regular subset. Measured
+/// (`--example template_accuracy`): with 1000 a 1080p head marker repeats
+/// 0.005 px at 1.4–2.2 ms per fit, with 1500 0.004 px at 2.8–3.9 ms, with
+/// all (2800) 0.003 px at 7 ms; the edge refinement alone 0.006–0.018 px.
+const MAX_PIXELS: f64 = 1000.0;
 /// Least cell the fit accepts, px.
 const TEMPLATE_MIN_CELL_PX: f64 = 1.2;
 const MAX_ITERATIONS: usize = 20;
 /// Converged when no corner moves by more than this, px.
-const STEP_TOLERANCE_PX: f64 = 2e-4;
+const STEP_TOLERANCE_PX: f64 = 1e-3;
 /// Huber threshold in robust standard deviations of the residuals.
 const HUBER_K: f64 = 2.5;
 /// Blur σ the fit may end with, px: outside it the model does not hold.
@@ -274,8 +280,7 @@ fn apply(g: &Matrix3<f64>, p: &V2) -> (f64, f64, f64) {
 
 /// Φ(x), the standard normal distribution, with φ(x) (Abramowitz & Stegun
 /// 7.1.26 for erf: absolute error below 1.5e-7, far under a grey level).
-#[inline]
-fn phi_cdf_pdf(x: f64) -> (f64, f64) {
+fn phi_cdf_pdf_direct(x: f64) -> (f64, f64) {
     const INV_SQRT_2PI: f64 = 0.398_942_280_401_432_7;
     let e = (-0.5 * x * x).exp();
     let z = x.abs() * std::f64::consts::FRAC_1_SQRT_2;
@@ -287,6 +292,54 @@ fn phi_cdf_pdf(x: f64) -> (f64, f64) {
     let tail = 0.5 * poly * e; // Φ(−|x|)
     let cdf = if x >= 0.0 { 1.0 - tail } else { tail };
     (cdf, INV_SQRT_2PI * e)
+}
+
+/// Φ and φ tabulated on [−5, 5] every 1/32 with their derivatives, for cubic
+/// Hermite interpolation: within 3e-8 of [`phi_cdf_pdf_direct`] (itself within
+/// 1.5e-7 of Φ) and without
+/// its exponential and division (the fit evaluates it some 10⁵ times). Beyond ±5,
+/// Φ is 0 or 1 and φ 0 (off by under 1.5e-6: edges that far do not move a
+/// grey level).
+const TABLE_MAX: f64 = 5.0;
+const TABLE_STEP: f64 = 1.0 / 32.0;
+const TABLE_LEN: usize = 321;
+
+fn normal_table() -> &'static [[f64; 3]; TABLE_LEN] {
+    static TABLE: std::sync::OnceLock<[[f64; 3]; TABLE_LEN]> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        let mut t = [[0.0; 3]; TABLE_LEN];
+        for (i, row) in t.iter_mut().enumerate() {
+            let x = -TABLE_MAX + i as f64 * TABLE_STEP;
+            let (c, p) = phi_cdf_pdf_direct(x);
+            *row = [c, p, -x * p];
+        }
+        t
+    })
+}
+
+#[inline]
+fn phi_cdf_pdf(x: f64) -> (f64, f64) {
+    // Written so that NaN lands in the first branch.
+    if !(x > -TABLE_MAX) {
+        return (0.0, 0.0);
+    }
+    if x >= TABLE_MAX {
+        return (1.0, 0.0);
+    }
+    let s = (x + TABLE_MAX) / TABLE_STEP;
+    let i = (s as usize).min(TABLE_LEN - 2);
+    let t = s - i as f64;
+    let table = normal_table();
+    let ([c0, p0, d0], [c1, p1, d1]) = (table[i], table[i + 1]);
+    let (t2, t3) = (t * t, t * t * t);
+    let h00 = 2.0 * t3 - 3.0 * t2 + 1.0;
+    let h10 = (t3 - 2.0 * t2 + t) * TABLE_STEP;
+    let h01 = 3.0 * t2 - 2.0 * t3;
+    let h11 = (t3 - t2) * TABLE_STEP;
+    (
+        h00 * c0 + h10 * p0 + h01 * c1 + h11 * p1,
+        h00 * p0 + h10 * d0 + h01 * p1 + h11 * d1,
+    )
 }
 
 /// Per axis, the fractions of the pixel's blur in each of the `NB` bins and
@@ -471,11 +524,34 @@ fn fit<const NB: usize>(
     let width = side.max(1.0);
     let frame = Frame { centre, width };
     let mask = white_mask::<NB>(pattern);
+    // Larger markers are fitted on a regular subset of their pixels (the
+    // cost is per pixel; the edges stay densely sampled at any subset):
+    // about MAX_PIXELS of them.
+    let area = 0.5
+        * (0..4)
+            .map(|k| {
+                let (a, b) = (outer[k], outer[(k + 1) % 4]);
+                a.x * b.y - a.y * b.x
+            })
+            .sum::<f64>()
+            .abs();
+    let thin = (area / MAX_PIXELS).ceil().max(1.0) as usize;
+    let keep = |x: usize, y: usize| match thin {
+        1 => true,
+        2 => (x + y) % 2 == 0,
+        _ => {
+            let q = (thin as f64).sqrt().ceil() as usize;
+            x % q == 0 && y % q == 0
+        }
+    };
     let pixels = &mut scratch.pixels;
     pixels.clear();
     let w = image.width as usize;
     for y in (y0.ceil() as usize)..=(y1.floor() as usize) {
         for x in (x0.ceil() as usize)..=(x1.floor() as usize) {
+            if !keep(x, y) {
+                continue;
+            }
             let p = lens.undistort(V2::new(x as f64, y as f64));
             let (u, v, _) = apply(&g0, &p);
             // Written so that a NaN (an undistortion that failed) is skipped too.
@@ -893,6 +969,22 @@ mod tests {
     use crate::synth::{Scene, SceneMarker};
     use crate::vision::{marker_pattern, refine_corners_edge, Dictionary};
     use nalgebra::{UnitQuaternion, Vector3};
+
+    #[test]
+    fn tabulated_normal_matches_the_direct_one() {
+        for i in -7000..=7000 {
+            let x = i as f64 * 0.000_77;
+            let (c, p) = phi_cdf_pdf(x);
+            let (cd, pd) = phi_cdf_pdf_direct(x);
+            let tol = if x.abs() < TABLE_MAX { 3e-8 } else { 1.5e-6 };
+            assert!(
+                (c - cd).abs() < tol && (p - pd).abs() < tol,
+                "x {x}: {c} {p} vs {cd} {pd}"
+            );
+        }
+        assert_eq!(phi_cdf_pdf(f64::NAN), (0.0, 0.0));
+        assert_eq!(phi_cdf_pdf(7.0), (1.0, 0.0));
+    }
 
     #[test]
     fn normal_distribution_is_accurate_and_consistent() {
