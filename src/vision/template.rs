@@ -59,17 +59,11 @@ const ROI_QUIET_CELLS: f64 = 1.0;
 /// Largest cell the fit is for, px: above it the edge refinement's repeated
 /// error is already below 0.01 px and the fit would cost time for nothing.
 pub(crate) const TEMPLATE_MAX_CELL_PX: f64 = 6.0;
-/// About how many pixels a fit uses at most (see `fit`): the head marker at
-/// 640×480 uses all of its ~550; larger markers a regular subset. Measured
-/// (`--example template_accuracy`): with 1000 a 1080p head marker repeats
-/// 0.005 px at 1.4–2.2 ms per fit, with 1500 0.004 px at 2.8–3.9 ms, with
-/// all (2800) 0.003 px at 7 ms; the edge refinement alone 0.006–0.018 px.
-const MAX_PIXELS: f64 = 1000.0;
 /// Least cell the fit accepts, px.
 const TEMPLATE_MIN_CELL_PX: f64 = 1.2;
 const MAX_ITERATIONS: usize = 20;
 /// Converged when no corner moves by more than this, px.
-const STEP_TOLERANCE_PX: f64 = 1e-3;
+const STEP_TOLERANCE_PX: f64 = 2e-4;
 /// Huber threshold in robust standard deviations of the residuals.
 const HUBER_K: f64 = 2.5;
 /// Blur σ the fit may end with, px: outside it the model does not hold.
@@ -524,34 +518,11 @@ fn fit<const NB: usize>(
     let width = side.max(1.0);
     let frame = Frame { centre, width };
     let mask = white_mask::<NB>(pattern);
-    // Larger markers are fitted on a regular subset of their pixels (the
-    // cost is per pixel; the edges stay densely sampled at any subset):
-    // about MAX_PIXELS of them.
-    let area = 0.5
-        * (0..4)
-            .map(|k| {
-                let (a, b) = (outer[k], outer[(k + 1) % 4]);
-                a.x * b.y - a.y * b.x
-            })
-            .sum::<f64>()
-            .abs();
-    let thin = (area / MAX_PIXELS).ceil().max(1.0) as usize;
-    let keep = |x: usize, y: usize| match thin {
-        1 => true,
-        2 => (x + y) % 2 == 0,
-        _ => {
-            let q = (thin as f64).sqrt().ceil() as usize;
-            x % q == 0 && y % q == 0
-        }
-    };
     let pixels = &mut scratch.pixels;
     pixels.clear();
     let w = image.width as usize;
     for y in (y0.ceil() as usize)..=(y1.floor() as usize) {
         for x in (x0.ceil() as usize)..=(x1.floor() as usize) {
-            if !keep(x, y) {
-                continue;
-            }
             let p = lens.undistort(V2::new(x as f64, y as f64));
             let (u, v, _) = apply(&g0, &p);
             // Written so that a NaN (an undistortion that failed) is skipped too.
