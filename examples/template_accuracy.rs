@@ -15,7 +15,7 @@
 
 use nalgebra::{Vector2, Vector3};
 use rand::{Rng, SeedableRng};
-use vrparity::camera::GrayImage;
+use vrparity::camera::{jpeg_roundtrip, GrayImage};
 use vrparity::geometry::{CameraIntrinsics, Pose};
 use vrparity::synth::rig::look_at;
 use vrparity::synth::{Scene, SceneMarker};
@@ -95,25 +95,6 @@ fn render_psf(scene: &Scene, psf: &str, rng: &mut impl Rng) -> GrayImage {
     out
 }
 
-fn jpeg(image: &GrayImage, quality: u8) -> GrayImage {
-    let mut bytes = vec![];
-    let enc = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, quality);
-    image::ImageEncoder::write_image(
-        enc,
-        &image.pixels,
-        image.width,
-        image.height,
-        image::ExtendedColorType::L8,
-    )
-    .unwrap();
-    let d = image::load_from_memory(&bytes).unwrap().to_luma8();
-    GrayImage {
-        width: d.width(),
-        height: d.height(),
-        pixels: d.into_raw(),
-    }
-}
-
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let views: u64 = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(20);
@@ -188,7 +169,7 @@ fn main() {
                 render_psf(&scene, &psf, &mut rng)
             };
             if jpeg_q > 0 {
-                image = jpeg(&image, jpeg_q);
+                image = jpeg_roundtrip(&image, jpeg_q).unwrap();
             }
             det.reset();
             let found = det.detect(&image).unwrap();

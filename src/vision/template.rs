@@ -46,7 +46,8 @@ use nalgebra::{Matrix3, SMatrix, SVector, Vector2, Vector3};
 
 type V2 = Vector2<f64>;
 
-/// Parameters: 8 corner coordinates, blur σ, black (3), white (3), outside (4).
+/// Parameters: the mapping's 8 entries (g₀₀ … g₂₁), blur σ, black (3), white (3),
+/// outside (4).
 const NP: usize = 19;
 const SIGMA: usize = 8;
 const BLACK: usize = 9;
