@@ -794,6 +794,24 @@ fn overlay_draws_outline_and_axes() {
 use crate::geometry::{opencv_to_unity, Pose};
 use crate::synth::{Occluder, Scene, SceneMarker};
 
+/// A scene of `marker` alone, camera at the origin, rendered with blur σ
+/// `blur_sigma_px`, noise σ `noise_sigma` and noise seed `seed` (the set-up
+/// of the refinement tests here and of the model fit's, `template::tests`).
+pub(super) fn one_marker_scene(
+    cam: &CameraIntrinsics,
+    marker: SceneMarker,
+    blur_sigma_px: f64,
+    noise_sigma: f64,
+    seed: u64,
+) -> Scene {
+    let mut scene = Scene::new(*cam);
+    scene.markers.push(marker);
+    scene.blur_sigma_px = blur_sigma_px;
+    scene.noise_sigma = noise_sigma;
+    scene.seed = seed;
+    scene
+}
+
 /// A scene with one marker at the OpenCV-convention pose, camera at the origin.
 fn synth_scene(
     cam: &CameraIntrinsics,
@@ -803,7 +821,6 @@ fn synth_scene(
     size_m: f64,
     seed: u64,
 ) -> Scene {
-    let mut scene = Scene::new(*cam);
     let camera_from_marker: Pose = opencv_to_unity(&pose_cv.0, &pose_cv.1);
     let mut marker = SceneMarker::new(
         marker_pattern(dict, id).unwrap(),
@@ -811,11 +828,7 @@ fn synth_scene(
         camera_from_marker,
     );
     marker.quiet_zone_cells = 1.5;
-    scene.markers.push(marker);
-    scene.blur_sigma_px = 0.8;
-    scene.noise_sigma = 2.0;
-    scene.seed = seed;
-    scene
+    one_marker_scene(cam, marker, 0.8, 2.0, seed)
 }
 
 /// Bias and RMS of each refinement on synth scenes (same images for all).
