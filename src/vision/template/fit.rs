@@ -1,7 +1,7 @@
 //! The Levenberg–Marquardt driver: pixels, start, iterations, refusal checks.
 
 use super::mapping::{apply, corners_of, image_to_marker, mapping_params, marker_to_image, Frame};
-use super::model::{normal, white_mask};
+use super::model::{evaluate, normal_equations, white_mask, Normal};
 use super::{
     FitFailure, Px, TemplateFit, TemplateScratch, BLACK, HUBER_K, MAX_ITERATIONS,
     MAX_OUTLIER_FRACTION, NP, OUTLIER_SIGMAS, ROI_QUIET_CELLS, SIGMA, SIGMA_RANGE_PX,
@@ -107,7 +107,8 @@ pub(super) fn fit<const NB: usize>(
     let degenerate = || FitFailure::Degenerate;
     {
         // Levels only: a linear solve at the seed geometry.
-        let nrm = normal::<NB>(scratch, &mask, &params, &frame, true).ok_or_else(degenerate)?;
+        evaluate::<NB>(scratch, &mask, &params, &frame, true).ok_or_else(degenerate)?;
+        let nrm = normal_equations(scratch);
         let mut a = SMatrix::<f64, 10, 10>::zeros();
         let mut g = SVector::<f64, 10>::zeros();
         for r in 0..10 {
@@ -122,16 +123,18 @@ pub(super) fn fit<const NB: usize>(
             params[BLACK + r] += delta[r];
         }
     }
-    // Residuals at the current parameters (left in the scratch by the last
-    // evaluation there) → Huber weights → normal equations.
-    let refresh = |scratch: &mut TemplateScratch, params: &SVector<f64, NP>| {
+    // Residuals and Jacobian rows at the current parameters (left in the
+    // scratch by the last evaluation, there) → Huber weights → normal equations.
+    let refresh = |scratch: &mut TemplateScratch| -> Result<Normal, FitFailure> {
         update_weights(scratch)?;
-        normal::<NB>(scratch, &mask, params, &frame, true).ok_or_else(degenerate)
+        Ok(normal_equations(scratch))
     };
-    normal::<NB>(scratch, &mask, &params, &frame, false).ok_or_else(degenerate)?;
+    evaluate::<NB>(scratch, &mask, &params, &frame, true).ok_or_else(degenerate)?;
     let mut lambda = 1e-3;
     let mut iterations = 0;
-    let mut current = refresh(scratch, &params)?;
+    let mut current = refresh(scratch)?;
+    // Whether the scratch holds the residuals at `params` (not a rejected trial's).
+    let mut at_params = true;
     let mut converged = false;
     while iterations < MAX_ITERATIONS {
         iterations += 1;
@@ -154,11 +157,16 @@ pub(super) fn fit<const NB: usize>(
             (Some(a), Some(b)) => (0..4).map(|k| (a[k] - b[k]).norm()).fold(0.0, f64::max),
             _ => f64::INFINITY,
         };
-        match normal::<NB>(scratch, &mask, &trial, &frame, false) {
-            Some(t) if t.cost < current.cost => {
+        // With rows: when the step is taken, its normal equations need no
+        // second evaluation of the model.
+        let cost = evaluate::<NB>(scratch, &mask, &trial, &frame, true);
+        at_params = false;
+        match cost {
+            Some(cost) if cost < current.cost => {
                 params = trial;
+                at_params = true;
                 lambda = (lambda / 3.0).max(1e-7);
-                current = refresh(scratch, &params)?;
+                current = refresh(scratch)?;
                 if step < STEP_TOLERANCE_PX {
                     converged = true;
                     break;
@@ -197,7 +205,9 @@ pub(super) fn fit<const NB: usize>(
             });
         }
     }
-    normal::<NB>(scratch, &mask, &params, &frame, false).ok_or_else(degenerate)?;
+    if !at_params {
+        evaluate::<NB>(scratch, &mask, &params, &frame, false).ok_or_else(degenerate)?;
+    }
     let rms = (scratch.residuals.iter().map(|r| r * r).sum::<f64>() / count as f64).sqrt();
     // The model must explain the pixels: a narrower quiet zone than the
     // standard one cell, glare, or a view the model does not hold for leave

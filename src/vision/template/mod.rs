@@ -95,6 +95,8 @@ pub(crate) struct TemplateScratch {
     pixels: Vec<Px>,
     residuals: Vec<f64>,
     weights: Vec<f64>,
+    /// The Jacobian rows of the last evaluation (see `model::evaluate`).
+    rows: Vec<[f64; NP]>,
     white: Vec<f64>,
 }
 

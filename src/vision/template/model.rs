@@ -77,7 +77,7 @@ pub(super) struct Axis<const NB: usize> {
     pub(super) d_pos: [f64; NB],
     pub(super) d_sigma: [f64; NB],
     /// Per bin, the difference of (a² − 1)·φ(a) over its edges: the third
-    /// term of the correlation series (see [`normal`]).
+    /// term of the correlation series (see [`evaluate`]).
     pub(super) he2: [f64; NB],
     pub(super) lo: usize,
     pub(super) hi: usize,
@@ -156,35 +156,86 @@ pub(super) fn white_mask<const NB: usize>(pattern: &MarkerPattern) -> [[f64; NB]
     w
 }
 
+/// The weighted normal equations JᵀWJ, JᵀWr and the cost rᵀWr.
 pub(super) struct Normal {
     pub(super) a: SMatrix<f64, NP, NP>,
     pub(super) g: SVector<f64, NP>,
     pub(super) cost: f64,
 }
 
-/// Weighted normal equations of the model at `params` (residuals stored in
-/// the scratch). With `jacobian` false only the cost is computed.
-pub(super) fn normal<const NB: usize>(
+/// Evaluates the model at `params`: its residuals, and with `rows` its
+/// Jacobian rows, into the scratch; returns the cost with the scratch's
+/// weights. The rows are kept so that a trial step the fit accepts needs no
+/// second evaluation for its normal equations ([`normal_equations`]).
+pub(super) fn evaluate<const NB: usize>(
     scratch: &mut TemplateScratch,
     mask: &[[f64; NB]; NB],
     params: &SVector<f64, NP>,
     frame: &Frame,
-    jacobian: bool,
-) -> Option<Normal> {
-    normal_blur_from::<NB>(scratch, mask, params, frame, jacobian, None)
+    rows: bool,
+) -> Option<f64> {
+    evaluate_blur_from::<NB>(scratch, mask, params, frame, rows, None)
 }
 
-/// [`normal`], with the blur's shape in marker cells (extent, ρ) taken from
+/// [`evaluate`], with the blur's shape in marker cells (extent, ρ) taken from
 /// `blur_mapping` instead of the parameters' mapping when given: the model
 /// whose exact derivatives the Jacobian's geometric rows are (tests).
-pub(super) fn normal_blur_from<const NB: usize>(
+pub(super) fn evaluate_blur_from<const NB: usize>(
     scratch: &mut TemplateScratch,
     mask: &[[f64; NB]; NB],
     params: &SVector<f64, NP>,
     frame: &Frame,
-    jacobian: bool,
+    rows: bool,
     blur_mapping: Option<&Matrix3<f64>>,
-) -> Option<Normal> {
+) -> Option<f64> {
+    // Two instances: a cost-only evaluation computes no derivatives.
+    if rows {
+        evaluate_impl::<NB, true>(scratch, mask, params, frame, blur_mapping)
+    } else {
+        evaluate_impl::<NB, false>(scratch, mask, params, frame, blur_mapping)
+    }
+}
+
+/// The weighted normal equations from the residuals and Jacobian rows of the
+/// last evaluation ([`evaluate`] with rows) and the scratch's weights.
+pub(super) fn normal_equations(scratch: &TemplateScratch) -> Normal {
+    debug_assert_eq!(scratch.rows.len(), scratch.residuals.len());
+    let mut out = Normal {
+        a: SMatrix::zeros(),
+        g: SVector::zeros(),
+        cost: 0.0,
+    };
+    for (i, (row, &r)) in scratch.rows.iter().zip(&scratch.residuals).enumerate() {
+        let wgt = scratch.weights.get(i).copied().unwrap_or(1.0);
+        out.cost += wgt * r * r;
+        for r1 in 0..NP {
+            let wr = wgt * row[r1];
+            if wr == 0.0 {
+                continue;
+            }
+            out.g[r1] += wr * r;
+            // The lower triangle, down column r1: contiguous in nalgebra's
+            // column-major storage.
+            for (r2, &v) in row.iter().enumerate().skip(r1) {
+                out.a[(r2, r1)] += wr * v;
+            }
+        }
+    }
+    for r1 in 0..NP {
+        for r2 in 0..r1 {
+            out.a[(r2, r1)] = out.a[(r1, r2)];
+        }
+    }
+    out
+}
+
+fn evaluate_impl<const NB: usize, const ROWS: bool>(
+    scratch: &mut TemplateScratch,
+    mask: &[[f64; NB]; NB],
+    params: &SVector<f64, NP>,
+    frame: &Frame,
+    blur_mapping: Option<&Matrix3<f64>>,
+) -> Option<f64> {
     let g = mapping(params);
     let sigma = params[SIGMA].max(1e-3);
     // Blur and pixel box, px² → local units.
@@ -200,18 +251,16 @@ pub(super) fn normal_blur_from<const NB: usize>(
             params[OUTSIDE + 3],
         ],
     );
-    let mut out = Normal {
-        a: SMatrix::zeros(),
-        g: SVector::zeros(),
-        cost: 0.0,
-    };
+    let mut cost = 0.0;
     let TemplateScratch {
         pixels,
         residuals,
         weights,
+        rows,
         ..
     } = scratch;
     residuals.clear();
+    rows.clear();
     for (i, px) in pixels.iter().enumerate() {
         let wgt = weights.get(i).copied().unwrap_or(1.0);
         let (u, v, wz) = apply(&g, &px.p);
@@ -316,8 +365,8 @@ pub(super) fn normal_blur_from<const NB: usize>(
         }
         let r = px.value - model;
         residuals.push(r);
-        out.cost += wgt * r * r;
-        if !jacobian {
+        cost += wgt * r * r;
+        if !ROWS {
             continue;
         }
         // ∂model/∂(u, v, sx, sy): the levels weight the fractions' changes.
@@ -346,25 +395,7 @@ pub(super) fn normal_blur_from<const NB: usize>(
         row[WHITE + 1] = white * lx;
         row[WHITE + 2] = white * ly;
         row[OUTSIDE..OUTSIDE + 4].copy_from_slice(&outs);
-        for r1 in 0..NP {
-            let wr = wgt * row[r1];
-            if wr == 0.0 {
-                continue;
-            }
-            out.g[r1] += wr * r;
-            // The lower triangle, down column r1: contiguous in nalgebra's
-            // column-major storage.
-            for (r2, &v) in row.iter().enumerate().skip(r1) {
-                out.a[(r2, r1)] += wr * v;
-            }
-        }
+        rows.push(row);
     }
-    if jacobian {
-        for r1 in 0..NP {
-            for r2 in 0..r1 {
-                out.a[(r2, r1)] = out.a[(r1, r2)];
-            }
-        }
-    }
-    Some(out)
+    Some(cost)
 }

@@ -1,6 +1,7 @@
 use super::mapping::{image_to_marker, mapping_params, Frame};
 use super::model::{
-    axis, normal, normal_blur_from, phi_cdf_pdf, phi_cdf_pdf_direct, white_mask, TABLE_MAX,
+    axis, evaluate, evaluate_blur_from, normal_equations, phi_cdf_pdf, phi_cdf_pdf_direct,
+    white_mask, TABLE_MAX,
 };
 use super::*;
 use crate::geometry::Pose;
@@ -103,7 +104,8 @@ fn jacobian_rows_match_finite_differences() {
             value: 300.0,
         });
         scratch.weights.push(1.0);
-        let at = normal::<12>(&mut scratch, &mask, &params, &frame, true).unwrap();
+        evaluate::<12>(&mut scratch, &mask, &params, &frame, true).unwrap();
+        let at = normal_equations(&scratch);
         let r = scratch.residuals[0];
         let mut numeric = [0.0; NP];
         for (q, d) in numeric.iter_mut().enumerate() {
@@ -113,9 +115,9 @@ fn jacobian_rows_match_finite_differences() {
             let mut down = params;
             down[q] -= h;
             let frozen = Some(&g);
-            normal_blur_from::<12>(&mut scratch, &mask, &up, &frame, false, frozen).unwrap();
+            evaluate_blur_from::<12>(&mut scratch, &mask, &up, &frame, false, frozen).unwrap();
             let r_up = scratch.residuals[0];
-            normal_blur_from::<12>(&mut scratch, &mask, &down, &frame, false, frozen).unwrap();
+            evaluate_blur_from::<12>(&mut scratch, &mask, &down, &frame, false, frozen).unwrap();
             let r_down = scratch.residuals[0];
             *d = -(r_up - r_down) / (2.0 * h);
         }
