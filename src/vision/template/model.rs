@@ -31,8 +31,11 @@ pub(super) const TABLE_MAX: f64 = 5.0;
 const TABLE_STEP: f64 = 1.0 / 32.0;
 const TABLE_LEN: usize = 321;
 
-fn normal_table() -> &'static [[f64; 3]; TABLE_LEN] {
-    static TABLE: std::sync::OnceLock<[[f64; 3]; TABLE_LEN]> = std::sync::OnceLock::new();
+/// Per node: Φ, φ and φ′.
+pub(super) type NormalTable = [[f64; 3]; TABLE_LEN];
+
+pub(super) fn normal_table() -> &'static NormalTable {
+    static TABLE: std::sync::OnceLock<NormalTable> = std::sync::OnceLock::new();
     TABLE.get_or_init(|| {
         let mut t = [[0.0; 3]; TABLE_LEN];
         for (i, row) in t.iter_mut().enumerate() {
@@ -44,8 +47,15 @@ fn normal_table() -> &'static [[f64; 3]; TABLE_LEN] {
     })
 }
 
-#[inline]
+#[cfg(test)]
 pub(super) fn phi_cdf_pdf(x: f64) -> (f64, f64) {
+    phi_cdf_pdf_from(normal_table(), x)
+}
+
+/// Φ(x) and φ(x) from the table, which the caller fetches once (not once a
+/// call: its lazy initialisation is checked on every fetch).
+#[inline]
+pub(super) fn phi_cdf_pdf_from(table: &NormalTable, x: f64) -> (f64, f64) {
     // Written so that NaN lands in the first branch.
     if !(x > -TABLE_MAX) {
         return (0.0, 0.0);
@@ -56,7 +66,6 @@ pub(super) fn phi_cdf_pdf(x: f64) -> (f64, f64) {
     let s = (x + TABLE_MAX) / TABLE_STEP;
     let i = (s as usize).min(TABLE_LEN - 2);
     let t = s - i as f64;
-    let table = normal_table();
     let ([c0, p0, d0], [c1, p1, d1]) = (table[i], table[i + 1]);
     let (t2, t3) = (t * t, t * t * t);
     let h00 = 2.0 * t3 - 3.0 * t2 + 1.0;
@@ -87,52 +96,75 @@ pub(super) struct Axis<const NB: usize> {
 /// 4e-6 of the contrast (under 0.001 grey levels): treated as fully on one side.
 const EDGE_REACH_SIGMAS: f64 = 4.5;
 
-/// Bins along one marker axis: outside, quiet zone, the pattern's cells,
-/// quiet zone, outside. Edge k (between bins k − 1 and k, k = 1..NB−1) is
-/// at k − 2 cells; bin 0 starts at −∞ and bin NB − 1 ends at +∞.
+impl<const NB: usize> Axis<NB> {
+    pub(super) fn new() -> Self {
+        Axis {
+            f: [0.0; NB],
+            d_pos: [0.0; NB],
+            d_sigma: [0.0; NB],
+            he2: [0.0; NB],
+            lo: 0,
+            hi: 0,
+        }
+    }
+
+    /// Sets the bins for a pixel at `pos` (cells) with blur `sigma` (cells).
+    /// Bins along one marker axis: outside, quiet zone, the pattern's cells,
+    /// quiet zone, outside. Edge k (between bins k − 1 and k, k = 1..NB−1) is
+    /// at k − 2 cells; bin 0 starts at −∞ and bin NB − 1 ends at +∞.
+    ///
+    /// One `Axis` serves every pixel of an evaluation: only the last pixel's
+    /// bins `lo..=hi` are cleared, not the whole arrays (twice a pixel, that
+    /// zeroing was a measurable part of the fit).
+    pub(super) fn set(&mut self, pos: f64, sigma: f64, table: &NormalTable) {
+        for b in self.lo..=self.hi {
+            self.f[b] = 0.0;
+            self.d_pos[b] = 0.0;
+            self.d_sigma[b] = 0.0;
+            self.he2[b] = 0.0;
+        }
+        let reach = EDGE_REACH_SIGMAS * sigma;
+        let k_lo = (pos + 2.0 - reach).ceil().max(1.0);
+        let k_hi = (pos + 2.0 + reach).floor().min((NB - 1) as f64);
+        if !(k_lo <= k_hi) {
+            // No edge within reach: the pixel sees one bin only.
+            let b = (pos + 2.0).floor().clamp(0.0, (NB - 1) as f64) as usize;
+            self.f[b] = 1.0;
+            self.lo = b;
+            self.hi = b;
+            return;
+        }
+        let (k_lo, k_hi) = (k_lo as usize, k_hi as usize);
+        // Below the first edge evaluated: Φ = 0, φ = 0.
+        let (mut prev_cdf, mut prev_pdf, mut prev_a) = (0.0, 0.0, 0.0);
+        for k in k_lo..=k_hi + 1 {
+            // Edge k closes bin k − 1; past the last edge evaluated: Φ = 1, φ = 0.
+            let (cdf, pdf, a) = if k <= k_hi {
+                let a = ((k as f64 - 2.0) - pos) / sigma;
+                let (c, p) = phi_cdf_pdf_from(table, a);
+                (c, p, a)
+            } else {
+                (1.0, 0.0, 0.0)
+            };
+            let bin = k - 1;
+            self.f[bin] = cdf - prev_cdf;
+            self.d_pos[bin] = -(pdf - prev_pdf) / sigma;
+            self.d_sigma[bin] = -(pdf * a - prev_pdf * prev_a) / sigma;
+            self.he2[bin] = (a * a - 1.0) * pdf - (prev_a * prev_a - 1.0) * prev_pdf;
+            prev_cdf = cdf;
+            prev_pdf = pdf;
+            prev_a = a;
+        }
+        self.lo = k_lo - 1;
+        self.hi = k_hi;
+    }
+}
+
+/// A fresh [`Axis`] set for one pixel (tests).
+#[cfg(test)]
 pub(super) fn axis<const NB: usize>(pos: f64, sigma: f64) -> Axis<NB> {
-    let mut out = Axis {
-        f: [0.0; NB],
-        d_pos: [0.0; NB],
-        d_sigma: [0.0; NB],
-        he2: [0.0; NB],
-        lo: 0,
-        hi: 0,
-    };
-    let reach = EDGE_REACH_SIGMAS * sigma;
-    let k_lo = (pos + 2.0 - reach).ceil().max(1.0);
-    let k_hi = (pos + 2.0 + reach).floor().min((NB - 1) as f64);
-    if !(k_lo <= k_hi) {
-        // No edge within reach: the pixel sees one bin only.
-        let b = (pos + 2.0).floor().clamp(0.0, (NB - 1) as f64) as usize;
-        out.f[b] = 1.0;
-        out.lo = b;
-        out.hi = b;
-        return out;
-    }
-    let (k_lo, k_hi) = (k_lo as usize, k_hi as usize);
-    // Below the first edge evaluated: Φ = 0, φ = 0.
-    let (mut prev_cdf, mut prev_pdf, mut prev_a) = (0.0, 0.0, 0.0);
-    for k in k_lo..=k_hi + 1 {
-        // Edge k closes bin k − 1; past the last edge evaluated: Φ = 1, φ = 0.
-        let (cdf, pdf, a) = if k <= k_hi {
-            let a = ((k as f64 - 2.0) - pos) / sigma;
-            let (c, p) = phi_cdf_pdf(a);
-            (c, p, a)
-        } else {
-            (1.0, 0.0, 0.0)
-        };
-        let bin = k - 1;
-        out.f[bin] = cdf - prev_cdf;
-        out.d_pos[bin] = -(pdf - prev_pdf) / sigma;
-        out.d_sigma[bin] = -(pdf * a - prev_pdf * prev_a) / sigma;
-        out.he2[bin] = (a * a - 1.0) * pdf - (prev_a * prev_a - 1.0) * prev_pdf;
-        prev_cdf = cdf;
-        prev_pdf = pdf;
-        prev_a = a;
-    }
-    out.lo = k_lo - 1;
-    out.hi = k_hi;
+    let mut out = Axis::new();
+    out.set(pos, sigma, normal_table());
     out
 }
 
@@ -261,6 +293,8 @@ fn evaluate_impl<const NB: usize, const ROWS: bool>(
     } = scratch;
     residuals.clear();
     rows.clear();
+    let table = normal_table();
+    let (mut ax, mut ay) = (Axis::<NB>::new(), Axis::<NB>::new());
     for (i, px) in pixels.iter().enumerate() {
         let wgt = weights.get(i).copied().unwrap_or(1.0);
         let (u, v, wz) = apply(&g, &px.p);
@@ -284,8 +318,8 @@ fn evaluate_impl<const NB: usize, const ROWS: bool>(
         );
         let sx = s * grad_u;
         let sy = s * grad_v;
-        let ax = axis::<NB>(u, sx);
-        let ay = axis::<NB>(v, sy);
+        ax.set(u, sx, table);
+        ay.set(v, sy, table);
         // White fraction and its derivatives: fxᵀ W fy.
         // Where the marker's axes are not perpendicular in the image, the
         // blur is correlated in marker cells (ρ): the bivariate normal's
