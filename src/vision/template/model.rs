@@ -92,6 +92,39 @@ pub(super) struct Axis<const NB: usize> {
     pub(super) hi: usize,
 }
 
+/// ⌈x⌉ without a call: x86-64's baseline has no rounding instruction, so
+/// `f64::ceil` is a libm call (the fit takes three of these a pixel and
+/// axis). Equal to `f64::ceil` but for the sign of a zero result.
+#[inline]
+pub(super) fn ceil(x: f64) -> f64 {
+    // From 2⁵² on every f64 is an integer; NaN and ±∞ fail the test too.
+    if x.abs() < 4_503_599_627_370_496.0 {
+        let t = x as i64 as f64;
+        if t < x {
+            t + 1.0
+        } else {
+            t
+        }
+    } else {
+        x
+    }
+}
+
+/// ⌊x⌋ likewise ([`ceil`]).
+#[inline]
+pub(super) fn floor(x: f64) -> f64 {
+    if x.abs() < 4_503_599_627_370_496.0 {
+        let t = x as i64 as f64;
+        if t > x {
+            t - 1.0
+        } else {
+            t
+        }
+    } else {
+        x
+    }
+}
+
 /// Edges further than this many σ from the pixel change its value by under
 /// 4e-6 of the contrast (under 0.001 grey levels): treated as fully on one side.
 const EDGE_REACH_SIGMAS: f64 = 4.5;
@@ -124,11 +157,11 @@ impl<const NB: usize> Axis<NB> {
             self.he2[b] = 0.0;
         }
         let reach = EDGE_REACH_SIGMAS * sigma;
-        let k_lo = (pos + 2.0 - reach).ceil().max(1.0);
-        let k_hi = (pos + 2.0 + reach).floor().min((NB - 1) as f64);
+        let k_lo = ceil(pos + 2.0 - reach).max(1.0);
+        let k_hi = floor(pos + 2.0 + reach).min((NB - 1) as f64);
         if !(k_lo <= k_hi) {
             // No edge within reach: the pixel sees one bin only.
-            let b = (pos + 2.0).floor().clamp(0.0, (NB - 1) as f64) as usize;
+            let b = floor(pos + 2.0).clamp(0.0, (NB - 1) as f64) as usize;
             self.f[b] = 1.0;
             self.lo = b;
             self.hi = b;

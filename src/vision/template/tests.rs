@@ -1,7 +1,7 @@
 use super::mapping::{image_to_marker, mapping_params, Frame};
 use super::model::{
-    axis, evaluate, evaluate_blur_from, normal_equations, phi_cdf_pdf, phi_cdf_pdf_direct,
-    white_mask, TABLE_MAX,
+    axis, ceil, evaluate, evaluate_blur_from, floor, normal_equations, phi_cdf_pdf,
+    phi_cdf_pdf_direct, white_mask, TABLE_MAX,
 };
 use super::*;
 use crate::geometry::Pose;
@@ -45,6 +45,35 @@ fn normal_distribution_is_accurate_and_consistent() {
         let d = (phi_cdf_pdf(x + 1e-4).0 - phi_cdf_pdf(x - 1e-4).0) / 2e-4;
         assert!((d - p).abs() < 2e-3, "x {x}: dΦ {d} vs φ {p}");
     }
+}
+
+#[test]
+fn ceil_and_floor_match_the_standard_ones() {
+    let big = 4_503_599_627_370_496.0;
+    let mut xs = vec![
+        0.0,
+        -0.0,
+        0.5,
+        -0.5,
+        1.0,
+        -1.0,
+        2.999_999_999,
+        -2.000_000_001,
+        big - 0.5,
+        -(big - 0.5),
+        big,
+        -big,
+        1e300,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    ];
+    xs.extend((-4000..4000).map(|i| i as f64 * 0.013_7));
+    for x in xs {
+        // == treats −0 and +0 alike: the sign of a zero is all that may differ.
+        assert!(ceil(x) == x.ceil(), "ceil({x}) = {}", ceil(x));
+        assert!(floor(x) == x.floor(), "floor({x}) = {}", floor(x));
+    }
+    assert!(ceil(f64::NAN).is_nan() && floor(f64::NAN).is_nan());
 }
 
 #[test]
