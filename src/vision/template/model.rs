@@ -265,30 +265,34 @@ pub(super) fn evaluate_blur_from<const NB: usize>(
 /// last evaluation ([`evaluate`] with rows) and the scratch's weights.
 pub(super) fn normal_equations(scratch: &TemplateScratch) -> Normal {
     debug_assert_eq!(scratch.rows.len(), scratch.residuals.len());
-    let mut out = Normal {
-        a: SMatrix::zeros(),
-        g: SVector::zeros(),
-        cost: 0.0,
-    };
+    // The lower triangle by columns, in plain arrays: the zipped slices
+    // vectorise (each entry is still summed pixel by pixel, in order).
+    let mut a = [[0.0; NP]; NP];
+    let mut g = [0.0; NP];
+    let mut cost = 0.0;
     for (i, (row, &r)) in scratch.rows.iter().zip(&scratch.residuals).enumerate() {
         let wgt = scratch.weights.get(i).copied().unwrap_or(1.0);
-        out.cost += wgt * r * r;
-        for r1 in 0..NP {
+        cost += wgt * r * r;
+        for (r1, col) in a.iter_mut().enumerate() {
             let wr = wgt * row[r1];
             if wr == 0.0 {
                 continue;
             }
-            out.g[r1] += wr * r;
-            // The lower triangle, down column r1: contiguous in nalgebra's
-            // column-major storage.
-            for (r2, &v) in row.iter().enumerate().skip(r1) {
-                out.a[(r2, r1)] += wr * v;
+            g[r1] += wr * r;
+            for (entry, &v) in col[r1..].iter_mut().zip(&row[r1..]) {
+                *entry += wr * v;
             }
         }
     }
+    let mut out = Normal {
+        a: SMatrix::zeros(),
+        g: SVector::from(g),
+        cost,
+    };
     for r1 in 0..NP {
-        for r2 in 0..r1 {
-            out.a[(r2, r1)] = out.a[(r1, r2)];
+        for r2 in r1..NP {
+            out.a[(r2, r1)] = a[r1][r2];
+            out.a[(r1, r2)] = a[r1][r2];
         }
     }
     out
