@@ -168,12 +168,16 @@ impl<const NB: usize> Axis<NB> {
             return;
         }
         let (k_lo, k_hi) = (k_lo as usize, k_hi as usize);
+        // One division for the axis, not three a bin (the divisions were the
+        // axis' cost). The only change of this module's arithmetic for speed:
+        // corners move by ~1e-13 px (last bits).
+        let inv_sigma = 1.0 / sigma;
         // Below the first edge evaluated: Φ = 0, φ = 0.
         let (mut prev_cdf, mut prev_pdf, mut prev_a) = (0.0, 0.0, 0.0);
         for k in k_lo..=k_hi + 1 {
             // Edge k closes bin k − 1; past the last edge evaluated: Φ = 1, φ = 0.
             let (cdf, pdf, a) = if k <= k_hi {
-                let a = ((k as f64 - 2.0) - pos) / sigma;
+                let a = ((k as f64 - 2.0) - pos) * inv_sigma;
                 let (c, p) = phi_cdf_pdf_from(table, a);
                 (c, p, a)
             } else {
@@ -181,8 +185,8 @@ impl<const NB: usize> Axis<NB> {
             };
             let bin = k - 1;
             self.f[bin] = cdf - prev_cdf;
-            self.d_pos[bin] = -(pdf - prev_pdf) / sigma;
-            self.d_sigma[bin] = -(pdf * a - prev_pdf * prev_a) / sigma;
+            self.d_pos[bin] = -(pdf - prev_pdf) * inv_sigma;
+            self.d_sigma[bin] = -(pdf * a - prev_pdf * prev_a) * inv_sigma;
             self.he2[bin] = (a * a - 1.0) * pdf - (prev_a * prev_a - 1.0) * prev_pdf;
             prev_cdf = cdf;
             prev_pdf = pdf;
