@@ -293,10 +293,10 @@ pub(super) fn normal_equations(scratch: &TemplateScratch) -> Normal {
         g: SVector::from(g),
         cost,
     };
-    for r1 in 0..NP {
-        for r2 in r1..NP {
-            out.a[(r2, r1)] = a[r1][r2];
-            out.a[(r1, r2)] = a[r1][r2];
+    for (r1, col) in a.iter().enumerate() {
+        for (r2, &v) in col.iter().enumerate().skip(r1) {
+            out.a[(r2, r1)] = v;
+            out.a[(r1, r2)] = v;
         }
     }
     out
