@@ -6,8 +6,12 @@
 //! each world axis of the head position, with no one-sided bias.
 //!
 //! `COVERAGE_SESSIONS` (default 200) sets the number of sessions; the table
-//! in docs/accuracy.md was made with `COVERAGE_SESSIONS=400 cargo test
-//! --release --test coverage -- --nocapture`.
+//! in docs/accuracy.md was made with `cargo test --release --test coverage
+//! -- --nocapture`. Diagnostics: `COVERAGE_VERBOSE` prints each session's
+//! outcome (with the camera yaw error its table marker gives),
+//! `COVERAGE_ONLY=<scenario or session number>` runs only those sessions,
+//! `COVERAGE_CORNERS` prints the table marker's corner errors per frame and
+//! `COVERAGE_DUMP=<path prefix>` writes each session's first frame as PNG.
 
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
@@ -51,9 +55,13 @@ fn frames_of(s: Scenario) -> usize {
     }
 }
 
+fn scenario_of(k: u64) -> Scenario {
+    SCENARIOS[k as usize % SCENARIOS.len()]
+}
+
 fn run_one(k: u64) -> Outcome {
     let mut rng = rand::rngs::StdRng::seed_from_u64(0xc0ffee ^ k);
-    let scenario = SCENARIOS[k as usize % SCENARIOS.len()];
+    let scenario = scenario_of(k);
     // Mostly small frames (the detection is the cost), some large ones.
     let (width, height) = match rng.gen_range(0..10) {
         0..=5 => (640, 480),
@@ -107,6 +115,9 @@ fn run_one(k: u64) -> Outcome {
     let mut image = GrayImage::new(width, height);
     let mut next_vr = 0i64;
     let (mut usable, mut converged_after) = (0, None);
+    // Diagnostics (COVERAGE_VERBOSE): the camera's world yaw error that the
+    // table marker's pose gives, per frame (it is shared by every sample).
+    let mut table_yaw_errors = vec![];
     for i in 0..frames {
         let ts = sim.render_frame(i, &mut image);
         while next_vr <= ts + VR_INTERVAL_US {
@@ -118,6 +129,39 @@ fn run_one(k: u64) -> Outcome {
             next_vr += VR_INTERVAL_US;
         }
         let obs = processor.process(&image).expect("detection");
+        if let Some(t) = &obs.table {
+            let est = c.world_from_table_marker * t.camera_from_marker.inverse();
+            let e = est.rotation * sim.rig.world_from_camera.rotation.inverse();
+            table_yaw_errors.push(yaw_of(&e).map_or(f64::NAN, f64::to_degrees));
+        }
+        if let (0, Ok(path)) = (i, std::env::var("COVERAGE_DUMP")) {
+            vrparity::camera::write_png(&image, format!("{path}-{k}.png")).unwrap();
+            eprintln!(
+                "session {k}: blur {:.2} noise {:.2}",
+                sim.scene.blur_sigma_px, sim.scene.noise_sigma
+            );
+        }
+        if std::env::var("COVERAGE_CORNERS").is_ok() {
+            if let (Some(m), Some(truth)) = (
+                obs.markers.iter().find(|m| m.detection.id == obs.table_id),
+                sim.scene.marker_corners_px(0),
+            ) {
+                let d = &m.detection;
+                let err: Vec<String> = (0..4)
+                    .map(|j| {
+                        let e = d.corners_px[j] - truth[j];
+                        format!("({:+.3},{:+.3})", e.x, e.y)
+                    })
+                    .collect();
+                eprintln!(
+                    "    frame {i}: table model {} edge {} corners {:?} errors {}",
+                    d.model_refined,
+                    d.edge_refined,
+                    truth.map(|c| (c.x.round(), c.y.round())),
+                    err.join(" ")
+                );
+            }
+        }
         match obs.sample_poses() {
             Ok((table, head)) => {
                 usable += 1;
@@ -171,14 +215,16 @@ fn run_one(k: u64) -> Outcome {
                 .unwrap()
                 .to_degrees();
         eprintln!(
-            "  yaw error {:+.3}° se {:?} dof {:?}; rot {:+.3} pos {:?} (true {:+.3}); spread {:.3}",
+            "  yaw error {:+.3}° se {:?} dof {:?}; rot {:+.3} pos {:?} (true {:+.3}); spread {:.3}; \
+             camera yaw error from the table marker, mean over frames {:+.3}°",
             yaw_error.to_degrees(),
             q.yaw_std_error_deg,
             q.yaw_dof,
             q.yaw_from_rotation_deg,
             q.yaw_from_positions_deg,
             yaw_true,
-            q.yaw_spread_deg
+            q.yaw_spread_deg,
+            table_yaw_errors.iter().sum::<f64>() / table_yaw_errors.len().max(1) as f64
         );
     }
     out.yaw_error_deg = yaw_error.to_degrees();
@@ -203,14 +249,14 @@ fn fraction_within(z: &[f64], k: f64) -> f64 {
 }
 
 #[test]
-#[ignore = "fails (issue 13, open): at 200 sessions yaw 79/97/99.5 % within 1/2/3 SE, \
-            position 85/97/99.7 %: the tails are right, the core too wide; see docs/accuracy.md; \
-            run with --ignored"]
 fn reported_standard_errors_cover_the_true_errors() {
     let n: u64 = std::env::var("COVERAGE_SESSIONS")
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(200);
+    // COVERAGE_ONLY=<scenario or session number>: only those sessions (a diagnosis, not the test).
+    let only = std::env::var("COVERAGE_ONLY").ok();
+    let only = &only;
     let threads = std::thread::available_parallelism()
         .map_or(2, |t| t.get())
         .min(4) as u64;
@@ -220,6 +266,10 @@ fn reported_standard_errors_cover_the_true_errors() {
                 s.spawn(move || {
                     (t..n)
                         .step_by(threads as usize)
+                        .filter(|&k| {
+                            only.as_deref()
+                                .is_none_or(|o| scenario_of(k).name() == o || o.parse() == Ok(k))
+                        })
                         .map(run_one)
                         .collect::<Vec<_>>()
                 })

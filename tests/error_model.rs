@@ -154,6 +154,8 @@ fn the_real_head_markers_covariance_follows_the_transform_tree() {
         table_sigma_px: sigma,
         head_sigma_px: sigma,
         dof: f64::INFINITY,
+        table_split_px: None,
+        head_split_px: None,
     };
     let predicted = world_from_real_head_marker_covariance(&config, &truth, &noise).unwrap();
     let world_truth = truth.world_from_real_head_marker(&config);

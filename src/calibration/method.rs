@@ -700,6 +700,41 @@ fn cross(w: &Work, config: &CalibrationConfig, i: usize, j: usize) -> Matrix6<f6
     cross_sample_covariance(a, b, k)
 }
 
+/// The yaw variance (rad²) that sample `i` shares with the other samples of
+/// its view: its own covariance's shared part (see `cross_sample_covariance`
+/// with itself). 0 without the corner-noise model.
+fn own_shared_yaw(w: &Work, config: &CalibrationConfig, model: bool, i: usize) -> f64 {
+    if !model {
+        return 0.0;
+    }
+    let x: Matrix3<f64> = cross(w, config, i, i).fixed_view::<3, 3>(0, 0).into();
+    w.yaw_gradients[i].dot(&(x * w.yaw_gradients[i])).max(0.0)
+}
+
+/// A model variance `total` checked against the residuals' spread, whose
+/// ratio to the model's expectation is `scale`: the spread can vouch only
+/// for the part of the variance it sees (`independent`); the errors the
+/// samples share (the table marker's, a still head's) are the model's alone,
+/// and a small spread must not shrink them.
+fn scale_variance(scale: f64, independent: f64, total: f64) -> f64 {
+    scale * independent + (total - independent)
+}
+
+/// Degrees of freedom of [`scale_variance`]'s result (Welch–Satterthwaite):
+/// only the scaled part is estimated (with `dof`), the model's part is taken
+/// as known.
+fn scaled_dof(scale: f64, independent: f64, variance: f64, dof: f64) -> f64 {
+    let estimated = scale * independent;
+    if !(estimated > 0.0 && dof > 0.0) {
+        return dof;
+    }
+    (dof * (variance / estimated).powi(2)).min(MAX_SCALED_DOF)
+}
+
+/// Beyond this many degrees of freedom a Student-t is a normal distribution
+/// for every quantile the report uses.
+const MAX_SCALED_DOF: f64 = 1000.0;
+
 /// The yaw of the correction from the rotations (weighted by the model's
 /// per-sample yaw variances) and, when `yaw_positions_start` is given, from
 /// the head trajectory (generalised least squares with the model's horizontal
@@ -763,6 +798,13 @@ fn estimate_yaw(
         w.weights.push(s_i);
     }
     let q: f64 = (0..n).map(|i| a(i) * w.weights[i]).sum();
+    // The part of q the spread can see: each sample's own variance less
+    // what it shares with the others (the shared part shows in no spread).
+    let q_independent: f64 = (0..n)
+        .map(|i| a(i).powi(2) * (w.yaw_variances[i] - own_shared_yaw(w, config, model, i)))
+        .sum::<f64>()
+        .max(0.0)
+        .min(q);
     let expected_chi2: f64 = (0..n)
         .map(|i| (w.yaw_variances[i] - 2.0 * w.weights[i] + q) / w.yaw_variances[i])
         .sum::<f64>()
@@ -773,7 +815,8 @@ fn estimate_yaw(
     } else {
         f64::NAN
     };
-    let var_rot = scale_rot * q;
+    let var_rot = scale_variance(scale_rot, q_independent, q);
+    let dof_rot = scaled_dof(scale_rot, q_independent, var_rot, dof_rot);
     let spread_only = |std_error: f64| YawEstimate {
         yaw: yaw_rot,
         yaw_from_positions: None,
@@ -792,12 +835,20 @@ fn estimate_yaw(
     // and M = Σ_ij J_iᵀW_i Σ_ij W_j J_j, E[χ²] = 2n − tr(H⁻¹M) (2n − 3 for
     // independent samples) and Var = (H⁻¹MH⁻¹)₀₀ (the sandwich).
     let mut m = Matrix3::zeros();
+    let mut m_independent = Matrix3::zeros();
     for i in 0..n {
         let (j_i, w_i) = gls_row(w, i, pos.yaw);
         let c = &w.covariances[i];
         let own = Matrix2::new(c[(3, 3)], c[(3, 5)], c[(5, 3)], c[(5, 5)]);
         let left = j_i.transpose() * w_i;
         m += left * own * left.transpose();
+        if model {
+            let x = cross(w, config, i, i);
+            let x_h = Matrix2::new(x[(3, 3)], x[(3, 5)], x[(5, 3)], x[(5, 5)]);
+            m_independent += left * (own - x_h) * left.transpose();
+        } else {
+            m_independent += left * own * left.transpose();
+        }
         if model {
             for j in (0..n).filter(|&j| j != i) {
                 let (j_j, w_j) = gls_row(w, j, pos.yaw);
@@ -810,6 +861,9 @@ fn estimate_yaw(
     let h_inv = pos.inverse_information;
     let expected_pos = (2.0 * n as f64 - (h_inv * m).trace()).max(0.0);
     let var_pos = (h_inv * m * h_inv)[(0, 0)];
+    let var_pos_independent = (h_inv * m_independent * h_inv)[(0, 0)]
+        .max(0.0)
+        .min(var_pos);
     let dof_pos = prior_dof + expected_pos;
     if !(dof_pos > 0.0 && dof_rot > 0.0) {
         return YawEstimate {
@@ -821,12 +875,18 @@ fn estimate_yaw(
     // Model covariance between the two estimates: Σ_ij a_iᵀ Σ_ij b_j with
     // a_i the rotation estimate's sensitivity (on ω) and b_i the
     // trajectory's (on p).
-    let mut cov_rp = 0.0;
+    let (mut cov_rp, mut cov_rp_independent) = (0.0, 0.0);
     for i in 0..n {
         let a_i = w.yaw_gradients[i] * a(i);
         let c = &w.covariances[i];
         let c_wp: Matrix3<f64> = c.fixed_view::<3, 3>(0, 3).into();
-        cov_rp += a_i.dot(&(c_wp * pos.sensitivity(w, i)));
+        let own = a_i.dot(&(c_wp * pos.sensitivity(w, i)));
+        cov_rp += own;
+        cov_rp_independent += own;
+        if model {
+            let x: Matrix3<f64> = cross(w, config, i, i).fixed_view::<3, 3>(0, 3).into();
+            cov_rp_independent -= a_i.dot(&(x * pos.sensitivity(w, i)));
+        }
         if model {
             for j in (0..n).filter(|&j| j != i) {
                 let x = cross(w, config, i, j);
@@ -836,7 +896,8 @@ fn estimate_yaw(
         }
     }
     let v_rr = var_rot;
-    let v_pp = scale_pos * var_pos;
+    let v_pp = scale_variance(scale_pos, var_pos_independent, var_pos);
+    let dof_pos = scaled_dof(scale_pos, var_pos_independent, v_pp, dof_pos);
     // The cross-sample terms are first-order approximations, so the
     // sandwich can come out non-positive (seen in the coverage test with
     // small repeated errors): the trajectory's yaw then has no variance to
@@ -849,7 +910,8 @@ fn estimate_yaw(
     }
     // Keep the joint covariance positive definite.
     let bound = 0.95 * (v_rr * v_pp).sqrt();
-    let v_rp = ((scale_rot * scale_pos).sqrt() * cov_rp)
+    let v_rp = ((scale_rot * scale_pos).sqrt() * cov_rp_independent
+        + (cov_rp - cov_rp_independent))
         .max(-bound)
         .min(bound);
     let den = v_rr + v_pp - 2.0 * v_rp;
@@ -894,10 +956,12 @@ struct PositionYaw {
 }
 
 impl PositionYaw {
-    /// ∂ψ/∂p_real,i (world), a 3-vector with no y component.
+    /// ∂ψ/∂p_real,i (world), a 3-vector with no y component. At the
+    /// optimum Σ JᵢᵀWᵢrᵢ = 0 and ∂rᵢ/∂p_real,i = I, so the estimate moves by
+    /// −H⁻¹JᵢᵀWᵢ per unit of p_real,i.
     fn sensitivity(&self, w: &Work, i: usize) -> Vector3<f64> {
         let (j, weight) = gls_row(w, i, self.yaw);
-        let row = self.inverse_information.row(0) * (j.transpose() * weight);
+        let row = -(self.inverse_information.row(0) * (j.transpose() * weight));
         Vector3::new(row[0], 0.0, row[1])
     }
 }
@@ -986,7 +1050,7 @@ fn position_uncertainty(
     let block = |c: &Matrix6<f64>| -> Matrix3<f64> { c.fixed_view::<3, 3>(3, 3).into() };
     let (covariance, dof) = if model {
         // Row sums R_i = Σ_j Σ_ij and the mean's covariance Q = Σ_i R_i / n².
-        let (mut q, mut chi2) = (Matrix3::zeros(), 0.0);
+        let (mut q, mut q_independent, mut chi2) = (Matrix3::zeros(), Matrix3::zeros(), 0.0);
         let row = |i: usize| {
             let mut r = block(&w.covariances[i]);
             for j in (0..n).filter(|&j| j != i) {
@@ -996,12 +1060,15 @@ fn position_uncertainty(
         };
         for i in 0..n {
             q += row(i);
+            // What the spread can see (see `scale_variance`).
+            q_independent += block(&w.covariances[i]) - block(&cross(w, config, i, i));
             let r = residual(i);
             chi2 += block(&w.covariances[i])
                 .try_inverse()
                 .map_or(0.0, |inv| r.dot(&(inv * r)));
         }
         q /= nf * nf;
+        q_independent /= nf * nf;
         let mut expected = -1.0;
         for i in 0..n {
             let Some(inv) = block(&w.covariances[i]).try_inverse() else {
@@ -1010,7 +1077,12 @@ fn position_uncertainty(
             expected += 3.0 - 2.0 / nf * (inv * row(i)).trace() + (inv * q).trace();
         }
         let dof = prior_dof + expected.max(0.0);
-        (q * ((prior_dof + chi2) / dof), dof)
+        let scale = (prior_dof + chi2) / dof;
+        let covariance = q_independent * scale + (q - q_independent);
+        (
+            covariance,
+            scaled_dof(scale, q_independent.trace(), covariance.trace(), dof),
+        )
     } else {
         if n < 2 {
             return None;
@@ -1033,3 +1105,7 @@ fn position_uncertainty(
         dof,
     })
 }
+
+#[cfg(test)]
+#[path = "method_tests.rs"]
+mod tests;

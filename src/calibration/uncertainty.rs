@@ -29,6 +29,11 @@ pub struct MarkerPoseNoise {
     pub residual_sum_sq_px2: f64,
     /// Degrees of freedom of that sum: 8 corner coordinates − 6 pose parameters.
     pub residual_dof: f64,
+    /// The corners' reprojection residuals (observed − reprojected, px; x, y
+    /// per corner, OpenCV order): over frames of an unchanged view, their mean
+    /// is the part of the repeated error the pose does not absorb (see
+    /// [`CornerNoise::pooled`]). All 0 when unknown.
+    pub residuals_px: [f64; 8],
     /// The corner error (px per coordinate) that every frame of an unchanged
     /// view repeats and the residuals cannot show (see
     /// [`repeated_corner_sigma_px`]); 0 when unknown.
@@ -64,21 +69,23 @@ pub fn repeated_corner_sigma_px(cell_px: f64, sharpness: f64) -> f64 {
     (REPEATED_CORNER_LOG_SCALE - REPEATED_CORNER_PER_CELL_PX * cell_px
         + REPEATED_CORNER_PER_BLUR * (1.0 - s))
         .exp()
-        .min(REPEATED_CORNER_MAX_PX)
+        .clamp(REPEATED_CORNER_MIN_PX, REPEATED_CORNER_MAX_PX)
 }
 
 /// The corner error a view repeats when the corners are the model fit's
 /// (`vision`'s `MarkerDetection::model_refined`: small markers, the whole
-/// pattern fitted), px per coordinate. Measured
+/// pattern fitted), px per coordinate: the prior that a calibration combines
+/// with what it measures of each view ([`NoiseSplit`]). Measured
 /// (`cargo run --release --example template_accuracy`, docs/vision-accuracy.md):
-/// 0.003–0.007 px on our renderer (8 cm head markers at 640×480–1920×1080,
-/// blur σ 0.5–1.3 px, a 15 cm marker tilted 30–65°), and 0.007–0.021 px where
-/// the renderer is made less kind: a point-spread function that is not
-/// Gaussian, JPEG at quality 75, noise σ 5, black plastic around the quiet
-/// zone. The value is the top of the second range: what a real camera may
-/// repeat, not our renderer's best. The coverage test barely depends on it
-/// (0.01 and 0.02 give the same figures within 1 %: docs/accuracy.md).
-pub const MODEL_REPEATED_CORNER_SIGMA_PX: f64 = 0.02;
+/// 0.003–0.011 px on our renderer (8 cm and 15 cm markers, blur σ 0.5–1.3 px,
+/// straight and rolled views; the straight ones lock to the pixel grid and
+/// repeat the most), up to 0.025 px on single coverage-test views, and
+/// 0.007–0.021 px where the renderer is made less kind (a point-spread
+/// function that is not Gaussian, JPEG at quality 75, noise σ 5, black plastic
+/// around the quiet zone). The value is the one at which the coverage test's
+/// yaw and position standard errors cover best (0.007: 72 % within 1 SE and
+/// 98.0 % within 3; 0.01: 80 % and 99 %; docs/accuracy.md).
+pub const MODEL_REPEATED_CORNER_SIGMA_PX: f64 = 0.0085;
 
 /// See [`repeated_corner_sigma_px`].
 const REPEATED_CORNER_LOG_SCALE: f64 = -1.015;
@@ -87,10 +94,15 @@ const REPEATED_CORNER_PER_BLUR: f64 = 3.823;
 /// Below 2.3 px cells the detector rarely decodes a tag (none measured): the
 /// model stops growing at about what was measured at the smallest cells.
 const REPEATED_CORNER_MAX_PX: f64 = 0.3;
+/// Large cells do not take the repeated error to zero: a 15 cm marker with
+/// cells of 8–12.5 px (640×480 to 1920×1080, blur σ 0.8 px, straight and
+/// rolled views) repeats 0.0045–0.0087 px (`template_accuracy`, TA_SIZE_M=0.15).
+const REPEATED_CORNER_MIN_PX: f64 = 0.006;
 
 /// Below this the corner noise is not believed (px): exactly reprojecting
-/// corners come from synthetic poses, not from a camera.
-pub const MIN_CORNER_SIGMA_PX: f64 = 0.01;
+/// corners come from synthetic poses, not from a camera. The model fit's
+/// corners scatter 0.002–0.007 px from frame to frame on our renderer.
+pub const MIN_CORNER_SIGMA_PX: f64 = 0.002;
 
 /// Corner noise of the two markers, pooled over samples (px, per coordinate).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -99,14 +111,82 @@ pub struct CornerNoise {
     pub head_sigma_px: f64,
     /// Degrees of freedom of the head marker's estimate (the smaller marker).
     pub dof: f64,
+    /// The table marker's corner error split into the part that changes from
+    /// frame to frame and the part its view repeats, estimated from its
+    /// residuals (the camera and the table do not move during a calibration):
+    /// see [`NoiseSplit`]; `None` below [`SPLIT_MIN_SAMPLES`] samples.
+    pub table_split_px: Option<NoiseSplit>,
+    /// The same for the head marker, over samples whose view changes as the
+    /// head moves: its repeated part is the error of a still head's view.
+    pub head_split_px: Option<NoiseSplit>,
+}
+
+/// A marker's corner error split (px per coordinate) into what changes from
+/// frame to frame and what an unchanged view repeats.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NoiseSplit {
+    pub independent_px: f64,
+    pub repeated_px: f64,
+}
+
+/// Samples a split needs (the frame-to-frame part has 2 (n − 1) degrees of
+/// freedom).
+pub const SPLIT_MIN_SAMPLES: usize = 3;
+
+/// Weight, in degrees of freedom, of the detector's prior repeated error
+/// (`MarkerPoseNoise::repeated_sigma_px`) against the 2 that the mean
+/// residual of one view gives.
+const REPEATED_PRIOR_DOF: f64 = 2.0;
+
+impl NoiseSplit {
+    /// Of an unchanged view, the residual vectors' scatter about their mean
+    /// is the frame-to-frame noise (2 of the 8 corner coordinates per frame
+    /// are not absorbed by the pose), and their mean is the visible part of
+    /// the error every frame repeats: `E|r̄|² = 2σ_rep² + 2σ²/n`. That
+    /// estimate (2 degrees of freedom) is combined with the detector's prior.
+    fn of<'a, I: Iterator<Item = &'a MarkerPoseNoise>>(
+        noises: impl Fn() -> I,
+    ) -> Option<NoiseSplit> {
+        let (mut mean, mut prior2, mut n) = ([0.0; 8], 0.0, 0usize);
+        for t in noises() {
+            for (m, r) in mean.iter_mut().zip(&t.residuals_px) {
+                *m += r;
+            }
+            prior2 += t.repeated_sigma_px.powi(2);
+            n += 1;
+        }
+        if n < SPLIT_MIN_SAMPLES {
+            return None;
+        }
+        let nf = n as f64;
+        mean.iter_mut().for_each(|m| *m /= nf);
+        let scatter: f64 = noises()
+            .map(|t| {
+                let d = t.residuals_px.iter().zip(&mean);
+                d.map(|(r, m)| (r - m).powi(2)).sum::<f64>()
+            })
+            .sum();
+        let independent2 = (scatter / (2.0 * (nf - 1.0))).max(MIN_CORNER_SIGMA_PX.powi(2));
+        let mean2: f64 = mean.iter().map(|m| m * m).sum();
+        let seen2 = ((mean2 - 2.0 * independent2 / nf) / 2.0).max(0.0);
+        let repeated2 =
+            (REPEATED_PRIOR_DOF * prior2 / nf + 2.0 * seen2) / (REPEATED_PRIOR_DOF + 2.0);
+        Some(NoiseSplit {
+            independent_px: independent2.sqrt(),
+            repeated_px: repeated2.sqrt(),
+        })
+    }
 }
 
 impl CornerNoise {
     /// σ² = Σ residuals² / Σ dof per marker over the samples that carry a
     /// noise model; `None` when a sample lacks one (a pose fed from outside).
-    pub fn pooled<'a>(samples: impl IntoIterator<Item = &'a Sample>) -> Option<CornerNoise> {
+    /// Also each marker's [`NoiseSplit`].
+    pub fn pooled<'a>(
+        samples: impl IntoIterator<Item = &'a Sample> + Clone,
+    ) -> Option<CornerNoise> {
         let (mut st, mut dt, mut sh, mut dh, mut n) = (0.0, 0.0, 0.0, 0.0, 0);
-        for s in samples {
+        for s in samples.clone() {
             let (t, h) = (s.table_noise?, s.head_noise?);
             st += t.residual_sum_sq_px2;
             dt += t.residual_dof;
@@ -117,10 +197,26 @@ impl CornerNoise {
         if n == 0 || !(dt > 0.0 && dh > 0.0) {
             return None;
         }
+        // Iterated again, not collected: the convergence checks run on the
+        // detection worker, where nothing may allocate.
+        let table = || {
+            samples
+                .clone()
+                .into_iter()
+                .filter_map(|s| s.table_noise.as_ref())
+        };
+        let head = || {
+            samples
+                .clone()
+                .into_iter()
+                .filter_map(|s| s.head_noise.as_ref())
+        };
         Some(CornerNoise {
             table_sigma_px: (st / dt).sqrt().max(MIN_CORNER_SIGMA_PX),
             head_sigma_px: (sh / dh).sqrt().max(MIN_CORNER_SIGMA_PX),
             dof: dh,
+            table_split_px: NoiseSplit::of(table),
+            head_split_px: NoiseSplit::of(head),
         })
     }
 }
@@ -140,8 +236,28 @@ fn calibration_pose_covariances(
         let shared = (SYSTEMATIC_VARIANCE_FRACTION * noise2 + repeated2) / total;
         (n.covariance_per_px2 * total, shared)
     };
-    let t = part(&sample.table_noise?, noise.table_sigma_px);
-    let h = part(&sample.head_noise?, noise.head_sigma_px);
+    // With a split from the marker's own residuals nothing is left to assume.
+    let split = |n: &MarkerPoseNoise, split: Option<NoiseSplit>, sigma: f64| match split {
+        Some(NoiseSplit {
+            independent_px,
+            repeated_px,
+        }) => {
+            let (noise2, repeated2) = (independent_px.powi(2), repeated_px.powi(2));
+            let total = noise2 + repeated2;
+            (n.covariance_per_px2 * total, repeated2 / total)
+        }
+        None => part(n, sigma),
+    };
+    let t = split(
+        &sample.table_noise?,
+        noise.table_split_px,
+        noise.table_sigma_px,
+    );
+    let h = split(
+        &sample.head_noise?,
+        noise.head_split_px,
+        noise.head_sigma_px,
+    );
     Some((t, h))
 }
 
@@ -210,15 +326,15 @@ impl RealBranchTerms {
 }
 
 /// The part of a marker pose's variance that does not average out over
-/// frames of an unchanged view. The corner refinement's error depends on
-/// how the edges fall on the pixel grid, on the blur and on the view, not
-/// only on the image noise: while the marker does not move, every frame
-/// repeats it. Measured on our renderer with `cargo run --example
-/// head_marker_bias` (docs/accuracy.md, issue 13): of the per-frame
-/// variance of the 8 cm head marker's yaw, still heads repeat 0.53
-/// (pitched, 720p) to 0.86 (level, 1080p) in every frame of a session (from
-/// 5-frame sessions: a noisy estimate). The value is the top of that range:
-/// lower ones leave the coverage test's yaw overconfident (tests/coverage.rs).
+/// frames of an unchanged view, where the calibration cannot split it from
+/// the marker's own residuals (fewer than [`SPLIT_MIN_SAMPLES`] samples: see
+/// [`NoiseSplit`]). The corner refinement's error depends on how the edges
+/// fall on the pixel grid, on the blur and on the view, not only on the image
+/// noise: while the marker does not move, every frame repeats it. Measured on
+/// our renderer with `cargo run --example head_marker_bias` (docs/accuracy.md,
+/// issue 13): of the per-frame variance of the 8 cm head marker's yaw, still
+/// heads repeat 0.53 (pitched, 720p) to 0.86 (level, 1080p) in every frame of
+/// a session. The value is the top of that range.
 pub const SYSTEMATIC_VARIANCE_FRACTION: f64 = 0.9;
 /// How far (px) the head marker must move in the image for that repeated
 /// error to be a new one; the correlation between two samples is
@@ -451,11 +567,18 @@ mod tests {
         let sharp = 0.95;
         let blurred = 0.72;
         let mut last = f64::INFINITY;
-        for cell in [2.0, 2.5, 3.0, 4.0, 6.0, 10.0] {
+        for cell in [2.0, 2.5, 3.0, 4.0, 6.0] {
             let s = repeated_corner_sigma_px(cell, sharp);
             assert!(s > 0.0 && s <= last, "cell {cell}: {s}");
             assert!(repeated_corner_sigma_px(cell, blurred) > s, "cell {cell}");
             last = s;
+        }
+        // Large cells keep what clean views of them were measured to repeat.
+        for cell in [8.0, 12.0, 30.0] {
+            assert_eq!(
+                repeated_corner_sigma_px(cell, sharp),
+                REPEATED_CORNER_MIN_PX
+            );
         }
         // The measured rows it was fitted to (docs/accuracy.md), within their
         // scatter about it: 1280×720 and 1920×1080 at blur 1.3.

@@ -121,6 +121,7 @@ const EXACT: MarkerPoseNoise = MarkerPoseNoise {
     ),
     residual_sum_sq_px2: 0.0,
     residual_dof: 2.0,
+    residuals_px: [0.0; 8],
     repeated_sigma_px: 0.0,
 };
 

@@ -201,7 +201,7 @@ impl Detector {
             rois: Vec::new(),
             candidates: Vec::new(),
             scratch: RefineScratch::default(),
-            template_scratch: TemplateScratch::default(),
+            template_scratch: TemplateScratch::for_cells(dictionary.cells()),
             patterns: Vec::new(),
             model_refinement: true,
             codebook: CodeBook::new(dictionary)?,

@@ -80,6 +80,7 @@ impl MarkerPose {
 /// the one conversion point (`geometry::convention`).
 fn pose_noise(
     object: &[Vector3<f64>; 4],
+    corners_px: &[Vector2<f64>; 4],
     r: &Matrix3<f64>,
     t: &Vector3<f64>,
     rms_px: f64,
@@ -87,13 +88,21 @@ fn pose_noise(
 ) -> Option<MarkerPoseNoise> {
     let covariance_cv = reprojection_information(object, r, t, intrinsics)?.try_inverse()?;
     let covariance = opencv_to_unity_pose_covariance(&covariance_cv);
+    let mut residuals_px = [0.0; 8];
+    for k in 0..4 {
+        let d = corners_px[k] - intrinsics.project_cv(&(r * object[k] + t))?;
+        residuals_px[2 * k] = d.x;
+        residuals_px[2 * k + 1] = d.y;
+    }
     covariance
         .iter()
+        .chain(&residuals_px)
         .all(|v| v.is_finite())
         .then_some(MarkerPoseNoise {
             covariance_per_px2: covariance,
             residual_sum_sq_px2: rms_px * rms_px * 4.0,
             residual_dof: 2.0,
+            residuals_px,
             // The caller knows the marker's cells (MarkerPose::with_cells).
             repeated_sigma_px: 0.0,
         })
@@ -186,7 +195,8 @@ pub fn estimate_pose(
         alternative_camera_from_marker: second.map(|s| opencv_to_unity(&s.0, &s.1)),
         ambiguous,
         size_m,
-        noise: pose_noise(&object, &r, &t, best, intrinsics),
-        alternative_noise: second.and_then(|s| pose_noise(&object, &s.0, &s.1, s.2, intrinsics)),
+        noise: pose_noise(&object, corners_px, &r, &t, best, intrinsics),
+        alternative_noise: second
+            .and_then(|s| pose_noise(&object, corners_px, &s.0, &s.1, s.2, intrinsics)),
     })
 }

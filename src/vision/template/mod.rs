@@ -68,9 +68,12 @@ const OUTSIDE: usize = 15;
 /// How far into the quiet zone the fitted pixels reach, in cells: all of it.
 /// Beyond it is the unknown surround, which the model sees only as blur.
 const ROI_QUIET_CELLS: f64 = 1.0;
-/// Largest cell the fit is for, px: above it the edge refinement's repeated
-/// error is already below 0.01 px and the fit would cost time for nothing.
-pub(crate) const TEMPLATE_MAX_CELL_PX: f64 = 6.0;
+/// Largest cell the fit is for, px. The edge refinement repeats 0.005–0.009 px
+/// on clean views of any cell size, but where clutter touches the quiet zone
+/// it repeats 0.08 px at 6.5 px cells (blur σ 1.3 px), which the fit brings
+/// to 0.01 px (the coverage test's table marker: a 0.7° yaw error became
+/// 0.04°). At 10 px the quiet zone is beyond the edge profiles' reach.
+pub(crate) const TEMPLATE_MAX_CELL_PX: f64 = 10.0;
 /// Least cell the fit accepts, px.
 const TEMPLATE_MIN_CELL_PX: f64 = 1.2;
 const MAX_ITERATIONS: usize = 20;
@@ -98,6 +101,23 @@ pub(crate) struct TemplateScratch {
     /// The Jacobian rows of the last evaluation (see `model::evaluate`).
     rows: Vec<[f64; NP]>,
     white: Vec<f64>,
+}
+
+impl TemplateScratch {
+    /// Buffers for the largest marker of `cells` cells a side that the fit
+    /// takes ([`TEMPLATE_MAX_CELL_PX`]), with room for perspective: so that a
+    /// large marker first seen mid-session does not allocate on the worker.
+    pub(crate) fn for_cells(cells: usize) -> Self {
+        let side = (cells as f64 + 2.0 * ROI_QUIET_CELLS) * TEMPLATE_MAX_CELL_PX;
+        let pixels = (1.3 * side * side) as usize;
+        TemplateScratch {
+            pixels: Vec::with_capacity(pixels),
+            residuals: Vec::with_capacity(pixels),
+            weights: Vec::with_capacity(pixels),
+            rows: Vec::with_capacity(pixels),
+            white: Vec::with_capacity(pixels),
+        }
+    }
 }
 
 /// The result of the fit.
