@@ -72,8 +72,11 @@ const ROI_QUIET_CELLS: f64 = 1.0;
 /// on clean views of any cell size, but where clutter touches the quiet zone
 /// it repeats 0.08 px at 6.5 px cells (blur σ 1.3 px), which the fit brings
 /// to 0.01 px (the coverage test's table marker: a 0.7° yaw error became
-/// 0.04°). At 10 px the quiet zone is beyond the edge profiles' reach.
-pub(crate) const TEMPLATE_MAX_CELL_PX: f64 = 10.0;
+/// 0.04°). Above 8 px the quiet zone's outer edge is more than 5 σ of any
+/// blur up to 1.6 px from the marker's edge, beyond the edge profiles' reach,
+/// and the fit would cost time for nothing (1280×720: 15.7 ms a frame with a
+/// 15 cm table marker of 8.4 px cells fitted, 3.8 ms without).
+pub(crate) const TEMPLATE_MAX_CELL_PX: f64 = 8.0;
 /// Least cell the fit accepts, px.
 const TEMPLATE_MIN_CELL_PX: f64 = 1.2;
 const MAX_ITERATIONS: usize = 20;
