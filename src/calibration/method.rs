@@ -700,14 +700,19 @@ fn cross(w: &Work, config: &CalibrationConfig, i: usize, j: usize) -> Matrix6<f6
     cross_sample_covariance(a, b, k)
 }
 
-/// The yaw variance (rad²) that sample `i` shares with the other samples of
-/// its view: its own covariance's shared part (see `cross_sample_covariance`
-/// with itself). 0 without the corner-noise model.
-fn own_shared_yaw(w: &Work, config: &CalibrationConfig, model: bool, i: usize) -> f64 {
-    if !model {
-        return 0.0;
-    }
-    let x: Matrix3<f64> = cross(w, config, i, i).fixed_view::<3, 3>(0, 0).into();
+/// The part of sample `i`'s own covariance (its real head marker, world)
+/// that it shares with the other samples of its view: the covariance
+/// `cross_sample_covariance` gives a sample with itself. Zero without the
+/// corner-noise model, where nothing is known to be shared.
+fn own_shared(w: &Work, i: usize) -> Matrix6<f64> {
+    w.terms[i]
+        .as_ref()
+        .map_or_else(Matrix6::zeros, |t| cross_sample_covariance(t, t, 1.0))
+}
+
+/// [`own_shared`]'s yaw variance, rad².
+fn own_shared_yaw(w: &Work, i: usize) -> f64 {
+    let x: Matrix3<f64> = own_shared(w, i).fixed_view::<3, 3>(0, 0).into();
     w.yaw_gradients[i].dot(&(x * w.yaw_gradients[i])).max(0.0)
 }
 
@@ -801,7 +806,7 @@ fn estimate_yaw(
     // The part of q the spread can see: each sample's own variance less
     // what it shares with the others (the shared part shows in no spread).
     let q_independent: f64 = (0..n)
-        .map(|i| a(i).powi(2) * (w.yaw_variances[i] - own_shared_yaw(w, config, model, i)))
+        .map(|i| a(i).powi(2) * (w.yaw_variances[i] - own_shared_yaw(w, i)))
         .sum::<f64>()
         .max(0.0)
         .min(q);
@@ -842,13 +847,9 @@ fn estimate_yaw(
         let own = Matrix2::new(c[(3, 3)], c[(3, 5)], c[(5, 3)], c[(5, 5)]);
         let left = j_i.transpose() * w_i;
         m += left * own * left.transpose();
-        if model {
-            let x = cross(w, config, i, i);
-            let x_h = Matrix2::new(x[(3, 3)], x[(3, 5)], x[(5, 3)], x[(5, 5)]);
-            m_independent += left * (own - x_h) * left.transpose();
-        } else {
-            m_independent += left * own * left.transpose();
-        }
+        let x = own_shared(w, i);
+        let x_h = Matrix2::new(x[(3, 3)], x[(3, 5)], x[(5, 3)], x[(5, 5)]);
+        m_independent += left * (own - x_h) * left.transpose();
         if model {
             for j in (0..n).filter(|&j| j != i) {
                 let (j_j, w_j) = gls_row(w, j, pos.yaw);
@@ -880,13 +881,10 @@ fn estimate_yaw(
         let a_i = w.yaw_gradients[i] * a(i);
         let c = &w.covariances[i];
         let c_wp: Matrix3<f64> = c.fixed_view::<3, 3>(0, 3).into();
-        let own = a_i.dot(&(c_wp * pos.sensitivity(w, i)));
-        cov_rp += own;
-        cov_rp_independent += own;
-        if model {
-            let x: Matrix3<f64> = cross(w, config, i, i).fixed_view::<3, 3>(0, 3).into();
-            cov_rp_independent -= a_i.dot(&(x * pos.sensitivity(w, i)));
-        }
+        let x_wp: Matrix3<f64> = own_shared(w, i).fixed_view::<3, 3>(0, 3).into();
+        let sensitivity = pos.sensitivity(w, i);
+        cov_rp += a_i.dot(&(c_wp * sensitivity));
+        cov_rp_independent += a_i.dot(&((c_wp - x_wp) * sensitivity));
         if model {
             for j in (0..n).filter(|&j| j != i) {
                 let x = cross(w, config, i, j);
@@ -1061,7 +1059,7 @@ fn position_uncertainty(
         for i in 0..n {
             q += row(i);
             // What the spread can see (see `scale_variance`).
-            q_independent += block(&w.covariances[i]) - block(&cross(w, config, i, i));
+            q_independent += block(&w.covariances[i]) - block(&own_shared(w, i));
             let r = residual(i);
             chi2 += block(&w.covariances[i])
                 .try_inverse()

@@ -83,7 +83,6 @@ fn pose_noise(
     corners_px: &[Vector2<f64>; 4],
     r: &Matrix3<f64>,
     t: &Vector3<f64>,
-    rms_px: f64,
     intrinsics: &CameraIntrinsics,
 ) -> Option<MarkerPoseNoise> {
     let covariance_cv = reprojection_information(object, r, t, intrinsics)?.try_inverse()?;
@@ -100,7 +99,7 @@ fn pose_noise(
         .all(|v| v.is_finite())
         .then_some(MarkerPoseNoise {
             covariance_per_px2: covariance,
-            residual_sum_sq_px2: rms_px * rms_px * 4.0,
+            residual_sum_sq_px2: residuals_px.iter().map(|r| r * r).sum(),
             residual_dof: 2.0,
             residuals_px,
             // The caller knows the marker's cells (MarkerPose::with_cells).
@@ -195,8 +194,8 @@ pub fn estimate_pose(
         alternative_camera_from_marker: second.map(|s| opencv_to_unity(&s.0, &s.1)),
         ambiguous,
         size_m,
-        noise: pose_noise(&object, corners_px, &r, &t, best, intrinsics),
+        noise: pose_noise(&object, corners_px, &r, &t, intrinsics),
         alternative_noise: second
-            .and_then(|s| pose_noise(&object, corners_px, &s.0, &s.1, s.2, intrinsics)),
+            .and_then(|s| pose_noise(&object, corners_px, &s.0, &s.1, intrinsics)),
     })
 }
