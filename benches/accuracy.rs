@@ -137,7 +137,7 @@ impl CornerSource {
         let mut d = Detector::with_refinement(Dictionary::default(), r).expect("OpenCV detector");
         d.set_intrinsics(Some(*intrinsics));
         let name = match r {
-            CornerRefinement::Edge => "ours (edge)".to_string(),
+            CornerRefinement::Edge => "ours".to_string(),
             _ => format!("OpenCV {}", &r.name()["opencv-".len()..].to_uppercase()),
         };
         CornerSource {
