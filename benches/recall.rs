@@ -24,10 +24,11 @@ use nalgebra::Vector2;
 use opencv::core::{Mat, Point2f, Vector};
 use opencv::objdetect::{self, ArucoDetector};
 use opencv::prelude::*;
-use vrparity::camera::GrayImage;
+use vrparity::camera::{read_image, GrayImage};
 use vrparity::synth::recall::{
-    recall_processor, recall_view, score, RecallCondition, RecallOutcome,
+    corner_differences, recall_processor, recall_view, score, RecallCondition, RecallOutcome,
 };
+use vrparity::vision::{AprilTagSearch, Detector, Dictionary, SmallMarkerPass};
 
 type Found = Vec<(i32, [Vector2<f64>; 4])>;
 
@@ -96,6 +97,98 @@ fn median(v: &[f64]) -> f64 {
     }
 }
 
+/// AprilTag's own real test photographs (tests/data/apriltag: JPEG, 799×533,
+/// tags of 10–45 px on cubes outdoors) against AprilTag 3 at full resolution
+/// (`AprilTagSearch`: decimate 1, refine_edges) as the reference, the way
+/// issue 12 measured them: how many of its tags each detector finds, how far
+/// their corners are from its corners (median over all corners of the tags
+/// found), and how many tags a detector returns that the reference has not.
+fn photos(stock: &mut StockOpenCv) {
+    let names = [
+        "33369213973_9d9bb4cc96_c",
+        "34085369442_304b6bafd9_c",
+        "34139872896_defdb2f8d9_c",
+    ];
+    let mut reference = AprilTagSearch::new(Dictionary::AprilTag36h11).expect("AprilTag 3");
+    let mut decimate2 = AprilTag3::new(2.0);
+    let methods = [
+        "ours (refined corners)",
+        "ours without AprilTag 3 quads",
+        "stock OpenCV 5.1",
+        "AprilTag 3, decimate 2 (its default)",
+    ];
+    let mut found = [0usize; 4];
+    let mut extra = [0usize; 4];
+    let mut differences: [Vec<f64>; 4] = Default::default();
+    let mut total = 0;
+    for name in names {
+        let path = format!(
+            "{}/tests/data/apriltag/{name}.jpg",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        let image = read_image(&path).expect("photo");
+        let mut truth = Vec::new();
+        reference.detect(&image, None, &mut truth);
+        total += truth.len();
+        let ours = |apriltag_quads: bool| -> Found {
+            let mut d = Detector::new(Dictionary::AprilTag36h11).expect("detector");
+            d.set_small_marker_pass(SmallMarkerPass::Always);
+            d.set_apriltag_search(apriltag_quads);
+            d.detect(&image)
+                .expect("detect")
+                .into_iter()
+                .filter(|d| d.edge_refined)
+                .map(|d| (d.id, d.corners_px))
+                .collect()
+        };
+        // AprilTag's order (top-right, top-left, bottom-left, bottom-right of
+        // the printed tag) and pixel convention (first pixel's centre at 0.5).
+        let at2: Found = decimate2
+            .detect_raw(&image)
+            .into_iter()
+            .map(|(id, p)| {
+                let c = std::array::from_fn(|k| {
+                    let q = p[(5 - k) % 4];
+                    Vector2::new(q[0] - 0.5, q[1] - 0.5)
+                });
+                (id, c)
+            })
+            .collect();
+        let results: [Found; 4] = [ours(true), ours(false), stock.detect(&image), at2];
+        for (k, f) in results.iter().enumerate() {
+            for t in &truth {
+                if let Some(d) = corner_differences(f, t) {
+                    found[k] += 1;
+                    differences[k].extend_from_slice(&d);
+                }
+            }
+            let centre = |c: &[Vector2<f64>; 4]| c.iter().sum::<Vector2<f64>>() / 4.0;
+            extra[k] += f
+                .iter()
+                .filter(|(_, c)| {
+                    !truth
+                        .iter()
+                        .any(|(_, t)| (centre(t) - centre(c)).norm() < (t[1] - t[0]).norm())
+                })
+                .count();
+        }
+    }
+    println!("Real photographs (AprilTag's test set, 3 JPEGs): AprilTag 3 at decimate 1 finds {total} tags");
+    println!();
+    println!("| detector | of AprilTag 3's {total} | median corner difference | tags it has not |");
+    println!("|---|---|---|---|");
+    for k in 0..4 {
+        println!(
+            "| {} | {} | {:.3} px | {} |",
+            methods[k],
+            found[k],
+            median(&differences[k]),
+            extra[k]
+        );
+    }
+    println!();
+}
+
 fn main() {
     if std::env::args().any(|a| a == "--list") {
         return;
@@ -116,6 +209,10 @@ fn main() {
         &[(640, 480)]
     };
     let mut stock = StockOpenCv::new();
+    photos(&mut stock);
+    if std::env::var_os("RECALL_PHOTOS_ONLY").is_some() {
+        return;
+    }
     let mut apriltag = AprilTag3::new(1.0);
     println!(
         "| resolution | condition | markers | ours | ours without AprilTag 3 quads | stock OpenCV 5.1 | AprilTag 3 |"

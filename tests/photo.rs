@@ -4,6 +4,7 @@
 
 use nalgebra::Vector2;
 use vrparity::camera::read_image;
+use vrparity::synth::recall::corner_differences;
 use vrparity::vision::{AprilTagSearch, Detector, Dictionary, MarkerDetection, SmallMarkerPass};
 
 #[test]
@@ -96,25 +97,11 @@ fn shortest_side(c: &[Vector2<f64>; 4]) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-/// For each reference tag: the distance of each of our corners from the
-/// reference's same corner, or `None` when we have no tag of its id within
-/// half a side of its centre.
+/// For each reference tag: how far each of our corners is from the
+/// reference's same corner (`synth::recall::corner_differences`), or `None`.
 fn match_tags(ours: &[MarkerDetection], truth: &[Tag]) -> Vec<Option<[f64; 4]>> {
-    truth
-        .iter()
-        .map(|(id, t)| {
-            let c = centre(t);
-            ours.iter()
-                .filter(|d| d.id == *id)
-                .min_by(|a, b| {
-                    (centre(&a.corners_px) - c)
-                        .norm()
-                        .total_cmp(&(centre(&b.corners_px) - c).norm())
-                })
-                .filter(|d| (centre(&d.corners_px) - c).norm() < shortest_side(t) / 2.0)
-                .map(|d| std::array::from_fn(|k| (d.corners_px[k] - t[k]).norm()))
-        })
-        .collect()
+    let ours: Vec<Tag> = ours.iter().map(|d| (d.id, d.corners_px)).collect();
+    truth.iter().map(|t| corner_differences(&ours, t)).collect()
 }
 
 fn median(mut v: Vec<f64>) -> f64 {

@@ -271,25 +271,34 @@ pub fn score(
     found: &[(i32, [Vector2<f64>; 4])],
     truth: &(i32, [Vector2<f64>; 4]),
 ) -> RecallOutcome {
-    let centre = |c: &[Vector2<f64>; 4]| c.iter().sum::<Vector2<f64>>() / 4.0;
-    let side = (truth.1[1] - truth.1[0]).norm();
-    let nearest = found
-        .iter()
-        .filter(|(id, _)| *id == truth.0)
-        .map(|(_, c)| ((centre(c) - centre(&truth.1)).norm(), c))
-        .filter(|(d, _)| *d < 0.5 * side)
-        .min_by(|a, b| a.0.total_cmp(&b.0));
-    let Some((_, c)) = nearest else {
+    let Some(differences) = corner_differences(found, truth) else {
         return RecallOutcome::Missed;
     };
-    let worst = c
-        .iter()
-        .zip(&truth.1)
-        .map(|(a, b)| (a - b).norm())
-        .fold(0.0, f64::max);
+    let worst = differences.into_iter().fold(0.0, f64::max);
     if worst <= WRONG_CORNERS_PX {
         RecallOutcome::Found(worst)
     } else {
         RecallOutcome::WrongCorners(worst)
     }
+}
+
+/// How far each corner of the detection of `truth`'s id nearest to its
+/// centre (within half its first side) is from `truth`'s same corner, px, in
+/// corner order (a detection turned by a quarter counts as far off); `None`
+/// when no detection of that id is there. Also what the real photographs are
+/// scored by (tests/photo.rs, `cargo bench --bench recall`), where the truth
+/// is another detector's.
+pub fn corner_differences(
+    found: &[(i32, [Vector2<f64>; 4])],
+    truth: &(i32, [Vector2<f64>; 4]),
+) -> Option<[f64; 4]> {
+    let centre = |c: &[Vector2<f64>; 4]| c.iter().sum::<Vector2<f64>>() / 4.0;
+    let side = (truth.1[1] - truth.1[0]).norm();
+    let (_, c) = found
+        .iter()
+        .filter(|(id, _)| *id == truth.0)
+        .map(|(_, c)| ((centre(c) - centre(&truth.1)).norm(), c))
+        .filter(|(d, _)| *d < 0.5 * side)
+        .min_by(|a, b| a.0.total_cmp(&b.0))?;
+    Some(std::array::from_fn(|k| (c[k] - truth.1[k]).norm()))
 }
