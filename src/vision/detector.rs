@@ -77,6 +77,7 @@ pub struct Detector {
     template_scratch: TemplateScratch,
     patterns: Vec<Option<MarkerPattern>>,
     model_refinement: bool,
+    dilation_correction: bool,
     /// Our decoder for the squares OpenCV did not decode.
     codebook: CodeBook,
     small_marker_pass: SmallMarkerPass,
@@ -204,6 +205,7 @@ impl Detector {
             template_scratch: TemplateScratch::for_cells(dictionary.cells()),
             patterns: Vec::new(),
             model_refinement: true,
+            dilation_correction: true,
             codebook: CodeBook::new(dictionary)?,
             small_marker_pass: SmallMarkerPass::Off,
             frames_since_small_pass: u32::MAX,
@@ -238,6 +240,19 @@ impl Detector {
 
     pub fn model_refinement(&self) -> bool {
         self.model_refinement
+    }
+
+    /// Whether the edge refinement corrects the outer edges for the growth
+    /// of white into black that the camera's non-linear response (gamma),
+    /// JPEG or ink spread gives every edge, measured on the border's inner
+    /// edges (`vision::refine::dilation`; on by default). Off, the corners
+    /// of a gamma-encoded image lie about 0.3 px inside the black square.
+    pub fn set_dilation_correction(&mut self, on: bool) {
+        self.dilation_correction = on;
+    }
+
+    pub fn dilation_correction(&self) -> bool {
+        self.dilation_correction
     }
 
     pub fn set_refinement(&mut self, refinement: CornerRefinement) {
@@ -577,11 +592,17 @@ impl Detector {
             if self.refinement == CornerRefinement::Edge && refine {
                 let cells = self.dictionary.cells();
                 let intrinsics = self.intrinsics.as_ref();
+                let pattern = if self.dilation_correction {
+                    pattern_of(&mut self.patterns, self.dictionary, id)
+                } else {
+                    None
+                };
                 match refine_corners_edge_with(
                     &mut self.scratch,
                     image,
                     &corners_px,
                     cells,
+                    pattern,
                     intrinsics,
                 ) {
                     Ok(refined) => {
@@ -600,6 +621,7 @@ impl Detector {
                                     image,
                                     &seat,
                                     cells,
+                                    pattern,
                                     intrinsics,
                                 )
                                 .ok()
@@ -653,14 +675,7 @@ impl Detector {
         if !self.expected_ids.is_empty() && !self.expected_ids.contains(&id) {
             return None;
         }
-        let slot = id as usize;
-        if self.patterns.len() <= slot {
-            self.patterns.resize(slot + 1, None);
-        }
-        if self.patterns[slot].is_none() {
-            self.patterns[slot] = marker_pattern(self.dictionary, id).ok();
-        }
-        let pattern = self.patterns[slot].as_ref()?;
+        let pattern = pattern_of(&mut self.patterns, self.dictionary, id)?;
         match refine_corners_template(
             &mut self.template_scratch,
             image,
@@ -678,6 +693,23 @@ impl Detector {
             }
         }
     }
+}
+
+/// Marker `id`'s printed pattern, made once per id and kept in `patterns`
+/// (indexed by id); `None` for an id the dictionary does not have.
+fn pattern_of(
+    patterns: &mut Vec<Option<MarkerPattern>>,
+    dictionary: Dictionary,
+    id: i32,
+) -> Option<&MarkerPattern> {
+    let slot = usize::try_from(id).ok()?;
+    if patterns.len() <= slot {
+        patterns.resize(slot + 1, None);
+    }
+    if patterns[slot].is_none() {
+        patterns[slot] = marker_pattern(dictionary, id).ok();
+    }
+    patterns[slot].as_ref()
 }
 
 /// A point of OpenCV's output on an image `scale` times the frame's size

@@ -812,6 +812,20 @@ pub(super) fn one_marker_scene(
     scene
 }
 
+/// `image` as a camera with a power-law response would give it: grey level
+/// v becomes 255·(v/255)^(1/γ) (γ 2.2: an sRGB-like colour camera).
+pub(super) fn gamma_encoded(image: &GrayImage, gamma: f64) -> GrayImage {
+    GrayImage {
+        width: image.width,
+        height: image.height,
+        pixels: image
+            .pixels
+            .iter()
+            .map(|&v| (255.0 * (v as f64 / 255.0).powf(1.0 / gamma)).round() as u8)
+            .collect(),
+    }
+}
+
 /// A scene with one marker at the OpenCV-convention pose, camera at the origin.
 fn synth_scene(
     cam: &CameraIntrinsics,

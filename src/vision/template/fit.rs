@@ -3,9 +3,9 @@
 use super::mapping::{apply, corners_of, image_to_marker, mapping_params, marker_to_image, Frame};
 use super::model::{evaluate, normal_equations, white_mask, Normal};
 use super::{
-    FitFailure, Px, TemplateFit, TemplateScratch, BLACK, HUBER_K, MAX_ITERATIONS,
-    MAX_OUTLIER_FRACTION, NP, OUTLIER_SIGMAS, ROI_QUIET_CELLS, SIGMA, SIGMA_RANGE_PX,
-    STEP_TOLERANCE_PX, TEMPLATE_MIN_CELL_PX, V2, WHITE,
+    FitFailure, Px, TemplateFit, TemplateScratch, BLACK, GAMMA, GAMMA_RANGE, HUBER_K,
+    MAX_ITERATIONS, MAX_OUTLIER_FRACTION, NP, OUTLIER_SIGMAS, ROI_QUIET_CELLS, SIGMA,
+    SIGMA_RANGE_PX, STEP_TOLERANCE_PX, TEMPLATE_MIN_CELL_PX, V2, WHITE,
 };
 use crate::camera::GrayImage;
 use crate::geometry::CameraIntrinsics;
@@ -102,6 +102,7 @@ pub(super) fn fit<const NB: usize>(
         .fixed_rows_mut::<8>(0)
         .copy_from_slice(&mapping_params(&g_seed));
     params[SIGMA] = 0.8;
+    params[GAMMA] = 1.0;
     scratch.weights.clear();
     scratch.weights.resize(count, 1.0);
     let degenerate = || FitFailure::Degenerate;
@@ -150,6 +151,7 @@ pub(super) fn fit<const NB: usize>(
         let delta = chol.solve(&current.g);
         let mut trial = params + delta;
         trial[SIGMA] = trial[SIGMA].abs().max(SIGMA_RANGE_PX.0 * 0.5);
+        trial[GAMMA] = trial[GAMMA].clamp(0.5 * GAMMA_RANGE.0, 2.0 * GAMMA_RANGE.1);
         let step = match (
             corners_of(&params, n, &frame),
             corners_of(&trial, n, &frame),
@@ -189,6 +191,10 @@ pub(super) fn fit<const NB: usize>(
     if !(SIGMA_RANGE_PX.0..=SIGMA_RANGE_PX.1).contains(&sigma) {
         return Err(FitFailure::Blur(sigma));
     }
+    let gamma = params[GAMMA];
+    if !(GAMMA_RANGE.0..=GAMMA_RANGE.1).contains(&gamma) {
+        return Err(FitFailure::Response(gamma));
+    }
     let contrast = params[WHITE] - params[BLACK];
     if !(contrast >= 8.0) {
         return Err(FitFailure::NoContrast(contrast));
@@ -226,6 +232,7 @@ pub(super) fn fit<const NB: usize>(
     Ok(TemplateFit {
         corners_px: corners_u.map(|c| lens.distort(c)),
         blur_sigma_px: sigma,
+        response_gamma: gamma,
         residual_rms: rms,
         outlier_fraction: outliers,
         contrast,

@@ -29,9 +29,15 @@
 //!   enters only through its blur. The quiet zone is the standard one cell:
 //!   a narrower printed margin biases the fit (0.05 px at 0.75 cell).
 //!
-//! Solved by Levenberg–Marquardt with Huber weights over 19 parameters: the
+//! - the levels are linear light, and the pixel's grey level is the blurred
+//!   light through the camera's response, `255·(S/255)^(1/γ)`: a colour
+//!   camera's gamma curve (γ ≈ 2.2) moves every edge towards its dark side
+//!   (0.33 px at σ 0.8 px for the edge fit), which a linear model would take
+//!   for a smaller marker (docs/vision-accuracy.md, "The camera's response").
+//!
+//! Solved by Levenberg–Marquardt with Huber weights over 20 parameters: the
 //! 8 entries of `G` (in coordinates centred on the marker and scaled by its
-//! side, g₂₂ = 1), σ, and 10 levels. The Jacobian is analytic but leaves out
+//! side, g₂₂ = 1), σ, 10 levels and γ (started at 1). The Jacobian is analytic but leaves out
 //! how the blur's extent in cells and ρ change with `G` (a few per cent of
 //! the geometric rows; the fixed point is the model's least-squares one all
 //! the same, since the residuals are exact). A fit whose residuals hold
@@ -58,12 +64,20 @@ use nalgebra::Vector2;
 type V2 = Vector2<f64>;
 
 /// Parameters: the mapping's 8 entries (g₀₀ … g₂₁), blur σ, black (3), white (3),
-/// outside (4).
-const NP: usize = 19;
+/// outside (4), the camera's response exponent γ.
+const NP: usize = 20;
 const SIGMA: usize = 8;
 const BLACK: usize = 9;
 const WHITE: usize = 12;
 const OUTSIDE: usize = 15;
+const GAMMA: usize = 19;
+/// The grey level the response curve is normalised at: a pixel's value is
+/// `L_REF · (S / L_REF)^(1/γ)` for the blurred linear light `S` (the levels
+/// are linear light in these units), so the levels stay near their grey
+/// values whatever γ is.
+const L_REF: f64 = 255.0;
+/// γ the fit may end with: outside it the model does not hold.
+const GAMMA_RANGE: (f64, f64) = (0.4, 3.5);
 
 /// How far into the quiet zone the fitted pixels reach, in cells: all of it.
 /// Beyond it is the unknown surround, which the model sees only as blur.
@@ -130,6 +144,9 @@ pub(crate) struct TemplateFit {
     pub corners_px: [V2; 4],
     /// Fitted blur σ, px (pixel box excluded).
     pub blur_sigma_px: f64,
+    /// Fitted response exponent: 1 for a linear camera, about 2.2 for an
+    /// sRGB-like colour camera.
+    pub response_gamma: f64,
     /// Root mean square of the residuals, grey levels.
     pub residual_rms: f64,
     /// Fraction of pixels more than [`OUTLIER_SIGMAS`] robust σ off the model.
@@ -154,6 +171,7 @@ pub(crate) enum FitFailure {
     Degenerate,
     NotConverged(usize),
     Blur(f64),
+    Response(f64),
     NoContrast(f64),
     MovedTooFar {
         corner: usize,
@@ -187,6 +205,11 @@ impl std::fmt::Display for FitFailure {
                 f,
                 "the model fit ended with blur σ {s:.2} px (outside {:.2}–{:.2})",
                 SIGMA_RANGE_PX.0, SIGMA_RANGE_PX.1
+            ),
+            FitFailure::Response(g) => write!(
+                f,
+                "the model fit ended with response exponent γ {g:.2} (outside {:.2}–{:.2})",
+                GAMMA_RANGE.0, GAMMA_RANGE.1
             ),
             FitFailure::NoContrast(c) => {
                 write!(f, "the model fit found no contrast ({c:.1} grey levels)")

@@ -2,7 +2,7 @@
 //! and its weighted normal equations.
 
 use super::mapping::{apply, mapping, Frame};
-use super::{MarkerPattern, TemplateScratch, BLACK, NP, OUTSIDE, SIGMA, WHITE};
+use super::{MarkerPattern, TemplateScratch, BLACK, GAMMA, L_REF, NP, OUTSIDE, SIGMA, WHITE};
 use nalgebra::{Matrix3, SMatrix, SVector};
 
 /// Φ(x), the standard normal distribution, with φ(x) (Abramowitz & Stegun
@@ -311,6 +311,7 @@ fn evaluate_impl<const NB: usize, const ROWS: bool>(
 ) -> Option<f64> {
     let g = mapping(params);
     let sigma = params[SIGMA].max(1e-3);
+    let gamma = params[GAMMA].max(0.1);
     // Blur and pixel box, px² → local units.
     let s2 = sigma * sigma + 1.0 / 12.0;
     let s = s2.sqrt() / frame.width;
@@ -434,10 +435,19 @@ fn evaluate_impl<const NB: usize, const ROWS: bool>(
         let (lx, ly) = (px.p.x, px.p.y);
         let lb = b[0] + b[1] * lx + b[2] * ly;
         let lw = wl[0] + wl[1] * lx + wl[2] * ly;
-        let mut model = lb * black + lw * white;
+        // Linear light…
+        let mut linear = lb * black + lw * white;
         for k in 0..4 {
-            model += o[k] * outs[k];
+            linear += o[k] * outs[k];
         }
+        // …through the camera's response: L_REF·(S/L_REF)^(1/γ), continued
+        // as its tangent below a tiny S (a fit's trial levels may dip under 0).
+        let s_floor = 1e-6 * L_REF;
+        let s_eval = linear.max(s_floor);
+        let ln_ratio = (s_eval / L_REF).ln();
+        let curve = L_REF * (ln_ratio / gamma).exp();
+        let slope = curve / (gamma * s_eval);
+        let model = curve + slope * (linear - s_eval);
         let r = px.value - model;
         residuals.push(r);
         cost += wgt * r * r;
@@ -456,6 +466,10 @@ fn evaluate_impl<const NB: usize, const ROWS: bool>(
                 *d += (o[k] - lb) * d_outs[k][q];
             }
         }
+        // Every parameter but γ reaches the model through S.
+        for d in dq.iter_mut() {
+            *d *= slope;
+        }
         let mut row = [0.0; NP];
         // u = (g₀x + g₁y + g₂)/c, v = (g₃x + g₄y + g₅)/c, c = g₆x + g₇y + 1.
         let (x, y) = (px.p.x, px.p.y);
@@ -463,13 +477,16 @@ fn evaluate_impl<const NB: usize, const ROWS: bool>(
         let dc = -(du * u + dv * v);
         row[..8].copy_from_slice(&[du * x, du * y, du, dv * x, dv * y, dv, dc * x, dc * y]);
         row[SIGMA] = (dq[2] * sx + dq[3] * sy) * sigma / s2;
-        row[BLACK] = black;
-        row[BLACK + 1] = black * lx;
-        row[BLACK + 2] = black * ly;
-        row[WHITE] = white;
-        row[WHITE + 1] = white * lx;
-        row[WHITE + 2] = white * ly;
-        row[OUTSIDE..OUTSIDE + 4].copy_from_slice(&outs);
+        row[BLACK] = slope * black;
+        row[BLACK + 1] = slope * black * lx;
+        row[BLACK + 2] = slope * black * ly;
+        row[WHITE] = slope * white;
+        row[WHITE + 1] = slope * white * lx;
+        row[WHITE + 2] = slope * white * ly;
+        for k in 0..4 {
+            row[OUTSIDE + k] = slope * outs[k];
+        }
+        row[GAMMA] = -curve * ln_ratio / (gamma * gamma);
         rows.push(row);
     }
     Some(cost)

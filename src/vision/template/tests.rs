@@ -7,7 +7,7 @@ use super::*;
 use crate::geometry::Pose;
 use crate::synth::rig::look_at;
 use crate::synth::{Scene, SceneMarker};
-use crate::vision::tests::one_marker_scene;
+use crate::vision::tests::{gamma_encoded, one_marker_scene};
 use crate::vision::{marker_pattern, refine_corners_edge, Dictionary};
 use nalgebra::SVector;
 use nalgebra::{UnitQuaternion, Vector3};
@@ -114,6 +114,8 @@ fn jacobian_rows_match_finite_differences() {
         .fixed_rows_mut::<8>(0)
         .copy_from_slice(&mapping_params(&g));
     params[SIGMA] = 0.9;
+    // A non-linear response, so that its part of the rows is checked too.
+    params[GAMMA] = 1.7;
     let levels = [30.0, 2.0, -1.0, 220.0, -3.0, 4.0, 20.0, 25.0, 15.0, 18.0];
     for (k, l) in levels.iter().enumerate() {
         params[BLACK + k] = *l;
@@ -333,4 +335,52 @@ fn model_fit_rejects_what_it_cannot_model() {
         pixels: vec![128; 200 * 150],
     };
     assert!(refine_corners_model(&blank, &truth, &pattern, None).is_err());
+}
+
+#[test]
+fn model_fit_follows_a_camera_with_a_gamma_response() {
+    // A gamma-encoded image moves every edge of the pattern towards its dark
+    // side; the fit's response exponent takes it up (measured: γ 2.1–2.3,
+    // corners as on the linear image).
+    let pattern = marker_pattern(Dictionary::AprilTag36h11, 1).unwrap();
+    for gamma in [1.0, 2.2] {
+        let (mut out, mut sq, mut n) = (0.0, 0.0, 0);
+        for (view, &(yaw, roll)) in [(-30.0, 10.0), (0.0, -35.0), (25.0, 60.0)]
+            .iter()
+            .enumerate()
+        {
+            let scene = small_marker(2.0, yaw, roll, view as u64);
+            let (truth, linear) = truth_and_image(&scene);
+            let image = gamma_encoded(&linear, gamma);
+            let seed = truth.map(|c| c + V2::new(0.2, -0.2));
+            let fit = refine_corners_template(
+                &mut TemplateScratch::default(),
+                &image,
+                &seed,
+                &pattern,
+                None,
+            )
+            .unwrap();
+            println!("γ {gamma}, view {view}: fitted {:.3}", fit.response_gamma);
+            assert!(
+                (fit.response_gamma - gamma).abs() < 0.25 * gamma,
+                "fitted γ {:.3} for {gamma}",
+                fit.response_gamma
+            );
+            let centre = truth.iter().sum::<V2>() / 4.0;
+            for (c, t) in fit.corners_px.iter().zip(&truth) {
+                let e = c - t;
+                out += e.dot(&(t - centre).normalize());
+                sq += e.norm_squared();
+                n += 1;
+            }
+        }
+        let (out, rms) = (out / n as f64, (sq / n as f64).sqrt());
+        println!("γ {gamma}: bias {out:+.4} px, RMS {rms:.4} px");
+        assert!(
+            out.abs() < 0.02,
+            "γ {gamma}: bias {out:.4} px along the diagonal"
+        );
+        assert!(rms < 0.04, "γ {gamma}: corner RMS {rms:.4} px");
+    }
 }

@@ -19,7 +19,9 @@
 //! Sides are straight only without lens distortion, so points are fitted in
 //! undistorted pixel coordinates and the corners mapped back with the model.
 
-use super::VisionError;
+mod dilation;
+
+use super::{MarkerPattern, VisionError};
 use crate::camera::GrayImage;
 use crate::geometry::CameraIntrinsics;
 use nalgebra::{Matrix2, Vector2};
@@ -55,6 +57,7 @@ pub fn refine_corners_edge(
         image,
         corners_px,
         cells,
+        None,
         intrinsics,
     )
     .map(|r| r.corners_px)
@@ -87,12 +90,17 @@ pub(crate) struct Refined {
     pub sharpness: f64,
 }
 
-/// [`refine_corners_edge`] with caller-owned buffers.
+/// [`refine_corners_edge`] with caller-owned buffers. With the marker's
+/// `pattern` (its cells, as printed), the outer edges are also corrected for
+/// the apparent growth of white into black that a non-linear camera (gamma),
+/// JPEG or ink spread gives every edge ([`dilation`]); without it they stay
+/// as measured.
 pub(crate) fn refine_corners_edge_with(
     scratch: &mut RefineScratch,
     image: &GrayImage,
     corners_px: &[V2; 4],
     cells: usize,
+    pattern: Option<&MarkerPattern>,
     intrinsics: Option<&CameraIntrinsics>,
 ) -> Result<Refined, VisionError> {
     check_image(image)?;
@@ -113,8 +121,8 @@ pub(crate) fn refine_corners_edge_with(
     let initial_u: [V2; 4] = corners_px.map(|c| lens.undistort(c));
     let mut corners_u = initial_u;
     let mut sharpness = [f64::NAN; 4];
+    let mut lines = [Line::default(); 4];
     for pass in 0..PASSES {
-        let mut lines = [Line::default(); 4];
         for (k, line) in lines.iter_mut().enumerate() {
             let (fitted, on_line, sharp) = fit_side(scratch, image, &lens, &corners_u, k, cells)?;
             sharpness[k] = sharp;
@@ -130,16 +138,21 @@ pub(crate) fn refine_corners_edge_with(
             }
             *line = fitted;
         }
-        let mut next = corners_u;
-        for (k, corner) in next.iter_mut().enumerate() {
-            *corner = lines[(k + 3) % 4].intersect(&lines[k]).ok_or_else(|| {
-                VisionError::Degenerate(format!(
-                    "marker sides {} and {k} are parallel",
-                    (k + 3) % 4
-                ))
-            })?;
+        corners_u = intersect_sides(&lines)?;
+    }
+    let delta =
+        pattern.and_then(|p| dilation::border_dilation_px(scratch, image, &lens, &corners_u, p));
+    if let Some(delta) = delta {
+        // Every side outwards by δ, back to where the black square's edge is.
+        let centre = corners_u.iter().sum::<V2>() / 4.0;
+        for line in &mut lines {
+            let mut outward = V2::new(line.dir.y, -line.dir.x);
+            if outward.dot(&(line.point - centre)) < 0.0 {
+                outward = -outward;
+            }
+            line.point += outward * delta;
         }
-        corners_u = next;
+        corners_u = intersect_sides(&lines)?;
     }
     // A correct refinement moves corners by about a pixel; far more means the
     // fit locked onto something else.
@@ -162,6 +175,17 @@ pub(crate) fn refine_corners_edge_with(
         // does not set it.
         sharpness: 0.5 * (sharpness[1] + sharpness[2]),
     })
+}
+
+/// The corners where adjacent sides meet (corner k on sides k − 1 and k).
+fn intersect_sides(lines: &[Line; 4]) -> Result<[V2; 4], VisionError> {
+    let mut corners = [V2::zeros(); 4];
+    for (k, corner) in corners.iter_mut().enumerate() {
+        *corner = lines[(k + 3) % 4].intersect(&lines[k]).ok_or_else(|| {
+            VisionError::Degenerate(format!("marker sides {} and {k} are parallel", (k + 3) % 4))
+        })?;
+    }
+    Ok(corners)
 }
 
 pub(crate) fn check_image(image: &GrayImage) -> Result<(), VisionError> {
