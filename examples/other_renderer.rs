@@ -28,6 +28,7 @@ use rand::{rngs::StdRng, Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 use vrparity::calibration::Method;
 use vrparity::camera::{jpeg_roundtrip, GrayImage, RecordedSession, SessionWriter};
+use vrparity::geometry::cv_to_unity_vector;
 use vrparity::pipeline::{replay, ReplayOptions};
 use vrparity::synth::session::{Scenario, SimSession, VR_INTERVAL_US};
 use vrparity::synth::Scene;
@@ -69,7 +70,7 @@ fn reflectance(
     table_edge: bool,
 ) -> f64 {
     let ray_cv = scene.intrinsics.unproject_cv(&px);
-    let ray = Vector3::new(ray_cv.x, -ray_cv.y, ray_cv.z);
+    let ray = cv_to_unity_vector(&ray_cv);
     let mut nearest = (f64::INFINITY, background);
     for (i, m) in scene.markers.iter().enumerate() {
         let marker_from_camera = &marker_from_camera[i];
