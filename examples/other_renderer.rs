@@ -21,15 +21,19 @@
 //!
 //! Environment: OTHER_RES (e.g. 1280x720; default all three), OTHER_SEEDS
 //! (default 3), OTHER_GAMMA (default 2.2; 1 = linear), OTHER_JPEG, OTHER_BLUR
-//! (σ px, default 0.8), OTHER_NOISE (default 2).
+//! (σ px, default 0.8), OTHER_NOISE (default 2), OTHER_WATCH=FRAME (issue 17:
+//! 150-frame sessions with the scenario's event at FRAME, calibrated on the
+//! first 45 frames and watched, e.g. `-- recenter sway` for a recenter and a
+//! control).
 
 use nalgebra::{Vector2, Vector3};
 use rand::{rngs::StdRng, Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 use vrparity::calibration::Method;
+use vrparity::calibration::WatchSettings;
 use vrparity::camera::{jpeg_roundtrip, GrayImage, RecordedSession, SessionWriter};
 use vrparity::geometry::cv_to_unity_vector;
-use vrparity::pipeline::{replay, ReplayOptions};
+use vrparity::pipeline::{replay, watch_recorded, ReplayOptions};
 use vrparity::synth::session::{Scenario, SimSession, VR_INTERVAL_US};
 use vrparity::synth::Scene;
 use vrparity::vision::Detector;
@@ -335,6 +339,115 @@ fn blur(v: &[f64], w: usize, h: usize, sigma: f64) -> Vec<f64> {
     pass(&pass(v, true), false)
 }
 
+/// Frames of a watch session (issue 17's "Done when": 150, calibrated on the first 45).
+const WATCH_FRAMES: usize = 150;
+const WATCH_CALIBRATE_FRAMES: usize = 45;
+
+/// Renders `frames` frames of `sim` through this image formation and writes
+/// them, with the VR poses, as a session in `folder`. With `corners_only`
+/// it prints the corner errors instead and writes nothing (returns false).
+fn write_session(
+    sim: &mut SimSession,
+    frames: usize,
+    settings: &Settings,
+    seed: u64,
+    folder: &std::path::Path,
+    corners_only: bool,
+) -> bool {
+    let (w, h) = (sim.scene.intrinsics.width, sim.scene.intrinsics.height);
+    let _ = std::fs::remove_dir_all(folder);
+    let mut writer =
+        (!corners_only).then(|| SessionWriter::create(folder, &sim.info()).expect("writer"));
+    let end_us = frames as i64 * sim.rig.frame_interval_us + sim.latency_us + VR_INTERVAL_US;
+    if let Some(writer) = writer.as_mut() {
+        let mut t = 0;
+        while t <= end_us {
+            writer.add_vr_pose(&sim.vr_pose(t));
+            t += VR_INTERVAL_US;
+        }
+    }
+    let mut ours = GrayImage::new(w, h);
+    let mut stats = CornerStats::default();
+    let mut rng = StdRng::seed_from_u64(seed ^ 0x07e7);
+    for i in 0..frames {
+        let ts = sim.render_frame(i, &mut ours);
+        let image = render(&sim.scene, settings, &mut rng);
+        match writer.as_mut() {
+            Some(writer) => writer.add_frame(ts, &image).expect("frame"),
+            None => corner_stats(sim, &image, &ours, &mut stats),
+        }
+    }
+    match writer {
+        Some(writer) => {
+            writer.finish().expect("finish");
+            true
+        }
+        None => {
+            let name = sim.scenario.name();
+            stats.print(&format!("{name} {w}x{h} seed {seed}"));
+            false
+        }
+    }
+}
+
+/// Issue 17's check on this image formation: calibrates on the first 45
+/// frames, watches the rest, prints one table row.
+fn print_watch(
+    folder: &std::path::Path,
+    name: &str,
+    w: u32,
+    h: u32,
+    seed: u64,
+    event_frame: usize,
+    sim: &SimSession,
+) {
+    let session = RecordedSession::load(folder).expect("load");
+    let report = watch_recorded(
+        &session,
+        WATCH_CALIBRATE_FRAMES,
+        Method::WorldYaw,
+        WatchSettings::default(),
+    )
+    .expect("watch");
+    let frame_of = |t: i64| {
+        session
+            .frames
+            .iter()
+            .position(|f| f.timestamp_us >= t)
+            .map_or("?".to_string(), |i| i.to_string())
+    };
+    let event = if sim.scenario.is_drift() {
+        event_frame.to_string()
+    } else {
+        "none".into()
+    };
+    let detections: Vec<String> = report
+        .detections
+        .iter()
+        .map(|d| {
+            format!(
+                "frame {} ({:?}, {:.1} mm, {:.2}°, χ² {:.0})",
+                frame_of(d.timestamp_us),
+                d.kind,
+                d.offset_norm_mm,
+                d.rotation_offset_deg,
+                d.statistic
+            )
+        })
+        .collect();
+    println!(
+        "| {w}x{h} | {name} | {seed} | {event} | {} | {} | {}/{} |",
+        report.first_drift_us.map_or("none".into(), frame_of),
+        if detections.is_empty() {
+            "—".into()
+        } else {
+            detections.join("; ")
+        },
+        report.status.frames_tested,
+        report.frames_after_calibration
+    );
+}
+
 fn main() {
     let scenarios: Vec<String> = std::env::args().skip(1).collect();
     let scenarios = if scenarios.is_empty() {
@@ -366,12 +479,21 @@ fn main() {
         jitter: env_f64("OTHER_JITTER", 1.0) != 0.0,
     };
     let corners_only = std::env::var_os("OTHER_CORNERS").is_some();
+    // OTHER_WATCH=FRAME: issue 17's watch sessions (150 frames, the event at FRAME).
+    let watch: Option<usize> = std::env::var("OTHER_WATCH")
+        .ok()
+        .map(|v| v.parse().expect("OTHER_WATCH=frame"));
     println!(
         "second renderer: gamma {}, blur {} px before pixel integration, noise {}, JPEG {:?}",
         settings.gamma, settings.blur_px, settings.noise, settings.jpeg
     );
-    println!("| resolution | scenario | frames usable | position error mm (seeds) | yaw error ° (seeds) | reported SE mm / ° (first seed) |");
-    println!("|---|---|---|---|---|---|");
+    if watch.is_some() {
+        println!("| resolution | scenario | seed | event at frame | first flagged frame | detections (kind, offset, χ²) | frames tested |");
+        println!("|---|---|---|---|---|---|---|");
+    } else {
+        println!("| resolution | scenario | frames usable | position error mm (seeds) | yaw error ° (seeds) | reported SE mm / ° (first seed) |");
+        println!("|---|---|---|---|---|---|");
+    }
     let work = std::env::temp_dir().join(format!("vrparity-other-renderer-{}", std::process::id()));
     for &(w, h) in &resolutions {
         for name in &scenarios {
@@ -381,34 +503,18 @@ fn main() {
             let mut se = None;
             for seed in 1..=seeds {
                 let mut sim = SimSession::new(scenario, w, h, seed).expect("session");
-                let frames = scenario.default_frames();
                 let folder = work.join(format!("{name}-{w}x{h}-{seed}"));
-                let _ = std::fs::remove_dir_all(&folder);
-                let mut writer = SessionWriter::create(&folder, &sim.info()).expect("writer");
-                let end_us =
-                    frames as i64 * sim.rig.frame_interval_us + sim.latency_us + VR_INTERVAL_US;
-                let mut t = 0;
-                while t <= end_us {
-                    writer.add_vr_pose(&sim.vr_pose(t));
-                    t += VR_INTERVAL_US;
-                }
-                let mut ours = GrayImage::new(w, h);
-                let mut stats = CornerStats::default();
-                let mut rng = StdRng::seed_from_u64(seed ^ 0x07e7);
-                for i in 0..frames {
-                    let ts = sim.render_frame(i, &mut ours);
-                    let image = render(&sim.scene, &settings, &mut rng);
-                    if corners_only {
-                        corner_stats(&sim, &image, &ours, &mut stats);
-                        continue;
-                    }
-                    writer.add_frame(ts, &image).expect("frame");
-                }
-                if corners_only {
-                    stats.print(&format!("{name} {w}x{h} seed {seed}"));
+                if let Some(event_frame) = watch {
+                    sim.set_event_frame(event_frame);
+                    write_session(&mut sim, WATCH_FRAMES, &settings, seed, &folder, false);
+                    print_watch(&folder, name, w, h, seed, event_frame, &sim);
+                    let _ = std::fs::remove_dir_all(&folder);
                     continue;
                 }
-                writer.finish().expect("finish");
+                let frames = scenario.default_frames();
+                if !write_session(&mut sim, frames, &settings, seed, &folder, corners_only) {
+                    continue;
+                }
                 let session = RecordedSession::load(&folder).expect("load");
                 let report = replay(
                     &session,

@@ -229,7 +229,7 @@ impl Detector {
         self.refinement
     }
 
-    /// Whether markers with cells of at most 8 px, after the edge refinement,
+    /// Whether markers with cells of at most 10 px, after the edge refinement,
     /// get their corners from the model fit of their whole pattern
     /// (`vision::template`; on by default with [`CornerRefinement::Edge`]):
     /// their repeated corner error falls from 0.02–0.2 px to about 0.01 px,

@@ -86,11 +86,15 @@ const ROI_QUIET_CELLS: f64 = 1.0;
 /// on clean views of any cell size, but where clutter touches the quiet zone
 /// it repeats 0.08 px at 6.5 px cells (blur σ 1.3 px), which the fit brings
 /// to 0.01 px (the coverage test's table marker: a 0.7° yaw error became
-/// 0.04°). Above 8 px the quiet zone's outer edge is more than 5 σ of any
-/// blur up to 1.6 px from the marker's edge, beyond the edge profiles' reach,
-/// and the fit would cost time for nothing (1280×720: 15.7 ms a frame with a
-/// 15 cm table marker of 8.4 px cells fitted, 3.8 ms without).
-pub(crate) const TEMPLATE_MAX_CELL_PX: f64 = 8.0;
+/// 0.04°). At 8.5 px cells (the 15 cm table marker at 2 m, 1280×720) the
+/// edges still repeat a view's error that the fit does not: fitted, the
+/// sessions' yaw error fell from −0.11° to −0.03° on our renderer (still
+/// head) and from +0.12…0.15° to +0.05…0.07° through a second, gamma-encoded
+/// image formation (swaying head; docs/accuracy.md, session 10). At 12.9 px
+/// (1920×1080) the edges were the better of the two (0.3–0.8 mm against
+/// 0.8–1.4 mm), hence 10. The cost: 1280×720 takes about 4× the time a frame
+/// with the table marker fitted (docs/performance.md).
+pub(crate) const TEMPLATE_MAX_CELL_PX: f64 = 10.0;
 /// Least cell the fit accepts, px.
 const TEMPLATE_MIN_CELL_PX: f64 = 1.2;
 const MAX_ITERATIONS: usize = 20;
