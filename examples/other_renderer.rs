@@ -549,6 +549,10 @@ fn main() {
                 ));
                 let _ = std::fs::remove_dir_all(&folder);
             }
+            if watch.is_some() || corners_only {
+                // Their rows were printed per session.
+                continue;
+            }
             let join = |v: &[f64], f: &dyn Fn(f64) -> String| {
                 v.iter().map(|x| f(*x)).collect::<Vec<_>>().join(" / ")
             };
