@@ -377,7 +377,9 @@ fn a_recording_plays_with_its_intrinsics_colours_and_tilt_and_calibrates_like_re
         level.check.angle_deg
     );
     let warning = level.warning.expect("a 1.5° tilt is warned about");
-    assert!(warning.contains("1.50° off its virtual twin"), "{warning}");
+    // The warning names the tilt as measured (1.47–1.50° here), not the one put in.
+    let named = format!("{:.2}° off its virtual twin", level.check.angle_deg);
+    assert!(warning.contains(&named), "{warning} (expected {named})");
     std::fs::remove_dir_all(dir).unwrap();
 }
 
