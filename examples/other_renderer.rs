@@ -29,8 +29,7 @@
 use nalgebra::{Vector2, Vector3};
 use rand::{rngs::StdRng, Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
-use vrparity::calibration::Method;
-use vrparity::calibration::WatchSettings;
+use vrparity::calibration::{Method, WatchSettings};
 use vrparity::camera::{jpeg_roundtrip, GrayImage, RecordedSession, SessionWriter};
 use vrparity::geometry::cv_to_unity_vector;
 use vrparity::pipeline::{replay, watch_recorded, ReplayOptions};
@@ -392,15 +391,9 @@ fn write_session(
 
 /// Issue 17's check on this image formation: calibrates on the first 45
 /// frames, watches the rest, prints one table row.
-fn print_watch(
-    folder: &std::path::Path,
-    name: &str,
-    w: u32,
-    h: u32,
-    seed: u64,
-    event_frame: usize,
-    sim: &SimSession,
-) {
+fn print_watch(folder: &std::path::Path, seed: u64, event_frame: usize, sim: &SimSession) {
+    let (w, h) = (sim.scene.intrinsics.width, sim.scene.intrinsics.height);
+    let name = sim.scenario.name();
     let session = RecordedSession::load(folder).expect("load");
     let report = watch_recorded(
         &session,
@@ -507,7 +500,7 @@ fn main() {
                 if let Some(event_frame) = watch {
                     sim.set_event_frame(event_frame);
                     write_session(&mut sim, WATCH_FRAMES, &settings, seed, &folder, false);
-                    print_watch(&folder, name, w, h, seed, event_frame, &sim);
+                    print_watch(&folder, seed, event_frame, &sim);
                     let _ = std::fs::remove_dir_all(&folder);
                     continue;
                 }
