@@ -15,7 +15,7 @@ use crate::geometry::{
 use nalgebra::{Matrix2, Matrix3, Matrix6, UnitQuaternion, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
-/// Outliers are inputs further than `K_MAD · 1.4826 · MAD` from the robust centre.
+/// Rotation outliers are inputs further than `K_MAD · 1.4826 · MAD` from the robust centre.
 const K_MAD: f64 = 3.0;
 /// Rejection floors, so exact or nearly exact data never rejects anything.
 const ROTATION_FLOOR_RAD: f64 = 1e-6;
@@ -208,7 +208,10 @@ struct Work {
     weights: Vec<f64>,
     residuals: Vec<f64>,
     kept_residuals: Vec<f64>,
-    deviations: Vec<f64>,
+    /// Per sample: the position gate's information matrix and residual
+    /// (see [`position_inliers`]).
+    gate_information: Vec<Matrix3<f64>>,
+    residual_vectors: Vec<Vector3<f64>>,
     sorted: Vec<f64>,
     per_sample_yaw: Vec<f64>,
     /// Per kept sample: covariance of the real head marker (world), the
@@ -249,7 +252,8 @@ impl CalibrationScratch {
         reserve_total(&mut w.weights, n);
         reserve_total(&mut w.residuals, n);
         reserve_total(&mut w.kept_residuals, n);
-        reserve_total(&mut w.deviations, n);
+        reserve_total(&mut w.gate_information, n);
+        reserve_total(&mut w.residual_vectors, n);
         reserve_total(&mut w.sorted, n);
         reserve_total(&mut w.per_sample_yaw, n);
         reserve_total(&mut w.covariances, n);
@@ -359,17 +363,41 @@ fn fill_head_markers(
     );
 }
 
-/// Rejects position outliers given a rotation: residuals beyond k·MAD of
-/// `real − (R·virtual + t)`, with t the mean over the current inliers
-/// (`w.p_real`, `w.p_virt`, `w.inliers`).
-fn position_inliers(rotation: &UnitQuaternion<f64>, w: &mut Work) -> Result<(), CalibrationError> {
+/// Rejects position outliers given a rotation: samples whose residual
+/// `real − (R·virtual + t)` (t the mean over the current inliers) is
+/// improbable under its own error model. The residual's squared Mahalanobis
+/// distance under the sample's gate information (`w.gate_information`: the
+/// inverse of the part of its covariance the samples do not share) is χ²
+/// with 3 degrees of freedom up to one scale, taken robustly from the
+/// median; a residual beyond [`POSITION_GATE_CHI2`] of that scale is an
+/// outlier. A gate on the residuals' lengths alone (k·MAD of |r|) rejected
+/// honest samples: the head marker's depth error is many times its lateral
+/// one, so the lengths have a long tail (the demo's still head at 1280×720:
+/// 7 of 30 rejected, 4 of them unremarkable under their model: χ² tail
+/// probabilities of 0.07–0.5).
+fn position_inliers(
+    rotation: &UnitQuaternion<f64>,
+    model: bool,
+    w: &mut Work,
+) -> Result<(), CalibrationError> {
     let t = translation_given_rotation(rotation, &w.p_real, &w.p_virt, &w.inliers, &mut w.weights)?;
     fill(
-        &mut w.residuals,
+        &mut w.residual_vectors,
         w.p_real
             .iter()
             .zip(&w.p_virt)
-            .map(|(b, a)| (b - (rotation * a + t)).norm()),
+            .map(|(b, a)| b - (rotation * a + t)),
+    );
+    if !model {
+        let shared = robust_information(w);
+        fill(&mut w.gate_information, w.p_real.iter().map(|_| shared));
+    }
+    fill(
+        &mut w.residuals,
+        w.residual_vectors
+            .iter()
+            .zip(&w.gate_information)
+            .map(|(r, info)| r.dot(&(info * r))),
     );
     fill(
         &mut w.kept_residuals,
@@ -377,19 +405,93 @@ fn position_inliers(rotation: &UnitQuaternion<f64>, w: &mut Work) -> Result<(), 
             .iter()
             .zip(w.inliers.iter())
             .filter(|(_, &ok)| ok)
-            .map(|(r, _)| *r),
+            .map(|(d2, _)| *d2),
     );
-    let med = median_in(&w.kept_residuals, &mut w.sorted);
-    fill(
-        &mut w.deviations,
-        w.kept_residuals.iter().map(|r| (r - med).abs()),
-    );
-    let mad = median_in(&w.deviations, &mut w.sorted);
-    let threshold = med + (K_MAD * 1.4826 * mad).max(POSITION_FLOOR_M);
-    for (ok, r) in w.inliers.iter_mut().zip(&w.residuals) {
-        *ok = *ok && *r <= threshold;
+    let scale = median_in(&w.kept_residuals, &mut w.sorted) / CHI2_3_MEDIAN;
+    let threshold = POSITION_GATE_CHI2 * scale;
+    for ((ok, d2), r) in w
+        .inliers
+        .iter_mut()
+        .zip(&w.residuals)
+        .zip(&w.residual_vectors)
+    {
+        *ok = *ok && (*d2 <= threshold || r.norm() <= POSITION_FLOOR_M);
     }
     Ok(())
+}
+
+/// Without an error model, the residuals' own shape, robustly: their
+/// principal axes (from the inliers' covariance) with a robust scale along
+/// each (1.4826 × the median absolute projection). Not the lengths alone:
+/// where depth dominates, their tail would reject honest samples.
+fn robust_information(w: &mut Work) -> Matrix3<f64> {
+    let mut covariance = Matrix3::zeros();
+    for (r, _) in w
+        .residual_vectors
+        .iter()
+        .zip(&w.inliers)
+        .filter(|(_, &ok)| ok)
+    {
+        covariance += r * r.transpose();
+    }
+    let axes = covariance.symmetric_eigen().eigenvectors;
+    let mut information = Matrix3::zeros();
+    for k in 0..3 {
+        let axis: Vector3<f64> = axes.column(k).into();
+        fill(
+            &mut w.kept_residuals,
+            w.residual_vectors
+                .iter()
+                .zip(&w.inliers)
+                .filter(|(_, &ok)| ok)
+                .map(|(r, _)| r.dot(&axis).abs()),
+        );
+        let sigma = (1.4826 * median_in(&w.kept_residuals, &mut w.sorted)).max(POSITION_FLOOR_M);
+        information += axis * axis.transpose() / (sigma * sigma);
+    }
+    information
+}
+
+/// The median of χ² with 3 degrees of freedom.
+const CHI2_3_MEDIAN: f64 = 2.365_974;
+/// χ² with 3 degrees of freedom at 1 − 10⁻³: an honest sample is rejected
+/// once in a thousand (and the median's scale, from few samples, varies).
+const POSITION_GATE_CHI2: f64 = 16.266_236;
+
+/// The position gate's information matrix of each sample (see
+/// [`position_inliers`]): the inverse of its real head marker's position
+/// covariance (world) less what it shares with the other samples of its view,
+/// from the corner noise `noise`. Whether there is a model: without one,
+/// [`position_inliers`] takes the residuals' own shape.
+fn fill_gate_information(
+    w: &mut Work,
+    config: &CalibrationConfig,
+    samples: &[Sample],
+    noise: Option<&CornerNoise>,
+) -> bool {
+    let Some(noise) = noise else {
+        return false;
+    };
+    let translation = |c: &Matrix6<f64>| -> Matrix3<f64> { c.fixed_view::<3, 3>(3, 3).into() };
+    fill(
+        &mut w.gate_information,
+        samples.iter().map(|s| {
+            RealBranchTerms::of(config, s, noise)
+                .and_then(|t| {
+                    let independent = t.covariance() - cross_sample_covariance(&t, &t, 1.0);
+                    let c = translation(&independent);
+                    let c = if c.determinant() > 0.0 {
+                        c
+                    } else {
+                        translation(&t.covariance())
+                    };
+                    c.try_inverse()
+                })
+                .filter(|i| i.iter().all(|v| v.is_finite()))
+                .unwrap_or_else(Matrix3::identity)
+        }),
+    );
+    true
 }
 
 /// `t = mean(real) − R · mean(virtual)`: least squares given the rotation
@@ -446,7 +548,10 @@ fn world_yaw(
     } else {
         robust.mean
     };
-    position_inliers(&provisional, w)?;
+    select_into(&mut w.kept_samples, samples, &w.inliers);
+    let gate_noise = CornerNoise::pooled(&w.kept_samples);
+    let gate_model = fill_gate_information(w, config, samples, gate_noise.as_ref());
+    position_inliers(&provisional, gate_model, w)?;
     let used = w.inliers.iter().filter(|&&b| b).count();
     if used == 0 {
         return Err(CalibrationError::NotEnoughSamples { needed: 1, got: 0 });

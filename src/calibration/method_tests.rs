@@ -62,3 +62,73 @@ fn spread_scales_only_the_part_it_sees() {
     assert_eq!(scaled_dof(1.0, 1e-9, 1.0, 5.0), MAX_SCALED_DOF);
     assert_eq!(scaled_dof(f64::NAN, 1.0, 1.0, 5.0), 5.0);
 }
+
+/// Head positions with a depth-dominated error: σ 1 mm along `depth`,
+/// 0.05 mm across it (the small head marker's shape), `n` samples.
+fn depth_noisy_positions(n: usize, seed: u64) -> (Work, Vector3<f64>) {
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let unit = Normal::new(0.0, 1.0).unwrap();
+    let depth = Vector3::new(0.6, 0.0, 0.8);
+    let (across_a, across_b) = (Vector3::new(0.0, 1.0, 0.0), Vector3::new(0.8, 0.0, -0.6));
+    let mut w = Work::default();
+    for i in 0..n {
+        let virt = Vector3::new(0.01 * i as f64, 1.6, 0.3);
+        let error = depth * 1e-3 * unit.sample(&mut rng)
+            + (across_a * unit.sample(&mut rng) + across_b * unit.sample(&mut rng)) * 5e-5;
+        w.p_virt.push(virt);
+        w.p_real.push(virt + Vector3::new(0.2, 0.0, -0.1) + error);
+        w.inliers.push(true);
+    }
+    (w, depth)
+}
+
+#[test]
+fn the_position_gate_keeps_honest_samples_of_a_depth_dominated_error() {
+    let (mut rejected, mut total) = (0, 0);
+    for seed in 0..200 {
+        for model in [false, true] {
+            let (mut w, depth) = depth_noisy_positions(30, seed);
+            // The model's information: the true covariance, up to a scale the
+            // gate must not need.
+            let covariance = depth * depth.transpose() * 1e-6
+                + (Matrix3::identity() - depth * depth.transpose()) * 2.5e-9;
+            let info = covariance.try_inverse().unwrap() * 7.0;
+            fill(&mut w.gate_information, w.p_real.iter().map(|_| info));
+            position_inliers(&UnitQuaternion::identity(), model, &mut w).unwrap();
+            rejected += w.inliers.iter().filter(|&&ok| !ok).count();
+            total += w.inliers.len();
+        }
+    }
+    // χ² with 3 dof beyond its 1 − 10⁻³ quantile: 0.1 %, plus the median
+    // scale's spread over 30 samples. The gate on lengths (k·MAD of |r|)
+    // rejects 2.4 % of such samples (simulated, 90 000 samples).
+    let rate = rejected as f64 / total as f64;
+    assert!(
+        rate < 0.005,
+        "{rejected} of {total} honest samples rejected"
+    );
+}
+
+#[test]
+fn the_position_gate_rejects_a_small_sideways_outlier_a_length_gate_would_keep() {
+    for model in [false, true] {
+        let (mut w, depth) = depth_noisy_positions(30, 7);
+        // 0.6 mm sideways: shorter than the depth error of a third of the
+        // samples, but 12 σ across it.
+        w.p_real[4] += Vector3::new(0.0, 6e-4, 0.0);
+        // 2 cm along the depth: a gross outlier.
+        w.p_real[9] += depth * 0.02;
+        let covariance = depth * depth.transpose() * 1e-6
+            + (Matrix3::identity() - depth * depth.transpose()) * 2.5e-9;
+        let info = covariance.try_inverse().unwrap();
+        fill(&mut w.gate_information, w.p_real.iter().map(|_| info));
+        position_inliers(&UnitQuaternion::identity(), model, &mut w).unwrap();
+        let out: Vec<usize> = (0..30).filter(|&i| !w.inliers[i]).collect();
+        assert!(
+            out.contains(&4) && out.contains(&9) && out.len() <= 3,
+            "model {model}: rejected {out:?}"
+        );
+    }
+}

@@ -12,7 +12,7 @@
 use super::apriltag::AprilTagSearch;
 use super::decode::{decode_quad, CodeBook};
 use super::refine::{check_image, refine_corners_edge_with, RefineScratch};
-use super::template::{refine_corners_template, TemplateScratch, TEMPLATE_MAX_CELL_PX};
+use super::template::{refine_corners_template, TemplateScratch, WarmStart, TEMPLATE_MAX_CELL_PX};
 use super::{marker_pattern, MarkerPattern};
 use super::{Dictionary, VisionError};
 use crate::camera::GrayImage;
@@ -38,6 +38,29 @@ pub const MIN_MARKER_DISTANCE_RATE: f64 = 0.025;
 /// `DEFAULT_FULL_SEARCH_INTERVAL - 1` tracked frames between two full searches
 /// (half a second at 30 fps). See [`Detector::set_tracking`].
 pub const DEFAULT_FULL_SEARCH_INTERVAL: u32 = 15;
+
+/// A marker's model fit starts from its last frame's when no corner of its
+/// seed (the edge refinement's) moved further than this, px (a still
+/// marker's seeds move by a few hundredths)…
+const WARM_START_MAX_MOVE_PX: f64 = 0.1;
+/// …and its cells are at least this large, px. Where the fit ends depends a
+/// little on where it starts (it stops when its steps stop paying: its
+/// Jacobian leaves out how the blur's extent changes with the mapping): warm
+/// and cold fits of the 15 cm table marker at 1280×720 (8.4 px cells) end
+/// within 0.0013 px of each other, of the 8 cm head marker (3.8 px) up to
+/// 0.014 px apart, which warm starts would carry from frame to frame.
+const WARM_START_MIN_CELL_PX: f64 = 6.0;
+/// Markers whose last fit is kept for that.
+const WARM_FITS: usize = 8;
+
+/// A marker's last model fit (see [`WARM_START_MAX_MOVE_PX`]).
+#[derive(Debug, Clone, Copy)]
+struct WarmFit {
+    id: i32,
+    /// The seed it was fitted from.
+    seed_px: [Vector2<f64>; 4],
+    start: WarmStart,
+}
 
 /// A reusable detector: owns the OpenCV dictionary, parameters and output
 /// buffers, so detecting a frame allocates little (nothing on the Rust heap
@@ -75,6 +98,10 @@ pub struct Detector {
     /// The model fit's buffers and the patterns it fits, by id (filled on
     /// first sight of an id).
     template_scratch: TemplateScratch,
+    /// The last model fit of each marker, for the next frame's (a bounded
+    /// list: [`WARM_FITS`]).
+    warm_fits: Vec<WarmFit>,
+    model_warm_start: bool,
     patterns: Vec<Option<MarkerPattern>>,
     model_refinement: bool,
     dilation_correction: bool,
@@ -119,6 +146,8 @@ pub struct SearchCounts {
     /// Small markers the model fit was tried on and did not settle: they keep
     /// the edge refinement's corners.
     pub model_failed: u64,
+    /// Of the model fits, those started from the marker's last frame's fit.
+    pub model_warm_started: u64,
     /// Whole-frame searches followed by the small-marker pass ([`SmallMarkerPass`]).
     pub small_marker_passes: u64,
     /// Searches by AprilTag 3 (whole frames in the small-marker pass, and
@@ -203,6 +232,8 @@ impl Detector {
             candidates: Vec::new(),
             scratch: RefineScratch::default(),
             template_scratch: TemplateScratch::for_cells(dictionary.cells()),
+            warm_fits: Vec::with_capacity(WARM_FITS),
+            model_warm_start: true,
             patterns: Vec::new(),
             model_refinement: true,
             dilation_correction: true,
@@ -240,6 +271,14 @@ impl Detector {
 
     pub fn model_refinement(&self) -> bool {
         self.model_refinement
+    }
+
+    /// Whether a marker's model fit starts from its last frame's fit when
+    /// its seed has not moved (on by default: the same corners in fewer
+    /// iterations; off for comparisons).
+    pub fn set_model_warm_start(&mut self, on: bool) {
+        self.model_warm_start = on;
+        self.warm_fits.clear();
     }
 
     /// Whether the edge refinement corrects the outer edges for the growth
@@ -362,6 +401,7 @@ impl Detector {
     /// discontinuities (camera reconfigured, source reopened, a jump in time).
     pub fn reset(&mut self) {
         self.tracks.clear();
+        self.warm_fits.clear();
         self.tracked_since_full_search = 0;
         self.frames_since_small_pass = u32::MAX;
     }
@@ -676,15 +716,47 @@ impl Detector {
             return None;
         }
         let pattern = pattern_of(&mut self.patterns, self.dictionary, id)?;
+        // A marker whose seed has not moved since the last frame starts from
+        // that frame's fit (a static table marker: most frames).
+        let slot = self
+            .warm_fits
+            .iter()
+            .position(|w| w.id == id)
+            .filter(|_| self.model_warm_start);
+        let warm = slot
+            .map(|k| &self.warm_fits[k])
+            .filter(|_| side / cells >= WARM_START_MIN_CELL_PX)
+            .filter(|w| {
+                (0..4).all(|k| (w.seed_px[k] - corners_px[k]).norm() <= WARM_START_MAX_MOVE_PX)
+            })
+            .map(|w| w.start);
         match refine_corners_template(
             &mut self.template_scratch,
             image,
             corners_px,
             pattern,
             self.intrinsics.as_ref(),
+            warm.as_ref(),
         ) {
             Ok(fit) => {
                 self.counts.model_refined += 1;
+                self.counts.model_warm_started += u64::from(fit.warm_started);
+                let entry = WarmFit {
+                    id,
+                    seed_px: *corners_px,
+                    start: fit.warm,
+                };
+                match slot {
+                    Some(k) => self.warm_fits[k] = entry,
+                    // Bounded (no allocation on the worker): the expected
+                    // markers, or the first few of the others.
+                    None if self.model_warm_start
+                        && self.warm_fits.len() < self.warm_fits.capacity() =>
+                    {
+                        self.warm_fits.push(entry)
+                    }
+                    None => {}
+                }
                 Some(fit.corners_px)
             }
             Err(_) => {

@@ -1380,3 +1380,51 @@ fn an_undecoded_square_in_place_does_not_trigger_a_whole_frame_search() {
         "{counts:?}"
     );
 }
+
+#[test]
+fn warm_started_model_fits_give_the_cold_fits_corners_over_a_lab_sequence() {
+    use crate::synth::session::{Scenario, SimSession};
+    let mut sim = SimSession::new(Scenario::Sway, 1280, 720, 3).unwrap();
+    let config = sim.rig.config.clone();
+    let processor = || {
+        FrameProcessor::new(
+            sim.dictionary,
+            sim.scene.intrinsics,
+            config.table_marker,
+            config.head_marker,
+        )
+        .unwrap()
+    };
+    let (mut warm, mut cold) = (processor(), processor());
+    cold.detector_mut().set_model_warm_start(false);
+    let mut image = GrayImage::new(1280, 720);
+    let (mut worst, mut compared) = (0.0f64, 0);
+    for i in 0..20 {
+        sim.render_frame(i, &mut image);
+        let (a, b) = (warm.process(&image).unwrap(), cold.process(&image).unwrap());
+        for m in &a.markers {
+            let Some(n) = b.markers.iter().find(|n| n.detection.id == m.detection.id) else {
+                continue;
+            };
+            assert_eq!(m.detection.model_refined, n.detection.model_refined);
+            for k in 0..4 {
+                let d = (m.detection.corners_px[k] - n.detection.corners_px[k]).norm();
+                worst = worst.max(d);
+            }
+            compared += 1;
+        }
+    }
+    let counts = warm.detector_mut().search_counts();
+    assert_eq!(cold.detector_mut().search_counts().model_warm_started, 0);
+    // Both markers are fitted (table 8.4 px cells, head 3.8 px); the table
+    // marker's fits after its first start warm, the head marker's never.
+    assert!(compared >= 38, "{compared} markers compared");
+    assert!(
+        counts.model_warm_started >= 15 && counts.model_warm_started <= 19,
+        "{} of {} fits warm",
+        counts.model_warm_started,
+        counts.model_refined
+    );
+    // Measured: 0.0013 px at most (the head marker's, were it warm: 0.014).
+    assert!(worst < 2e-3, "warm and cold corners {worst:.5} px apart");
+}

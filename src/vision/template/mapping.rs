@@ -4,16 +4,17 @@ use super::{NP, V2};
 use nalgebra::{Matrix3, SVector, Vector3};
 
 /// Undistorted pixels ↔ the fit's local coordinates (centred, in marker sides).
+#[derive(Debug, Clone, Copy)]
 pub(super) struct Frame {
     pub(super) centre: V2,
     pub(super) width: f64,
 }
 
 impl Frame {
-    pub(super) fn to_local(&self, p: V2) -> V2 {
+    pub(super) fn to_local(self, p: V2) -> V2 {
         (p - self.centre) / self.width
     }
-    pub(super) fn to_pixel(&self, q: V2) -> V2 {
+    pub(super) fn to_pixel(self, q: V2) -> V2 {
         self.centre + q * self.width
     }
 }

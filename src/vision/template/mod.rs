@@ -26,8 +26,14 @@
 //!   image (uneven light); the four sides beyond the quiet zone each have a
 //!   constant level (a headset's black plastic, a table edge) — the pixels
 //!   used reach to the quiet zone's outer edge only, so clutter beyond it
-//!   enters only through its blur. The quiet zone is the standard one cell:
-//!   a narrower printed margin biases the fit (0.05 px at 0.75 cell).
+//!   enters only through its blur. Where that blur is not one level (an
+//!   object's edge touching part of a side), it leaves structured residuals
+//!   in the quiet zone's outer band and pulls the corners (0.03–0.04 px on
+//!   the rendered lab's table marker in one frame of six): a second pass
+//!   then leaves that side's band out, where the cells are large enough to
+//!   keep some quiet zone beside the border (`fit::quiet_reach`). The quiet
+//!   zone is the standard one cell: a narrower printed margin biases the fit
+//!   (0.05 px at 0.75 cell).
 //!
 //! - the levels are linear light, and the pixel's grey level is the blurred
 //!   light through the camera's response, `255·(S/255)^(1/γ)`: a colour
@@ -43,6 +49,10 @@
 //! the same, since the residuals are exact). A fit whose residuals hold
 //! more than 5 % of pixels beyond 3 robust σ is refused: the model does not
 //! hold there.
+//!
+//! A marker that has not moved since the last frame (the table marker) starts
+//! from that frame's fit ([`WarmStart`]): the same minimum in fewer
+//! iterations.
 //!
 //! Files: `model` (the grey-level model and its normal equations), `fit`
 //! (the Levenberg–Marquardt driver and its checks), `mapping` (the marker's
@@ -92,8 +102,9 @@ const ROI_QUIET_CELLS: f64 = 1.0;
 /// head) and from +0.12…0.15° to +0.05…0.07° through a second, gamma-encoded
 /// image formation (swaying head; docs/accuracy.md, session 10). At 12.9 px
 /// (1920×1080) the edges were the better of the two (0.3–0.8 mm against
-/// 0.8–1.4 mm), hence 10. The cost: 1280×720 takes about 4× the time a frame
-/// with the table marker fitted (docs/performance.md).
+/// 0.8–1.4 mm), hence 10. The cost: a 1280×720 frame took 4.5× as long with
+/// the table marker fitted, 2.7× since the fit of a still marker starts from
+/// its last frame's (docs/performance.md).
 pub(crate) const TEMPLATE_MAX_CELL_PX: f64 = 10.0;
 /// Least cell the fit accepts, px.
 const TEMPLATE_MIN_CELL_PX: f64 = 1.2;
@@ -146,6 +157,8 @@ impl TemplateScratch {
 pub(crate) struct TemplateFit {
     /// OpenCV order and pixel convention, distorted (image) pixels.
     pub corners_px: [V2; 4],
+    /// The same, undistorted.
+    pub corners_u: [V2; 4],
     /// Fitted blur σ, px (pixel box excluded).
     pub blur_sigma_px: f64,
     /// Fitted response exponent: 1 for a linear camera, about 2.2 for an
@@ -160,6 +173,24 @@ pub(crate) struct TemplateFit {
     pub iterations: usize,
     /// Pixels fitted.
     pub pixels: usize,
+    /// Sides whose cluttered surround was left out (a second pass; see `fit`).
+    pub sides_inset: usize,
+    /// Where the next frame's fit of an unmoved marker may start.
+    pub warm: WarmStart,
+    /// Whether this fit started from a previous one's (a warm start that
+    /// failed is fitted again cold).
+    pub warm_started: bool,
+}
+
+/// A finished fit's parameters in its local coordinates: the start of the
+/// next frame's fit of the same marker when it has not moved, which then
+/// takes a few iterations instead of a cold start's 7–11 (the fitted
+/// corners are the same minimum, to the convergence tolerance).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct WarmStart {
+    centre: V2,
+    width: f64,
+    params: nalgebra::SVector<f64, NP>,
 }
 
 /// Why the model fit did not give corners. Plain data: the detector counts
@@ -261,6 +292,7 @@ pub(crate) fn refine_corners_template(
     seed_px: &[V2; 4],
     pattern: &MarkerPattern,
     intrinsics: Option<&CameraIntrinsics>,
+    warm: Option<&WarmStart>,
 ) -> Result<TemplateFit, FitFailure> {
     if super::refine::check_image(image).is_err() {
         return Err(FitFailure::BadImage);
@@ -271,12 +303,12 @@ pub(crate) fn refine_corners_template(
     // The separable model is instantiated for the grid sizes of the supported
     // dictionaries (4×4 … 7×7 data bits plus the border).
     match pattern.cells {
-        6 => fit::<10>(scratch, image, seed_px, pattern, intrinsics),
-        7 => fit::<11>(scratch, image, seed_px, pattern, intrinsics),
-        8 => fit::<12>(scratch, image, seed_px, pattern, intrinsics),
-        9 => fit::<13>(scratch, image, seed_px, pattern, intrinsics),
-        10 => fit::<14>(scratch, image, seed_px, pattern, intrinsics),
-        11 => fit::<15>(scratch, image, seed_px, pattern, intrinsics),
+        6 => fit::<10>(scratch, image, seed_px, pattern, intrinsics, warm),
+        7 => fit::<11>(scratch, image, seed_px, pattern, intrinsics, warm),
+        8 => fit::<12>(scratch, image, seed_px, pattern, intrinsics, warm),
+        9 => fit::<13>(scratch, image, seed_px, pattern, intrinsics, warm),
+        10 => fit::<14>(scratch, image, seed_px, pattern, intrinsics, warm),
+        11 => fit::<15>(scratch, image, seed_px, pattern, intrinsics, warm),
         n => Err(FitFailure::GridSize(n)),
     }
 }
@@ -296,6 +328,7 @@ pub fn refine_corners_model(
         seed_px,
         pattern,
         intrinsics,
+        None,
     )
     .map(|f| f.corners_px)
     .map_err(VisionError::from)

@@ -6,7 +6,7 @@ use super::model::{
 use super::*;
 use crate::geometry::Pose;
 use crate::synth::rig::look_at;
-use crate::synth::{Scene, SceneMarker};
+use crate::synth::{Occluder, Scene, SceneMarker};
 use crate::vision::tests::{gamma_encoded, one_marker_scene};
 use crate::vision::{marker_pattern, refine_corners_edge, Dictionary};
 use nalgebra::SVector;
@@ -359,6 +359,7 @@ fn model_fit_follows_a_camera_with_a_gamma_response() {
                 &seed,
                 &pattern,
                 None,
+                None,
             )
             .unwrap();
             println!("γ {gamma}, view {view}: fitted {:.3}", fit.response_gamma);
@@ -383,4 +384,122 @@ fn model_fit_follows_a_camera_with_a_gamma_response() {
         );
         assert!(rms < 0.04, "γ {gamma}: corner RMS {rms:.4} px");
     }
+}
+
+/// A 15 cm marker at 2 m seen by a 1280×720-like camera (cells of about
+/// 8 px), and where it is: its corners (exact) and the outward step of one
+/// cell beyond its right side, in pixels.
+fn table_like_marker(seed: u64) -> (Scene, [V2; 4], V2) {
+    let cam = CameraIntrinsics::ideal(320, 240, 900.0);
+    let centre = Vector3::new(0.005, -0.01, 2.0);
+    let facing = look_at(centre, centre * 2.0 - Vector3::new(0.2, 0.3, 0.0) * 2.0);
+    let pattern = marker_pattern(Dictionary::AprilTag36h11, 1).unwrap();
+    let marker = SceneMarker::new(pattern, 0.15, facing);
+    let scene = one_marker_scene(&cam, marker, 0.8, 2.0, seed);
+    let truth = scene.marker_corners_px(0).unwrap();
+    let out = ((truth[1] - truth[0]) + (truth[2] - truth[3])) / 16.0;
+    (scene, truth, out)
+}
+
+#[test]
+fn model_fit_leaves_out_the_blur_of_clutter_touching_the_quiet_zone() {
+    let pattern = marker_pattern(Dictionary::AprilTag36h11, 1).unwrap();
+    let (mut clean_sq, mut cluttered_sq, mut n) = (0.0, 0.0, 0);
+    for seed in 0..4 {
+        let (mut scene, truth, out) = table_like_marker(seed);
+        let seed_px = truth.map(|c| c + V2::new(0.05, -0.04));
+        let clean = refine_corners_template(
+            &mut TemplateScratch::default(),
+            &scene.render(),
+            &seed_px,
+            &pattern,
+            None,
+            None,
+        )
+        .unwrap();
+        assert_eq!(
+            clean.sides_inset, 0,
+            "seed {seed}: a clean surround was left out"
+        );
+        // A dark object beyond the right side's quiet zone, along half of it:
+        // the surround there is not one level.
+        let (top, bottom) = (truth[1] + out, truth[2] + out);
+        let mid = (top + bottom) / 2.0;
+        scene.occluders.push(Occluder {
+            polygon: vec![mid, bottom, bottom + out * 4.0, mid + out * 4.0],
+            level: 0.1,
+        });
+        let cluttered = refine_corners_template(
+            &mut TemplateScratch::default(),
+            &scene.render(),
+            &seed_px,
+            &pattern,
+            None,
+            None,
+        )
+        .unwrap();
+        assert_eq!(
+            cluttered.sides_inset, 1,
+            "seed {seed}: the clutter was not seen"
+        );
+        for (k, t) in truth.iter().enumerate() {
+            clean_sq += (clean.corners_px[k] - t).norm_squared();
+            cluttered_sq += (cluttered.corners_px[k] - t).norm_squared();
+            n += 2;
+        }
+    }
+    let (clean_rms, cluttered_rms) = (
+        (clean_sq / n as f64).sqrt(),
+        (cluttered_sq / n as f64).sqrt(),
+    );
+    // Measured: clean 0.0049 px; cluttered 0.0052 px, and 0.0129 px when the
+    // outer band is fitted as one level.
+    assert!(clean_rms < 0.008, "clean corner RMS {clean_rms:.4} px");
+    assert!(
+        cluttered_rms < 0.008,
+        "corner RMS {cluttered_rms:.4} px with clutter touching the quiet zone (clean: {clean_rms:.4} px)"
+    );
+}
+
+#[test]
+fn a_warm_start_from_the_last_frame_reaches_the_cold_fit_in_fewer_iterations() {
+    let pattern = marker_pattern(Dictionary::AprilTag36h11, 1).unwrap();
+    let fit = |scene: &Scene, seed_px: &[V2; 4], warm: Option<&WarmStart>| {
+        refine_corners_template(
+            &mut TemplateScratch::default(),
+            &scene.render(),
+            seed_px,
+            &pattern,
+            None,
+            warm,
+        )
+        .unwrap()
+    };
+    let (mut warm_iterations, mut cold_iterations) = (0, 0);
+    for seed in 0..4 {
+        let (mut scene, truth, _) = table_like_marker(seed);
+        let seed_px = truth.map(|c| c + V2::new(0.25, -0.2));
+        let last = fit(&scene, &seed_px, None);
+        // The next frame: new noise, the seed a little off the last one.
+        scene.seed += 100;
+        let next_seed = seed_px.map(|c| c + V2::new(-0.02, 0.03));
+        let cold = fit(&scene, &next_seed, None);
+        let warm = fit(&scene, &next_seed, Some(&last.warm));
+        assert!(warm.warm_started && !cold.warm_started);
+        for k in 0..4 {
+            let d = (warm.corners_px[k] - cold.corners_px[k]).norm();
+            assert!(
+                d < 2e-3,
+                "seed {seed}, corner {k}: warm and cold fits {d:.5} px apart"
+            );
+        }
+        warm_iterations += warm.iterations;
+        cold_iterations += cold.iterations;
+    }
+    // Measured: 14 against 20 (the cold fits also solve the levels first;
+    // the lab's 1280×720 frames: 19.0 against 32.4 ms, docs/performance.md).
+    assert!(
+        warm_iterations < cold_iterations,
+        "warm starts took {warm_iterations} iterations, cold ones {cold_iterations}"
+    );
 }
