@@ -401,6 +401,24 @@ fn table_like_marker(seed: u64) -> (Scene, [V2; 4], V2) {
     (scene, truth, out)
 }
 
+/// The model fit of `scene`'s rendered marker from `seed_px` (no lens), fresh buffers.
+fn fit_scene(
+    scene: &Scene,
+    seed_px: &[V2; 4],
+    pattern: &MarkerPattern,
+    warm: Option<&WarmStart>,
+) -> TemplateFit {
+    refine_corners_template(
+        &mut TemplateScratch::default(),
+        &scene.render(),
+        seed_px,
+        pattern,
+        None,
+        warm,
+    )
+    .unwrap()
+}
+
 #[test]
 fn model_fit_leaves_out_the_blur_of_clutter_touching_the_quiet_zone() {
     let pattern = marker_pattern(Dictionary::AprilTag36h11, 1).unwrap();
@@ -408,15 +426,7 @@ fn model_fit_leaves_out_the_blur_of_clutter_touching_the_quiet_zone() {
     for seed in 0..4 {
         let (mut scene, truth, out) = table_like_marker(seed);
         let seed_px = truth.map(|c| c + V2::new(0.05, -0.04));
-        let clean = refine_corners_template(
-            &mut TemplateScratch::default(),
-            &scene.render(),
-            &seed_px,
-            &pattern,
-            None,
-            None,
-        )
-        .unwrap();
+        let clean = fit_scene(&scene, &seed_px, &pattern, None);
         assert_eq!(
             clean.sides_inset, 0,
             "seed {seed}: a clean surround was left out"
@@ -429,15 +439,7 @@ fn model_fit_leaves_out_the_blur_of_clutter_touching_the_quiet_zone() {
             polygon: vec![mid, bottom, bottom + out * 4.0, mid + out * 4.0],
             level: 0.1,
         });
-        let cluttered = refine_corners_template(
-            &mut TemplateScratch::default(),
-            &scene.render(),
-            &seed_px,
-            &pattern,
-            None,
-            None,
-        )
-        .unwrap();
+        let cluttered = fit_scene(&scene, &seed_px, &pattern, None);
         assert_eq!(
             cluttered.sides_inset, 1,
             "seed {seed}: the clutter was not seen"
@@ -465,15 +467,7 @@ fn model_fit_leaves_out_the_blur_of_clutter_touching_the_quiet_zone() {
 fn a_warm_start_from_the_last_frame_reaches_the_cold_fit_in_fewer_iterations() {
     let pattern = marker_pattern(Dictionary::AprilTag36h11, 1).unwrap();
     let fit = |scene: &Scene, seed_px: &[V2; 4], warm: Option<&WarmStart>| {
-        refine_corners_template(
-            &mut TemplateScratch::default(),
-            &scene.render(),
-            seed_px,
-            &pattern,
-            None,
-            warm,
-        )
-        .unwrap()
+        fit_scene(scene, seed_px, &pattern, warm)
     };
     let (mut warm_iterations, mut cold_iterations) = (0, 0);
     for seed in 0..4 {
