@@ -8,14 +8,13 @@
 //! Environment: `ACCURACY_TRIALS` (default 10) independent 30-frame calibrations
 //! per case, `ACCURACY_FRAMES` (default 30).
 
-use nalgebra::{Vector2, Vector3};
+use nalgebra::Vector2;
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 use vrparity::calibration::{calibrate, CalibrationConfig, Method, Sample, SampleDetection};
 use vrparity::camera::GrayImage;
-use vrparity::geometry::{yaw_of, CameraIntrinsics, Pose};
-use vrparity::synth::rig::HeadMotion;
+use vrparity::geometry::CameraIntrinsics;
 use vrparity::synth::session::{Scenario, SimSession};
 use vrparity::vision::{estimate_pose, CornerRefinement, Detector, Dictionary, MarkerPose};
 
@@ -322,32 +321,7 @@ impl Case {
 fn make_session(case: Case, width: u32, height: u32, seed: u64) -> SimSession {
     match case {
         Case::Lab(s) => SimSession::new(s, width, height, seed).expect("lab session"),
-        Case::Figure7 => {
-            let mut s = SimSession::new(Scenario::Still, width, height, seed).expect("session");
-            // Camera level, looking along world +Z from 2 m in front of marker A.
-            let world_from_camera = Pose::from_translation(Vector3::new(0.0, 1.2, -2.0));
-            let camera_from_a = Pose::from_translation(Vector3::new(-0.1, -0.1, 2.0));
-            let camera_from_b =
-                Pose::from_translation(camera_from_a.translation + Vector3::new(0.2, 0.2, 0.105));
-            let world_from_a = world_from_camera * camera_from_a;
-            let world_from_b = world_from_camera * camera_from_b;
-            let rig = &mut s.rig;
-            rig.world_from_camera = world_from_camera;
-            rig.config.world_from_table_marker = world_from_a;
-            rig.config.head_marker.size_m = 0.15;
-            // The true head puts the head marker exactly at B.
-            let rig_from_center_eye = rig.world_from_rig_true.inverse()
-                * world_from_b
-                * rig.config.center_eye_from_head_marker.inverse();
-            rig.head = HeadMotion::level(
-                rig_from_center_eye.translation,
-                yaw_of(&rig_from_center_eye.rotation).expect("level head"),
-            );
-            s.scene.world_from_camera = world_from_camera;
-            s.scene.markers[0].world_from_marker = world_from_a;
-            s.scene.markers[1].size_m = 0.15;
-            s
-        }
+        Case::Figure7 => SimSession::figure_seven(width, height, seed).expect("Figure 7 session"),
     }
 }
 

@@ -19,6 +19,10 @@
 //!
 //!     cargo run --release --example other_renderer [-- SCENARIO...]
 //!
+//! SCENARIO: a `vrparity synth` scenario (default still, sway, pitched), or
+//! `figure7`: the seed paper's Figure 7 (two 15 cm markers at 2 m, 30 frames;
+//! position error at marker B, as `benches/accuracy.rs` reports it).
+//!
 //! Environment: OTHER_RES (e.g. 1280x720; default all three), OTHER_SEEDS
 //! (default 3), OTHER_GAMMA (default 2.2; 1 = linear), OTHER_JPEG, OTHER_BLUR
 //! (σ px, default 0.8), OTHER_NOISE (default 2), OTHER_WATCH=FRAME (issue 17:
@@ -490,12 +494,24 @@ fn main() {
     let work = std::env::temp_dir().join(format!("vrparity-other-renderer-{}", std::process::id()));
     for &(w, h) in &resolutions {
         for name in &scenarios {
-            let scenario: Scenario = name.parse().expect("scenario");
+            // "figure7": the seed paper's Figure 7 (`SimSession::figure_seven`),
+            // 30 frames, errors at its marker B as `benches/accuracy.rs` reports them.
+            let figure7 = name == "figure7";
+            let scenario: Scenario = if figure7 {
+                Scenario::Still
+            } else {
+                name.parse().expect("scenario")
+            };
             let (mut usable, mut frames_total) = (0, 0);
             let (mut pos, mut yaw) = (Vec::new(), Vec::new());
             let mut se = None;
             for seed in 1..=seeds {
-                let mut sim = SimSession::new(scenario, w, h, seed).expect("session");
+                let mut sim = if figure7 {
+                    SimSession::figure_seven(w, h, seed)
+                } else {
+                    SimSession::new(scenario, w, h, seed)
+                }
+                .expect("session");
                 let folder = work.join(format!("{name}-{w}x{h}-{seed}"));
                 if let Some(event_frame) = watch {
                     sim.set_event_frame(event_frame);
@@ -504,7 +520,11 @@ fn main() {
                     let _ = std::fs::remove_dir_all(&folder);
                     continue;
                 }
-                let frames = scenario.default_frames();
+                let frames = if figure7 {
+                    30
+                } else {
+                    scenario.default_frames()
+                };
                 if !write_session(&mut sim, frames, &settings, seed, &folder, corners_only) {
                     continue;
                 }
@@ -529,13 +549,19 @@ fn main() {
                 };
                 let truth = sim.rig.world_from_rig_true;
                 let est = result.world_from_rig;
-                pos.push((est.translation - truth.translation).norm() * 1000.0);
-                let yaw_of = |p: &vrparity::geometry::Pose| {
-                    let f = p.rotation * Vector3::z();
-                    f.x.atan2(f.z)
-                };
-                let d = (yaw_of(&est) - yaw_of(&truth)).to_degrees();
-                yaw.push((d + 180.0).rem_euclid(360.0) - 180.0);
+                if figure7 {
+                    let (at_b_m, yaw_rad, _) = sim.errors(&est);
+                    pos.push(at_b_m * 1000.0);
+                    yaw.push(yaw_rad.to_degrees());
+                } else {
+                    pos.push((est.translation - truth.translation).norm() * 1000.0);
+                    let yaw_of = |p: &vrparity::geometry::Pose| {
+                        let f = p.rotation * Vector3::z();
+                        f.x.atan2(f.z)
+                    };
+                    let d = (yaw_of(&est) - yaw_of(&truth)).to_degrees();
+                    yaw.push((d + 180.0).rem_euclid(360.0) - 180.0);
+                }
                 se.get_or_insert((
                     result.quality.position_std_error_mm.unwrap_or(f64::NAN),
                     result.quality.yaw_std_error_deg.unwrap_or(f64::NAN),

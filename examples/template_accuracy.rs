@@ -6,11 +6,14 @@
 //!     cargo run --release --example template_accuracy -- [views] [frames]
 //!
 //! Conditions (env): TA_WIDTH (640), TA_HEIGHT (480), TA_SIZE_M (0.08),
-//! TA_DIST_M (2.5), TA_BLUR (0.9), TA_NOISE (2), TA_PSF (gauss | disk |
-//! mixed: not our renderer's Gaussian, rendered 4× finer and box-averaged),
+//! TA_DIST_M (2.5), TA_BLUR (0.9), TA_NOISE (2), TA_PSF (gauss: the
+//! renderer's own; disk | mixed: not a Gaussian; fine: the Gaussian again;
+//! each of the last three rendered TA_FINE (4) times finer, blurred there
+//! and box-averaged),
 //! TA_JPEG (quality, 0 = none), TA_SURROUND (cells of black plastic beyond
 //! the quiet zone, 0 = none), TA_GRADIENT (lighting gradient 0–1), TA_TILT
 //! (view angle off the marker's normal, °; default random within ±35°),
+//! TA_ROLL (1: rolled at random; 0: edges along the pixel rows and columns),
 //! TA_QUIET (quiet zone, cells; the standard layout has 1).
 
 use nalgebra::{Vector2, Vector3};
@@ -32,7 +35,7 @@ fn env(k: &str, d: f64) -> f64 {
 /// 4× finer without blur, convolved there with a disk (radius `r` px of the
 /// final image; "mixed" adds the Gaussian too), averaged over 4×4 blocks.
 fn render_psf(scene: &Scene, psf: &str, rng: &mut impl Rng) -> GrayImage {
-    let k = 4usize;
+    let k = env("TA_FINE", 4.0) as usize;
     let base = scene.intrinsics;
     let mut fine = scene.clone();
     fine.intrinsics = CameraIntrinsics {
@@ -49,6 +52,8 @@ fn render_psf(scene: &Scene, psf: &str, rng: &mut impl Rng) -> GrayImage {
     // A disk of the same second moment as the Gaussian: r = 2σ.
     let (radius, gauss) = match psf {
         "disk" => (2.0 * sigma, 0.0),
+        // The Gaussian alone, applied before the pixel's area integration.
+        "fine" => (0.0, sigma),
         _ => (1.4 * sigma, 0.7 * sigma),
     };
     fine.blur_sigma_px = gauss * k as f64;

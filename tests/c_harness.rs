@@ -286,6 +286,8 @@ fn c_replay_of_a_recorded_session_matches_replay_bit_for_bit() {
         sample_count: Some(sample_count),
         camera_latency_us: 0,
         level_with_gravity: false,
+        // The ABI's own default: stop at the precision targets.
+        min_samples: None,
     };
     let abi = RecordedSession::load(work.join("abi")).unwrap();
     let expected = replay(&abi, options, |_| {})

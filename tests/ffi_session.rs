@@ -564,6 +564,8 @@ fn replay_options(sample_count: u32) -> ReplayOptions {
         sample_count: Some(sample_count as usize),
         camera_latency_us: 0,
         level_with_gravity: false,
+        // The ABI's own default: stop at the precision targets.
+        min_samples: None,
     }
 }
 

@@ -31,6 +31,16 @@ fn write(scenario: Scenario, frames: usize, seed: u64) -> (PathBuf, SimSession, 
     (dir, sim, session)
 }
 
+/// Replays on every frame: these tests follow the whole session (gating,
+/// occlusion), which a calibration converged after its first 10 samples
+/// would not reach.
+fn every_frame(frames: usize) -> ReplayOptions {
+    ReplayOptions {
+        min_samples: Some(frames),
+        ..ReplayOptions::default()
+    }
+}
+
 fn processor(sim: &SimSession) -> FrameProcessor {
     let c = &sim.rig.config;
     FrameProcessor::new(
@@ -113,7 +123,7 @@ fn replay_of_the_scenarios_gives_a_finite_result() {
         (Scenario::Distractors, 20),
     ] {
         let (dir, sim, session) = write(scenario, frames, 3);
-        let report = replay(&session, ReplayOptions::default(), |_| {}).unwrap();
+        let report = replay(&session, every_frame(frames), |_| {}).unwrap();
         let name = scenario.name();
         let r = report
             .result
@@ -253,7 +263,7 @@ fn occluded_frames_see_no_head_marker() {
         seen_when_free * 10 >= (frames - occluded.len()) * 8,
         "head seen in {seen_when_free} free frames"
     );
-    let report = replay(&session, ReplayOptions::default(), |_| {}).unwrap();
+    let report = replay(&session, every_frame(frames), |_| {}).unwrap();
     assert_eq!(report.frames.frames, frames);
     assert_eq!(
         report.status.rejected.head_marker_not_seen as usize,
@@ -354,7 +364,7 @@ fn latency_frames_are_stamped_80_ms_after_capture() {
 fn fast_motion_is_gated_and_the_still_parts_calibrate() {
     let frames = Scenario::Fast.default_frames();
     let (dir, sim, session) = write(Scenario::Fast, frames, 5);
-    let report = replay(&session, ReplayOptions::default(), |_| {}).unwrap();
+    let report = replay(&session, every_frame(frames), |_| {}).unwrap();
     let moving = report.status.rejected.head_moving;
     // About a third of the session is fast; the gate must catch a good part of it.
     assert!(

@@ -236,6 +236,70 @@ fn half_plane_scene(edge_x: f64) -> Scene {
     scene
 }
 
+/// Φ(x), the standard normal distribution (Abramowitz & Stegun 7.1.26 for
+/// erf: within 1.5e-7).
+fn normal_cdf(x: f64) -> f64 {
+    let z = x.abs() / std::f64::consts::SQRT_2;
+    let t = 1.0 / (1.0 + 0.327_591_1 * z);
+    let poly = t
+        * (0.254_829_592
+            + t * (-0.284_496_736
+                + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
+    let tail = 0.5 * poly * (-z * z).exp();
+    if x >= 0.0 {
+        1.0 - tail
+    } else {
+        tail
+    }
+}
+
+/// ∫Φ: Ψ(x) = x·Φ(x) + φ(x).
+fn normal_cdf_integral(x: f64) -> f64 {
+    x * normal_cdf(x) + (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt()
+}
+
+/// A camera blurs the light, then integrates it over the pixel: across an
+/// edge along the pixel columns, pixel n's dark fraction is the pixel's box
+/// convolved with the blur, σ·[Ψ((n + ½ − e)/σ) − Ψ((n − ½ − e)/σ)], at
+/// every sub-pixel phase of the edge e. Blurring the area-integrated pixels
+/// instead (the renderer's order away from markers) gives a staircase
+/// response, off by up to 8.9 / 2.8 / 1.2 % of the contrast at σ 0.5 / 0.8 /
+/// 1.3 px, which the model fit turned into a 0.006 px corner error repeated
+/// by views square to the pixel grid.
+#[test]
+fn an_edge_along_the_pixel_grid_renders_as_the_pixel_box_convolved_with_the_blur() {
+    for sigma in [0.5, 0.8, 1.3] {
+        let mut worst: f64 = 0.0;
+        for phase in 0..10 {
+            let edge = 20.0 + phase as f64 / 10.0;
+            let mut scene = half_plane_scene(edge);
+            scene.blur_sigma_px = sigma;
+            let levels = scene.render_levels();
+            let (black, white) = (scene.exposure.grey(0.0), scene.exposure.grey(1.0));
+            let w = scene.intrinsics.width as usize;
+            for row in [3usize, 10] {
+                for n in 12..29 {
+                    let x = n as f64;
+                    let expected = sigma
+                        * (normal_cdf_integral((x + 0.5 - edge) / sigma)
+                            - normal_cdf_integral((x - 0.5 - edge) / sigma));
+                    let dark = (white - levels[row * w + n] as f64) / (white - black);
+                    worst = worst.max((dark - expected).abs());
+                }
+            }
+        }
+        println!(
+            "blur σ {sigma}: worst pixel {:.3} % of the contrast off",
+            100.0 * worst
+        );
+        assert!(
+            worst < 0.005,
+            "blur σ {sigma}: a pixel {:.2} % of the contrast off the camera's response",
+            100.0 * worst
+        );
+    }
+}
+
 #[test]
 fn pixel_centre_convention() {
     let scene = half_plane_scene(10.0);

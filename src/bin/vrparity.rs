@@ -46,6 +46,10 @@ struct ReplayArgs {
     /// a table marker mounted tilted relative to its virtual twin.
     #[arg(long)]
     level_with_gravity: bool,
+    /// Samples collected before the calibration may stop at its precision
+    /// targets (default 10); the session's frame count uses every frame.
+    #[arg(long)]
+    min_samples: Option<usize>,
 }
 
 impl ReplayArgs {
@@ -62,11 +66,18 @@ impl ReplayArgs {
                 return Err(format!("--samples {n} must be between 1 and {max}"));
             }
         }
+        if let Some(n) = self.min_samples {
+            let max = vrparity::calibration::MAX_SAMPLE_COUNT;
+            if !(1..=max).contains(&n) {
+                return Err(format!("--min-samples {n} must be between 1 and {max}"));
+            }
+        }
         Ok(ReplayOptions {
             method: self.method,
             sample_count: self.samples,
             camera_latency_us: (self.latency_ms * 1e3).round() as i64,
             level_with_gravity: self.level_with_gravity,
+            min_samples: self.min_samples,
         })
     }
 }

@@ -76,16 +76,20 @@ pub fn repeated_corner_sigma_px(cell_px: f64, sharpness: f64) -> f64 {
 /// (`vision`'s `MarkerDetection::model_refined`: small markers, the whole
 /// pattern fitted), px per coordinate: the prior that a calibration combines
 /// with what it measures of each view ([`NoiseSplit`]). Measured
-/// (`cargo run --release --example template_accuracy`, docs/vision-accuracy.md):
-/// 0.003–0.011 px on our renderer (8 cm and 15 cm markers, blur σ 0.5–1.3 px,
-/// straight and rolled views; the straight ones lock to the pixel grid and
-/// repeat the most), up to 0.025 px on single coverage-test views, and
-/// 0.007–0.021 px where the renderer is made less kind (a point-spread
-/// function that is not Gaussian, JPEG at quality 75, noise σ 5, black plastic
-/// around the quiet zone). The value is the one at which the coverage test's
-/// yaw and position standard errors cover best (0.007: 72 % within 1 SE and
-/// 98.0 % within 3; 0.01: 80 % and 99 %; docs/accuracy.md).
-pub const MODEL_REPEATED_CORNER_SIGMA_PX: f64 = 0.0085;
+/// (`cargo run --release --example template_accuracy`): 0.0009–0.0014 px on
+/// our renderer with the blur before the pixels' integration (15 cm markers
+/// at 2 m, 720p, straight and rolled views, frames' noise floor about 0.001)
+/// and with a point-spread function that is not Gaussian (`TA_PSF=mixed`:
+/// 0.0013). The value is the one at which the coverage test's yaw and
+/// position standard errors cover best (0: 64 / 70 % within 1 SE; 0.0005:
+/// 65 / 72 %, 94 / 95 % within 2; 0.001: 71 / 78 %; docs/accuracy.md).
+/// Until session 12 it was 0.0085: the renderer then blurred after
+/// integrating, a staircase response whose sub-pixel phase a view square to
+/// the pixel grid repeats (`synth::view`) — what the earlier measurements
+/// (0.003–0.011 px) mostly were. A real camera's optics and demosaicing may
+/// repeat more; the measured split then carries what of it the pose does
+/// not absorb, and a real camera's sessions should set this value.
+pub const MODEL_REPEATED_CORNER_SIGMA_PX: f64 = 0.0005;
 
 /// See [`repeated_corner_sigma_px`].
 const REPEATED_CORNER_LOG_SCALE: f64 = -1.015;

@@ -3,8 +3,8 @@
 //! session to it in timestamp order.
 
 use crate::calibration::{
-    AccelSample, CalibrationConfig, CalibrationResult, CalibrationSession, Method, Sample,
-    SessionStatus, VrPose, MAX_SAMPLE_COUNT,
+    AccelSample, CalibrationConfig, CalibrationResult, CalibrationSession, Convergence, Method,
+    Sample, SessionStatus, VrPose, MAX_SAMPLE_COUNT,
 };
 use crate::camera::{GrayImage, RecordedSession};
 use crate::geometry::CameraIntrinsics;
@@ -44,6 +44,10 @@ pub struct ReplayOptions {
     pub camera_latency_us: i64,
     /// Level the real branch with the recorded accelerometer (`accel.csv`).
     pub level_with_gravity: bool,
+    /// Samples collected before the calibration may stop at its precision
+    /// targets (default: `Convergence::default().min_samples`); the session's
+    /// length to calibrate on every frame.
+    pub min_samples: Option<usize>,
 }
 
 /// Detection + calibration session, fed frame by frame.
@@ -182,6 +186,13 @@ pub fn replay(
             .clamp(1, MAX_SAMPLE_COUNT),
         camera_latency_us: options.camera_latency_us,
         level_with_gravity: options.level_with_gravity,
+        convergence: Convergence {
+            min_samples: options
+                .min_samples
+                .unwrap_or(Convergence::default().min_samples)
+                .max(1),
+            ..Convergence::default()
+        },
         ..CalibrationConfig::default()
     });
     let info_path = session.folder.join("session.json");

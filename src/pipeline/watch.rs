@@ -4,8 +4,8 @@
 use super::Pipeline;
 use crate::calibration::watch::{pair, Pairing};
 use crate::calibration::{
-    CalibrationConfig, CalibrationResult, Detection, DriftWatch, Method, WatchFrame, WatchSettings,
-    WatchStatus,
+    CalibrationConfig, CalibrationResult, Convergence, Detection, DriftWatch, Method, WatchFrame,
+    WatchSettings, WatchStatus,
 };
 use crate::camera::RecordedSession;
 use serde::Serialize;
@@ -44,6 +44,12 @@ pub fn watch_recorded(
     let config = session.info.calibration_config(&CalibrationConfig {
         method,
         sample_count: calibrate_frames.min(crate::calibration::MAX_SAMPLE_COUNT),
+        // On all of them: not stopped at the precision targets after the
+        // first 10 (the watch then learns its reference from more samples).
+        convergence: Convergence {
+            min_samples: calibrate_frames.min(crate::calibration::MAX_SAMPLE_COUNT),
+            ..Convergence::default()
+        },
         ..CalibrationConfig::default()
     });
     let info_path = session.folder.join("session.json");

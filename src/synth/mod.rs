@@ -3,14 +3,17 @@
 //!
 //! The renderer is *exact*: pixel values are the area coverage of each pixel
 //! (OpenCV pixel convention, pixel (u, v) covers [u−½, u+½]×[v−½, v+½]), so an
-//! edge lies where the analytic projection puts it. Blur, noise and exposure
-//! are applied after that, in that order.
+//! edge lies where the analytic projection puts it. Exposure, blur and noise
+//! are applied after that, in that order; near markers the blur comes before
+//! the pixels' integration, as in a camera (on a finer grid, `view`).
 
+mod marker_raster;
 mod raster;
 pub mod recall;
 mod render;
 pub mod rig;
 pub mod session;
+mod view;
 pub mod watch;
 
 pub use crate::vision::MarkerPattern;

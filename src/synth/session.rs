@@ -1,11 +1,11 @@
 //! Simulated sessions: the pose-level rig of [`super::rig`] rendered frame by
 //! frame with the exact renderer, written in the recorded-session format.
 
-use super::rig::{HeadShake, HeadStep, SimRig};
+use super::rig::{HeadMotion, HeadShake, HeadStep, SimRig};
 use super::{Clutter, Occluder, Scene, SceneMarker};
 use crate::calibration::{AccelSample, VrPose};
 use crate::camera::{GrayImage, SessionInfo, SessionWriter};
-use crate::geometry::{yaw_rotation, CameraIntrinsics, Pose};
+use crate::geometry::{yaw_of, yaw_rotation, CameraIntrinsics, Pose};
 use crate::vision::{marker_pattern, Dictionary};
 use nalgebra::{Vector2, Vector3};
 use std::path::Path;
@@ -552,6 +552,36 @@ impl SimSession {
         }
         writer.finish()?;
         Ok(())
+    }
+
+    /// The seed paper's Figure 7 as a session: a level camera 2 m in front
+    /// of two 15 cm markers facing it, B (the head marker) offset from A (the
+    /// table marker) by (0.2, 0.2, 0.105) m in the camera's axes; the true
+    /// head holds B there, still. `seed` varies the rig offsets and the noise.
+    pub fn figure_seven(width: u32, height: u32, seed: u64) -> Result<Self, String> {
+        let mut s = SimSession::new(Scenario::Still, width, height, seed)?;
+        // Camera level, looking along world +Z from 2 m in front of marker A.
+        let world_from_camera = Pose::from_translation(Vector3::new(0.0, 1.2, -2.0));
+        let camera_from_a = Pose::from_translation(Vector3::new(-0.1, -0.1, 2.0));
+        let camera_from_b =
+            Pose::from_translation(camera_from_a.translation + Vector3::new(0.2, 0.2, 0.105));
+        let world_from_a = world_from_camera * camera_from_a;
+        let world_from_b = world_from_camera * camera_from_b;
+        let rig = &mut s.rig;
+        rig.world_from_camera = world_from_camera;
+        rig.config.world_from_table_marker = world_from_a;
+        rig.config.head_marker.size_m = 0.15;
+        // The true head puts the head marker exactly at B.
+        let rig_from_center_eye = rig.world_from_rig_true.inverse()
+            * world_from_b
+            * rig.config.center_eye_from_head_marker.inverse();
+        let yaw = yaw_of(&rig_from_center_eye.rotation)
+            .map_err(|e| format!("Figure 7: the head marker's pose: {e}"))?;
+        rig.head = HeadMotion::level(rig_from_center_eye.translation, yaw);
+        s.scene.world_from_camera = world_from_camera;
+        s.scene.markers[0].world_from_marker = world_from_a;
+        s.scene.markers[1].size_m = 0.15;
+        Ok(s)
     }
 
     /// Head-position error (m), yaw error (rad) and floor tilt (deg) of a rig estimate.
