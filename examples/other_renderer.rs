@@ -533,6 +533,9 @@ fn main() {
                     &session,
                     ReplayOptions {
                         method: Method::WorldYaw,
+                        // Every frame, as the accuracy bench calibrates (not
+                        // stopped at the precision targets after 10).
+                        min_samples: Some(frames),
                         ..ReplayOptions::default()
                     },
                     |_| {},

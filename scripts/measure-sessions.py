@@ -4,6 +4,8 @@
 scenario and seed, `vrparity synth` writes a session (and prints the true
 rig), `vrparity replay --json` calibrates it. Run from the checkout after
 `cargo build --release --bin vrparity`:  python3 scripts/measure-sessions.py
+MIN_SAMPLES=30 calibrates on every frame (`replay --min-samples 30`) instead of
+stopping at the precision targets after 10.
 """
 import json, math, os, re, subprocess, sys, tempfile
 BIN = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "target", "release", "vrparity")
@@ -18,7 +20,8 @@ for res in ["640x480", "1280x720", "1920x1080"]:
                                   "--seed", str(seed), "--out", d], capture_output=True, text=True).stdout
             m = re.search(r"true rig\s+pos \(([-+\d.]+), ([-+\d.]+), ([-+\d.]+)\) m, yaw\s+([-+\d.]+)", out)
             tp = [float(m.group(i)) for i in (1, 2, 3)]; ty = float(m.group(4))
-            r = subprocess.run([BIN, "replay", d, "--json"], capture_output=True, text=True)
+            extra = ["--min-samples", os.environ["MIN_SAMPLES"]] if os.environ.get("MIN_SAMPLES") else []
+            r = subprocess.run([BIN, "replay", d, "--json"] + extra, capture_output=True, text=True)
             try:
                 j = json.loads(r.stdout)
             except Exception:
