@@ -11,7 +11,9 @@
 //!   camera's is, not linear; white prints at 80 % and black at 6 %;
 //! * light falls off by 15 % across the image, and the table marker lies at a
 //!   dark table edge that touches its quiet zone on one side;
-//! * noise σ 2 grey levels, then optionally JPEG (OTHER_JPEG=quality).
+//! * noise σ 2 grey levels, then optionally JPEG (OTHER_JPEG=quality);
+//! * the scene's occluders (the `occluded` scenario's hand) hide what is
+//!   behind them near the markers; no background clutter.
 //!
 //! Each session is written with the plugin's own `SessionWriter` and replayed
 //! through `pipeline::replay`, as `vrparity replay` does; errors against the
@@ -125,6 +127,19 @@ fn reflectance(
     nearest.1
 }
 
+/// Whether image point `p` lies inside `polygon` (even–odd rule): the
+/// scene's occluders (a hand over the head marker), drawn over everything.
+fn inside(polygon: &[Vector2<f64>], p: Vector2<f64>) -> bool {
+    let mut odd = false;
+    for (i, a) in polygon.iter().enumerate() {
+        let b = polygon[(i + 1) % polygon.len()];
+        if (a.y > p.y) != (b.y > p.y) && p.x < a.x + (p.y - a.y) * (b.x - a.x) / (b.y - a.y) {
+            odd = !odd;
+        }
+    }
+    odd
+}
+
 fn render(scene: &Scene, settings: &Settings, rng: &mut StdRng) -> GrayImage {
     let (w, h) = (
         scene.intrinsics.width as usize,
@@ -184,13 +199,20 @@ fn render(scene: &Scene, settings: &Settings, rng: &mut StdRng) -> GrayImage {
                     x0 as f64 + (sx as f64 + jx) / ss as f64 - 0.5,
                     y0 as f64 + (sy as f64 + jy) / ss as f64 - 0.5,
                 );
-                samples[sy * sw + sx] = reflectance(
-                    scene,
-                    &marker_from_camera,
-                    px,
-                    background(px.x, px.y),
-                    settings.table_edge,
-                );
+                let occluder = scene
+                    .occluders
+                    .iter()
+                    .find(|o| inside(&o.polygon, px))
+                    .map(|o| o.level);
+                samples[sy * sw + sx] = occluder.unwrap_or_else(|| {
+                    reflectance(
+                        scene,
+                        &marker_from_camera,
+                        px,
+                        background(px.x, px.y),
+                        settings.table_edge,
+                    )
+                });
             }
         }
         let samples = blur(&samples, sw, sh, settings.blur_px * ss as f64);

@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::mpsc;
 use vrparity::calibration::{
-    AccelSample, CalibrationConfig, CalibrationResult, GravityAccumulator,
+    AccelSample, CalibrationConfig, CalibrationResult, Convergence, GravityAccumulator,
 };
 use vrparity::camera::{
     open_source, CaptureThread, GrayImage, SinkControl, SourceSpec, SourceState, SourceStatus,
@@ -206,7 +206,9 @@ fn play(path: &Path) -> Played {
     played
 }
 
-/// Frames + the simulated VR poses through the same pipeline as replay.
+/// Frames + the simulated VR poses through the same pipeline as replay, on
+/// up to `samples` frames (not stopped at the precision targets before: the
+/// tests compare what every frame gives, accelerometer readings included).
 fn calibrate(sim: &SimSession, frames: &[(i64, GrayImage)], samples: usize) -> ReplayReport {
     calibrate_with(sim, frames, &[], samples, false)
 }
@@ -224,6 +226,10 @@ fn calibrate_with(
     let config = info.calibration_config(&CalibrationConfig {
         sample_count: samples,
         level_with_gravity,
+        convergence: Convergence {
+            min_samples: samples,
+            ..Convergence::default()
+        },
         ..CalibrationConfig::default()
     });
     let method = config.method;

@@ -98,10 +98,13 @@ const REPEATED_CORNER_PER_BLUR: f64 = 3.823;
 /// Below 2.3 px cells the detector rarely decodes a tag (none measured): the
 /// model stops growing at about what was measured at the smallest cells.
 const REPEATED_CORNER_MAX_PX: f64 = 0.3;
-/// Large cells do not take the repeated error to zero: a 15 cm marker with
-/// cells of 8–12.5 px (640×480 to 1920×1080, blur σ 0.8 px, straight and
-/// rolled views) repeats 0.0045–0.0087 px (`template_accuracy`, TA_SIZE_M=0.15).
-const REPEATED_CORNER_MIN_PX: f64 = 0.006;
+/// Large cells: the edge fit of a 15 cm marker at 2 m (blur σ 0.8 px, 9° off
+/// its normal, `template_accuracy` with TA_SIZE_M=0.15) repeats about
+/// 0.0056 px at 8.1 px cells (1280×720; the formula: 0.0038) and less than
+/// the frames' own floor of 0.002 px at 12.9 px (1920×1080; the formula:
+/// 0.0002): a floor of 0.001. It was 0.006 until session 12, measured when the
+/// renderer blurred after integrating the pixels (`synth::view`).
+const REPEATED_CORNER_MIN_PX: f64 = 0.001;
 
 /// Below this the corner noise is not believed (px): exactly reprojecting
 /// corners come from synthetic poses, not from a camera. The model fit's
@@ -577,8 +580,8 @@ mod tests {
             assert!(repeated_corner_sigma_px(cell, blurred) > s, "cell {cell}");
             last = s;
         }
-        // Large cells keep what clean views of them were measured to repeat.
-        for cell in [8.0, 12.0, 30.0] {
+        // Large cells keep a floor.
+        for cell in [12.0, 30.0] {
             assert_eq!(
                 repeated_corner_sigma_px(cell, sharp),
                 REPEATED_CORNER_MIN_PX
