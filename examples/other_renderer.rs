@@ -30,7 +30,10 @@
 //! (σ px, default 0.8), OTHER_NOISE (default 2), OTHER_WATCH=FRAME (issue 17:
 //! 150-frame sessions with the scenario's event at FRAME, calibrated on the
 //! first 45 frames and watched, e.g. `-- recenter sway` for a recenter and a
-//! control).
+//! control), OTHER_KEEP=1 (leave the rendered sessions on disk for `vrparity
+//! replay`), OTHER_FRAMES=N (session length), OTHER_STOP=1 (stop at the
+//! precision targets as the plugin does, instead of using every frame). Lab rows give the position error of the rig's origin, then a line
+//! with the misalignment at the head and at the table marker.
 
 use nalgebra::{Vector2, Vector3};
 use rand::{rngs::StdRng, Rng, SeedableRng};
@@ -498,6 +501,15 @@ fn main() {
         jitter: env_f64("OTHER_JITTER", 1.0) != 0.0,
     };
     let corners_only = std::env::var_os("OTHER_CORNERS").is_some();
+    // OTHER_KEEP=1: leave the rendered sessions on disk (for `vrparity replay`).
+    let keep = std::env::var_os("OTHER_KEEP").is_some();
+    // OTHER_FRAMES=N: sessions of N frames; OTHER_STOP=1: the calibration
+    // stops at its precision targets as the plugin does (after at least 10
+    // samples) instead of using every frame.
+    let frames_override: Option<usize> = std::env::var("OTHER_FRAMES")
+        .ok()
+        .map(|v| v.parse().expect("OTHER_FRAMES=count"));
+    let plugin_stop = std::env::var_os("OTHER_STOP").is_some();
     // OTHER_WATCH=FRAME: issue 17's watch sessions (150 frames, the event at FRAME).
     let watch: Option<usize> = std::env::var("OTHER_WATCH")
         .ok()
@@ -526,6 +538,7 @@ fn main() {
             };
             let (mut usable, mut frames_total) = (0, 0);
             let (mut pos, mut yaw) = (Vec::new(), Vec::new());
+            let (mut at_head, mut at_table) = (Vec::new(), Vec::new());
             let mut se = None;
             for seed in 1..=seeds {
                 let mut sim = if figure7 {
@@ -542,11 +555,11 @@ fn main() {
                     let _ = std::fs::remove_dir_all(&folder);
                     continue;
                 }
-                let frames = if figure7 {
+                let frames = frames_override.unwrap_or(if figure7 {
                     30
                 } else {
                     scenario.default_frames()
-                };
+                });
                 if !write_session(&mut sim, frames, &settings, seed, &folder, corners_only) {
                     continue;
                 }
@@ -556,8 +569,9 @@ fn main() {
                     ReplayOptions {
                         method: Method::WorldYaw,
                         // Every frame, as the accuracy bench calibrates (not
-                        // stopped at the precision targets after 10).
-                        min_samples: Some(frames),
+                        // stopped at the precision targets after 10), unless
+                        // OTHER_STOP asks for the plugin's own stop.
+                        min_samples: (!plugin_stop).then_some(frames),
                         ..ReplayOptions::default()
                     },
                     |_| {},
@@ -565,6 +579,11 @@ fn main() {
                 .expect("replay");
                 usable += report.frames.usable;
                 frames_total += report.frames.frames;
+                // Where the unusable frames went (issue 12: nothing dropped silently).
+                println!(
+                    "{name} {w}x{h} seed {seed}: {} of {} usable; rejected {:?}",
+                    report.frames.usable, report.frames.frames, report.status.rejected
+                );
                 let Some(result) = report.result else {
                     println!(
                         "{name} {w}x{h} seed {seed}: no result ({:?})",
@@ -572,6 +591,10 @@ fn main() {
                     );
                     continue;
                 };
+                println!(
+                    "{name} {w}x{h} seed {seed}: calibrated on {} samples",
+                    result.quality.samples_used
+                );
                 let truth = sim.rig.world_from_rig_true;
                 let est = result.world_from_rig;
                 if figure7 {
@@ -580,6 +603,23 @@ fn main() {
                     yaw.push(yaw_rad.to_degrees());
                 } else {
                     pos.push((est.translation - truth.translation).norm() * 1000.0);
+                    // A real point is fixed in the rig (the headset tracks in it): its
+                    // misalignment is where the estimated rig puts it against where the
+                    // true rig does. At the head (mid-session) and at the table marker,
+                    // where the patient reaches; the rig's origin is wherever the VR
+                    // runtime put it (here up to 2.8 m from the head).
+                    let misaligned_mm = |p_world: Vector3<f64>| {
+                        let p_rig = truth.inverse().transform_point(&p_world);
+                        (est.transform_point(&p_rig) - p_world).norm() * 1000.0
+                    };
+                    let t_mid = 0.5 * frames as f64 * sim.rig.frame_interval_us as f64 * 1e-6;
+                    let head_world = truth
+                        * sim.rig.rig_from_center_eye(t_mid)
+                        * sim.rig.config.center_eye_from_head_marker;
+                    at_head.push(misaligned_mm(head_world.translation));
+                    at_table.push(misaligned_mm(
+                        sim.rig.world_from_real_table_marker().translation,
+                    ));
                     let yaw_of = |p: &vrparity::geometry::Pose| {
                         let f = p.rotation * Vector3::z();
                         f.x.atan2(f.z)
@@ -591,7 +631,14 @@ fn main() {
                     result.quality.position_std_error_mm.unwrap_or(f64::NAN),
                     result.quality.yaw_std_error_deg.unwrap_or(f64::NAN),
                 ));
-                let _ = std::fs::remove_dir_all(&folder);
+                if keep {
+                    println!(
+                        "{name} {w}x{h} seed {seed}: session kept in {}",
+                        folder.display()
+                    );
+                } else {
+                    let _ = std::fs::remove_dir_all(&folder);
+                }
             }
             if watch.is_some() || corners_only {
                 // Their rows were printed per session.
@@ -609,6 +656,13 @@ fn main() {
                 se.0,
                 se.1
             );
+            if !figure7 {
+                println!(
+                    "  {name} {w}x{h}: misalignment at the head {} mm, at the table marker {} mm (seeds)",
+                    join(&at_head, &|x| format!("{x:.1}")),
+                    join(&at_table, &|x| format!("{x:.1}"))
+                );
+            }
         }
     }
 }

@@ -275,6 +275,46 @@ fn occluded_frames_see_no_head_marker() {
     fs::remove_dir_all(dir).unwrap();
 }
 
+/// Issue 12's hard session: blur σ 1.3 px and noise σ 5 blur the 8 cm head
+/// marker's 3.6 px cells past what OpenCV's whole-frame search decodes; the
+/// tracker keeps it (AprilTag 3 in its region), and a hand passing over it
+/// for a frame must not lose it for the half second until the next
+/// small-marker pass (7 of 20 visible frames were found before).
+#[test]
+fn a_blurred_head_marker_is_found_again_right_after_an_occlusion() {
+    let frames = 21;
+    let dir = temp_dir("occluded-hard");
+    let mut sim = SimSession::new(Scenario::Occluded, W, H, 2).unwrap();
+    sim.scene.blur_sigma_px = 1.3;
+    sim.scene.noise_sigma = 5.0;
+    sim.write(&dir, frames).unwrap();
+    let session = RecordedSession::load(&dir).unwrap();
+    let mut p = processor(&sim);
+    let mut missed = Vec::new();
+    for i in 0..frames {
+        p.begin_frame(session.frames[i].timestamp_us);
+        let obs = p.process(&session.load_frame(i).unwrap()).unwrap();
+        assert!(obs.table.is_some(), "frame {i}: table marker");
+        if sim.is_occluded(i) {
+            assert!(obs.head.is_none(), "frame {i} is occluded");
+        } else if obs.head.is_none() {
+            missed.push(i);
+        }
+    }
+    assert!(
+        missed.is_empty(),
+        "head marker missed in visible frames {missed:?}"
+    );
+    let report = replay(&session, every_frame(frames), |_| {}).unwrap();
+    assert_eq!(
+        report.frames.usable,
+        frames - frames / 3,
+        "{:?}",
+        report.status.rejected
+    );
+    fs::remove_dir_all(dir).unwrap();
+}
+
 #[test]
 fn distractors_are_detected_but_not_confused() {
     let frames = 10;

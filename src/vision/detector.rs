@@ -449,6 +449,9 @@ impl Detector {
                 .iter()
                 .all(|id| self.tracks.iter().any(|t| t.last.id == *id));
         let mut lost = false;
+        // Counted in frames, tracked or not: the small-marker pass runs at
+        // most once every full-search interval (half a second).
+        self.frames_since_small_pass = self.frames_since_small_pass.saturating_add(1);
         if track {
             self.regions_of_interest(w as i32, h as i32);
             self.candidates.clear();
@@ -516,7 +519,6 @@ impl Detector {
             self.candidates.clear();
             self.collect_candidates(0, 0, 1.0);
             self.decode_rejected(image, 0, 0, 1.0);
-            self.frames_since_small_pass = self.frames_since_small_pass.saturating_add(1);
             self.refine_candidates(image, out, 0);
             // Judged on the refined markers: a candidate whose sides could
             // not be measured (often the quiet zone's outside, or a blurred
@@ -554,6 +556,14 @@ impl Detector {
                 let start = self.candidates.len();
                 self.run_apriltag(image, None, out);
                 self.refine_candidates(image, out, start);
+            }
+            // A periodic full search looks for new markers; one tracked until
+            // now that OpenCV misses in the whole frame (a blurred head
+            // marker it decodes only in the upscaled pass) is searched in its
+            // region as a tracked frame would, not dropped for this frame.
+            if self.tracking && !self.tracks.is_empty() && !run_small {
+                self.regions_of_interest(w as i32, h as i32);
+                self.search_lost_regions_with_apriltag(image, out);
             }
             self.tracked_since_full_search = 0;
             self.counts.full_searches += 1;

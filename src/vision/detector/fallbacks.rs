@@ -148,7 +148,11 @@ impl Detector {
     /// Each region whose expected, tracked marker OpenCV did not find this
     /// frame is searched by AprilTag 3 before the marker counts as lost
     /// (which costs a whole-frame search): a blurred or small marker OpenCV
-    /// proposes only now and then stays tracked.
+    /// proposes only now and then stays tracked. Also a marker missed in the
+    /// frames before (still tracked, `MISSED_FRAMES_KEPT`): a hand passing
+    /// over a blurred head marker hides it for a frame, and after it only this
+    /// search or the small-marker pass, at most every half second, finds it
+    /// again (issue 12's occluded hard session: 7 of 20 visible frames).
     pub(super) fn search_lost_regions_with_apriltag(
         &mut self,
         image: &GrayImage,
@@ -164,8 +168,7 @@ impl Detector {
                 |d: &MarkerDetection| d.edge_refined || self.refinement != CornerRefinement::Edge;
             let lost_here = self.tracks.iter().any(|t| {
                 let c = centre(&t.last);
-                t.missed == 0
-                    && self.expected_ids.contains(&t.last.id)
+                self.expected_ids.contains(&t.last.id)
                     && !out.iter().any(|d| t.matches(d) && placed(d))
                     && c.x >= f64::from(r.x)
                     && c.y >= f64::from(r.y)
