@@ -10,30 +10,10 @@ use nalgebra::Vector3;
 use plotters::prelude::*;
 use vrparity::geometry::{CameraIntrinsics, Pose};
 use vrparity::report::Canvas;
-use vrparity::synth::{MarkerPattern, Scene, SceneMarker};
+use vrparity::synth::{edge_pixel_dark_fraction, MarkerPattern, Scene, SceneMarker};
 
 const SIGMA: f64 = 0.8;
 const ROW: usize = 10;
-
-/// Φ(x) (Abramowitz & Stegun 7.1.26: within 1.5e-7).
-fn normal_cdf(x: f64) -> f64 {
-    let z = x.abs() / std::f64::consts::SQRT_2;
-    let t = 1.0 / (1.0 + 0.327_591_1 * z);
-    let poly = t
-        * (0.254_829_592
-            + t * (-0.284_496_736
-                + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
-    let tail = 0.5 * poly * (-z * z).exp();
-    if x >= 0.0 {
-        1.0 - tail
-    } else {
-        tail
-    }
-}
-
-fn normal_cdf_integral(x: f64) -> f64 {
-    x * normal_cdf(x) + (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt()
-}
 
 /// A black half-plane right of column `edge` (px), white to its left.
 fn half_plane(edge: f64, blur: f64) -> Scene {
@@ -92,9 +72,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let levels = scene.render_levels();
         for n in 15..26 {
             let x = n as f64;
-            let camera = SIGMA
-                * (normal_cdf_integral((x + 0.5 - edge) / SIGMA)
-                    - normal_cdf_integral((x - 0.5 - edge) / SIGMA));
+            let camera = edge_pixel_dark_fraction(x, edge, SIGMA);
             let dark = |v: f64| (white - v) / (white - black);
             let e_before = 100.0 * (dark(after[n]) - camera);
             let e_now = 100.0 * (dark(levels[ROW * w + n] as f64) - camera);

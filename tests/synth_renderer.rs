@@ -9,7 +9,7 @@
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
 use vrparity::camera::GrayImage;
 use vrparity::geometry::{CameraIntrinsics, Pose};
-use vrparity::synth::{MarkerPattern, Occluder, Scene, SceneMarker};
+use vrparity::synth::{edge_pixel_dark_fraction, MarkerPattern, Occluder, Scene, SceneMarker};
 
 const SCAN_HALF: i64 = 7;
 
@@ -236,28 +236,6 @@ fn half_plane_scene(edge_x: f64) -> Scene {
     scene
 }
 
-/// Φ(x), the standard normal distribution (Abramowitz & Stegun 7.1.26 for
-/// erf: within 1.5e-7).
-fn normal_cdf(x: f64) -> f64 {
-    let z = x.abs() / std::f64::consts::SQRT_2;
-    let t = 1.0 / (1.0 + 0.327_591_1 * z);
-    let poly = t
-        * (0.254_829_592
-            + t * (-0.284_496_736
-                + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
-    let tail = 0.5 * poly * (-z * z).exp();
-    if x >= 0.0 {
-        1.0 - tail
-    } else {
-        tail
-    }
-}
-
-/// ∫Φ: Ψ(x) = x·Φ(x) + φ(x).
-fn normal_cdf_integral(x: f64) -> f64 {
-    x * normal_cdf(x) + (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt()
-}
-
 /// A camera blurs the light, then integrates it over the pixel: across an
 /// edge along the pixel columns, pixel n's dark fraction is the pixel's box
 /// convolved with the blur, σ·[Ψ((n + ½ − e)/σ) − Ψ((n − ½ − e)/σ)], at
@@ -280,9 +258,7 @@ fn an_edge_along_the_pixel_grid_renders_as_the_pixel_box_convolved_with_the_blur
             for row in [3usize, 10] {
                 for n in 12..29 {
                     let x = n as f64;
-                    let expected = sigma
-                        * (normal_cdf_integral((x + 0.5 - edge) / sigma)
-                            - normal_cdf_integral((x - 0.5 - edge) / sigma));
+                    let expected = edge_pixel_dark_fraction(x, edge, sigma);
                     let dark = (white - levels[row * w + n] as f64) / (white - black);
                     worst = worst.max((dark - expected).abs());
                 }

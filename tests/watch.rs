@@ -180,6 +180,8 @@ fn measure_watch_figures() {
         // By the jump's angle to the camera's line of sight to the head (degrees,
         // bins of 15°): the depth is what the small marker measures worst.
         let mut by_angle = std::collections::BTreeMap::<(u32, u32), (usize, usize)>::new();
+        // By corner noise (σ in thousandths of a pixel) and height.
+        let mut by_noise = std::collections::BTreeMap::<(u32, u32), (usize, usize)>::new();
         for spec in specs(n) {
             let spec = spec.with_random_jump(75, length, yaw);
             let out = run_stream(&spec, exp_settings()).unwrap();
@@ -194,6 +196,11 @@ fn measure_watch_figures() {
                 .or_default();
             a.0 += usize::from(fast);
             a.1 += 1;
+            let noise = by_noise
+                .entry(((spec.corner_sigma_px * 1000.0).round() as u32, spec.height))
+                .or_default();
+            noise.0 += usize::from(fast);
+            noise.1 += 1;
             match out.detections.first() {
                 Some((i, _)) if *i < 75 => early += 1,
                 Some((i, _)) => {
@@ -206,6 +213,7 @@ fn measure_watch_figures() {
             }
         }
         println!("jump {label}: within 10 frames by (height, angle to the line of sight from °): {by_angle:?}");
+        println!("jump {label}: within 10 frames by (corner σ in 0.001 px, height): {by_noise:?}");
         delays.sort();
         let within = delays.iter().filter(|&&d| d < 10).count();
         println!(

@@ -18,3 +18,4 @@ pub mod watch;
 
 pub use crate::vision::MarkerPattern;
 pub use render::{Clutter, Exposure, Lighting, Occluder, Scene, SceneMarker};
+pub use view::edge_pixel_dark_fraction;

@@ -213,6 +213,20 @@ impl Scene {
     }
 }
 
+/// What a camera records across a straight edge along the pixel columns: the
+/// dark fraction of the pixel centred at `pixel_x` (px) for a dark half-plane
+/// right of `edge_x`, blurred by a Gaussian of `sigma_px` and then integrated
+/// over the pixel's box — σ·[Ψ((x + ½ − e)/σ) − Ψ((x − ½ − e)/σ)] with
+/// Ψ(u) = u·Φ(u) + φ(u), the integral of Φ. The reference the renderer's
+/// order (blur, then integration) is checked against, on the model fit's Φ.
+pub fn edge_pixel_dark_fraction(pixel_x: f64, edge_x: f64, sigma_px: f64) -> f64 {
+    let psi = |u: f64| {
+        let (cdf, pdf) = crate::vision::phi_cdf_pdf_direct(u);
+        u * cdf + pdf
+    };
+    sigma_px * (psi((pixel_x + 0.5 - edge_x) / sigma_px) - psi((pixel_x - 0.5 - edge_x) / sigma_px))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

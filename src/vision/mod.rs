@@ -28,7 +28,8 @@ pub use pose::{estimate_pose, MarkerPose, AMBIGUITY_NOISE_FLOOR_PX, AMBIGUITY_RA
 pub use processor::{
     shortest_side_px, FrameObservation, FrameProcessor, SeenMarker, TRACKING_MAX_GAP_US,
 };
-pub use refine::refine_corners_edge;
+pub use refine::{refine_corners_edge, refine_corners_edge_with_pattern};
+pub(crate) use template::phi_cdf_pdf_direct;
 pub use template::refine_corners_model;
 
 pub use pattern::MarkerPattern;

@@ -1054,6 +1054,45 @@ fn partly_occluded_side_is_still_refined() {
     assert!(err < 0.1, "corner error {err} px");
 }
 
+/// A gamma-encoded camera moves every edge towards its dark side: the plain
+/// edge fit then sees the outer square too small, the pattern-aware one puts
+/// it back (the detector's path; the public function must give the same).
+#[test]
+fn the_pattern_aware_refinement_corrects_a_gamma_cameras_edges() {
+    let cam = CameraIntrinsics::ideal(640, 480, 600.0);
+    let dict = Dictionary::AprilTag36h11;
+    let pose = marker_pose_cv(0.3, 0.15, -0.1, Vector3::new(0.01, -0.02, 0.7));
+    let scene = synth_scene(&cam, dict, 5, &pose, 0.1, 21);
+    let truth = scene.marker_corners_px(0).unwrap();
+    let mut image = scene.render();
+    // sRGB-like encoding of the blurred, linear exposure.
+    for p in &mut image.pixels {
+        *p = (255.0 * (f64::from(*p) / 255.0).powf(1.0 / 2.2)).round() as u8;
+    }
+    let centre = truth.iter().sum::<V2>() / 4.0;
+    let start = truth.map(|c| c + (centre - c).normalize() * 0.6);
+    let pattern = marker_pattern(dict, 5).unwrap();
+    let plain = refine_corners_edge(&image, &start, pattern.cells, None).unwrap();
+    let corrected = refine_corners_edge_with_pattern(&image, &start, &pattern, None).unwrap();
+    // Signed: how far each corner sits inside (−) or outside (+) the truth along its diagonal.
+    let outward = |c: &[V2; 4]| {
+        (0..4)
+            .map(|k| (c[k] - truth[k]).dot(&(truth[k] - centre).normalize()))
+            .sum::<f64>()
+            / 4.0
+    };
+    let (plain_px, corrected_px) = (outward(&plain), outward(&corrected));
+    assert!(
+        plain_px < -0.3,
+        "plain fit {plain_px:.3} px along the diagonals"
+    );
+    assert!(corrected_px.abs() < 0.03, "corrected {corrected_px:.3} px");
+    assert!(max_corner_error(&corrected, &truth) < 0.1);
+    let found = Detector::new(dict).unwrap().detect(&image).unwrap();
+    assert_eq!(found.len(), 1);
+    assert!(max_corner_error(&found[0].corners_px, &corrected) < 0.02);
+}
+
 #[test]
 fn refinement_rejects_unusable_input() {
     let cam = CameraIntrinsics::ideal(320, 240, 400.0);

@@ -45,7 +45,8 @@ const MIN_SIDE_ON_LINE: f64 = 0.6;
 /// `cells` is the number of cells per side of the black square (data bits + 2).
 /// With `intrinsics` having distortion, the fit is done in undistorted pixels.
 /// Fails when a side has too few measurable edge points (occluded, off-image,
-/// too small) or the fit moved a corner implausibly far.
+/// too small) or the fit moved a corner implausibly far. The edges stay as
+/// measured: on a non-linear camera use [`refine_corners_edge_with_pattern`].
 pub fn refine_corners_edge(
     image: &GrayImage,
     corners_px: &[V2; 4],
@@ -58,6 +59,30 @@ pub fn refine_corners_edge(
         corners_px,
         cells,
         None,
+        intrinsics,
+    )
+    .map(|r| r.corners_px)
+}
+
+/// [`refine_corners_edge`] for a marker whose printed cells are known (the
+/// detector's case: the decoded id gives them): the outer edges are then also
+/// corrected for the apparent growth of white into black that a non-linear
+/// camera (gamma), JPEG or ink spread gives every edge (module `dilation`;
+/// about 0.3 px at an sRGB-like response and blur σ 0.8 px). Without the
+/// pattern, [`refine_corners_edge`] keeps the edges as measured: right for a
+/// linear camera, a marker about 2δ too small in the image otherwise.
+pub fn refine_corners_edge_with_pattern(
+    image: &GrayImage,
+    corners_px: &[V2; 4],
+    pattern: &MarkerPattern,
+    intrinsics: Option<&CameraIntrinsics>,
+) -> Result<[V2; 4], VisionError> {
+    refine_corners_edge_with(
+        &mut RefineScratch::default(),
+        image,
+        corners_px,
+        pattern.cells,
+        Some(pattern),
         intrinsics,
     )
     .map(|r| r.corners_px)

@@ -65,6 +65,8 @@ mod model;
 #[cfg(test)]
 mod tests;
 
+pub(crate) use model::phi_cdf_pdf_direct;
+
 use super::{MarkerPattern, VisionError};
 use crate::camera::GrayImage;
 use crate::geometry::CameraIntrinsics;

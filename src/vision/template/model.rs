@@ -7,7 +7,7 @@ use nalgebra::{Matrix3, SMatrix, SVector};
 
 /// Φ(x), the standard normal distribution, with φ(x) (Abramowitz & Stegun
 /// 7.1.26 for erf: absolute error below 1.5e-7, far under a grey level).
-pub(super) fn phi_cdf_pdf_direct(x: f64) -> (f64, f64) {
+pub(crate) fn phi_cdf_pdf_direct(x: f64) -> (f64, f64) {
     const INV_SQRT_2PI: f64 = 0.398_942_280_401_432_7;
     let e = (-0.5 * x * x).exp();
     let z = x.abs() * std::f64::consts::FRAC_1_SQRT_2;
