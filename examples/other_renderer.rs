@@ -32,8 +32,9 @@
 //! first 45 frames and watched, e.g. `-- recenter sway` for a recenter and a
 //! control), OTHER_KEEP=1 (leave the rendered sessions on disk for `vrparity
 //! replay`), OTHER_FRAMES=N (session length), OTHER_STOP=1 (stop at the
-//! precision targets as the plugin does, instead of using every frame). Lab rows give the position error of the rig's origin, then a line
-//! with the misalignment at the head and at the table marker.
+//! precision targets as the plugin does, instead of using every frame). Lab
+//! rows give the position error of the rig's origin, then a line with the
+//! misalignment at the head and at the table marker.
 
 use nalgebra::{Vector2, Vector3};
 use rand::{rngs::StdRng, Rng, SeedableRng};

@@ -275,40 +275,71 @@ fn occluded_frames_see_no_head_marker() {
     fs::remove_dir_all(dir).unwrap();
 }
 
-/// Issue 12's hard session: blur σ 1.3 px and noise σ 5 blur the 8 cm head
-/// marker's 3.6 px cells past what OpenCV's whole-frame search decodes; the
-/// tracker keeps it (AprilTag 3 in its region), and a hand passing over it
-/// for a frame must not lose it for the half second until the next
-/// small-marker pass (7 of 20 visible frames were found before).
-#[test]
-fn a_blurred_head_marker_is_found_again_right_after_an_occlusion() {
-    let frames = 21;
-    let dir = temp_dir("occluded-hard");
-    let mut sim = SimSession::new(Scenario::Occluded, W, H, 2).unwrap();
+/// A session of issue 12's hard kind: blur σ 1.3 px and noise σ 5 blur the
+/// 8 cm head marker's 3.6 px cells past what OpenCV's whole-frame search
+/// decodes every frame; the tracker keeps it (AprilTag 3 in its region).
+fn hard(scenario: Scenario, frames: usize, seed: u64) -> (PathBuf, SimSession, RecordedSession) {
+    let dir = temp_dir(&format!("{}-hard-{frames}-{seed}", scenario.name()));
+    let mut sim = SimSession::new(scenario, W, H, seed).unwrap();
     sim.scene.blur_sigma_px = 1.3;
     sim.scene.noise_sigma = 5.0;
     sim.write(&dir, frames).unwrap();
     let session = RecordedSession::load(&dir).unwrap();
-    let mut p = processor(&sim);
+    (dir, sim, session)
+}
+
+/// Runs every frame of `session` through the streaming processor and checks
+/// the head marker's pose against the truth wherever it is found. Returns
+/// the visible frames it was missed in and how many quads AprilTag 3 alone
+/// proposed.
+fn head_marker_in_visible_frames(sim: &SimSession, session: &RecordedSession) -> (Vec<usize>, u64) {
+    let mut p = processor(sim);
     let mut missed = Vec::new();
-    for i in 0..frames {
-        p.begin_frame(session.frames[i].timestamp_us);
+    for (i, entry) in session.frames.iter().enumerate() {
+        p.begin_frame(entry.timestamp_us);
         let obs = p.process(&session.load_frame(i).unwrap()).unwrap();
         assert!(obs.table.is_some(), "frame {i}: table marker");
         if sim.is_occluded(i) {
             assert!(obs.head.is_none(), "frame {i} is occluded");
-        } else if obs.head.is_none() {
-            missed.push(i);
+            continue;
         }
+        let Some(head) = obs.head else {
+            missed.push(i);
+            continue;
+        };
+        // Never wrong corners: within 5 mm of the truth (the depth scatter of
+        // this small marker at this noise is about 1–2 mm).
+        let truth = camera_from_head_true(sim, entry.timestamp_us as f64 * 1e-6);
+        let off = (head.camera_from_marker.translation - truth.translation).norm();
+        assert!(
+            off < 0.005,
+            "frame {i}: head marker {:.1} mm off",
+            off * 1e3
+        );
     }
+    (missed, p.detector_mut().search_counts().found_by_apriltag)
+}
+
+/// A hand passing over the blurred head marker for a frame must not lose it
+/// for the half second until the next small-marker pass (on the second
+/// renderer 7 and 14 of 20 visible frames were found before; here frame 6).
+#[test]
+fn a_blurred_head_marker_is_found_again_right_after_an_occlusion() {
+    let frames = 21;
+    let (dir, sim, session) = hard(Scenario::Occluded, frames, 2);
+    let (missed, by_apriltag) = head_marker_in_visible_frames(&sim, &session);
     assert!(
         missed.is_empty(),
         "head marker missed in visible frames {missed:?}"
     );
+    assert!(
+        by_apriltag > 0,
+        "AprilTag 3 found none: the case is not exercised"
+    );
+    let visible = (0..frames).filter(|&i| !sim.is_occluded(i)).count();
     let report = replay(&session, every_frame(frames), |_| {}).unwrap();
     assert_eq!(
-        report.frames.usable,
-        frames - frames / 3,
+        report.frames.usable, visible,
         "{:?}",
         report.status.rejected
     );

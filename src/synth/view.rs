@@ -219,6 +219,7 @@ impl Scene {
 /// over the pixel's box — σ·[Ψ((x + ½ − e)/σ) − Ψ((x − ½ − e)/σ)] with
 /// Ψ(u) = u·Φ(u) + φ(u), the integral of Φ. The reference the renderer's
 /// order (blur, then integration) is checked against, on the model fit's Φ.
+/// `sigma_px` must be positive (σ → 0 is the plain box: NaN at 0).
 pub fn edge_pixel_dark_fraction(pixel_x: f64, edge_x: f64, sigma_px: f64) -> f64 {
     let psi = |u: f64| {
         let (cdf, pdf) = crate::vision::phi_cdf_pdf_direct(u);

@@ -151,9 +151,12 @@ pub struct SearchCounts {
     /// Whole-frame searches followed by the small-marker pass ([`SmallMarkerPass`]).
     pub small_marker_passes: u64,
     /// Searches by AprilTag 3 (whole frames in the small-marker pass, and
-    /// regions of tracked markers OpenCV lost).
+    /// regions of tracked markers OpenCV missed, in tracked frames and after
+    /// full searches): attempts, so a frame that fell back to a full search
+    /// may count a region twice.
     pub apriltag_searches: u64,
-    /// Markers only AprilTag 3 proposed (OpenCV and our decoder missed them).
+    /// Quads only AprilTag 3 proposed (OpenCV and our decoder missed them),
+    /// per search: counted again when a later search of the frame finds them.
     pub found_by_apriltag: u64,
 }
 
@@ -169,8 +172,9 @@ pub enum SmallMarkerPass {
     Always,
     /// After a whole-frame search that missed an expected id
     /// ([`Detector::set_expected_ids`]), at most once every full-search
-    /// interval ([`Detector::set_full_search_interval`]): a marker that is
-    /// simply not in view costs one such pass every half second.
+    /// interval ([`Detector::set_full_search_interval`], counted in frames):
+    /// a marker that is simply not in view costs one such pass every half
+    /// second.
     WhenExpectedMissing,
 }
 
@@ -322,7 +326,9 @@ impl Detector {
     /// the view (or a second marker with a tracked id) are found within that
     /// many frames. A marker that the full search did not find either
     /// (occluded, or too small for OpenCV to decode every frame) is still
-    /// looked for in its region for a few frames without more full searches.
+    /// looked for in its region, by OpenCV and AprilTag 3, for a few frames
+    /// without more full searches; so is a tracked marker a periodic full
+    /// search misses.
     /// Off by default: every frame is searched whole.
     ///
     /// A marker found in a region gets the same corners as in a full search
@@ -372,7 +378,6 @@ impl Detector {
         self.region_windows_from_cells = on;
     }
 
-    /// Whether whole-frame searches are followed by the small-marker pass.
     /// Whether the small-marker pass ([`Self::set_small_marker_pass`]) and a
     /// tracked marker lost in its region also ask AprilTag 3
     /// ([`super::AprilTagSearch`]; on by default, AprilTag dictionaries
@@ -545,7 +550,8 @@ impl Detector {
             // gigabytes (a 16384² frame: 1 GiB for the copy alone), and
             // AprilTag 3 seconds.
             let pixels = u64::from(image.width) * u64::from(image.height);
-            if run_small && pixels <= SMALL_MARKER_PASS_MAX_PIXELS {
+            let small_ran = run_small && pixels <= SMALL_MARKER_PASS_MAX_PIXELS;
+            if small_ran {
                 let start = self.candidates.len();
                 if self.upscaled_on {
                     self.run_small_marker_pass(&mat, image)?;
@@ -561,7 +567,9 @@ impl Detector {
             // now that OpenCV misses in the whole frame (a blurred head
             // marker it decodes only in the upscaled pass) is searched in its
             // region as a tracked frame would, not dropped for this frame.
-            if self.tracking && !self.tracks.is_empty() && !run_small {
+            // (After a lost region search this repeats that frame's AprilTag
+            // searches of the regions: the full search dropped their finds.)
+            if self.tracking && !self.tracks.is_empty() && !small_ran {
                 self.regions_of_interest(w as i32, h as i32);
                 self.search_lost_regions_with_apriltag(image, out);
             }

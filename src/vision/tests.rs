@@ -1064,11 +1064,8 @@ fn the_pattern_aware_refinement_corrects_a_gamma_cameras_edges() {
     let pose = marker_pose_cv(0.3, 0.15, -0.1, Vector3::new(0.01, -0.02, 0.7));
     let scene = synth_scene(&cam, dict, 5, &pose, 0.1, 21);
     let truth = scene.marker_corners_px(0).unwrap();
-    let mut image = scene.render();
     // sRGB-like encoding of the blurred, linear exposure.
-    for p in &mut image.pixels {
-        *p = (255.0 * (f64::from(*p) / 255.0).powf(1.0 / 2.2)).round() as u8;
-    }
+    let image = gamma_encoded(&scene.render(), 2.2);
     let centre = truth.iter().sum::<V2>() / 4.0;
     let start = truth.map(|c| c + (centre - c).normalize() * 0.6);
     let pattern = marker_pattern(dict, 5).unwrap();
@@ -1088,7 +1085,10 @@ fn the_pattern_aware_refinement_corrects_a_gamma_cameras_edges() {
     );
     assert!(corrected_px.abs() < 0.03, "corrected {corrected_px:.3} px");
     assert!(max_corner_error(&corrected, &truth) < 0.1);
-    let found = Detector::new(dict).unwrap().detect(&image).unwrap();
+    // The detector's edge path (its cells, 10.4 px, are near the model fit's limit).
+    let mut detector = Detector::new(dict).unwrap();
+    detector.set_model_refinement(false);
+    let found = detector.detect(&image).unwrap();
     assert_eq!(found.len(), 1);
     assert!(max_corner_error(&found[0].corners_px, &corrected) < 0.02);
 }
@@ -1466,4 +1466,54 @@ fn warm_started_model_fits_give_the_cold_fits_corners_over_a_lab_sequence() {
     );
     // Measured: 0.0013 px at most (the head marker's, were it warm: 0.014).
     assert!(worst < 2e-3, "warm and cold corners {worst:.5} px apart");
+}
+
+/// A periodic full search looks for new markers; a tracked marker OpenCV
+/// cannot decode in the whole frame (blurred, only AprilTag 3 in its region
+/// finds it) is searched in its region there too, not dropped for the frame.
+#[test]
+fn a_periodic_full_search_keeps_a_tracked_marker_only_apriltag_decodes() {
+    let cam = CameraIntrinsics::ideal(1280, 720, 910.0);
+    let dict = Dictionary::AprilTag36h11;
+    let pose = marker_pose_cv(0.05, 0.1, 0.0, Vector3::new(0.05, 0.0, 2.5));
+    let mut scene = synth_scene(&cam, dict, 1, &pose, 0.08, 7);
+    let sharp = scene.render();
+    scene.blur_sigma_px = 1.8;
+    scene.noise_sigma = 5.0;
+    // The case: noise draws in which OpenCV alone does not decode the
+    // blurred marker anywhere in the frame (about half of them at this blur).
+    let mut opencv_only = Detector::new(dict).unwrap();
+    opencv_only.set_apriltag_search(false);
+    let blurred: Vec<GrayImage> = (100..160)
+        .filter_map(|seed| {
+            scene.seed = seed;
+            let image = scene.render();
+            opencv_only
+                .detect(&image)
+                .unwrap()
+                .is_empty()
+                .then_some(image)
+        })
+        .take(7)
+        .collect();
+    assert_eq!(blurred.len(), 7);
+    let mut tracker = Detector::new(dict).unwrap();
+    tracker.set_tracking(true);
+    tracker.set_expected_ids(&[1]);
+    tracker.set_full_search_interval(3);
+    assert_eq!(
+        tracker.detect(&sharp).unwrap().len(),
+        1,
+        "sharp first frame"
+    );
+    for (k, image) in blurred.iter().enumerate() {
+        let found = tracker.detect(image).unwrap();
+        assert!(
+            found.iter().any(|d| d.id == 1 && d.edge_refined),
+            "blurred frame {k}: lost ({:?})",
+            tracker.search_counts()
+        );
+    }
+    // Frames 3 and 6 of the tracker were periodic full searches.
+    assert!(tracker.search_counts().full_searches >= 3);
 }

@@ -147,12 +147,15 @@ impl Detector {
 
     /// Each region whose expected, tracked marker OpenCV did not find this
     /// frame is searched by AprilTag 3 before the marker counts as lost
-    /// (which costs a whole-frame search): a blurred or small marker OpenCV
-    /// proposes only now and then stays tracked. Also a marker missed in the
-    /// frames before (still tracked, `MISSED_FRAMES_KEPT`): a hand passing
-    /// over a blurred head marker hides it for a frame, and after it only this
-    /// search or the small-marker pass, at most every half second, finds it
-    /// again (issue 12's occluded hard session: 7 of 20 visible frames).
+    /// (which costs a whole-frame search), and after a whole-frame search
+    /// that missed it: a blurred or small marker OpenCV proposes only now and
+    /// then stays tracked. Also a marker missed in the frames before (still
+    /// tracked, `MISSED_FRAMES_KEPT`): a hand passing over a blurred head
+    /// marker hides it for a frame, and after it only this search or the
+    /// small-marker pass, at most every half second, finds it again (issue
+    /// 12's occluded hard session on the second renderer: 7 of 20 visible
+    /// frames). Not a marker whose id is already placed this frame: after a
+    /// jump its old track lingers as missed, and one id is one marker.
     pub(super) fn search_lost_regions_with_apriltag(
         &mut self,
         image: &GrayImage,
@@ -169,7 +172,7 @@ impl Detector {
             let lost_here = self.tracks.iter().any(|t| {
                 let c = centre(&t.last);
                 self.expected_ids.contains(&t.last.id)
-                    && !out.iter().any(|d| t.matches(d) && placed(d))
+                    && !out.iter().any(|d| d.id == t.last.id && placed(d))
                     && c.x >= f64::from(r.x)
                     && c.y >= f64::from(r.y)
                     && c.x < f64::from(r.x + r.width)

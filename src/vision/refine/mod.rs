@@ -66,11 +66,18 @@ pub fn refine_corners_edge(
 
 /// [`refine_corners_edge`] for a marker whose printed cells are known (the
 /// detector's case: the decoded id gives them): the outer edges are then also
-/// corrected for the apparent growth of white into black that a non-linear
-/// camera (gamma), JPEG or ink spread gives every edge (module `dilation`;
-/// about 0.3 px at an sRGB-like response and blur σ 0.8 px). Without the
+/// corrected for the apparent growth δ of white into black that a non-linear
+/// camera (gamma), JPEG or ink spread gives every edge, measured from the
+/// black border's inner edges (about 0.3 px at an sRGB-like response and blur
+/// σ 0.8 px; docs/vision-accuracy.md, "The camera's response"). Without the
 /// pattern, [`refine_corners_edge`] keeps the edges as measured: right for a
-/// linear camera, a marker about 2δ too small in the image otherwise.
+/// linear camera, the outer square δ too small on every side otherwise.
+///
+/// `corners_px` must be in the pattern's printed order (corner 0 at its
+/// top-left, as the detector returns them): the white border cells are
+/// looked up from it. Where δ cannot be measured (cells under 3 px, fewer
+/// than 8 inner-edge profiles, or more than a quarter cell) the result is
+/// that of [`refine_corners_edge`].
 pub fn refine_corners_edge_with_pattern(
     image: &GrayImage,
     corners_px: &[V2; 4],
