@@ -596,28 +596,31 @@ fn main() {
                     "{name} {w}x{h} seed {seed}: calibrated on {} samples",
                     result.quality.samples_used
                 );
-                let truth = sim.rig.world_from_rig_true;
-                let est = result.world_from_rig;
+                let world_from_rig_true = sim.rig.world_from_rig_true;
+                let world_from_rig_est = result.world_from_rig;
                 if figure7 {
-                    let (at_b_m, yaw_rad, _) = sim.errors(&est);
+                    let (at_b_m, yaw_rad, _) = sim.errors(&world_from_rig_est);
                     pos.push(at_b_m * 1000.0);
                     yaw.push(yaw_rad.to_degrees());
                 } else {
-                    pos.push((est.translation - truth.translation).norm() * 1000.0);
+                    pos.push(
+                        (world_from_rig_est.translation - world_from_rig_true.translation).norm()
+                            * 1000.0,
+                    );
                     // A real point is fixed in the rig (the headset tracks in it): its
                     // misalignment is where the estimated rig puts it against where the
                     // true rig does. At the head (mid-session) and at the table marker,
                     // where the patient reaches; the rig's origin is wherever the VR
                     // runtime put it (here up to 2.8 m from the head).
                     let misaligned_mm = |p_world: Vector3<f64>| {
-                        let p_rig = truth.inverse().transform_point(&p_world);
-                        (est.transform_point(&p_rig) - p_world).norm() * 1000.0
+                        let p_rig = world_from_rig_true.inverse().transform_point(&p_world);
+                        (world_from_rig_est.transform_point(&p_rig) - p_world).norm() * 1000.0
                     };
                     let t_mid = 0.5 * frames as f64 * sim.rig.frame_interval_us as f64 * 1e-6;
-                    let head_world = truth
+                    let world_from_head_marker = world_from_rig_true
                         * sim.rig.rig_from_center_eye(t_mid)
                         * sim.rig.config.center_eye_from_head_marker;
-                    at_head.push(misaligned_mm(head_world.translation));
+                    at_head.push(misaligned_mm(world_from_head_marker.translation));
                     at_table.push(misaligned_mm(
                         sim.rig.world_from_real_table_marker().translation,
                     ));
@@ -625,7 +628,8 @@ fn main() {
                         let f = p.rotation * Vector3::z();
                         f.x.atan2(f.z)
                     };
-                    let d = (yaw_of(&est) - yaw_of(&truth)).to_degrees();
+                    let d =
+                        (yaw_of(&world_from_rig_est) - yaw_of(&world_from_rig_true)).to_degrees();
                     yaw.push((d + 180.0).rem_euclid(360.0) - 180.0);
                 }
                 se.get_or_insert((

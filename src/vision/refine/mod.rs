@@ -53,15 +53,7 @@ pub fn refine_corners_edge(
     cells: usize,
     intrinsics: Option<&CameraIntrinsics>,
 ) -> Result<[V2; 4], VisionError> {
-    refine_corners_edge_with(
-        &mut RefineScratch::default(),
-        image,
-        corners_px,
-        cells,
-        None,
-        intrinsics,
-    )
-    .map(|r| r.corners_px)
+    refine_with_fresh_buffers(image, corners_px, cells, None, intrinsics)
 }
 
 /// [`refine_corners_edge`] for a marker whose printed cells are known (the
@@ -84,15 +76,20 @@ pub fn refine_corners_edge_with_pattern(
     pattern: &MarkerPattern,
     intrinsics: Option<&CameraIntrinsics>,
 ) -> Result<[V2; 4], VisionError> {
-    refine_corners_edge_with(
-        &mut RefineScratch::default(),
-        image,
-        corners_px,
-        pattern.cells,
-        Some(pattern),
-        intrinsics,
-    )
-    .map(|r| r.corners_px)
+    refine_with_fresh_buffers(image, corners_px, pattern.cells, Some(pattern), intrinsics)
+}
+
+/// The public one-marker refinements: fresh buffers, the corners only.
+fn refine_with_fresh_buffers(
+    image: &GrayImage,
+    corners_px: &[V2; 4],
+    cells: usize,
+    pattern: Option<&MarkerPattern>,
+    intrinsics: Option<&CameraIntrinsics>,
+) -> Result<[V2; 4], VisionError> {
+    let mut scratch = RefineScratch::default();
+    refine_corners_edge_with(&mut scratch, image, corners_px, cells, pattern, intrinsics)
+        .map(|r| r.corners_px)
 }
 
 /// The temporary buffers of [`refine_corners_edge`], kept by the caller so
