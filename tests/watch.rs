@@ -8,7 +8,7 @@ use vrparity::calibration::{DriftKind, WatchSettings};
 use vrparity::camera::RecordedSession;
 use vrparity::pipeline::watch_recorded;
 use vrparity::synth::session::{Scenario, SimSession};
-use vrparity::synth::watch::{run_stream, HeadPose, StreamSpec};
+use vrparity::synth::watch::{jump_information, run_stream, HeadPose, StreamSpec};
 
 const FRAME_US: i64 = 33_333;
 
@@ -160,7 +160,8 @@ fn jump_angle_to_line_of_sight_deg(spec: &StreamSpec) -> f64 {
 
 /// The figures of docs/accuracy.md (issue 17), a measurement, not a test:
 /// `cargo test --release --test watch -- --ignored --nocapture measure_watch_figures`
-/// (WATCH_SESSIONS sessions per figure, default 270; WATCH_MINUTES of stream per false-alarm session, default 10;
+/// (WATCH_SESSIONS sessions per figure, default 270; WATCH_STREAMS false-alarm streams, default 12
+/// (still and swaying in turn, resolutions and noises in turn); WATCH_MINUTES of stream per false-alarm session, default 10;
 /// WATCH_A_ONLY=1 for the comparison without the B rule).
 #[test]
 #[ignore]
@@ -173,8 +174,23 @@ fn measure_watch_figures() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(10);
+    // What no test can beat (Neyman–Pearson, see `jump_information`): told
+    // the jump's direction and start, a one-sided test at the watch's
+    // false-alarm rate per frame flags it within 10 frames in 99 % of
+    // sessions only if the 10 frames' noncentrality reaches this.
+    let alpha = WatchSettings::default().test.false_alarm_per_frame;
+    let reachable = {
+        use vrparity::calibration::uncertainty::normal_quantile;
+        (normal_quantile(1.0 - alpha) + normal_quantile(0.99)).powi(2)
+    };
     for (label, length, yaw) in [("2 cm / 1°", 0.02, 1.0), ("3.6 cm / 2°", 0.036, 2.0)] {
         let mut delays = Vec::new();
+        // Sessions whose jump any test could flag within 10 frames in 99 %
+        // of cases, and of those how many the watch did: with the baseline
+        // exact, and with it learnt from 45 frames under the watch's floor.
+        let (mut possible, mut possible_fast) = (0, 0);
+        let (mut floored, mut floored_fast) = (0, 0);
+        let mut beyond = Vec::new();
         let (mut early, mut missed) = (0, 0);
         let mut by_res = std::collections::BTreeMap::<u32, (usize, usize)>::new();
         // By the jump's angle to the camera's line of sight to the head (degrees,
@@ -186,6 +202,25 @@ fn measure_watch_figures() {
             let spec = spec.with_random_jump(75, length, yaw);
             let out = run_stream(&spec, exp_settings()).unwrap();
             let fast = matches!(out.detections.first(), Some((i, _)) if (75..85).contains(i));
+            let info =
+                jump_information(&spec, 10, &exp_settings()).expect("the jump's information");
+            if info.noncentrality >= reachable {
+                possible += 1;
+                possible_fast += usize::from(fast);
+            } else {
+                beyond.push((info.noncentrality.round() as u32, fast));
+            }
+            if info.with_floor >= reachable {
+                floored += 1;
+                floored_fast += usize::from(fast);
+            }
+            if !fast {
+                println!(
+                    "  not within 10 frames: {}x{} σ {} {:?} seed {}: noncentrality {:.0}, with the floor {:.0}",
+                    spec.width, spec.height, spec.corner_sigma_px, spec.head, spec.seed,
+                    info.noncentrality, info.with_floor
+                );
+            }
             let e = by_res.entry(spec.height).or_default();
             e.1 += 1;
             let a = by_angle
@@ -214,6 +249,9 @@ fn measure_watch_figures() {
         }
         println!("jump {label}: within 10 frames by (height, angle to the line of sight from °): {by_angle:?}");
         println!("jump {label}: within 10 frames by (corner σ in 0.001 px, height): {by_noise:?}");
+        println!(
+            "jump {label}: {possible} sessions where a test told the jump could flag it within 10 frames in 99 % (noncentrality of the 10 frames >= {reachable:.1}): flagged {possible_fast}; beyond (noncentrality, flagged anyway): {beyond:?}; with the watch's floor under a 45-frame baseline: {floored} sessions reachable, flagged {floored_fast}"
+        );
         delays.sort();
         let within = delays.iter().filter(|&&d| d < 10).count();
         println!(
@@ -224,7 +262,10 @@ fn measure_watch_figures() {
     }
     let frames = minutes * 60 * 30;
     let mut alarms = 0;
-    let streams = 12u64;
+    let streams: u64 = std::env::var("WATCH_STREAMS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(12);
     for (k, spec) in specs(streams).enumerate() {
         let head = if k % 2 == 0 {
             HeadPose::Still

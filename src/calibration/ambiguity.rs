@@ -23,7 +23,7 @@ use nalgebra::UnitQuaternion;
 /// An alternative whose corners reproject worse than the kept solution by
 /// more than this χ² (with the pooled corner noise) is no candidate: at 4σ
 /// the corners have decided.
-const MAX_ALTERNATIVE_DELTA_CHI2: f64 = 16.0;
+pub(crate) const MAX_ALTERNATIVE_DELTA_CHI2: f64 = 16.0;
 /// A hypothesis this near a centre (rad) agrees with it: wider than the
 /// per-frame noise of the 8 cm head marker's yaw at 480p (about 4°, see
 /// docs/accuracy.md), narrower than most flips (twice the marker's tilt
@@ -100,7 +100,7 @@ pub fn resolve_ambiguities(
 /// Δχ² of an alternative's corners against the kept solution's: 4 corners,
 /// RMS errors `[kept, alternative]` (px), corner noise σ (px). 0 when the
 /// errors are unknown (a pose fed from outside: only consistency decides).
-fn delta_chi2(errors: [f64; 2], sigma_px: Option<f64>) -> f64 {
+pub(crate) fn delta_chi2(errors: [f64; 2], sigma_px: Option<f64>) -> f64 {
     match sigma_px {
         Some(s) if errors[1].is_finite() && errors[0] > 0.0 => {
             (4.0 * (errors[1].powi(2) - errors[0].powi(2)) / (s * s)).max(0.0)

@@ -2,7 +2,8 @@
 //! translation) observed with a known covariance per observation: the
 //! window-limited generalized likelihood ratio (GLR) of Lai (1995) and
 //! Willsky & Jones (1976), made robust by clipping each observation's
-//! whitened deviation (Huber). The drift watch (issue 17) runs one per stream.
+//! whitened deviation (Huber) and capping the weight it claims relative to a
+//! typical observation. The drift watch (issue 17) runs one per stream.
 //!
 //! For a change starting `n` observations ago, the information-weighted
 //! (Huber) mean `δ̂` of the deviations from the baseline has covariance about
@@ -29,9 +30,10 @@ pub struct ShiftTestConfig {
     /// Observations kept: the longest change segment tested.
     pub window: usize,
     /// The shortest change segment tested: a change must persist this many
-    /// observations, so that one or two bad detections cannot alarm (the
-    /// Huber estimate of 5 with 2 gross outliers stays within 2.7 clip widths
-    /// of the inliers: below the threshold).
+    /// observations, so that one or two bad detections cannot alarm (2 gross
+    /// outliers among 5 observations of typical weight raise the robust
+    /// statistic by about `(4/3)·c²` = 21, `c` the clip, on top of the
+    /// inliers' own noise: below the threshold).
     pub min_segment: usize,
     /// An observation's whitened deviation is clipped to this norm (σ) before
     /// it enters the statistic: a gross outlier weighs no more than a 4σ one.
@@ -39,6 +41,16 @@ pub struct ShiftTestConfig {
     /// False alarms wanted per observation when nothing changes (the
     /// threshold spreads it over the window's segments, Bonferroni).
     pub false_alarm_per_frame: f64,
+    /// No observation weighs more than this many typical ones
+    /// ([`Baseline::frame_information`]), in any direction: a wrong pose
+    /// solution (a flipped marker) is linearised where it is, and may claim
+    /// far more precision than the frames around it. Clipping bounds its
+    /// whitened deviation, not the weight it claims: two gross outliers in a
+    /// shortest segment raise its statistic by about `(4/3)·c²·r` (`c` the
+    /// clip, `r` this ratio) on top of the inliers' own noise — 32 at 1.5,
+    /// below the threshold; the 15 cm table marker's flips at 640×480 claimed
+    /// 3× and more, and raised false alarms (docs/accuracy.md).
+    pub max_information_ratio: f64,
 }
 
 impl Default for ShiftTestConfig {
@@ -48,6 +60,7 @@ impl Default for ShiftTestConfig {
             min_segment: 5,
             clip_sigma: 4.0,
             false_alarm_per_frame: 1e-7,
+            max_information_ratio: 1.5,
         }
     }
 }
@@ -68,6 +81,12 @@ impl ShiftTestConfig {
         }
         if !(self.clip_sigma.is_finite() && self.clip_sigma > 0.0) {
             return Err(format!("clip_sigma {} must be positive", self.clip_sigma));
+        }
+        if !(self.max_information_ratio.is_finite() && self.max_information_ratio >= 1.0) {
+            return Err(format!(
+                "max_information_ratio {} must be at least 1",
+                self.max_information_ratio
+            ));
         }
         if !(self.false_alarm_per_frame > 0.0 && self.false_alarm_per_frame < 0.5) {
             return Err(format!(
@@ -108,6 +127,9 @@ pub fn chi2_upper_quantile(k: f64, alpha: f64) -> f64 {
 pub struct Baseline {
     pub mean: Vector6<f64>,
     pub covariance: Matrix6<f64>,
+    /// The information of a typical observation (the mean over the frames
+    /// that set the baseline, in the units the observations are pushed in).
+    pub frame_information: Matrix6<f64>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -196,7 +218,11 @@ impl ShiftTest {
         if !value.iter().all(|v| v.is_finite()) {
             return None;
         }
-        let information = covariance.cholesky()?.inverse();
+        let information = cap_information(
+            &covariance.cholesky()?.inverse(),
+            &self.baseline.frame_information,
+            self.config.max_information_ratio,
+        )?;
         let deviation = value - self.baseline.mean;
         let m2 = deviation.dot(&(information * deviation));
         if !m2.is_finite() {
@@ -359,30 +385,65 @@ impl ShiftTest {
     }
 }
 
+/// `information` with its eigenvalues relative to `typical` (the
+/// generalised ones, `typical⁻¹·information`) capped at `ratio`: a frame then
+/// weighs at most `ratio` typical frames in every direction, and keeps its
+/// own weight where it claims less. `None` when `typical` is not positive
+/// definite.
+pub fn cap_information(
+    information: &Matrix6<f64>,
+    typical: &Matrix6<f64>,
+    ratio: f64,
+) -> Option<Matrix6<f64>> {
+    let l = typical.cholesky()?.l();
+    let l_inv = l.try_inverse()?;
+    let relative = l_inv * information * l_inv.transpose();
+    let eig = nalgebra::SymmetricEigen::new((relative + relative.transpose()) / 2.0);
+    if eig.eigenvalues.iter().all(|&e| e <= ratio) {
+        return Some(*information);
+    }
+    let capped = eig.eigenvalues.map(|e| e.min(ratio));
+    let v = eig.eigenvectors;
+    Some(l * v * Matrix6::from_diagonal(&capped) * v.transpose() * l.transpose())
+}
+
+/// A robust information-weighted mean: see [`robust_mean`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobustMean {
+    pub mean: Vector6<f64>,
+    /// The covariance of the mean, widened by `kappa`.
+    pub covariance: Matrix6<f64>,
+    /// The noise scale `κ ≥ 1`.
+    pub kappa: f64,
+    /// A typical value's information, widened by `kappa` as the covariance
+    /// is: the (Huber-weighted) mean of the values' information over κ.
+    pub frame_information: Matrix6<f64>,
+}
+
 /// A robust information-weighted mean of deviations with their covariances
 /// (Huber weights at `clip_sigma`), the covariance of that mean, and the
 /// noise scale `κ ≥ 1`: the median squared Mahalanobis distance over χ²₆'s
 /// median. κ > 1 says the observations scatter more than their covariances
 /// claim; the watch then widens them by κ.
-pub fn robust_mean(
-    values: &[(Vector6<f64>, Matrix6<f64>)],
-    clip_sigma: f64,
-) -> Option<(Vector6<f64>, Matrix6<f64>, f64)> {
+pub fn robust_mean(values: &[(Vector6<f64>, Matrix6<f64>)], clip_sigma: f64) -> Option<RobustMean> {
     let infos: Vec<Matrix6<f64>> = values
         .iter()
         .map(|(_, c)| c.cholesky().map(|ch| ch.inverse()))
         .collect::<Option<_>>()?;
     let mut mean = values.first()?.0;
     let mut total = Matrix6::zeros();
+    let mut weight = 0.0;
     for _ in 0..10 {
         let mut wi = Matrix6::zeros();
         let mut we = Vector6::zeros();
+        weight = 0.0;
         for ((v, _), info) in values.iter().zip(&infos) {
             let d = v - mean;
             let m = d.dot(&(info * d)).sqrt();
             let w = if m > clip_sigma { clip_sigma / m } else { 1.0 };
             wi += info * w;
             we += info * v * w;
+            weight += w;
         }
         let ch = wi.cholesky()?;
         mean = ch.solve(&we);
@@ -396,7 +457,12 @@ pub fn robust_mean(
     m2.sort_by(f64::total_cmp);
     let median = m2[m2.len() / 2];
     let kappa = (median / CHI2_6_MEDIAN).max(1.0);
-    Some((mean, total.cholesky()?.inverse() * kappa, kappa))
+    Some(RobustMean {
+        mean,
+        covariance: total.cholesky()?.inverse() * kappa,
+        kappa,
+        frame_information: total / (weight * kappa),
+    })
 }
 
 #[cfg(test)]
@@ -424,6 +490,7 @@ mod tests {
         let baseline = Baseline {
             mean: Vector6::zeros(),
             covariance: cov / 30.0,
+            frame_information: cov.try_inverse().unwrap(),
         };
         let mut rng = rand::rngs::StdRng::seed_from_u64(3);
         let mut test = ShiftTest::new(ShiftTestConfig::default(), baseline).unwrap();
@@ -457,6 +524,7 @@ mod tests {
         let baseline = Baseline {
             mean: Vector6::zeros(),
             covariance: cov / 30.0,
+            frame_information: cov.try_inverse().unwrap(),
         };
         let mut rng = rand::rngs::StdRng::seed_from_u64(4);
         let mut test = ShiftTest::new(ShiftTestConfig::default(), baseline).unwrap();
@@ -471,6 +539,65 @@ mod tests {
     }
 
     #[test]
+    fn an_outlier_claiming_more_precision_weighs_no_more_than_the_cap() {
+        // A flipped pose solution is linearised at its own (wrong) pose and
+        // may claim several times the precision of the frames around it:
+        // capped, it moves the statistic exactly as one at the cap does.
+        let sigma = Vector6::repeat(0.01);
+        let cov = Matrix6::from_diagonal(&sigma.component_mul(&sigma));
+        let baseline = Baseline {
+            mean: Vector6::zeros(),
+            covariance: cov / 30.0,
+            frame_information: cov.try_inverse().unwrap(),
+        };
+        let outlier = Vector6::new(1.0, 1.0, 1.0, 0.0, 0.0, 0.0);
+        let largest = |config: ShiftTestConfig, claimed_ratio: f64| {
+            let mut rng = rand::rngs::StdRng::seed_from_u64(6);
+            let mut test = ShiftTest::new(config, baseline).unwrap();
+            let mut largest = 0.0f64;
+            for i in 0..400 {
+                let (v, c) = if i % 40 == 20 || i % 40 == 23 {
+                    (outlier, cov / claimed_ratio)
+                } else {
+                    (noise(&mut rng, &sigma), cov)
+                };
+                test.push(i, &v, &c);
+                largest = largest.max(test.best().map_or(0.0, |b| b.statistic));
+            }
+            largest
+        };
+        let config = ShiftTestConfig::default();
+        let cap = config.max_information_ratio;
+        let capped = largest(config, 10.0);
+        assert!((capped - largest(config, cap)).abs() < 1e-6 * capped);
+        let uncapped = ShiftTestConfig {
+            max_information_ratio: 1e6,
+            ..config
+        };
+        let claimed = largest(uncapped, 10.0);
+        assert!(
+            claimed > 1.5 * capped,
+            "uncapped {claimed:.1}, capped {capped:.1}"
+        );
+    }
+
+    #[test]
+    fn information_is_capped_relative_to_a_typical_frame_only_where_it_claims_more() {
+        let typical = Matrix6::from_diagonal(&Vector6::new(1.0, 2.0, 3.0, 4.0, 5.0, 6.0));
+        let mut info = typical * 0.5;
+        info[(0, 0)] = 10.0; // 10× the typical in the first direction
+        let capped = cap_information(&info, &typical, 1.5).unwrap();
+        assert!((capped[(0, 0)] - 1.5).abs() < 1e-9, "{capped}");
+        for k in 1..6 {
+            assert!((capped[(k, k)] - info[(k, k)]).abs() < 1e-9, "{capped}");
+        }
+        assert_eq!(
+            cap_information(&(typical * 0.9), &typical, 1.5),
+            Some(typical * 0.9)
+        );
+    }
+
+    #[test]
     fn the_robust_mean_ignores_an_outlier_and_measures_the_noise_scale() {
         let sigma = Vector6::repeat(0.01);
         let cov = Matrix6::from_diagonal(&sigma.component_mul(&sigma));
@@ -479,7 +606,7 @@ mod tests {
             .map(|_| (Vector6::repeat(0.5) + noise(&mut rng, &(sigma * 2.0)), cov))
             .collect();
         v[7].0 += Vector6::repeat(10.0);
-        let (mean, _, kappa) = robust_mean(&v, 4.0).unwrap();
+        let RobustMean { mean, kappa, .. } = robust_mean(&v, 4.0).unwrap();
         assert!((mean - Vector6::repeat(0.5)).amax() < 0.005, "{mean}");
         assert!(
             (3.0..5.5).contains(&kappa),

@@ -94,8 +94,11 @@ pub struct WatchSettings {
     /// Frames (with both markers) that set the baselines when the calibration's
     /// own samples cannot.
     pub learn_frames: usize,
-    /// What the per-frame model leaves out (VR jitter, the marker's mount
-    /// flexing): a floor under the baselines' covariance, mm and degrees.
+    /// What the per-frame model leaves out (VR jitter and drift, the marker's
+    /// mount flexing): a floor under the baselines' covariance, mm and
+    /// degrees. It bounds what a jump the size of the floor can score, so it
+    /// costs the jumps the camera sees only through a millimetre or two
+    /// across its line of sight (docs/accuracy.md measures the cost).
     pub head_floor_mm: f64,
     pub head_floor_deg: f64,
     pub table_floor_mm: f64,
@@ -108,6 +111,11 @@ pub struct WatchSettings {
     /// Gaussian (the two planar solutions lie close), which the linearised
     /// covariance does not describe.
     pub head_rotation_inflation: f64,
+    /// The same for the table marker's own rotation variance (camera frame),
+    /// in the table stream and through it in stream A: seen small (the 15 cm
+    /// marker at 2 m in 640×480 is 45 px), it too has a tail the linearised
+    /// covariance does not describe — single-solution frames 5–8σ off.
+    pub table_rotation_inflation: f64,
     /// Flag a tracking jump from stream B (the head through the reference
     /// table pose) when the table stream is still: B's noise is the head
     /// marker's alone. Off: only stream A (through each frame's table pose)
@@ -120,12 +128,13 @@ impl Default for WatchSettings {
         WatchSettings {
             test: ShiftTestConfig::default(),
             learn_frames: 30,
-            head_floor_mm: 2.0,
-            head_floor_deg: 0.25,
+            head_floor_mm: 0.5,
+            head_floor_deg: 0.05,
             table_floor_mm: 1.0,
             table_floor_deg: 0.1,
             classify_frames: 30,
             head_rotation_inflation: 9.0,
+            table_rotation_inflation: 4.0,
             tracking_jump_from_reference: true,
         }
     }

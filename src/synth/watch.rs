@@ -13,7 +13,7 @@ use crate::calibration::{
 };
 use crate::geometry::{square_corners, unity_to_opencv, yaw_rotation, CameraIntrinsics, Pose};
 use crate::vision::estimate_pose;
-use nalgebra::{Vector2, Vector3};
+use nalgebra::{Matrix6, Vector2, Vector3, Vector6};
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 
@@ -120,8 +120,8 @@ fn observe(
     })
 }
 
-/// Runs one stream: calibrates on the first frames, watches the rest.
-pub fn run_stream(spec: &StreamSpec, settings: WatchSettings) -> Result<StreamOutcome, String> {
+/// The lab of a stream, its head posed as the spec says.
+fn rig_of(spec: &StreamSpec) -> SimRig {
     let mut rig = SimRig::lab(spec.seed);
     match spec.head {
         HeadPose::Still => {
@@ -136,17 +136,100 @@ pub fn run_stream(spec: &StreamSpec, settings: WatchSettings) -> Result<StreamOu
             rig.head.roll = 5f64.to_radians();
         }
     }
-    let k = CameraIntrinsics::d435i_like(spec.width, spec.height);
-    let mut rng = rand::rngs::StdRng::seed_from_u64(spec.seed ^ 0xc0_fe);
-    let config = rig.config.clone();
+    rig
+}
+
+/// The jump of a stream as the reported head pose sees it:
+/// `rig_from_center_eye ← jump · rig_from_center_eye` from frame `at` on.
+fn jump_of(spec: &StreamSpec, rig: &SimRig) -> Option<(usize, Pose)> {
     let dt = rig.frame_interval_us;
-    let jump = spec.jump_at.map(|at| {
+    spec.jump_at.map(|at| {
         let head = rig
             .rig_from_center_eye(at as f64 * dt as f64 * 1e-6)
             .translation;
         let r = yaw_rotation(spec.jump_deg.to_radians());
         (at, Pose::new(r, head + spec.jump_m - r * head))
-    });
+    })
+}
+
+/// What any test could know of a stream's jump over `frames` frames from it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JumpInformation {
+    /// `Σ δᵢᵀ Σᵢ⁻¹ δᵢ` over the frames: `δᵢ` the jump's displacement of the
+    /// virtual head marker in the camera frame (`[ω; δt]`), `Σᵢ` the pose
+    /// covariance of the true head marker at the spec's corner noise, with
+    /// the camera's pose and the baseline known exactly.
+    pub noncentrality: f64,
+    /// The same with the baseline learnt from `learn_frames` frames like
+    /// these and a floor of `floor_mm` / `floor_deg` under it (what
+    /// [`WatchSettings`] assumes the per-frame model leaves out):
+    /// `δ̄ᵀ(S⁻¹ + S⁻¹·n/n_learn + F)⁻¹δ̄`, `S = Σ Σᵢ⁻¹`.
+    pub with_floor: f64,
+}
+
+/// The information of a stream's jump (see [`JumpInformation`]). A test told
+/// the jump's direction and start is a one-sided test of a normal mean with
+/// this squared shift: no test at the same false-alarm rate, with the same
+/// noise, detects it more often (Neyman–Pearson). `None` without a jump or
+/// when a pose is degenerate.
+pub fn jump_information(
+    spec: &StreamSpec,
+    frames: usize,
+    settings: &WatchSettings,
+) -> Option<JumpInformation> {
+    let rig = rig_of(spec);
+    let (at, jump) = jump_of(spec, &rig)?;
+    let k = CameraIntrinsics::d435i_like(spec.width, spec.height);
+    let camera_from_world = rig.world_from_camera.inverse();
+    let size = rig.config.head_marker.size_m;
+    let mut noncentrality = 0.0;
+    let mut information = Matrix6::zeros();
+    let mut information_delta = Vector6::zeros();
+    for i in at..at + frames {
+        let t = i as f64 * rig.frame_interval_us as f64 * 1e-6;
+        let eye = rig.rig_from_center_eye(t);
+        let marker = rig.center_eye_from_real_head_marker();
+        let before = camera_from_world * rig.world_from_rig_true * eye * marker;
+        let after = camera_from_world * rig.world_from_rig_true * jump * eye * marker;
+        let (r, tr) = unity_to_opencv(&before);
+        let corners: Vec<Vector2<f64>> = square_corners(size)
+            .iter()
+            .map(|p| k.project_cv(&(r * p + tr)))
+            .collect::<Option<_>>()?;
+        let corners: [Vector2<f64>; 4] = corners.try_into().ok()?;
+        let noise = estimate_pose(&corners, size, &k).ok()?.noise?;
+        let covariance = noise.covariance_per_px2 * spec.corner_sigma_px.powi(2);
+        let w = (after.rotation * before.rotation.inverse()).scaled_axis();
+        let d = after.translation - before.translation;
+        let delta = Vector6::new(w.x, w.y, w.z, d.x, d.y, d.z);
+        let lambda = covariance.cholesky()?.inverse();
+        noncentrality += delta.dot(&(lambda * delta));
+        information += lambda;
+        information_delta += lambda * delta;
+    }
+    let mean_delta = information.cholesky()?.solve(&information_delta);
+    let per_segment = information.cholesky()?.inverse();
+    let (r, p) = (
+        settings.head_floor_deg.to_radians().powi(2),
+        (settings.head_floor_mm * 1e-3).powi(2),
+    );
+    let floor = Matrix6::from_diagonal(&Vector6::new(r, r, r, p, p, p));
+    let learnt = per_segment * (frames as f64 / spec.calibrate_frames as f64);
+    let total = per_segment + learnt + floor;
+    Some(JumpInformation {
+        noncentrality,
+        with_floor: mean_delta.dot(&total.cholesky()?.solve(&mean_delta)),
+    })
+}
+
+/// Runs one stream: calibrates on the first frames, watches the rest.
+pub fn run_stream(spec: &StreamSpec, settings: WatchSettings) -> Result<StreamOutcome, String> {
+    let rig = rig_of(spec);
+    let k = CameraIntrinsics::d435i_like(spec.width, spec.height);
+    let mut rng = rand::rngs::StdRng::seed_from_u64(spec.seed ^ 0xc0_fe);
+    let config = rig.config.clone();
+    let dt = rig.frame_interval_us;
+    let jump = jump_of(spec, &rig);
     let mut samples = Vec::with_capacity(spec.calibrate_frames);
     let mut watch: Option<DriftWatch> = None;
     let mut out = StreamOutcome {

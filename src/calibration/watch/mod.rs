@@ -32,7 +32,11 @@
 //! has applied it yet: a recenter shows as a jump of the head's pose in the
 //! tracking space (`rig_from_center_eye`), which is what the runtimes do.
 
-use super::change::{robust_mean, Baseline, ShiftEstimate, ShiftTest};
+use super::ambiguity::{delta_chi2, MAX_ALTERNATIVE_DELTA_CHI2};
+use super::change::{Baseline, ShiftTest};
+mod baseline;
+mod decide;
+
 use super::uncertainty::{head_marker_residual, CornerNoise, MarkerPoseNoise, PoseCovariance};
 pub use super::watch_pairing::{pair, Pairing};
 pub use super::watch_types::{
@@ -50,6 +54,12 @@ struct LearnFrame {
     head: Pose,
     table_noise: MarkerPoseNoise,
     head_noise: MarkerPoseNoise,
+    /// The head marker's other planar solution: the baselines choose between
+    /// the two as the watched frames do (see [`DriftWatch::arm`]).
+    head_alternative: Option<(Pose, MarkerPoseNoise)>,
+    /// The table marker's, with the RMS reprojection errors `[best, alternative]`
+    /// that say whether the corners admit it.
+    table_alternative: Option<(Pose, MarkerPoseNoise, [f64; 2])>,
 }
 
 #[derive(Debug, Clone)]
@@ -82,6 +92,8 @@ pub struct DriftWatch {
     /// The table stream's statistic below which it counts as still (χ²₆'s
     /// upper 1 % quantile): B alone then says the VR tracking jumped.
     table_quiet: f64,
+    /// Above this (χ²₆'s upper 0.1 % quantile) it counts as moving.
+    table_stirred: f64,
 }
 
 /// `[ω; δt]` of `a` relative to `reference`: `a = (exp(ω)·R_ref, t_ref + δt)`.
@@ -157,6 +169,7 @@ impl DriftWatch {
             detection: None,
             detections: 0,
             table_quiet: super::change::chi2_upper_quantile(super::change::DOF, 0.01),
+            table_stirred: super::change::chi2_upper_quantile(super::change::DOF, 1e-3),
         })
     }
 
@@ -170,14 +183,20 @@ impl DriftWatch {
         settings: WatchSettings,
     ) -> Result<Self, CalibrationError> {
         let mut w = DriftWatch::new(config, world_from_rig, settings)?;
+        let widen = |n: MarkerPoseNoise| widen_rotation(n, settings.table_rotation_inflation);
         for s in samples {
-            if let (Some(tn), Some(hn)) = (s.table_noise, s.head_noise) {
+            if let (Some(tn), Some(hn)) = (s.table_noise.map(widen), s.head_noise) {
                 w.learning.push(LearnFrame {
                     rig_from_center_eye: s.rig_from_center_eye,
                     table: s.camera_from_table_marker,
                     head: s.camera_from_head_marker,
                     table_noise: tn,
                     head_noise: hn,
+                    head_alternative: s.camera_from_head_marker_alt.zip(s.head_noise_alt),
+                    table_alternative: s
+                        .camera_from_table_marker_alt
+                        .zip(s.table_noise_alt.map(widen))
+                        .map(|(p, n)| (p, n, s.detection.table_reprojection_px)),
                 });
             }
         }
@@ -260,7 +279,13 @@ impl DriftWatch {
             self.skipped.no_error_model += 1;
             return Ok((None, None));
         };
-        let table = input.table.and_then(|t| t.noise.map(|n| (t, n)));
+        let widen = |n: MarkerPoseNoise| widen_rotation(n, self.settings.table_rotation_inflation);
+        let table = input.table.map(|t| ObservedPose {
+            noise: t.noise.map(widen),
+            alternative_noise: t.alternative_noise.map(widen),
+            ..t
+        });
+        let table = table.and_then(|t| t.noise.map(|n| (t, n)));
         if self.armed.is_none() {
             match table {
                 Some((t, tn)) => {
@@ -270,6 +295,14 @@ impl DriftWatch {
                         head: input.head.best,
                         table_noise: tn,
                         head_noise,
+                        head_alternative: input.head.alternative.zip(input.head.alternative_noise),
+                        table_alternative: t.alternative.zip(t.alternative_noise).map(|(p, n)| {
+                            (
+                                p,
+                                n,
+                                [t.reprojection_error_px, t.alternative_reprojection_error_px],
+                            )
+                        }),
                     });
                     if self.learning.len() >= self.settings.learn_frames {
                         self.arm()?;
@@ -296,86 +329,6 @@ impl DriftWatch {
             self.detections += 1;
         }
         Ok((Some(frame), detection))
-    }
-
-    /// Sets the baselines from the learning frames.
-    fn arm(&mut self) -> Result<(), CalibrationError> {
-        let s = &self.settings;
-        let clip = s.test.clip_sigma;
-        let samples: Vec<Sample> = self
-            .learning
-            .iter()
-            .map(|f| {
-                self.sample(
-                    f.rig_from_center_eye,
-                    f.table,
-                    f.head,
-                    f.table_noise,
-                    f.head_noise,
-                )
-            })
-            .collect();
-        let noise = CornerNoise::pooled(&samples).ok_or_else(|| {
-            CalibrationError::InvalidInput("watch: the learning frames carry no error model".into())
-        })?;
-        let degenerate = || {
-            CalibrationError::InvalidInput(
-                "watch: the learning frames' covariances are degenerate".into(),
-            )
-        };
-        // The table's reference: a robust mean about the first pose.
-        let first = samples[0].camera_from_table_marker;
-        let table_values: Vec<(Vector6<f64>, PoseCovariance)> = samples
-            .iter()
-            .map(|s| {
-                let cov = s.table_noise.map_or(Matrix6::zeros(), |n| {
-                    n.covariance_per_px2 * noise.table_sigma_px.powi(2)
-                });
-                (perturbation(&s.camera_from_table_marker, &first), cov)
-            })
-            .collect();
-        let (table_mean, table_cov, kappa_table) =
-            robust_mean(&table_values, clip).ok_or_else(degenerate)?;
-        let camera_from_table_ref = apply(&table_mean, &first);
-        let head_values = |through_ref: bool| -> Option<Vec<(Vector6<f64>, PoseCovariance)>> {
-            samples
-                .iter()
-                .map(|s| {
-                    let mut s = *s;
-                    if through_ref {
-                        s.camera_from_table_marker = camera_from_table_ref;
-                        s.table_noise = Some(EXACT);
-                    }
-                    let r = head_marker_residual(&self.config, &s, &self.world_from_rig, &noise)?;
-                    let cov =
-                        inflate_rotation(&r.covariance, self.settings.head_rotation_inflation);
-                    Some((stack(&r.rotation_rad, &r.position_m), cov))
-                })
-                .collect()
-        };
-        let a = head_values(false).ok_or_else(degenerate)?;
-        let b = head_values(true).ok_or_else(degenerate)?;
-        let (a_mean, a_cov, kappa_head) = robust_mean(&a, clip).ok_or_else(degenerate)?;
-        let (b_mean, b_cov, _) = robust_mean(&b, clip).ok_or_else(degenerate)?;
-        let head_floor = floor(s.head_floor_mm, s.head_floor_deg);
-        let table_floor = floor(s.table_floor_mm, s.table_floor_deg);
-        let test = |mean, covariance| {
-            ShiftTest::new(s.test, Baseline { mean, covariance })
-                .map_err(CalibrationError::InvalidConfig)
-        };
-        self.armed = Some(Armed {
-            noise,
-            kappa_head,
-            kappa_table,
-            camera_from_table_ref,
-            head_a: test(a_mean, a_cov + head_floor)?,
-            head_b: test(b_mean, b_cov + head_floor)?,
-            table: test(Vector6::zeros(), table_cov + table_floor)?,
-            table_alarm_frames: None,
-        });
-        self.state = WatchState::Watching;
-        self.learning.clear();
-        Ok(())
     }
 
     fn sample(
@@ -435,13 +388,14 @@ impl DriftWatch {
                 .min_by(|x, y| x.0.total_cmp(&y.0))
         };
         let table_choice = table.and_then(|(t, tn)| {
-            // The large table marker's alternative only when the detector
-            // found it ambiguous: after a camera move the nearer-to-reference
-            // solution would be the wrong one.
+            // The large table marker's alternative only when its corners admit
+            // it: otherwise, after a camera move, the solution nearer the old
+            // reference could be the wrong one.
+            let errors = [t.reprojection_error_px, t.alternative_reprojection_error_px];
             let alt = t
                 .alternative
                 .zip(t.alternative_noise)
-                .filter(|_| t.ambiguous);
+                .filter(|_| t.ambiguous || admits_alternative(errors, noise.table_sigma_px));
             [Some((t.best, tn)), alt]
                 .into_iter()
                 .flatten()
@@ -483,109 +437,22 @@ impl DriftWatch {
             statistic: stream.best().map_or(0.0, |e| e.statistic),
         })
     }
+}
+/// Whether a table marker's other planar solution is a candidate: its corners
+/// reproject within the calibration's Δχ² of the best's (at the pooled corner
+/// noise), as the calibration admits it ([`super::ambiguity`]). The detector's
+/// `ambiguous` flag alone, a ratio of errors, misses the flips of a face-on
+/// 15 cm marker at 640×480 and 0.2 px noise, whose wrong solution wins by noise.
+fn admits_alternative(reprojection_px: [f64; 2], sigma_px: f64) -> bool {
+    delta_chi2(reprojection_px, Some(sigma_px)) <= MAX_ALTERNATIVE_DELTA_CHI2
+}
 
-    /// The decision table of the module documentation.
-    fn decide(&mut self, timestamp_us: i64, table_seen: bool) -> Option<Detection> {
-        let threshold = self.threshold();
-        let armed = self.armed.as_mut()?;
-        let a = armed.head_a.alarm();
-        let b = armed.head_b.alarm();
-        let t = armed.table.alarm();
-        if t.is_some() {
-            *armed.table_alarm_frames.get_or_insert(0) += 1;
-        } else {
-            armed.table_alarm_frames = None;
-        }
-        let table_moved = t.is_some() || armed.table_alarm_frames.is_some();
-        // B alone is trusted for a fresh step only (its best segment at most
-        // twice the shortest, where a jump is decided): over longer segments
-        // its statistic is ruled by the baseline's own uncertainty, which the
-        // Gaussian model understates for the small head marker's out-of-plane
-        // rotation (measured: docs/accuracy.md). A covers the slow cases.
-        let b_fresh = b.is_some()
-            && armed
-                .head_b
-                .best()
-                .is_some_and(|e| e.segment <= 2 * self.settings.test.min_segment);
-        let detect = |kind: DriftKind, e: &ShiftEstimate| {
-            let (mm, deg) = norms(&e.shift);
-            let p = e.shift.fixed_rows::<3>(3) * 1e3;
-            Detection {
-                timestamp_us,
-                change_start_us: e.start_us,
-                kind,
-                offset_mm: [p.x, p.y, p.z],
-                offset_norm_mm: mm,
-                rotation_offset_deg: deg,
-                statistic: e.statistic,
-                threshold,
-                recalibrate: kind.breaks_alignment(),
-            }
-        };
-        let found = match (a, b) {
-            (Some(a), _) if table_moved => Some(detect(DriftKind::TableMoved, &a)),
-            (Some(a), _) => Some(detect(DriftKind::TrackingJump, &a)),
-            // B alone: the camera moved (the table stream says so), or it did
-            // and the table is out of view, or the VR jumped while the table
-            // is hidden (A gets no frames).
-            (None, Some(_)) if table_moved => {
-                let tt = t.or_else(|| armed.table.change())?;
-                Some(detect(DriftKind::CameraMoved, &tt))
-            }
-            // B alone with the table seen and still over B's segment: the camera
-            // did not move (the large table marker sees any camera move that
-            // shifts the head through the reference better than the head stream
-            // does), so the virtual head jumped. B needs no table pose per frame:
-            // its noise is the head marker's alone, where A's adds the table
-            // marker's rotation noise times the lever arm from table to head.
-            (None, Some(b))
-                if self.settings.tracking_jump_from_reference
-                    && b_fresh
-                    && armed.table.count_since(b.start_us) >= self.settings.test.min_segment
-                    && armed
-                        .table
-                        .statistic_over(armed.table.count_since(b.start_us))
-                        < self.table_quiet =>
-            {
-                Some(detect(DriftKind::TrackingJump, &b))
-            }
-            (None, Some(b))
-                if !table_seen
-                    && armed.head_a.count_since(b.start_us) < self.settings.test.min_segment =>
-            {
-                Some(detect(DriftKind::Unknown, &b))
-            }
-            _ => None,
-        };
-        let found = found.or_else(|| {
-            // The table moved, but by less than the head streams resolve:
-            // whichever head stream moved more over the table's segment says why.
-            let waited = armed.table_alarm_frames?;
-            if waited < self.settings.classify_frames {
-                return None;
-            }
-            let tt = armed.table.change()?;
-            let n = tt.segment;
-            let kind = if armed.head_a.statistic_over(n) > armed.head_b.statistic_over(n) {
-                DriftKind::TableMoved
-            } else {
-                DriftKind::CameraMoved
-            };
-            Some(detect(kind, &tt))
-        })?;
-        if found.kind == DriftKind::CameraMoved {
-            // The alignment holds: the new table pose is the reference now.
-            let shift = armed.table.change()?.shift;
-            armed.camera_from_table_ref = apply(&shift, &armed.camera_from_table_ref);
-            let tb = *armed.table.baseline();
-            armed.table.rebaseline(tb);
-            let hb = *armed.head_b.baseline();
-            armed.head_b.rebaseline(hb);
-            armed.table_alarm_frames = None;
-        } else {
-            self.state = WatchState::Drifted;
-        }
-        Some(found)
+/// A marker pose's noise with its rotation variance multiplied by `factor`
+/// (see [`inflate_rotation`]).
+fn widen_rotation(noise: MarkerPoseNoise, factor: f64) -> MarkerPoseNoise {
+    MarkerPoseNoise {
+        covariance_per_px2: inflate_rotation(&noise.covariance_per_px2, factor),
+        ..noise
     }
 }
 
