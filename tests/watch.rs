@@ -1,8 +1,8 @@
 //! The drift watch (issue 17): rendered sessions end to end (render → detect
-//! → calibrate on the first 45 frames → watch). The pose-level streams from
-//! the error model (corner noise through the plugin's pose estimator) are a
-//! measurement (ignored by default): they do not meet the issue's targets yet,
-//! see docs/accuracy.md.
+//! → calibrate on the first 45 frames → watch), and pose-level streams from
+//! the error model (corner noise through the plugin's pose estimator): 27
+//! sessions each in CI, the figures of docs/accuracy.md over 270 sessions and
+//! six hours of stream in the ignored measurement.
 
 use vrparity::calibration::{DriftKind, WatchSettings};
 use vrparity::camera::RecordedSession;
@@ -88,10 +88,9 @@ fn specs(n: u64) -> impl Iterator<Item = StreamSpec> {
     })
 }
 
-/// What the pose-level streams do meet (docs/accuracy.md): no alarm before
-/// the jump, a 3.6 cm / 2° recenter flagged within 10 frames at every
-/// resolution, and a 2 cm / 1° jump at 720p and 1080p. At 480p a 2 cm jump
-/// close to the line of sight can take longer (measured only).
+/// What the pose-level streams meet (docs/accuracy.md): no alarm before the
+/// jump, and a 3.6 cm / 2° recenter and a 2 cm / 1° jump flagged within 10
+/// frames at every resolution, head pose and corner noise of the 27 streams.
 #[test]
 fn pose_level_jumps_are_never_flagged_early_and_flagged_fast() {
     let mut late = Vec::new();
@@ -104,7 +103,7 @@ fn pose_level_jumps_are_never_flagged_early_and_flagged_fast() {
                 assert_eq!(d.kind, DriftKind::TrackingJump, "{spec:?}: {d:?}");
             }
             let fast = out.detections.first().is_some_and(|(i, _)| *i < 85);
-            if (length > 0.03 || spec.height >= 720) && !fast {
+            if !fast {
                 late.push(spec);
             }
         }
