@@ -113,8 +113,7 @@ fn pose_level_jumps_are_never_flagged_early_and_flagged_fast() {
 
 /// A bad detection (the head marker's pose 15 cm off in depth and turned
 /// 30°, every 97th frame) adds no alarm: the same streams (the same noise)
-/// with and without them raise the same detections. (Without them the
-/// streams at σ 0.2 px have their own rare false alarms: docs/accuracy.md.)
+/// with and without them raise the same detections — none.
 #[test]
 fn single_bad_detections_add_no_alarm_in_pose_level_streams() {
     let mut alarms_without = 0;
@@ -136,10 +135,10 @@ fn single_bad_detections_add_no_alarm_in_pose_level_streams() {
         assert_eq!(frames(&b), frames(&a), "{bad:?}");
         alarms_without += a.detections.len();
     }
-    // The clean streams' own false alarms (2 in 27 when measured).
-    assert!(
-        alarms_without <= 3,
-        "{alarms_without} false alarms in 27 clean streams"
+    // The clean streams' own false alarms (2 in 27 before session 14's fixes).
+    assert_eq!(
+        alarms_without, 0,
+        "false alarms in 27 clean streams of 1000 frames"
     );
 }
 

@@ -12,6 +12,7 @@ pub mod head_offset;
 pub mod level;
 mod method;
 pub mod persist;
+pub mod robust;
 mod sample;
 mod session;
 pub mod uncertainty;

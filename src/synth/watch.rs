@@ -160,18 +160,22 @@ pub struct JumpInformation {
     /// covariance of the true head marker at the spec's corner noise, with
     /// the camera's pose and the baseline known exactly.
     pub noncentrality: f64,
-    /// The same with the baseline learnt from `learn_frames` frames like
-    /// these and a floor of `floor_mm` / `floor_deg` under it (what
-    /// [`WatchSettings`] assumes the per-frame model leaves out):
-    /// `δ̄ᵀ(S⁻¹ + S⁻¹·n/n_learn + F)⁻¹δ̄`, `S = Σ Σᵢ⁻¹`.
+    /// The same with the baseline learnt from the spec's calibration frames
+    /// and the watch's floor under it (`head_floor_mm` / `head_floor_deg`):
+    /// `δ̄ᵀ(S⁻¹ + S⁻¹·n/n_learn + F)⁻¹δ̄`, `S = Σ Σᵢ⁻¹`. The floor is the
+    /// watch's own assumption (the simulated frames have no VR jitter or
+    /// mount flex); the watch's rotation inflation, noise scale and weight cap
+    /// are left out, so this is an upper bound on what the watch can score.
     pub with_floor: f64,
 }
 
 /// The information of a stream's jump (see [`JumpInformation`]). A test told
-/// the jump's direction and start is a one-sided test of a normal mean with
-/// this squared shift: no test at the same false-alarm rate, with the same
-/// noise, detects it more often (Neyman–Pearson). `None` without a jump or
-/// when a pose is degenerate.
+/// the jump's direction and start, deciding once after the frames, is a
+/// one-sided test of a normal mean with this squared shift: no test of the
+/// same frames at the same false-alarm rate, with the same noise, detects it
+/// more often (Neyman–Pearson). (The watch decides at every frame, on three
+/// streams: a like-for-like bound would sit a few per cent lower.) `None`
+/// without a jump or when a pose is degenerate.
 pub fn jump_information(
     spec: &StreamSpec,
     frames: usize,
@@ -187,11 +191,14 @@ pub fn jump_information(
     let mut information_delta = Vector6::zeros();
     for i in at..at + frames {
         let t = i as f64 * rig.frame_interval_us as f64 * 1e-6;
-        let eye = rig.rig_from_center_eye(t);
-        let marker = rig.center_eye_from_real_head_marker();
-        let before = camera_from_world * rig.world_from_rig_true * eye * marker;
-        let after = camera_from_world * rig.world_from_rig_true * jump * eye * marker;
-        let (r, tr) = unity_to_opencv(&before);
+        let rig_from_center_eye = rig.rig_from_center_eye(t);
+        let center_eye_from_head_marker = rig.center_eye_from_real_head_marker();
+        let camera_from_rig = camera_from_world * rig.world_from_rig_true;
+        let camera_from_head_marker =
+            camera_from_rig * rig_from_center_eye * center_eye_from_head_marker;
+        let camera_from_virtual_head_marker_jumped =
+            camera_from_rig * jump * rig_from_center_eye * center_eye_from_head_marker;
+        let (r, tr) = unity_to_opencv(&camera_from_head_marker);
         let corners: Vec<Vector2<f64>> = square_corners(size)
             .iter()
             .map(|p| k.project_cv(&(r * p + tr)))
@@ -199,6 +206,10 @@ pub fn jump_information(
         let corners: [Vector2<f64>; 4] = corners.try_into().ok()?;
         let noise = estimate_pose(&corners, size, &k).ok()?.noise?;
         let covariance = noise.covariance_per_px2 * spec.corner_sigma_px.powi(2);
+        let (before, after) = (
+            &camera_from_head_marker,
+            &camera_from_virtual_head_marker_jumped,
+        );
         let w = (after.rotation * before.rotation.inverse()).scaled_axis();
         let d = after.translation - before.translation;
         let delta = Vector6::new(w.x, w.y, w.z, d.x, d.y, d.z);
@@ -209,11 +220,7 @@ pub fn jump_information(
     }
     let mean_delta = information.cholesky()?.solve(&information_delta);
     let per_segment = information.cholesky()?.inverse();
-    let (r, p) = (
-        settings.head_floor_deg.to_radians().powi(2),
-        (settings.head_floor_mm * 1e-3).powi(2),
-    );
-    let floor = Matrix6::from_diagonal(&Vector6::new(r, r, r, p, p, p));
+    let floor = crate::calibration::watch::floor(settings.head_floor_mm, settings.head_floor_deg);
     let learnt = per_segment * (frames as f64 / spec.calibrate_frames as f64);
     let total = per_segment + learnt + floor;
     Some(JumpInformation {

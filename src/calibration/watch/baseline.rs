@@ -13,7 +13,7 @@ use super::{
     EXACT,
 };
 use crate::geometry::Pose;
-use nalgebra::Vector6;
+use nalgebra::{Cholesky, Vector6, U6};
 
 impl DriftWatch {
     /// Sets the baselines from the learning frames.
@@ -138,28 +138,62 @@ impl DriftWatch {
 /// best planar solution and, when there is one, the other.
 type Candidates = [Option<(Vector6<f64>, PoseCovariance)>; 2];
 
+/// A candidate's value and the Cholesky factor of its covariance.
+type Factored = (Vector6<f64>, Cholesky<f64, U6>);
+
 /// The robust mean of [`robust_mean`] over frames that each offer up to two
 /// hypotheses, each frame taking the one nearer the mean (Mahalanobis), as the
-/// watched frames do: from the best solutions' mean, until the choices settle.
+/// watched frames do: from the consensus centre, until the choices settle.
 /// Also returns each frame's choice (0 the best, 1 the other).
 fn consistent_mean(frames: &[Candidates], clip_sigma: f64) -> Option<(RobustMean, Vec<usize>)> {
-    let best: Vec<_> = frames.iter().filter_map(|f| f[0]).collect();
-    let mut estimate = robust_mean(&best, clip_sigma)?;
-    let mut chosen: Vec<usize> = vec![0; frames.len()];
-    for _ in 0..8 {
-        let mean = estimate.mean;
-        let m2 = |c: &(Vector6<f64>, PoseCovariance)| {
-            let d = c.0 - mean;
-            c.1.cholesky()
-                .map_or(f64::INFINITY, |ch| d.dot(&ch.solve(&d)))
-        };
-        let next: Vec<usize> = frames
+    let factors: Vec<[Option<Factored>; 2]> = frames
+        .iter()
+        .map(|f| f.map(|c| c.and_then(|(v, cov)| Some((v, cov.cholesky()?)))))
+        .collect();
+    let c2 = clip_sigma * clip_sigma;
+    let huber = |m2: f64| {
+        if m2 <= c2 {
+            m2 / 2.0
+        } else {
+            clip_sigma * m2.sqrt() - c2 / 2.0
+        }
+    };
+    // Each frame's candidate nearer `centre`, and the summed Huber cost.
+    let choose = |centre: &Vector6<f64>| {
+        let mut cost = 0.0;
+        let chosen: Vec<usize> = factors
             .iter()
-            .map(|f| match f {
-                [Some(b), Some(a)] if m2(a) < m2(b) => 1,
-                _ => 0,
+            .map(|f| {
+                let m2 = |k: usize| {
+                    f[k].as_ref().map_or(f64::INFINITY, |(v, ch)| {
+                        let d = v - centre;
+                        d.dot(&ch.solve(&d))
+                    })
+                };
+                let k = usize::from(m2(1) < m2(0));
+                cost += huber(m2(k).min(1e12));
+                k
             })
             .collect();
+        (chosen, cost)
+    };
+    // Start from the consensus: the candidate (of up to 32 evenly spread
+    // frames, either solution) whose choices cost least. The mean of the best
+    // solutions would start between two mirror clusters, where the choices
+    // split by noise and may settle split.
+    let step = frames.len().div_ceil(32).max(1);
+    let mut centre = factors
+        .iter()
+        .step_by(step)
+        .flatten()
+        .flatten()
+        .map(|(v, _)| (*v, choose(v).1))
+        .min_by(|a, b| a.1.total_cmp(&b.1))?
+        .0;
+    let mut chosen: Vec<usize> = Vec::new();
+    let mut estimate = None;
+    for _ in 0..8 {
+        let (next, _) = choose(&centre);
         if next == chosen {
             break;
         }
@@ -169,7 +203,59 @@ fn consistent_mean(frames: &[Candidates], clip_sigma: f64) -> Option<(RobustMean
             .zip(&chosen)
             .filter_map(|(f, &k)| f[k])
             .collect();
-        estimate = robust_mean(&values, clip_sigma)?;
+        let e = robust_mean(&values, clip_sigma)?;
+        centre = e.mean;
+        estimate = Some(e);
     }
-    Some((estimate, chosen))
+    Some((estimate?, chosen))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Matrix6;
+
+    #[test]
+    fn the_mean_of_mirror_solutions_lies_on_one_cluster_not_between() {
+        // A face-on marker: each frame's two solutions at ±5° about x, the
+        // best one by noise, half the frames each way. The robust mean of the
+        // best solutions (the baseline before session 14) lies between the
+        // clusters, where no watched frame will ever be.
+        let tilt = 5f64.to_radians();
+        let cov = Matrix6::from_diagonal(&Vector6::new(1e-4, 1e-4, 1e-4, 1e-6, 1e-6, 1e-6));
+        let frames: Vec<Candidates> = (0..40)
+            .map(|i| {
+                let noise = 0.002 * ((i * 7 % 11) as f64 - 5.0) / 5.0;
+                let plus = Vector6::new(tilt + noise, 0.0, 0.0, 0.0, 0.0, 0.0);
+                let minus = Vector6::new(-tilt + noise, 0.0, 0.0, 0.0, 0.0, 0.0);
+                let (best, other) = if i % 2 == 0 {
+                    (plus, minus)
+                } else {
+                    (minus, plus)
+                };
+                [Some((best, cov)), Some((other, cov))]
+            })
+            .collect();
+        let best: Vec<_> = frames.iter().filter_map(|f| f[0]).collect();
+        let naive = robust_mean(&best, 4.0).unwrap();
+        assert!(
+            (naive.mean[0].abs() - tilt).abs() > 1f64.to_radians(),
+            "{}",
+            naive.mean[0]
+        );
+        let (mean, chosen) = consistent_mean(&frames, 4.0).unwrap();
+        assert!(
+            (mean.mean[0].abs() - tilt).abs() < 0.5f64.to_radians(),
+            "{}",
+            mean.mean[0]
+        );
+        let side = mean.mean[0].signum();
+        for (f, &k) in frames.iter().zip(&chosen) {
+            assert_eq!(
+                f[k].unwrap().0[0].signum(),
+                side,
+                "every frame on the mean's side"
+            );
+        }
+    }
 }

@@ -113,7 +113,7 @@ fn apply(v: &Vector6<f64>, reference: &Pose) -> Pose {
     )
 }
 
-fn floor(mm: f64, deg: f64) -> Matrix6<f64> {
+pub(crate) fn floor(mm: f64, deg: f64) -> Matrix6<f64> {
     let (r, p) = (deg.to_radians().powi(2), (mm * 1e-3).powi(2));
     Matrix6::from_diagonal(&Vector6::new(r, r, r, p, p, p))
 }
@@ -149,6 +149,19 @@ impl DriftWatch {
             .test
             .validate()
             .map_err(CalibrationError::InvalidConfig)?;
+        for (name, v) in [
+            ("head_rotation_inflation", settings.head_rotation_inflation),
+            (
+                "table_rotation_inflation",
+                settings.table_rotation_inflation,
+            ),
+        ] {
+            if !(v.is_finite() && v >= 1.0) {
+                return Err(CalibrationError::InvalidConfig(format!(
+                    "watch {name} {v} must be at least 1"
+                )));
+            }
+        }
         if settings.learn_frames < 6 || settings.learn_frames > super::MAX_SAMPLE_COUNT {
             return Err(CalibrationError::InvalidConfig(format!(
                 "watch learn_frames {} must be between 6 and {}",
@@ -389,13 +402,13 @@ impl DriftWatch {
         };
         let table_choice = table.and_then(|(t, tn)| {
             // The large table marker's alternative only when its corners admit
-            // it: otherwise, after a camera move, the solution nearer the old
-            // reference could be the wrong one.
+            // it (as the learning frames admit it): otherwise, after a camera
+            // move, the solution nearer the old reference could be the wrong one.
             let errors = [t.reprojection_error_px, t.alternative_reprojection_error_px];
             let alt = t
                 .alternative
                 .zip(t.alternative_noise)
-                .filter(|_| t.ambiguous || admits_alternative(errors, noise.table_sigma_px));
+                .filter(|_| admits_alternative(errors, noise.table_sigma_px));
             [Some((t.best, tn)), alt]
                 .into_iter()
                 .flatten()
@@ -416,15 +429,12 @@ impl DriftWatch {
         if let Some((_, _, _, v, cov)) = table_choice {
             armed.table.push(ts, &v, &cov);
         }
-        if let Some((_, v, cov)) = b {
-            armed.head_b.push(ts, &v, &cov);
-        }
-        // The frame's report: stream A when the table is seen, else B.
-        let (stream, (m2, v, _)) = match a {
-            Some(a) => {
-                armed.head_a.push(ts, &a.1, &a.2)?;
-                (&armed.head_a, a)
-            }
+        let b = b.and_then(|(_, v, cov)| Some((armed.head_b.push(ts, &v, &cov)?, v)));
+        let a = a.and_then(|(_, v, cov)| Some((armed.head_a.push(ts, &v, &cov)?, v)));
+        // The frame's report: stream A when the table is seen (and its
+        // covariance held), else B; m² as the test weighed it (capped).
+        let (stream, (m2, v)) = match a {
+            Some(a) => (&armed.head_a, a),
             None => (&armed.head_b, b?),
         };
         let (mm, deg) = norms(&(v - stream.baseline().mean));
@@ -438,11 +448,13 @@ impl DriftWatch {
         })
     }
 }
-/// Whether a table marker's other planar solution is a candidate: its corners
-/// reproject within the calibration's Δχ² of the best's (at the pooled corner
-/// noise), as the calibration admits it ([`super::ambiguity`]). The detector's
-/// `ambiguous` flag alone, a ratio of errors, misses the flips of a face-on
-/// 15 cm marker at 640×480 and 0.2 px noise, whose wrong solution wins by noise.
+/// Whether a table marker's other planar solution is a candidate, in the
+/// learning frames and the watched ones alike: its corners reproject within
+/// the calibration's Δχ² of the best's (at the pooled corner noise), as the
+/// calibration admits it ([`super::ambiguity`]; with the errors unknown, a pose
+/// fed from outside, consistency alone decides there and here). The detector's
+/// `ambiguous` flag, a ratio of errors, missed the flips of a face-on 15 cm
+/// marker at 640×480 and 0.2 px noise, whose wrong solution wins by noise.
 fn admits_alternative(reprojection_px: [f64; 2], sigma_px: f64) -> bool {
     delta_chi2(reprojection_px, Some(sigma_px)) <= MAX_ALTERNATIVE_DELTA_CHI2
 }
