@@ -4,7 +4,7 @@
 //!
 //!     cargo bench --bench watch
 //!
-//! See docs/performance.md for the figures and the machine.
+//! See docs/performance.md ("Session 14") for the figures and the machine.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{Matrix6, Vector6};
