@@ -390,14 +390,9 @@ impl ShiftTest {
 
 #[cfg(test)]
 mod tests {
+    use super::super::robust::gaussian_noise as noise;
     use super::*;
     use rand::SeedableRng;
-    use rand_distr::{Distribution, Normal};
-
-    fn noise(rng: &mut rand::rngs::StdRng, sigma: &Vector6<f64>) -> Vector6<f64> {
-        let g = Normal::new(0.0, 1.0).unwrap();
-        Vector6::from_fn(|k, _| g.sample(rng) * sigma[k])
-    }
 
     #[test]
     fn the_threshold_matches_chi2_tables() {

@@ -87,16 +87,21 @@ pub fn robust_mean(values: &[(Vector6<f64>, Matrix6<f64>)], clip_sigma: f64) -> 
     })
 }
 
+/// Gaussian noise of standard deviation `sigma` per component (the tests of
+/// this module and of [`super::change`]).
+#[cfg(test)]
+pub(crate) fn gaussian_noise(rng: &mut rand::rngs::StdRng, sigma: &Vector6<f64>) -> Vector6<f64> {
+    use rand_distr::{Distribution, Normal};
+    let g = Normal::new(0.0, 1.0).expect("unit normal");
+    Vector6::from_fn(|k, _| g.sample(rng) * sigma[k])
+}
+
 #[cfg(test)]
 mod tests {
+    use super::gaussian_noise as noise;
     use super::*;
     use rand::SeedableRng;
     use rand_distr::{Distribution, Normal};
-
-    fn noise(rng: &mut rand::rngs::StdRng, sigma: &Vector6<f64>) -> Vector6<f64> {
-        let g = Normal::new(0.0, 1.0).unwrap();
-        Vector6::from_fn(|k, _| g.sample(rng) * sigma[k])
-    }
 
     #[test]
     fn information_is_capped_relative_to_a_typical_frame_only_where_it_claims_more() {

@@ -43,11 +43,11 @@ impl DriftWatch {
         };
         // The table's reference: a robust mean about the first pose, over the
         // solutions the corners admit, chosen as the watched frames choose.
-        let first = samples[0].camera_from_table_marker;
+        let camera_from_table_marker_first = samples[0].camera_from_table_marker;
         let table_sigma = noise.table_sigma_px;
         let table_value = |pose: &Pose, n: &MarkerPoseNoise| {
             (
-                perturbation(pose, &first),
+                perturbation(pose, &camera_from_table_marker_first),
                 n.covariance_per_px2 * table_sigma.powi(2),
             )
         };
@@ -64,7 +64,7 @@ impl DriftWatch {
             })
             .collect();
         let (table, table_chosen) = consistent_mean(&table_values, clip).ok_or_else(degenerate)?;
-        let camera_from_table_ref = apply(&table.mean, &first);
+        let camera_from_table_ref = apply(&table.mean, &camera_from_table_marker_first);
         // Each frame's head residual for both planar solutions of the head
         // marker: the watched frames take the one nearer the baseline, so the
         // baseline must be the mean of such choices too. (The mean of the

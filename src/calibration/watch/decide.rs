@@ -47,12 +47,12 @@ impl DriftWatch {
         // but not yet alarmed says the table is moving — A, through each
         // frame's table pose, sees a table move as soon as the table stream
         // does, and can pass its threshold first.
-        let table_stirred = |start_us: i64| {
+        let table_moving = |start_us: i64| {
             let n = armed.table.count_since(start_us);
             armed.table.statistic_over(n) > self.table_stirred
         };
         let found = match (a, b) {
-            (Some(a), _) if table_moved || table_stirred(a.start_us) => {
+            (Some(a), _) if table_moved || table_moving(a.start_us) => {
                 Some(detect(DriftKind::TableMoved, &a))
             }
             (Some(a), _) => Some(detect(DriftKind::TrackingJump, &a)),
